@@ -1,0 +1,94 @@
+"""The ``casplan`` command: ``solve``, ``check``, ``schema`` and ``bench``.
+
+Exit status: 0 success, 1 bad input (a one-line message, no traceback), 3 a solve that did not
+converge (its result is still printed and written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from collections.abc import Sequence
+
+from casplan.errors import CasplanError
+
+EXIT_INPUT, EXIT_NOT_CONVERGED = 1, 3
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="casplan", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    solve = sub.add_parser("solve", help="solve a spec and print a summary")
+    solve.add_argument("spec", help="a .yaml or .json spec file")
+    solve.add_argument("--out", help="write the result as JSON to this file")
+    solve.add_argument("--qp", choices=["osqp", "clarabel"], help="QP backend of the SQP")
+    solve.add_argument("--solver", help="optimizer (default: the spec's solver.type)")
+    check = sub.add_parser("check", help="validate a spec against its robot, without solving")
+    check.add_argument("spec")
+    sub.add_parser("schema", help="print the JSON Schema of a spec")
+    bench = sub.add_parser("bench", help="run a benchmark (casplan/bench/)")
+    bench.add_argument("name", help="benchmark name, e.g. 'core'")
+    bench.add_argument("rest", nargs=argparse.REMAINDER, help="the benchmark's own options")
+    return parser
+
+
+def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    from casplan.problem import compile as compile_problem
+    from casplan.solve import solve
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        problem = compile_problem(args.spec)
+        result = solve(problem, solver=args.solver, qp=args.qp)
+    _print_warnings(caught)
+    print(result.summary())
+    if args.out:
+        result.to_json(args.out)
+        print(f"result written to {args.out}")
+    return 0 if result.converged else EXIT_NOT_CONVERGED
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from casplan.problem import compile as compile_problem
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        problem = compile_problem(args.spec)
+    _print_warnings(caught)
+    print(f"ok: {args.spec}: {problem.n_steps} steps × {problem.n_dof} DOFs "
+          f"({', '.join(problem.dofs)}), {len(problem.spec.terms)} terms, "
+          f"{problem.rows.n_rows} residual rows, {problem.linear_A.shape[0]} linear rows")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from casplan.bench import run_benchmark
+
+    return run_benchmark(args.name, args.rest)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``casplan`` console script."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "schema":
+            from casplan.spec.schema import json_schema
+
+            print(json.dumps(json_schema(), indent=2))
+            return 0
+        handler = {"solve": _cmd_solve, "check": _cmd_check, "bench": _cmd_bench}[args.command]
+        return handler(args)
+    except CasplanError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""casplan's exception hierarchy.
+
+Every error a user can cause is a :class:`CasplanError`; errors in a spec carry the path of the
+offending entry (``costs[1].params.coeffs``) so that a message always names where the problem is.
+Backend exceptions are wrapped at the boundary with ``raise ... from err``.
+"""
+
+from __future__ import annotations
+
+
+class CasplanError(Exception):
+    """Base class of every error raised by casplan on purpose."""
+
+
+class SpecError(CasplanError, ValueError):
+    """A problem spec is malformed or does not fit the robot.
+
+    Args:
+        path: Where in the spec the problem is, e.g. ``"costs[1].params.coeffs"`` ("" for the root).
+        message: What was expected and what was found.
+    """
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        self.message = message
+        super().__init__(f"{path}: {message}" if path else message)
+
+
+class RobotModelError(CasplanError, ValueError):
+    """A robot model, link, joint or group cannot be found or is malformed."""
+
+
+class QPSolverError(CasplanError, RuntimeError):
+    """A QP backend failed in a way that is not a plain status (it raised)."""
+
+
+class SolverNotFound(CasplanError, ValueError):
+    """An unknown or uninstalled solver or QP backend was requested."""
+
+
+def format_path(parts: tuple[object, ...] | list[object]) -> str:
+    """Join location parts into a spec path: ``("costs", 1, "params")`` → ``costs[1].params``."""
+    out = ""
+    for part in parts:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def did_you_mean(word: str, choices: list[str] | tuple[str, ...]) -> str:
+    """A ``" (did you mean 'x'?)"`` hint for the closest choice, or "" when none is close."""
+    import difflib
+
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""

@@ -1,0 +1,91 @@
+"""Numerical inverse kinematics as a one-timestep casplan problem.
+
+IK is trajectory optimization with n_steps = 1 and a free start: a ``pose`` constraint on the link
+and a small ``joint_pos`` cost toward the seed, solved by the same SQP. Random restarts within the
+joint limits (continuous joints clipped to [−π, π]) follow the seed when a solve fails.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from casplan.errors import CasplanError, SpecError
+
+IK_FIELDS = ("link", "xyz", "wxyz", "pos_coeffs", "rot_coeffs")
+
+
+class IKFailed(CasplanError):
+    """No restart reached the target pose within tolerance."""
+
+
+def ik_spec(manip: str, link: str, xyz, wxyz, seed: np.ndarray, pos_coeffs=None,
+            rot_coeffs=None, seed_weight: float = 0.1) -> dict:
+    """The spec dict of the one-timestep IK problem."""
+    pose = {"xyz": list(map(float, xyz)), "wxyz": list(map(float, wxyz)), "link": link,
+            "timestep": 0}
+    if pos_coeffs is not None:
+        pose["pos_coeffs"] = list(pos_coeffs)
+    if rot_coeffs is not None:
+        pose["rot_coeffs"] = list(rot_coeffs)
+    return {
+        "basic_info": {"n_steps": 1, "manip": manip, "start_fixed": False},
+        "costs": [{"type": "joint_pos", "name": "ik_seed",
+                   "params": {"vals": seed.tolist(), "coeffs": [seed_weight], "timestep": 0}}],
+        "constraints": [{"type": "pose", "name": "ik_pose", "params": pose}],
+        "init_info": {"type": "stationary"},
+        "solver": {"params": {"max_iter": 100, "cnt_tolerance": 1e-5}},
+    }
+
+
+def _restart_seeds(lower, upper, seed, n: int, rng) -> list[np.ndarray]:
+    lo, hi = np.clip(lower, -np.pi, np.pi), np.clip(upper, -np.pi, np.pi)
+    return [np.clip(seed, lower, upper)] + [rng.uniform(lo, hi) for _ in range(n)]
+
+
+def solve_ik(robot, manip: str, link: str, xyz: Sequence[float], wxyz: Sequence[float],
+             seed: np.ndarray | None = None, pos_coeffs=None, rot_coeffs=None,
+             restarts: int = 20, rng_seed: int = 0, path: str = "ik") -> np.ndarray:
+    """DOF values of ``manip`` that put ``link`` at the pose (xyz [m], wxyz).
+
+    Args:
+        robot: The robot (its state is restored afterwards).
+        manip: The DOF group.
+        link: The link to place.
+        xyz: Target position in the world frame [m].
+        wxyz: Target orientation (unit quaternion, w first).
+        seed: First initial guess (default the current values); also what the solution stays near.
+        pos_coeffs: Weights of the position rows (0 drops a row).
+        rot_coeffs: Weights of the rotation rows (0 drops a row).
+        restarts: Random restarts after the seed.
+        rng_seed: Seed of the restart generator (results are deterministic).
+        path: Spec path for errors.
+
+    Raises:
+        IKFailed: No start reached the pose.
+    """
+    from casplan.problem import compile as compile_problem
+    from casplan.solve import solve
+
+    dofs = robot.resolve_group(manip)
+    saved = robot.joint_values(dofs)
+    seed = saved if seed is None else np.asarray(seed, dtype=float)
+    lower, upper = robot.dof_limits(dofs)
+    rng = np.random.default_rng(rng_seed)
+    try:
+        for guess in _restart_seeds(lower, upper, seed, restarts, rng):
+            robot.set_joint_values(guess, dofs)
+            spec = ik_spec(manip, link, xyz, wxyz, seed, pos_coeffs, rot_coeffs)
+            try:
+                result = solve(compile_problem(spec, robot))
+            except SpecError as err:
+                field = err.path.rsplit(".", 1)[-1]
+                where = f"{path}.{field}" if field in IK_FIELDS else path
+                raise SpecError(where, f"IK endpoint: {err.message}") from err
+            if result.status == "converged":
+                return result.trajectory[0]
+    finally:
+        robot.set_joint_values(saved, dofs)
+    raise IKFailed(f"{path}: no IK solution for {link} at xyz {list(xyz)} wxyz {list(wxyz)} "
+                   f"after {restarts + 1} starts")

@@ -1,0 +1,87 @@
+"""Initial trajectories: ``stationary``, ``straight_line``, ``given_traj`` (and ``ik``).
+
+An initial trajectory is a (n_steps, n_dof) array. Every shape problem is a SpecError naming
+``init_info``'s field. ``ik`` solves a one-timestep casplan problem for the endpoint first (see
+:mod:`casplan.ik`) and then draws a straight line to it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from casplan.errors import SpecError
+from casplan.spec.models import InitInfo
+
+START_TOLERANCE = 1e-4
+"""Largest difference [rad or m] between given_traj's first row and a fixed start."""
+
+
+def stationary(start: np.ndarray, n_steps: int) -> np.ndarray:
+    """Every waypoint at the start values."""
+    return np.tile(start, (n_steps, 1))
+
+
+def straight_line(start: np.ndarray, endpoint: np.ndarray, n_steps: int) -> np.ndarray:
+    """A per-DOF linspace from start to endpoint (n_steps rows; the start alone when T = 1)."""
+    if n_steps == 1:
+        return endpoint[None, :].copy() if endpoint is not None else start[None, :].copy()
+    return np.linspace(start, endpoint, n_steps)
+
+
+def waypoint_path(start: np.ndarray, waypoint: np.ndarray, goal: np.ndarray, n_steps: int,
+                  at: int | None = None) -> np.ndarray:
+    """Start → waypoint → goal, piecewise linear, with the waypoint at row ``at`` (default middle).
+
+    The multi-start strategy of the original benchmark: the waypoint sits at (n_steps − 1) // 2.
+    """
+    at = (n_steps - 1) // 2 if at is None else at
+    first = np.linspace(start, waypoint, at + 1)
+    second = np.linspace(waypoint, goal, n_steps - at)
+    return np.vstack([first, second[1:]])
+
+
+def _vector(values, n_dof: int, path: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (n_dof,):
+        raise SpecError(path, f"expected {n_dof} values (one per DOF), got {arr.size}")
+    return arr
+
+
+def given_traj(data, n_steps: int, n_dof: int, start: np.ndarray, start_fixed: bool) -> np.ndarray:
+    """The user's trajectory, shape-checked; its first row must be the start when it is fixed."""
+    rows = list(data)
+    if len(rows) != n_steps:
+        raise SpecError("init_info.data", f"expected {n_steps} rows (n_steps), got {len(rows)}")
+    for i, row in enumerate(rows):
+        if len(row) != n_dof:
+            raise SpecError(f"init_info.data[{i}]", f"expected {n_dof} values (one per DOF), "
+                                                    f"got {len(row)}")
+    traj = np.asarray(rows, dtype=float)
+    gap = float(np.max(np.abs(traj[0] - start)))
+    if start_fixed and gap > START_TOLERANCE:
+        raise SpecError("init_info.data[0]", f"the first row must equal the start when "
+                                             f"start_fixed is true (differs by {gap:.4g})")
+    return traj
+
+
+def initial_trajectory(init: InitInfo, start: np.ndarray, n_steps: int, start_fixed: bool,
+                       ik_endpoint=None) -> np.ndarray:
+    """The (n_steps, n_dof) initial trajectory of a spec.
+
+    Args:
+        init: The ``init_info`` section (its type already validated).
+        start: (n_dof,) start values.
+        n_steps: Number of waypoints.
+        start_fixed: Whether the first waypoint is the start.
+        ik_endpoint: For ``ik``: a callable returning the endpoint (n_dof,).
+    """
+    n_dof = start.size
+    if init.type == "stationary":
+        return stationary(start, n_steps)
+    if init.type == "straight_line":
+        return straight_line(start, _vector(init.endpoint, n_dof, "init_info.endpoint"), n_steps)
+    if init.type == "given_traj":
+        return given_traj(init.data, n_steps, n_dof, start, start_fixed)
+    if init.type == "ik":
+        return straight_line(start, ik_endpoint(), n_steps)
+    raise SpecError("init_info.type", f"unknown init type '{init.type}'")

@@ -1,0 +1,315 @@
+"""Compile a spec, a robot and a scene into a :class:`Problem` the SQP can solve.
+
+The trajectory is one vector x of n_steps × n_dof values, row-major (x[t * n_dof + j]). Every
+smooth term becomes residual rows in one CasADi Function over the whole trajectory; affine
+constraints (joint targets, joint_vel_limits, dofs_fixed) become hard linear rows; joint limits and
+a fixed start become variable bounds.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from casplan import init as init_module
+from casplan.blocks import CasadiBlock, RowGroup, is_affine, linear_rows
+from casplan.errors import RobotModelError, SpecError
+from casplan.robot import Robot
+from casplan.spec import ProblemSpec, TermSpec, load_spec
+from casplan.spec.expand import expand_params
+from casplan.sqp.model import RowInfo, RowKind
+from casplan.terms import BuildContext, Residual, lookup
+
+
+class StartOutsideLimitsWarning(UserWarning):
+    """The start state lies outside a joint's limits; the start stays, later waypoints obey."""
+
+
+@dataclass(frozen=True)
+class TermInfo:
+    """A named group of rows: a spec term or a part the compiler adds."""
+
+    name: str
+    path: str
+    role: str
+    type: str
+
+
+@dataclass(frozen=True)
+class LinearGroup:
+    """Hard linear rows of one term: rows ``rows`` of the linear constraint matrix."""
+
+    group: int
+    rows: slice
+    kinds: np.ndarray
+
+
+@dataclass
+class Problem:
+    """A compiled trajectory optimization problem (implements :class:`casplan.sqp.NLProblem`).
+
+    Attributes:
+        spec: The validated spec.
+        robot: The robot (its state at compile time is the start).
+        dofs: The optimized DOF names (columns of the trajectory).
+        n_steps: Number of waypoints T.
+        start: (n_dof,) start values.
+        x_init: (n_steps, n_dof) initial trajectory.
+        terms: One TermInfo per group (index = group id).
+    """
+
+    spec: ProblemSpec
+    robot: Robot
+    dofs: tuple[str, ...]
+    n_steps: int
+    start: np.ndarray
+    x_init: np.ndarray
+    terms: list[TermInfo]
+    block: CasadiBlock
+    lower: np.ndarray
+    upper: np.ndarray
+    linear_A: sp.csc_matrix
+    linear_l: np.ndarray
+    linear_u: np.ndarray
+    linear_groups: list[LinearGroup]
+    compile_time: float = 0.0
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def n_dof(self) -> int:
+        return len(self.dofs)
+
+    @property
+    def n_vars(self) -> int:
+        return self.n_steps * self.n_dof
+
+    @property
+    def rows(self) -> RowInfo:
+        b = self.block
+        return RowInfo(b.kinds.astype(np.int64), b.weights, b.groups.astype(np.int64),
+                       tuple(t.name for t in self.terms),
+                       np.array([t.role == "constraint" for t in self.terms], dtype=bool))
+
+    @property
+    def jac_rows(self) -> np.ndarray:
+        return self.block.jac_rows
+
+    @property
+    def jac_cols(self) -> np.ndarray:
+        return self.block.jac_cols
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals and Jacobian values at x (see :class:`casplan.sqp.NLProblem`)."""
+        return self.block.evaluate(x)
+
+    def trajectory(self, x: np.ndarray) -> np.ndarray:
+        """The (n_steps, n_dof) view of a variable vector."""
+        return np.asarray(x, dtype=float).reshape(self.n_steps, self.n_dof)
+
+
+def _load_robot(spec: ProblemSpec, robot: Robot | None) -> Robot:
+    section = spec.raw.robot
+    if robot is not None:
+        return robot
+    if section is None or (section.model is None and section.urdf is None):
+        raise SpecError("robot", "no robot: give robot.model (e.g. 'pr2') or robot.urdf in the "
+                                 "spec, or pass a Robot to compile()")
+    try:
+        if section.model is not None:
+            return Robot.load(section.model)
+        srdf = str(spec.base_dir / section.srdf) if section.srdf else None
+        return Robot.load(spec.base_dir / section.urdf, srdf=srdf)
+    except RobotModelError as err:
+        raise SpecError("robot.model" if section.model else "robot.urdf", str(err)) from err
+
+
+def _apply_robot_state(spec: ProblemSpec, robot: Robot, dofs: list[str]) -> None:
+    section = spec.raw.robot
+    if section is None:
+        return
+    for name, value in section.joint_values.items():
+        try:
+            robot.set_joint_values([value], [name])
+        except RobotModelError as err:
+            raise SpecError(f"robot.joint_values.{name}", str(err)) from err
+    if section.base_pose is not None:
+        if len(section.base_pose) != 3:
+            raise SpecError("robot.base_pose", f"expected 3 values (x, y, yaw), "
+                                               f"got {len(section.base_pose)}")
+        robot.base_pose = section.base_pose
+    if section.start is not None:
+        if len(section.start) != len(dofs):
+            manip, got = spec.raw.basic_info.manip, len(section.start)
+            raise SpecError("robot.start", f"expected {len(dofs)} values (one per DOF of "
+                                           f"'{manip}'), got {got}")
+        robot.set_joint_values(section.start, dofs)
+
+
+def _resolve_dofs(spec: ProblemSpec, robot: Robot) -> list[str]:
+    info = spec.raw.basic_info
+    if info.robot and info.robot != robot.name:
+        raise SpecError("basic_info.robot", f"the spec names robot '{info.robot}' but the robot "
+                                            f"is '{robot.name}'")
+    try:
+        return robot.resolve_group(info.manip)
+    except RobotModelError as err:
+        raise SpecError("basic_info.manip", str(err)) from err
+
+
+def _check_start(start, lower, upper, dofs, start_fixed: bool) -> list[str]:
+    messages = []
+    for name, v, lo, hi in zip(dofs, start, lower, upper, strict=True):
+        if lo <= v <= hi:
+            continue
+        side, limit = ("below its lower", lo) if v < lo else ("above its upper", hi)
+        rest = ("the start stays fixed; later waypoints respect the limits" if start_fixed
+                else "the first waypoint is moved inside the limits")
+        messages.append(f"start value of {name} ({v:.4g}) is {abs(v - limit):.3g} {side} "
+                        f"limit {limit:.4g}; {rest}")
+    for m in messages:
+        warnings.warn(m, StartOutsideLimitsWarning, stacklevel=4)
+    return messages
+
+
+def _term_kind(role: str, sense: str, penalty: str) -> RowKind:
+    if role == "constraint":
+        return RowKind.EQ if sense == "eq" else RowKind.INEQ
+    if sense == "ineq":
+        return RowKind.HINGE
+    return {"squared": RowKind.SQUARED, "abs": RowKind.ABS, "hinge": RowKind.HINGE}[penalty]
+
+
+def _unique_names(terms: tuple[TermSpec, ...]) -> list[str]:
+    seen: dict[str, int] = {}
+    for t in terms:
+        seen[t.name] = seen.get(t.name, 0) + 1
+    return [t.name if seen[t.name] == 1 else f"{t.name} ({t.path})" for t in terms]
+
+
+class _Builder:
+    """Collects row groups (smooth) and linear rows while terms are built."""
+
+    def __init__(self, x: ca.SX, p: ca.SX, p_value: np.ndarray) -> None:
+        self.x, self.p, self.p_value = x, p, p_value
+        self.terms: list[TermInfo] = []
+        self.parts: list[RowGroup] = []
+        self.lin_A: list[sp.csr_matrix] = []
+        self.lin_l: list[np.ndarray] = []
+        self.lin_u: list[np.ndarray] = []
+        self.lin_groups: list[LinearGroup] = []
+        self.n_lin = 0
+
+    def add(self, info: TermInfo, residuals: list[Residual], penalty: str) -> None:
+        group = len(self.terms)
+        self.terms.append(info)
+        for res in residuals:
+            kind = _term_kind(info.role, res.sense, penalty)
+            if info.role == "constraint" and is_affine(res.expr, self.x):
+                self._add_linear(group, kind, res)
+            else:
+                self.parts.append(RowGroup(group, kind, res.expr, res.weights, res.labels))
+
+    def _add_linear(self, group: int, kind: RowKind, res: Residual) -> None:
+        A, b = linear_rows(self.x, self.p, res.expr, self.p_value)
+        m = A.shape[0]
+        self.lin_A.append(sp.csr_matrix(A))
+        self.lin_l.append(-b if kind == RowKind.EQ else np.full(m, -np.inf))
+        self.lin_u.append(-b)
+        self.lin_groups.append(LinearGroup(group, slice(self.n_lin, self.n_lin + m),
+                                           np.full(m, kind)))
+        self.n_lin += m
+
+    def linear(self, n: int):
+        if not self.lin_A:
+            return sp.csc_matrix((0, n)), np.zeros(0), np.zeros(0)
+        return (sp.vstack(self.lin_A, format="csc"), np.concatenate(self.lin_l),
+                np.concatenate(self.lin_u))
+
+
+def _build_term(term: TermSpec, ctx: BuildContext, manip: str) -> list[Residual]:
+    expanded = expand_params(term.params, f"{term.path}.params", ctx.n_dof, manip)
+    term_type = lookup(term.type, term.role, term.path)  # type: ignore[arg-type]
+    return term_type.build(SimpleNamespace(**expanded), ctx)
+
+
+def _dofs_fixed_residual(spec: ProblemSpec, ctx: BuildContext) -> list[Residual]:
+    cols = spec.raw.basic_info.dofs_fixed
+    for k, j in enumerate(cols):
+        if not 0 <= j < ctx.n_dof:
+            raise SpecError(f"basic_info.dofs_fixed[{k}]",
+                            f"DOF index {j} out of range: expected 0..{ctx.n_dof - 1}")
+    rows = [ctx.q(t)[j] - ctx.q(0)[j] for t in range(1, ctx.n_steps) for j in cols]
+    if not rows:
+        return []
+    labels = tuple(f"t={t} {ctx.dofs[j]}" for t in range(1, ctx.n_steps) for j in cols)
+    return [Residual(ca.vertcat(*rows), np.ones(len(rows)), "eq", labels)]
+
+
+def _bounds(kin, start, n_steps: int, start_fixed: bool) -> tuple[np.ndarray, np.ndarray]:
+    lower, upper = np.tile(kin.lower, n_steps), np.tile(kin.upper, n_steps)
+    if start_fixed:
+        n = start.size
+        lower[:n] = upper[:n] = start
+    return lower, upper
+
+
+def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem:
+    """Compile a spec into a Problem.
+
+    Args:
+        spec: A :class:`ProblemSpec`, a path to a JSON/YAML spec, JSON/YAML text or a dict.
+        robot: The robot; default: loaded from the spec's ``robot`` section. Its current state
+            (after the spec's ``robot.joint_values`` / ``start``) is the start state.
+        scene: Obstacles (used by collision terms).
+
+    Raises:
+        SpecError: Anything in the spec that does not fit the robot, with the spec path.
+    """
+    t0 = time.perf_counter()
+    spec = spec if isinstance(spec, ProblemSpec) else load_spec(spec)
+    robot = _load_robot(spec, robot)
+    info = spec.raw.basic_info
+    dofs = _resolve_dofs(spec, robot)
+    _apply_robot_state(spec, robot, dofs)
+    kin = robot.kinematics(dofs)
+    start = robot.joint_values(dofs)
+    messages = _check_start(start, kin.lower, kin.upper, dofs, info.start_fixed)
+    n_steps, n_dof = info.n_steps, len(dofs)
+    x = ca.SX.sym("x", n_steps * n_dof)
+    builder = _Builder(x, kin.p, kin.parameter_values())
+    for term, name in zip(spec.terms, _unique_names(spec.terms), strict=True):
+        ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, term.path)
+        builder.add(TermInfo(name, term.path, term.role, term.type),
+                    _build_term(term, ctx, info.manip), term.penalty)
+    ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, "basic_info")
+    builder.add(TermInfo("dofs_fixed", "basic_info.dofs_fixed", "constraint", "dofs_fixed"),
+                _dofs_fixed_residual(spec, ctx), "squared")
+    block = CasadiBlock(x, kin.p, builder.parts, builder.p_value)
+    lower, upper = _bounds(kin, start, n_steps, info.start_fixed)
+    A, l, u = builder.linear(n_steps * n_dof)
+    x_init = _initial(spec, robot, dofs, start, n_steps)
+    return Problem(spec, robot, tuple(dofs), n_steps, start, x_init, builder.terms, block,
+                   lower, upper, A, l, u, builder.lin_groups,
+                   compile_time=time.perf_counter() - t0, warnings=messages)
+
+
+def _initial(spec: ProblemSpec, robot: Robot, dofs, start, n_steps: int) -> np.ndarray:
+    init = spec.raw.init_info
+
+    def ik_endpoint() -> np.ndarray:
+        from casplan.ik import solve_ik
+
+        return solve_ik(robot, spec.raw.basic_info.manip, init.link, init.xyz, init.wxyz,
+                        pos_coeffs=init.pos_coeffs, rot_coeffs=init.rot_coeffs, seed=start,
+                        path="init_info")
+
+    return init_module.initial_trajectory(init, start, n_steps, spec.raw.basic_info.start_fixed,
+                                          ik_endpoint)
+

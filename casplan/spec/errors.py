@@ -1,0 +1,65 @@
+"""Turning pydantic validation errors into :class:`SpecError` with spec paths."""
+
+from __future__ import annotations
+
+import typing
+
+from pydantic import BaseModel, ValidationError
+
+from casplan.errors import SpecError, did_you_mean, format_path
+
+
+def _submodel(annotation: object) -> type[BaseModel] | None:
+    """The BaseModel inside an annotation (``X``, ``X | None``, ``list[X]``), if any."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _submodel(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _model_at(root: type[BaseModel], loc: tuple[object, ...]) -> type[BaseModel] | None:
+    """Follow a location through nested models; None when it leaves the models."""
+    model: type[BaseModel] | None = root
+    for part in loc:
+        if isinstance(part, int) or model is None:
+            continue
+        field = model.model_fields.get(str(part))
+        model = _submodel(field.annotation) if field is not None else None
+    return model
+
+
+def _describe(error: dict, root: type[BaseModel]) -> tuple[str, str]:
+    """(path, sentence) for one pydantic error."""
+    loc = tuple(error.get("loc", ()))
+    kind = error.get("type", "")
+    if kind == "extra_forbidden":
+        parent, key = loc[:-1], str(loc[-1])
+        model = _model_at(root, parent)
+        allowed = sorted(model.model_fields) if model is not None else []
+        hint = did_you_mean(key, allowed)
+        listing = f"; allowed: {', '.join(allowed)}" if allowed else ""
+        return format_path(parent), f"unknown key '{key}'{hint}{listing}"
+    if kind == "missing":
+        return format_path(loc), "missing required field"
+    found = error.get("input")
+    text = error.get("msg", "invalid value")
+    shown = repr(found)
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    return format_path(loc), f"{text[0].lower()}{text[1:]}, got {shown}"
+
+
+def spec_error_from(err: ValidationError, root: type[BaseModel], prefix: str = "") -> SpecError:
+    """The first error of a ValidationError as a SpecError (the count of others is appended)."""
+    errors = err.errors()
+    path, message = _describe(errors[0], root)
+    if prefix:
+        path = f"{prefix}.{path}" if path else prefix
+    if len(errors) > 1:
+        message += f" (and {len(errors) - 1} more error{'s' if len(errors) > 2 else ''})"
+    out = SpecError(path, message)
+    out.all_errors = [_describe(e, root) for e in errors]  # type: ignore[attr-defined]
+    return out

@@ -1,0 +1,167 @@
+"""Reading a spec (file, JSON/YAML text or dict) into a validated :class:`ProblemSpec`.
+
+Loading is pure: no robot is loaded and nothing is compiled. What needs the robot (lengths per
+DOF, link and joint names) is checked by :func:`casplan.compile`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from casplan.errors import SpecError, did_you_mean
+from casplan.spec.errors import spec_error_from
+from casplan.spec.models import InitInfo, RawSpec, TermEntry
+from casplan.sqp.params import SQPParams, sqp_param_names
+from casplan.terms import lookup
+
+INIT_TYPES = ("stationary", "straight_line", "given_traj", "ik")
+QP_BACKENDS = ("osqp", "clarabel")
+
+
+@dataclass(frozen=True)
+class TermSpec:
+    """One validated term of the spec.
+
+    Attributes:
+        path: Where it stands in the spec (``costs[1]``).
+        role: ``cost`` or ``constraint``.
+        type: The registry type.
+        name: Its name in results (the spec's ``name``, else the type).
+        params: The validated params model (not yet expanded to the robot).
+        penalty: Costs: the penalty of its equality-sense rows.
+    """
+
+    path: str
+    role: str
+    type: str
+    name: str
+    params: BaseModel
+    penalty: str
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """A validated spec: the raw sections plus the validated terms, and where it came from."""
+
+    raw: RawSpec
+    terms: tuple[TermSpec, ...]
+    sqp_params: SQPParams
+    base_dir: Path
+    source: str = "<dict>"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec as plain data (round-trips through :func:`load_spec`)."""
+        return self.raw.model_dump(mode="json", exclude_none=True)
+
+
+def _read_text(text: str, name: str) -> Any:
+    try:
+        if name.endswith(".json"):
+            return json.loads(text)
+        return yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        if isinstance(err, json.JSONDecodeError):
+            where = f" at line {err.lineno}"
+        reason = getattr(err, "problem", None) or getattr(err, "msg", None) or str(err)
+        raise SpecError("", f"{name}: not valid {'JSON' if name.endswith('.json') else 'YAML'}"
+                            f"{where}: {reason}") from err
+
+
+def _read_source(source: Any) -> tuple[Any, Path, str]:
+    """(data, base directory, source name) from a path, a JSON/YAML string or a dict."""
+    if isinstance(source, dict):
+        return source, Path.cwd(), "<dict>"
+    looks_like_path = isinstance(source, str) and "\n" not in source and source.endswith(
+        (".json", ".yaml", ".yml"))
+    if isinstance(source, os.PathLike) or looks_like_path:
+        path = Path(source)
+        if not path.is_file():
+            raise SpecError("", f"spec file not found: {path}")
+        return _read_text(path.read_text(), path.name), path.resolve().parent, str(path)
+    if isinstance(source, str):
+        return _read_text(source, "<text>"), Path.cwd(), "<text>"
+    raise SpecError("", f"expected a spec file path, JSON/YAML text or dict, got {type(source)}")
+
+
+def _validate_term(entry: TermEntry, role: str, path: str) -> TermSpec:
+    term_type = lookup(entry.type, role, path)  # type: ignore[arg-type]
+    try:
+        params = term_type.params.model_validate(entry.params)
+    except ValidationError as err:
+        raise spec_error_from(err, term_type.params, prefix=f"{path}.params") from None
+    if entry.penalty is not None and role == "constraint":
+        raise SpecError(f"{path}.penalty", "a penalty applies to costs only")
+    penalty = entry.penalty or term_type.cost_penalty
+    return TermSpec(path, role, entry.type, entry.name or entry.type, params, penalty)
+
+
+def _check_init(init: InitInfo) -> None:
+    """Per-type fields of init_info (lengths are checked against the robot at compile)."""
+    if init.type not in INIT_TYPES:
+        hint = did_you_mean(init.type, list(INIT_TYPES))
+        raise SpecError("init_info.type", f"unknown init type '{init.type}'{hint}; "
+                                          f"known: {', '.join(INIT_TYPES)}")
+    given = {k for k, v in init if v is not None and k != "type"}
+    needed = {"stationary": set(), "straight_line": {"endpoint"}, "given_traj": {"data"},
+              "ik": {"link", "xyz", "wxyz"}}[init.type]
+    optional = {"ik": {"pos_coeffs", "rot_coeffs"}}.get(init.type, set())
+    if init.type == "given_traj" and "endpoint" in given and "data" not in given:
+        raise SpecError("init_info", "given_traj needs 'data' (the whole trajectory); for a "
+                                     "straight line to 'endpoint' use type 'straight_line'")
+    if missing := sorted(needed - given):
+        raise SpecError(f"init_info.{missing[0]}", f"missing required field for '{init.type}'")
+    if extra := sorted(given - needed - optional):
+        raise SpecError(f"init_info.{extra[0]}", f"not a field of init type '{init.type}'")
+
+
+def _sqp_params(raw: RawSpec) -> SQPParams:
+    names = sqp_param_names()
+    for key in raw.solver.params:
+        if key not in names:
+            hint = did_you_mean(key, names)
+            raise SpecError(f"solver.params.{key}",
+                            f"unknown SQP parameter{hint}; known: {', '.join(names)}")
+    if raw.solver.qp not in QP_BACKENDS:
+        raise SpecError("solver.qp", f"unknown QP backend '{raw.solver.qp}'"
+                                     f"{did_you_mean(raw.solver.qp, list(QP_BACKENDS))}; "
+                                     f"available: {', '.join(QP_BACKENDS)}")
+    try:
+        return SQPParams(**raw.solver.params)
+    except (TypeError, ValueError) as err:
+        raise SpecError("solver.params", str(err)) from None
+
+
+def load_spec(source: Any) -> ProblemSpec:
+    """Read and validate a spec.
+
+    Args:
+        source: A path to a ``.json``/``.yaml`` file, JSON or YAML text, or a dict.
+
+    Returns:
+        The validated spec.
+
+    Raises:
+        SpecError: Anything wrong, with the spec path of the first problem.
+    """
+    data, base_dir, name = _read_source(source)
+    if not isinstance(data, dict):
+        raise SpecError("", f"expected a mapping with basic_info, costs, constraints, init_info; "
+                            f"got {type(data).__name__}")
+    try:
+        raw = RawSpec.model_validate(data)
+    except ValidationError as err:
+        raise spec_error_from(err, RawSpec) from None
+    terms = [_validate_term(e, "cost", f"costs[{i}]") for i, e in enumerate(raw.costs)]
+    terms += [_validate_term(e, "constraint", f"constraints[{i}]")
+              for i, e in enumerate(raw.constraints)]
+    _check_init(raw.init_info)
+    return ProblemSpec(raw, tuple(terms), _sqp_params(raw), base_dir, name)

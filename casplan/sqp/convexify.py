@@ -1,0 +1,141 @@
+"""The convex model of one SQP iteration, as a QP with a structure fixed for the problem's life.
+
+At the point x₀ every residual row is linearized, a(x) = r₀ + J(x − x₀), and enters the QP by
+its kind, through one slack routine (the original's single place for ℓ1 and hinge slacks):
+
+- squared: w·a² goes exactly into P = 2 Jᵀ W J and q;
+- abs / eq: a + n − p = 0 with n, p ≥ 0, objective ŵ (n + p);
+- hinge / ineq: a − h ≤ 0 with h ≥ 0, objective ŵ h;
+
+with ŵ = w for costs and μ_g·w for constraint rows. The variables are z = [x, n, p, h]. The rows
+of A are [hard linear; abs; hinge; identity (trust box on x, h, n, p ≥ 0)]. The sparsity of P and
+A never changes, so a backend can update values and warm-start.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from casplan.qp import QP
+from casplan.sqp.model import NLProblem, RowKind
+
+
+def _csc_with_permutation(rows, cols, shape) -> tuple[sp.csc_matrix, np.ndarray]:
+    """A CSC pattern of unique (row, col) entries and the COO→CSC order of its data."""
+    order = np.arange(1, len(rows) + 1, dtype=float)
+    mat = sp.coo_matrix((order, (rows, cols)), shape=shape).tocsc()
+    mat.sort_indices()
+    perm = mat.data.astype(np.int64) - 1
+    return sp.csc_matrix((np.zeros(len(perm)), mat.indices, mat.indptr), shape=shape), perm
+
+
+class ConvexModel:
+    """QP assembly for one problem: index arrays computed once, values filled per iteration."""
+
+    def __init__(self, problem: NLProblem) -> None:
+        self.problem = problem
+        rows = problem.rows
+        kinds = rows.kinds
+        self.n = n = problem.n_vars
+        self.abs_rows = np.flatnonzero(np.isin(kinds, (RowKind.ABS, RowKind.EQ)))
+        self.hinge_rows = np.flatnonzero(np.isin(kinds, (RowKind.HINGE, RowKind.INEQ)))
+        self.sq_rows = np.flatnonzero(kinds == RowKind.SQUARED)
+        na, nh = len(self.abs_rows), len(self.hinge_rows)
+        self.n_z = n + 2 * na + nh
+        self.n_lin = problem.linear_A.shape[0]
+        self._build_A(na, nh)
+        self._build_P()
+
+    def _build_A(self, na: int, nh: int) -> None:
+        p, n, k = self.problem, self.n, self.n_lin
+        lin = p.linear_A.tocoo()
+        pos = np.full(p.rows.n_rows, -1)
+        pos[self.abs_rows] = k + np.arange(na)
+        pos[self.hinge_rows] = k + na + np.arange(nh)
+        self.jac_in_A = np.flatnonzero(pos[p.jac_rows] >= 0)
+        ia, ih, iz = np.arange(na), np.arange(nh), np.arange(self.n_z)
+        r = [lin.row, pos[p.jac_rows[self.jac_in_A]], k + ia, k + ia, k + na + ih, k + na + nh + iz]
+        c = [lin.col, p.jac_cols[self.jac_in_A], n + ia, n + na + ia, n + 2 * na + ih, iz]
+        self._A_const = np.concatenate([lin.data, np.ones(na), -np.ones(na), -np.ones(nh),
+                                        np.ones(self.n_z)])
+        self.n_A_rows = k + na + nh + self.n_z
+        self.A, self._A_perm = _csc_with_permutation(
+            np.concatenate(r), np.concatenate(c), (self.n_A_rows, self.n_z))
+        self._A_coo = np.empty(len(self._A_perm))
+        self._n_lin_nz = lin.nnz
+
+    def _build_P(self) -> None:
+        """Pairs of Jacobian entries in the same squared row → entries of the upper triangle."""
+        p = self.problem
+        is_sq = np.zeros(p.rows.n_rows, dtype=bool)
+        is_sq[self.sq_rows] = True
+        entries = np.flatnonzero(is_sq[p.jac_rows])
+        first, second = [], []
+        by_row: dict[int, list[int]] = {}
+        for e in entries:
+            by_row.setdefault(int(p.jac_rows[e]), []).append(int(e))
+        for group in by_row.values():
+            for i, e1 in enumerate(group):
+                for e2 in group[i:]:
+                    first.append(e1)
+                    second.append(e2)
+        self._pair_a = np.array(first, dtype=np.int64)
+        self._pair_b = np.array(second, dtype=np.int64)
+        ca, cb = p.jac_cols[self._pair_a], p.jac_cols[self._pair_b]
+        lo, hi = np.minimum(ca, cb), np.maximum(ca, cb)
+        key = lo * self.n_z + hi
+        uniq, self._pair_slot = np.unique(key, return_inverse=True)
+        self.P, perm = _csc_with_permutation(uniq // self.n_z, uniq % self.n_z, (self.n_z,) * 2)
+        self._P_slot = np.argsort(perm)[self._pair_slot] if len(perm) else self._pair_slot
+        self._pair_w = 2.0 * p.rows.weights[p.jac_rows[self._pair_a]]
+        self._sq_entries = entries
+
+    def build(self, x0, values, jac, mu, box: float) -> QP:
+        """The QP of the model at x0 with trust box half-width ``box``.
+
+        Args:
+            x0: (n,) current point.
+            values: (m,) residuals at x0.
+            jac: Jacobian values at x0, aligned with the problem's pattern.
+            mu: (n_groups,) penalty of each group (ignored for cost groups).
+            box: Trust box half-width Δ [rad or m].
+        """
+        p, rows = self.problem, self.problem.rows
+        jx0 = np.bincount(p.jac_rows, weights=jac * x0[p.jac_cols], minlength=rows.n_rows)
+        c = values - jx0  # a(x) = J x + c
+        self._A_coo[: self._n_lin_nz] = self._A_const[: self._n_lin_nz]
+        n_j = len(self.jac_in_A)
+        self._A_coo[self._n_lin_nz : self._n_lin_nz + n_j] = jac[self.jac_in_A]
+        self._A_coo[self._n_lin_nz + n_j :] = self._A_const[self._n_lin_nz :]
+        A = sp.csc_matrix((self._A_coo[self._A_perm], self.A.indices, self.A.indptr), self.A.shape)
+        pvals = self._pair_w * jac[self._pair_a] * jac[self._pair_b]
+        P_data = np.bincount(self._P_slot, weights=pvals, minlength=self.P.nnz)
+        P = sp.csc_matrix((P_data, self.P.indices, self.P.indptr), self.P.shape)
+        return QP(P, self._linear_cost(c, jac, mu), A, *self._bounds(x0, c, box))
+
+    def _linear_cost(self, c, jac, mu) -> np.ndarray:
+        p, rows = self.problem, self.problem.rows
+        w_eff = rows.weights * np.where(np.isin(rows.kinds, (RowKind.EQ, RowKind.INEQ)),
+                                        mu[rows.groups], 1.0)
+        q = np.zeros(self.n_z)
+        e = self._sq_entries
+        r = p.jac_rows[e]
+        q[: self.n] = np.bincount(p.jac_cols[e], weights=2 * rows.weights[r] * c[r] * jac[e],
+                                  minlength=self.n)
+        na = len(self.abs_rows)
+        q[self.n : self.n + na] = w_eff[self.abs_rows]
+        q[self.n + na : self.n + 2 * na] = w_eff[self.abs_rows]
+        q[self.n + 2 * na :] = w_eff[self.hinge_rows]
+        return q
+
+    def _bounds(self, x0, c, box) -> tuple[np.ndarray, np.ndarray]:
+        p = self.problem
+        lo = np.minimum(np.maximum(x0 - box, p.lower), p.upper)
+        hi = np.maximum(np.minimum(x0 + box, p.upper), p.lower)
+        slack = self.n_z - self.n
+        l = np.concatenate([p.linear_l, -c[self.abs_rows], np.full(len(self.hinge_rows), -np.inf),
+                            lo, np.zeros(slack)])
+        u = np.concatenate([p.linear_u, -c[self.abs_rows], -c[self.hinge_rows], hi,
+                            np.full(slack, np.inf)])
+        return l, u

@@ -1,0 +1,207 @@
+"""The trust-region SQP with ℓ1 penalties: the sco algorithm of the original TrajOpt.
+
+Penalty loop → convexify loop → trust-region loop. At x the rows are linearized into a convex
+model (:class:`~casplan.sqp.convexify.ConvexModel`); the QP inside a trust box of half-width Δ
+gives x'. With merit m(·) (costs + μ·violations) and model merit m̂(·):
+
+    approx = m(x) − m̂(x'),  exact = m(x) − m(x'),  ratio = exact / approx
+
+A round converges when approx < min_approx_improve, approx / m(x) < min_approx_improve_frac or
+Δ < min_trust_box_size. A step is accepted when exact > 0 and ratio ≥ improve_ratio_threshold
+(Δ ← 1.5Δ), else rejected (Δ ← 0.1Δ). After each round, every constraint group still violated
+beyond cnt_tolerance has its own μ multiplied by merit_coeff_increase_ratio. Unlike the original,
+the iteration limit ends only the round, Δ is reset each round, the trial point is evaluated
+exactly (so rejected steps see fresh contacts), and ``max_time`` works.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from casplan.qp import make_backend
+from casplan.sqp.convexify import ConvexModel
+from casplan.sqp.model import NLProblem, group_max, row_penalties, row_violations
+from casplan.sqp.params import SQPParams
+from casplan.sqp.project import project_point
+from casplan.sqp.result import IterationRecord, SQPResult, SQPStatus
+
+Callback = Callable[[IterationRecord, np.ndarray], bool | None]
+
+
+class _Stop(Exception):
+    def __init__(self, status: SQPStatus, message: str) -> None:
+        self.status, self.message = status, message
+
+
+class SQP:
+    """A trust-region SQP bound to one problem; reusable across solves (state is per solve).
+
+    Args:
+        problem: The problem (see :class:`~casplan.sqp.model.NLProblem`).
+        params: Algorithm parameters.
+        qp: Name of the QP backend (``osqp`` or ``clarabel``).
+        qp_options: Settings passed to the backend.
+    """
+
+    def __init__(self, problem: NLProblem, params: SQPParams | None = None, qp: str = "osqp",
+                 qp_options: dict | None = None) -> None:
+        self.problem = problem
+        self.params = params or SQPParams()
+        self.model = ConvexModel(problem)
+        self.backend = make_backend(qp, **(qp_options or {}))
+        self.qp_name = qp
+        self._qp_options = qp_options or {}
+
+    def merit(self, values: np.ndarray, mu: np.ndarray) -> float:
+        """Exact (or, given model values, model) merit of residual values."""
+        return float(row_penalties(values, self.problem.rows, mu).sum())
+
+    def solve(self, x_init: np.ndarray, callback: Callback | None = None) -> SQPResult:
+        """Run the SQP from x_init (projected first onto the bounds and linear constraints)."""
+        run = _Run(self, np.asarray(x_init, dtype=float), callback)
+        return run.execute()
+
+
+class _Run:
+    """The state of one solve."""
+
+    def __init__(self, sqp: SQP, x_init: np.ndarray, callback: Callback | None) -> None:
+        self.sqp, self.p, self.params = sqp, sqp.problem, sqp.params
+        self.callback = callback
+        self.start = time.perf_counter()
+        rows = self.p.rows
+        self.mu = np.where(rows.group_is_constraint, self.params.merit_error_coeff, 1.0)
+        self.log: list[IterationRecord] = []
+        self.n_qp = self.n_eval = self.iteration = 0
+        self.x_init = x_init
+        self.x = x_init
+        self.values = self.jac = None
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.n_eval += 1
+        return self.p.evaluate(x)
+
+    def execute(self) -> SQPResult:
+        status, message = SQPStatus.PENALTY_ITERATION_LIMIT, ""
+        try:
+            self.x = self._project()
+            self.values, self.jac = self.evaluate(self.x)
+            status, message = self._penalty_loop()
+        except _Stop as stop:
+            status, message = stop.status, stop.message
+        return self._result(status, message)
+
+    def _project(self) -> np.ndarray:
+        backend = make_backend(self.sqp.qp_name, **self.sqp._qp_options)
+        self.n_qp += 1
+        x, ok = project_point(self.p, self.x_init, backend)
+        if not ok:
+            raise _Stop(SQPStatus.QP_FAILED, "the bounds and linear constraints are infeasible "
+                                             "(projection of the initial trajectory failed)")
+        return x
+
+    def _penalty_loop(self) -> tuple[SQPStatus, str]:
+        pr = self.params
+        for round_index in range(pr.max_merit_coeff_increases):
+            outcome = self._round(round_index)
+            viol = group_max(row_violations(self.values, self.p.rows), self.p.rows)
+            violated = viol > pr.cnt_tolerance
+            if not violated.any():
+                if outcome == "converged":
+                    return SQPStatus.CONVERGED, "converged with all constraints satisfied"
+                return SQPStatus.ITERATION_LIMIT, (
+                    f"constraints satisfied, but the round reached max_iter = {pr.max_iter}")
+            self.mu = np.where(violated, self.mu * pr.merit_coeff_increase_ratio, self.mu)
+        return SQPStatus.PENALTY_ITERATION_LIMIT, (
+            f"constraints still violated after {pr.max_merit_coeff_increases} penalty rounds")
+
+    def _round(self, round_index: int) -> str:
+        """One convexify loop; returns 'converged' or 'iteration_limit'."""
+        box = self.params.trust_box_size
+        merit = self.sqp.merit(self.values, self.mu)
+        for _ in range(self.params.max_iter):
+            step = self._trust_region(round_index, merit, box)
+            if step is None:
+                return "converged"
+            merit, box = step
+        return "iteration_limit"
+
+    def _trust_region(self, round_index: int, merit: float, box: float):
+        """Solve models until a step is accepted: (new merit, new box), or None if converged."""
+        pr, model = self.params, self.sqp.model
+        while box >= pr.min_trust_box_size:
+            self._check_time()
+            qp = model.build(self.x, self.values, self.jac, self.mu, box)
+            sol = self.sqp.backend.solve(qp)
+            self.n_qp += 1
+            if not sol.found:
+                raise _Stop(SQPStatus.QP_FAILED, f"QP backend {self.sqp.qp_name}: {sol.status}")
+            x_new = sol.x[: self.p.n_vars]
+            model_values = self._model_values(x_new)
+            approx = merit - self.sqp.merit(model_values, self.mu)
+            if approx < pr.min_approx_improve or approx < pr.min_approx_improve_frac * merit:
+                self._record(round_index, merit, approx, 0.0, box, "converged")
+                return None
+            values_new, jac_new = self.evaluate(x_new)
+            new_merit = self.sqp.merit(values_new, self.mu)
+            exact = merit - new_merit
+            if exact <= 0 or exact / approx < pr.improve_ratio_threshold:
+                self._record(round_index, merit, approx, exact, box, "rejected")
+                box *= pr.trust_shrink_ratio
+                continue
+            self._record(round_index, new_merit, approx, exact, box, "accepted")
+            self.x, self.values, self.jac = x_new, values_new, jac_new
+            self.iteration += 1
+            self._notify()
+            return new_merit, box * pr.trust_expand_ratio
+        return None
+
+    def _model_values(self, x_new: np.ndarray) -> np.ndarray:
+        p = self.p
+        dx = x_new - self.x
+        return self.values + np.bincount(p.jac_rows, weights=self.jac * dx[p.jac_cols],
+                                         minlength=p.rows.n_rows)
+
+    def _check_time(self) -> None:
+        pr = self.params
+        if time.perf_counter() - self.start > pr.max_time:
+            raise _Stop(SQPStatus.TIME_LIMIT, f"max_time = {pr.max_time} s reached")
+        if self.n_qp >= pr.max_qp_solves:
+            raise _Stop(SQPStatus.ITERATION_LIMIT, f"max_qp_solves = {pr.max_qp_solves} reached")
+
+    def _record(self, round_index, merit, approx, exact, box, outcome) -> None:
+        viol = row_violations(self.values, self.p.rows)
+        self.log.append(IterationRecord(
+            round=round_index, iteration=self.iteration, merit=merit, approx_improve=approx,
+            exact_improve=exact, trust_box=box, max_penalty=float(self.mu.max(initial=0.0)),
+            max_violation=float(viol.max(initial=0.0)), outcome=outcome,
+            time=time.perf_counter() - self.start))
+
+    def _notify(self) -> None:
+        if self.callback is not None and self.callback(self.log[-1], self.x.copy()) is False:
+            raise _Stop(SQPStatus.STOPPED_BY_CALLBACK, "stopped by the iteration callback")
+
+    def _result(self, status: SQPStatus, message: str) -> SQPResult:
+        values = self.values
+        if values is None:
+            values, _ = self.p.evaluate(self.x)
+        viol = row_violations(values, self.p.rows)
+        max_viol = max(float(viol.max(initial=0.0)), linear_violation(self.p, self.x))
+        if status == SQPStatus.CONVERGED and max_viol > self.params.cnt_tolerance:
+            status = SQPStatus.PENALTY_ITERATION_LIMIT
+            message = f"constraint violation {max_viol:.3g} exceeds cnt_tolerance"
+        return SQPResult(x=self.x, status=status, message=message, values=values, mu=self.mu,
+                         merit=self.sqp.merit(values, self.mu), max_violation=max_viol,
+                         iterations=self.iteration, qp_solves=self.n_qp,
+                         evaluations=self.n_eval, log=self.log,
+                         solve_time=time.perf_counter() - self.start)
+
+
+def linear_violation(problem: NLProblem, x: np.ndarray) -> float:
+    """Largest violation of the variable bounds and hard linear constraints at x."""
+    ax = problem.linear_A @ x
+    parts = [problem.lower - x, x - problem.upper, problem.linear_l - ax, ax - problem.linear_u]
+    return float(max((np.max(v, initial=0.0) for v in parts), default=0.0))

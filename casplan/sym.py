@@ -1,0 +1,86 @@
+"""Symbolic helpers (CasADi SX) shared by terms and user code.
+
+Transforms are 4×4 homogeneous matrices named by frame pair, ``T_world_link``; quaternions are
+(w, x, y, z).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+
+
+def quat_to_matrix(wxyz: Sequence[float]) -> np.ndarray:
+    """Rotation matrix (3, 3) of a quaternion (w, x, y, z); it is normalized first."""
+    w, x, y, z = np.asarray(wxyz, dtype=float) / np.linalg.norm(wxyz)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def pose_matrix(xyz: Sequence[float], wxyz: Sequence[float]) -> np.ndarray:
+    """Homogeneous transform (4, 4) from a position [m] and a quaternion (w, x, y, z)."""
+    T = np.eye(4)
+    T[:3, :3] = quat_to_matrix(wxyz)
+    T[:3, 3] = xyz
+    return T
+
+
+def invert_transform(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid transform: [Rᵀ, −Rᵀt]."""
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
+
+
+def _shepperd_branches(R: ca.SX) -> list[tuple[ca.SX, ...]]:
+    """The four (w, x, y, z) formulas of Shepperd's method, one per largest diagonal term."""
+    r = [[R[i, j] for j in range(3)] for i in range(3)]
+    tr = r[0][0] + r[1][1] + r[2][2]
+    s0 = 2 * ca.sqrt(ca.fmax(tr + 1, 1e-12))
+    s1 = 2 * ca.sqrt(ca.fmax(1 + r[0][0] - r[1][1] - r[2][2], 1e-12))
+    s2 = 2 * ca.sqrt(ca.fmax(1 + r[1][1] - r[0][0] - r[2][2], 1e-12))
+    s3 = 2 * ca.sqrt(ca.fmax(1 + r[2][2] - r[0][0] - r[1][1], 1e-12))
+    return [
+        (s0 / 4, (r[2][1] - r[1][2]) / s0, (r[0][2] - r[2][0]) / s0, (r[1][0] - r[0][1]) / s0),
+        ((r[2][1] - r[1][2]) / s1, s1 / 4, (r[0][1] + r[1][0]) / s1, (r[0][2] + r[2][0]) / s1),
+        ((r[0][2] - r[2][0]) / s2, (r[0][1] + r[1][0]) / s2, s2 / 4, (r[1][2] + r[2][1]) / s2),
+        ((r[1][0] - r[0][1]) / s3, (r[0][2] + r[2][0]) / s3, (r[1][2] + r[2][1]) / s3, s3 / 4),
+    ]
+
+
+def matrix_to_quat(R: ca.SX) -> ca.SX:
+    """Unit quaternion (4, 1) = (w, x, y, z) of a symbolic rotation matrix, with w ≥ 0.
+
+    Shepperd's method picks the numerically safe formula by the largest of trace and diagonal;
+    the sign is chosen so w ≥ 0, which makes the vector part continuous away from 180°.
+    """
+    b = _shepperd_branches(R)
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    d0, d1, d2 = R[0, 0], R[1, 1], R[2, 2]
+    use1 = ca.logic_and(d0 >= d1, d0 >= d2)
+    use2 = d1 >= d2
+    q = []
+    for k in range(4):
+        diag = ca.if_else(use1, b[1][k], ca.if_else(use2, b[2][k], b[3][k]))
+        q.append(ca.if_else(tr > 0, b[0][k], diag))
+    sign = ca.if_else(q[0] < 0, -1, 1)
+    return sign * ca.vertcat(*q)
+
+
+def pose_error(T_world_link: ca.SX, T_world_target: np.ndarray) -> ca.SX:
+    """TrajOpt's pose error (6, 1): E = T_target⁻¹ · T_link → [vec(quat(E)), E.t].
+
+    The first three rows are the quaternion vector part (≈ half the rotation angle times the axis
+    [rad/2] for small errors), the last three the link position in the target frame [m].
+    """
+    E = ca.mtimes(ca.DM(invert_transform(T_world_target)), T_world_link)
+    quat = matrix_to_quat(E[:3, :3])
+    return ca.vertcat(quat[1:4], E[:3, 3])

@@ -1,0 +1,7 @@
+"""Term families; importing this package registers every built-in term type."""
+
+from casplan.terms import cartesian, joint  # noqa: F401  (registration side effects)
+from casplan.terms.base import BuildContext, Residual
+from casplan.terms.registry import TermType, lookup, register, registered_types
+
+__all__ = ["BuildContext", "Residual", "TermType", "lookup", "register", "registered_types"]
