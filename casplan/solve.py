@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from casplan.errors import SolverNotFound
+from casplan.errors import SolverNotFound, SpecError
 from casplan.result import Result, make_result
 from casplan.sqp import SQP, SQPParams
 
@@ -30,7 +30,11 @@ def solve(problem, solver: str | None = None, qp: str | None = None,
     if solver != "sqp":
         raise SolverNotFound(f"solver '{solver}' is not available; available: sqp")
     qp = qp or section.qp
-    sqp = SQP(problem, params or problem.spec.sqp_params, qp=qp, qp_options=section.qp_options)
+    options = section.qp_options.get(qp, {})
+    try:
+        sqp = SQP(problem, params or problem.spec.sqp_params, qp=qp, qp_options=options)
+    except ValueError as err:
+        raise SpecError(f"solver.qp_options.{qp}", str(err)) from err
     start = problem.x_init if x_init is None else np.asarray(x_init, dtype=float)
     out = sqp.solve(start.reshape(-1), callback=callback)
     return make_result(problem, out, f"sqp/{qp}")

@@ -9,7 +9,10 @@ solution. OSQP's infinity is ``±1e30``; infinite bounds are clipped to it.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import os
+import sys
 import time
 from typing import Any
 
@@ -46,6 +49,28 @@ _STATUS = {
 
 _NO_PRIMAL = frozenset({"primal_infeasible", "dual_infeasible", "failed"})
 """Statuses whose OSQP ``x`` is not a usable point (OSQP leaves garbage there)."""
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level stdout: OSQP 1.1 prints "Polishing not needed ..." even when not verbose."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no real stdout (e.g. captured by a test harness)
+        yield
+        return
+    try:
+        os.dup2(_devnull(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+@functools.cache
+def _devnull() -> int:
+    return os.open(os.devnull, os.O_WRONLY)
 
 
 @functools.cache
@@ -140,7 +165,8 @@ class OSQPBackend:
             else:
                 self._update(qp)
             self._warm_start(qp)
-            res = self._solver.solve(raise_error=False)
+            with _quiet_stdout():
+                res = self._solver.solve(raise_error=False)
         except Exception as err:
             self.reset()
             raise QPSolverError(f"OSQP failed on a QP with n={qp.n}, m={qp.m}: {err!r}") from err

@@ -134,6 +134,11 @@ def _sqp_params(raw: RawSpec) -> SQPParams:
         raise SpecError("solver.qp", f"unknown QP backend '{raw.solver.qp}'"
                                      f"{did_you_mean(raw.solver.qp, list(QP_BACKENDS))}; "
                                      f"available: {', '.join(QP_BACKENDS)}")
+    for key in raw.solver.qp_options:
+        if key not in QP_BACKENDS:
+            raise SpecError(f"solver.qp_options.{key}",
+                            f"unknown QP backend{did_you_mean(key, list(QP_BACKENDS))}; "
+                            f"settings are given per backend: {', '.join(QP_BACKENDS)}")
     try:
         return SQPParams(**raw.solver.params)
     except (TypeError, ValueError) as err:

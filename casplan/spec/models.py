@@ -151,8 +151,8 @@ class SolverSpec(StrictModel):
     """QP backend of the SQP: ``osqp`` or ``clarabel``."""
     params: dict[str, Any] = Field(default_factory=dict)
     """SQP parameters (:class:`casplan.sqp.SQPParams` fields)."""
-    qp_options: dict[str, Any] = Field(default_factory=dict)
-    """Settings passed to the QP backend (e.g. ``eps_abs`` for OSQP)."""
+    qp_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    """Settings per QP backend, e.g. ``{osqp: {eps_abs: 1e-5}, clarabel: {tol_feas: 1e-8}}``."""
 
 
 class RawSpec(StrictModel):

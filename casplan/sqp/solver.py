@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from casplan.qp import make_backend
+from casplan.qp import QP, make_backend
 from casplan.sqp.convexify import ConvexModel
 from casplan.sqp.model import NLProblem, group_max, row_penalties, row_violations
 from casplan.sqp.params import SQPParams
@@ -47,13 +47,22 @@ class SQP:
     """
 
     def __init__(self, problem: NLProblem, params: SQPParams | None = None, qp: str = "osqp",
-                 qp_options: dict | None = None) -> None:
+                 qp_options: dict | None = None, qp_fallback: str | None = "clarabel") -> None:
         self.problem = problem
         self.params = params or SQPParams()
         self.model = ConvexModel(problem)
         self.backend = make_backend(qp, **(qp_options or {}))
         self.qp_name = qp
         self._qp_options = qp_options or {}
+        self.fallback = make_backend(qp_fallback) if qp_fallback and qp_fallback != qp else None
+
+    def solve_qp(self, qp: QP):
+        """Solve one model QP; when the backend fails (e.g. OSQP's iteration cap on a badly
+        scaled QP), the interior-point fallback gets the same QP once."""
+        sol = self.backend.solve(qp)
+        if sol.found or self.fallback is None:
+            return sol, 1
+        return self.fallback.solve(qp), 2
 
     def merit(self, values: np.ndarray, mu: np.ndarray) -> float:
         """Exact (or, given model values, model) merit of residual values."""
@@ -135,8 +144,8 @@ class _Run:
         while box >= pr.min_trust_box_size:
             self._check_time()
             qp = model.build(self.x, self.values, self.jac, self.mu, box)
-            sol = self.sqp.backend.solve(qp)
-            self.n_qp += 1
+            sol, count = self.sqp.solve_qp(qp)
+            self.n_qp += count
             if not sol.found:
                 raise _Stop(SQPStatus.QP_FAILED, f"QP backend {self.sqp.qp_name}: {sol.status}")
             x_new = sol.x[: self.p.n_vars]

@@ -1,0 +1,47 @@
+"""Shared fixtures: robots loaded once, the tutorial's request, paths."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+
+import casplan
+
+ROOT = Path(__file__).resolve().parent.parent
+SPECS = ROOT / "specs"
+EXAMPLES = ROOT / "examples"
+SHARED = ROOT.parent / "shared"
+
+JOINT_START = [-1.832, -0.332, -1.011, -1.437, -1.1, -2.106, 3.074]
+JOINT_TARGET = [0.062, 1.287, 0.1, -1.554, -3.011, -0.268, 2.988]
+
+TUTORIAL_REQUEST = {
+    "basic_info": {"n_steps": 10, "manip": "rightarm", "start_fixed": True},
+    "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}}],
+    "constraints": [{"type": "joint", "params": {"vals": JOINT_TARGET}}],
+    "init_info": {"type": "straight_line", "endpoint": JOINT_TARGET},
+}
+"""The tutorial's arm_to_joint_target request, without the collision cost."""
+
+
+@pytest.fixture(scope="session")
+def pr2_model() -> casplan.Robot:
+    robot = casplan.Robot.load("pr2")
+    robot.initial_values = robot.joint_values(robot.dof_names)  # type: ignore[attr-defined]
+    return robot
+
+
+@pytest.fixture
+def pr2(pr2_model: casplan.Robot) -> casplan.Robot:
+    """The PR2 with the tutorial's right-arm start (state reset for each test)."""
+    pr2_model.set_joint_values(pr2_model.initial_values, pr2_model.dof_names)
+    pr2_model.set_joint_values(JOINT_START, group="rightarm")
+    return pr2_model
+
+
+@pytest.fixture
+def request_dict() -> dict:
+    """A fresh copy of the tutorial request."""
+    return copy.deepcopy(TUTORIAL_REQUEST)
