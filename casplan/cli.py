@@ -62,9 +62,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         problem = compile_problem(args.spec)
     _print_warnings(caught)
-    print(f"ok: {args.spec}: {problem.n_steps} steps × {problem.n_dof} DOFs "
-          f"({', '.join(problem.dofs)}), {len(problem.spec.terms)} terms, "
-          f"{problem.rows.n_rows} residual rows, {problem.linear_A.shape[0]} linear rows")
+    print(
+        f"ok: {args.spec}: {problem.n_steps} steps × {problem.n_dof} DOFs "
+        f"({', '.join(problem.dofs)}), {len(problem.spec.terms)} terms, "
+        f"{problem.rows.n_rows} residual rows, {problem.linear_A.shape[0]} linear rows"
+    )
     return 0
 
 

@@ -20,19 +20,36 @@ class IKFailed(CasplanError):
     """No restart reached the target pose within tolerance."""
 
 
-def ik_spec(manip: str, link: str, xyz, wxyz, seed: np.ndarray, pos_coeffs=None,
-            rot_coeffs=None, seed_weight: float = 0.1) -> dict:
+def ik_spec(
+    manip: str,
+    link: str,
+    xyz,
+    wxyz,
+    seed: np.ndarray,
+    pos_coeffs=None,
+    rot_coeffs=None,
+    seed_weight: float = 0.1,
+) -> dict:
     """The spec dict of the one-timestep IK problem."""
-    pose = {"xyz": list(map(float, xyz)), "wxyz": list(map(float, wxyz)), "link": link,
-            "timestep": 0}
+    pose = {
+        "xyz": list(map(float, xyz)),
+        "wxyz": list(map(float, wxyz)),
+        "link": link,
+        "timestep": 0,
+    }
     if pos_coeffs is not None:
         pose["pos_coeffs"] = list(pos_coeffs)
     if rot_coeffs is not None:
         pose["rot_coeffs"] = list(rot_coeffs)
     return {
         "basic_info": {"n_steps": 1, "manip": manip, "start_fixed": False},
-        "costs": [{"type": "joint_pos", "name": "ik_seed",
-                   "params": {"vals": seed.tolist(), "coeffs": [seed_weight], "timestep": 0}}],
+        "costs": [
+            {
+                "type": "joint_pos",
+                "name": "ik_seed",
+                "params": {"vals": seed.tolist(), "coeffs": [seed_weight], "timestep": 0},
+            }
+        ],
         "constraints": [{"type": "pose", "name": "ik_pose", "params": pose}],
         "init_info": {"type": "stationary"},
         "solver": {"params": {"max_iter": 100, "cnt_tolerance": 1e-5}},
@@ -44,9 +61,19 @@ def _restart_seeds(lower, upper, seed, n: int, rng) -> list[np.ndarray]:
     return [np.clip(seed, lower, upper)] + [rng.uniform(lo, hi) for _ in range(n)]
 
 
-def solve_ik(robot, manip: str, link: str, xyz: Sequence[float], wxyz: Sequence[float],
-             seed: np.ndarray | None = None, pos_coeffs=None, rot_coeffs=None,
-             restarts: int = 20, rng_seed: int = 0, path: str = "ik") -> np.ndarray:
+def solve_ik(
+    robot,
+    manip: str,
+    link: str,
+    xyz: Sequence[float],
+    wxyz: Sequence[float],
+    seed: np.ndarray | None = None,
+    pos_coeffs=None,
+    rot_coeffs=None,
+    restarts: int = 20,
+    rng_seed: int = 0,
+    path: str = "ik",
+) -> np.ndarray:
     """DOF values of ``manip`` that put ``link`` at the pose (xyz [m], wxyz).
 
     Args:
@@ -87,5 +114,7 @@ def solve_ik(robot, manip: str, link: str, xyz: Sequence[float], wxyz: Sequence[
                 return result.trajectory[0]
     finally:
         robot.set_joint_values(saved, dofs)
-    raise IKFailed(f"{path}: no IK solution for {link} at xyz {list(xyz)} wxyz {list(wxyz)} "
-                   f"after {restarts + 1} starts")
+    raise IKFailed(
+        f"{path}: no IK solution for {link} at xyz {list(xyz)} wxyz {list(wxyz)} "
+        f"after {restarts + 1} starts"
+    )

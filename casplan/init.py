@@ -28,8 +28,9 @@ def straight_line(start: np.ndarray, endpoint: np.ndarray, n_steps: int) -> np.n
     return np.linspace(start, endpoint, n_steps)
 
 
-def waypoint_path(start: np.ndarray, waypoint: np.ndarray, goal: np.ndarray, n_steps: int,
-                  at: int | None = None) -> np.ndarray:
+def waypoint_path(
+    start: np.ndarray, waypoint: np.ndarray, goal: np.ndarray, n_steps: int, at: int | None = None
+) -> np.ndarray:
     """Start → waypoint → goal, piecewise linear, with the waypoint at row ``at`` (default middle).
 
     The multi-start strategy of the original benchmark: the waypoint sits at (n_steps − 1) // 2.
@@ -54,18 +55,22 @@ def given_traj(data, n_steps: int, n_dof: int, start: np.ndarray, start_fixed: b
         raise SpecError("init_info.data", f"expected {n_steps} rows (n_steps), got {len(rows)}")
     for i, row in enumerate(rows):
         if len(row) != n_dof:
-            raise SpecError(f"init_info.data[{i}]", f"expected {n_dof} values (one per DOF), "
-                                                    f"got {len(row)}")
+            raise SpecError(
+                f"init_info.data[{i}]", f"expected {n_dof} values (one per DOF), got {len(row)}"
+            )
     traj = np.asarray(rows, dtype=float)
     gap = float(np.max(np.abs(traj[0] - start)))
     if start_fixed and gap > START_TOLERANCE:
-        raise SpecError("init_info.data[0]", f"the first row must equal the start when "
-                                             f"start_fixed is true (differs by {gap:.4g})")
+        raise SpecError(
+            "init_info.data[0]",
+            f"the first row must equal the start when start_fixed is true (differs by {gap:.4g})",
+        )
     return traj
 
 
-def initial_trajectory(init: InitInfo, start: np.ndarray, n_steps: int, start_fixed: bool,
-                       ik_endpoint=None) -> np.ndarray:
+def initial_trajectory(
+    init: InitInfo, start: np.ndarray, n_steps: int, start_fixed: bool, ik_endpoint=None
+) -> np.ndarray:
     """The (n_steps, n_dof) initial trajectory of a spec.
 
     Args:

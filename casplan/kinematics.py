@@ -112,10 +112,14 @@ def _joint_model(joint: yourdfpy.Joint) -> JointModel:
     axis = axis / norm if norm > 0.0 else np.array([1.0, 0.0, 0.0])
     axis[np.abs(axis) < _SNAP] = 0.0
     lower, upper = _limits(joint)
-    mimic = None if joint.mimic is None else (joint.mimic.joint, joint.mimic.multiplier,
-                                              joint.mimic.offset)
-    return JointModel(joint.name, joint.type, joint.parent, joint.child, origin, axis,
-                      lower, upper, mimic)
+    mimic = (
+        None
+        if joint.mimic is None
+        else (joint.mimic.joint, joint.mimic.multiplier, joint.mimic.offset)
+    )
+    return JointModel(
+        joint.name, joint.type, joint.parent, joint.child, origin, axis, lower, upper, mimic
+    )
 
 
 class KinematicTree:
@@ -204,13 +208,24 @@ def _motion(joint: JointModel, q: float | ca.SX) -> ca.SX:
     a = joint.axis
     if joint.type == "prismatic":
         t = [_combine([(a[i], q)]) for i in range(3)]
-        return _rows([[1.0, 0.0, 0.0, t[0]], [0.0, 1.0, 0.0, t[1]], [0.0, 0.0, 1.0, t[2]],
-                      [0.0, 0.0, 0.0, 1.0]])
+        return _rows(
+            [
+                [1.0, 0.0, 0.0, t[0]],
+                [0.0, 1.0, 0.0, t[1]],
+                [0.0, 0.0, 1.0, t[2]],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        )
     c, s = ca.cos(q), ca.sin(q)
     skew = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
     outer = np.outer(a, a)
-    rot = [[_combine([(float(i == j) - outer[i, j], c), (skew[i, j], s), (outer[i, j], None)])
-            for j in range(3)] for i in range(3)]
+    rot = [
+        [
+            _combine([(float(i == j) - outer[i, j], c), (skew[i, j], s), (outer[i, j], None)])
+            for j in range(3)
+        ]
+        for i in range(3)
+    ]
     return _rows([[*rot[0], 0.0], [*rot[1], 0.0], [*rot[2], 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
@@ -291,8 +306,11 @@ class Kinematics:
         """
         if link not in self._functions:
             self._functions[link] = ca.Function(
-                _function_name(link), [self.q, self.p], [self.link_pose(link)],
-                ["q", "p"], ["T"],
+                _function_name(link),
+                [self.q, self.p],
+                [self.link_pose(link)],
+                ["q", "p"],
+                ["T"],
             )
         return self._functions[link]
 

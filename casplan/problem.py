@@ -93,9 +93,13 @@ class Problem:
     @property
     def rows(self) -> RowInfo:
         b = self.block
-        return RowInfo(b.kinds.astype(np.int64), b.weights, b.groups.astype(np.int64),
-                       tuple(t.name for t in self.terms),
-                       np.array([t.role == "constraint" for t in self.terms], dtype=bool))
+        return RowInfo(
+            b.kinds.astype(np.int64),
+            b.weights,
+            b.groups.astype(np.int64),
+            tuple(t.name for t in self.terms),
+            np.array([t.role == "constraint" for t in self.terms], dtype=bool),
+        )
 
     @property
     def jac_rows(self) -> np.ndarray:
@@ -119,8 +123,11 @@ def _load_robot(spec: ProblemSpec, robot: Robot | None) -> Robot:
     if robot is not None:
         return robot
     if section is None or (section.model is None and section.urdf is None):
-        raise SpecError("robot", "no robot: give robot.model (e.g. 'pr2') or robot.urdf in the "
-                                 "spec, or pass a Robot to compile()")
+        raise SpecError(
+            "robot",
+            "no robot: give robot.model (e.g. 'pr2') or robot.urdf in the "
+            "spec, or pass a Robot to compile()",
+        )
     try:
         if section.model is not None:
             return Robot.load(section.model)
@@ -141,22 +148,26 @@ def _apply_robot_state(spec: ProblemSpec, robot: Robot, dofs: list[str]) -> None
             raise SpecError(f"robot.joint_values.{name}", str(err)) from err
     if section.base_pose is not None:
         if len(section.base_pose) != 3:
-            raise SpecError("robot.base_pose", f"expected 3 values (x, y, yaw), "
-                                               f"got {len(section.base_pose)}")
+            raise SpecError(
+                "robot.base_pose", f"expected 3 values (x, y, yaw), got {len(section.base_pose)}"
+            )
         robot.base_pose = section.base_pose
     if section.start is not None:
         if len(section.start) != len(dofs):
             manip, got = spec.raw.basic_info.manip, len(section.start)
-            raise SpecError("robot.start", f"expected {len(dofs)} values (one per DOF of "
-                                           f"'{manip}'), got {got}")
+            raise SpecError(
+                "robot.start", f"expected {len(dofs)} values (one per DOF of '{manip}'), got {got}"
+            )
         robot.set_joint_values(section.start, dofs)
 
 
 def _resolve_dofs(spec: ProblemSpec, robot: Robot) -> list[str]:
     info = spec.raw.basic_info
     if info.robot and info.robot != robot.name:
-        raise SpecError("basic_info.robot", f"the spec names robot '{info.robot}' but the robot "
-                                            f"is '{robot.name}'")
+        raise SpecError(
+            "basic_info.robot",
+            f"the spec names robot '{info.robot}' but the robot is '{robot.name}'",
+        )
     try:
         return robot.resolve_group(info.manip)
     except RobotModelError as err:
@@ -169,10 +180,15 @@ def _check_start(start, lower, upper, dofs, start_fixed: bool) -> list[str]:
         if lo <= v <= hi:
             continue
         side, limit = ("below its lower", lo) if v < lo else ("above its upper", hi)
-        rest = ("the start stays fixed; later waypoints respect the limits" if start_fixed
-                else "the first waypoint is moved inside the limits")
-        messages.append(f"start value of {name} ({v:.4g}) is {abs(v - limit):.3g} {side} "
-                        f"limit {limit:.4g}; {rest}")
+        rest = (
+            "the start stays fixed; later waypoints respect the limits"
+            if start_fixed
+            else "the first waypoint is moved inside the limits"
+        )
+        messages.append(
+            f"start value of {name} ({v:.4g}) is {abs(v - limit):.3g} {side} "
+            f"limit {limit:.4g}; {rest}"
+        )
     for m in messages:
         warnings.warn(m, StartOutsideLimitsWarning, stacklevel=4)
     return messages
@@ -222,15 +238,19 @@ class _Builder:
         self.lin_A.append(sp.csr_matrix(A))
         self.lin_l.append(-b if kind == RowKind.EQ else np.full(m, -np.inf))
         self.lin_u.append(-b)
-        self.lin_groups.append(LinearGroup(group, slice(self.n_lin, self.n_lin + m),
-                                           np.full(m, kind)))
+        self.lin_groups.append(
+            LinearGroup(group, slice(self.n_lin, self.n_lin + m), np.full(m, kind))
+        )
         self.n_lin += m
 
     def linear(self, n: int):
         if not self.lin_A:
             return sp.csc_matrix((0, n)), np.zeros(0), np.zeros(0)
-        return (sp.vstack(self.lin_A, format="csc"), np.concatenate(self.lin_l),
-                np.concatenate(self.lin_u))
+        return (
+            sp.vstack(self.lin_A, format="csc"),
+            np.concatenate(self.lin_l),
+            np.concatenate(self.lin_u),
+        )
 
 
 def _build_term(term: TermSpec, ctx: BuildContext, manip: str) -> list[Residual]:
@@ -243,8 +263,10 @@ def _dofs_fixed_residual(spec: ProblemSpec, ctx: BuildContext) -> list[Residual]
     cols = spec.raw.basic_info.dofs_fixed
     for k, j in enumerate(cols):
         if not 0 <= j < ctx.n_dof:
-            raise SpecError(f"basic_info.dofs_fixed[{k}]",
-                            f"DOF index {j} out of range: expected 0..{ctx.n_dof - 1}")
+            raise SpecError(
+                f"basic_info.dofs_fixed[{k}]",
+                f"DOF index {j} out of range: expected 0..{ctx.n_dof - 1}",
+            )
     rows = [ctx.q(t)[j] - ctx.q(0)[j] for t in range(1, ctx.n_steps) for j in cols]
     if not rows:
         return []
@@ -286,18 +308,39 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
     builder = _Builder(x, kin.p, kin.parameter_values())
     for term, name in zip(spec.terms, _unique_names(spec.terms), strict=True):
         ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, term.path)
-        builder.add(TermInfo(name, term.path, term.role, term.type),
-                    _build_term(term, ctx, info.manip), term.penalty)
+        builder.add(
+            TermInfo(name, term.path, term.role, term.type),
+            _build_term(term, ctx, info.manip),
+            term.penalty,
+        )
     ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, "basic_info")
-    builder.add(TermInfo("dofs_fixed", "basic_info.dofs_fixed", "constraint", "dofs_fixed"),
-                _dofs_fixed_residual(spec, ctx), "squared")
+    builder.add(
+        TermInfo("dofs_fixed", "basic_info.dofs_fixed", "constraint", "dofs_fixed"),
+        _dofs_fixed_residual(spec, ctx),
+        "squared",
+    )
     block = CasadiBlock(x, kin.p, builder.parts, builder.p_value)
     lower, upper = _bounds(kin, start, n_steps, info.start_fixed)
     A, l, u = builder.linear(n_steps * n_dof)
     x_init = _initial(spec, robot, dofs, start, n_steps)
-    return Problem(spec, robot, tuple(dofs), n_steps, start, x_init, builder.terms, block,
-                   lower, upper, A, l, u, builder.lin_groups,
-                   compile_time=time.perf_counter() - t0, warnings=messages)
+    return Problem(
+        spec,
+        robot,
+        tuple(dofs),
+        n_steps,
+        start,
+        x_init,
+        builder.terms,
+        block,
+        lower,
+        upper,
+        A,
+        l,
+        u,
+        builder.lin_groups,
+        compile_time=time.perf_counter() - t0,
+        warnings=messages,
+    )
 
 
 def _initial(spec: ProblemSpec, robot: Robot, dofs, start, n_steps: int) -> np.ndarray:
@@ -306,10 +349,18 @@ def _initial(spec: ProblemSpec, robot: Robot, dofs, start, n_steps: int) -> np.n
     def ik_endpoint() -> np.ndarray:
         from casplan.ik import solve_ik
 
-        return solve_ik(robot, spec.raw.basic_info.manip, init.link, init.xyz, init.wxyz,
-                        pos_coeffs=init.pos_coeffs, rot_coeffs=init.rot_coeffs, seed=start,
-                        path="init_info")
+        return solve_ik(
+            robot,
+            spec.raw.basic_info.manip,
+            init.link,
+            init.xyz,
+            init.wxyz,
+            pos_coeffs=init.pos_coeffs,
+            rot_coeffs=init.rot_coeffs,
+            seed=start,
+            path="init_info",
+        )
 
-    return init_module.initial_trajectory(init, start, n_steps, spec.raw.basic_info.start_fixed,
-                                          ik_endpoint)
-
+    return init_module.initial_trajectory(
+        init, start, n_steps, spec.raw.basic_info.start_fixed, ik_endpoint
+    )

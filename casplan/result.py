@@ -90,11 +90,13 @@ class Result:
 
     def summary(self) -> str:
         """A readable table of status, costs and violations."""
-        lines = [f"status      {self.status}  ({self.message})",
-                 f"iterations  {self.iterations} accepted steps, {self.qp_solves} QPs",
-                 f"time        compile {self.timings.get('compile', 0) * 1e3:.1f} ms, "
-                 f"solve {self.timings.get('solve', 0) * 1e3:.1f} ms",
-                 f"total cost  {self.total_cost:.6g}"]
+        lines = [
+            f"status      {self.status}  ({self.message})",
+            f"iterations  {self.iterations} accepted steps, {self.qp_solves} QPs",
+            f"time        compile {self.timings.get('compile', 0) * 1e3:.1f} ms, "
+            f"solve {self.timings.get('solve', 0) * 1e3:.1f} ms",
+            f"total cost  {self.total_cost:.6g}",
+        ]
         width = max([len(n) for n in (*self.costs, *self.violations)] + [4])
         for name, value in self.costs.items():
             lines.append(f"  cost       {name:<{width}}  {value:.6g}")
@@ -127,9 +129,18 @@ def make_result(problem, sqp: SQPResult, solver: str) -> Result:
     """A Result from an SQP result."""
     costs, violations = term_report(problem, sqp.x, sqp.values)
     return Result(
-        trajectory=problem.trajectory(sqp.x).copy(), status=sqp.status.value,
-        message=sqp.message, dofs=list(problem.dofs), total_cost=float(sum(costs.values())),
-        costs=costs, violations=violations, iterations=sqp.iterations,
-        qp_solves=sqp.qp_solves, log=list(sqp.log),
+        trajectory=problem.trajectory(sqp.x).copy(),
+        status=sqp.status.value,
+        message=sqp.message,
+        dofs=list(problem.dofs),
+        total_cost=float(sum(costs.values())),
+        costs=costs,
+        violations=violations,
+        iterations=sqp.iterations,
+        qp_solves=sqp.qp_solves,
+        log=list(sqp.log),
         timings={"compile": problem.compile_time, "solve": sqp.solve_time},
-        robot=problem.robot.name, solver=solver, warnings=list(problem.warnings))
+        robot=problem.robot.name,
+        solver=solver,
+        warnings=list(problem.warnings),
+    )

@@ -30,8 +30,15 @@ KNOWN_ROBOTS: dict[str, tuple[str, str]] = {
 }
 """Short names → (URDF, SRDF) paths relative to example-robot-data's ``robots`` folder."""
 
-_ARM = ("shoulder_pan", "shoulder_lift", "upper_arm_roll", "elbow_flex", "forearm_roll",
-        "wrist_flex", "wrist_roll")
+_ARM = (
+    "shoulder_pan",
+    "shoulder_lift",
+    "upper_arm_roll",
+    "elbow_flex",
+    "forearm_roll",
+    "wrist_flex",
+    "wrist_roll",
+)
 BUILTIN_GROUPS: dict[str, list[str]] = {
     "rightarm": [f"r_{j}_joint" for j in _ARM],
     "leftarm": [f"l_{j}_joint" for j in _ARM],
@@ -80,9 +87,9 @@ class PackageResolver:
     def resolve(self, fname: str) -> str | None:
         """The existing file a URI names, or None."""
         if fname.startswith("package://"):
-            pkg, _, rest = fname[len("package://"):].partition("/")
+            pkg, _, rest = fname[len("package://") :].partition("/")
             if pkg == "example-robot-data" and rest.startswith("robots/"):
-                candidates = [erd_robots_dir() / rest[len("robots/"):]]
+                candidates = [erd_robots_dir() / rest[len("robots/") :]]
             else:
                 candidates = [root / rest for root in self._package_roots(pkg)]
         else:
@@ -143,8 +150,9 @@ class _SrdfGroups:
         self.tree = tree
         self.base = base
         self.elements = {g.get("name", ""): g for g in root.findall("group")}
-        self.planar = {v.get("name") for v in root.findall("virtual_joint")
-                       if v.get("type") == "planar"}
+        self.planar = {
+            v.get("name") for v in root.findall("virtual_joint") if v.get("type") == "planar"
+        }
         self.groups: dict[str, list[str]] = {}
 
     def _joint(self, name: str) -> list[str]:
@@ -194,8 +202,10 @@ def _named_states(root: ET.Element) -> dict[str, dict[str, float]]:
 
 def _disabled_pairs(root: ET.Element) -> set[frozenset[str]]:
     """SRDF ``<disable_collisions link1 link2>`` pairs."""
-    return {frozenset((d.get("link1", ""), d.get("link2", "")))
-            for d in root.findall("disable_collisions")}
+    return {
+        frozenset((d.get("link1", ""), d.get("link2", "")))
+        for d in root.findall("disable_collisions")
+    }
 
 
 class Robot:
@@ -221,8 +231,14 @@ class Robot:
         named_states: SRDF ``group_state`` postures: name → {joint: value}.
     """
 
-    def __init__(self, urdf: yourdfpy.URDF, urdf_path: Path, srdf_path: Path | None = None,
-                 name: str | None = None, resolver: PackageResolver | None = None) -> None:
+    def __init__(
+        self,
+        urdf: yourdfpy.URDF,
+        urdf_path: Path,
+        srdf_path: Path | None = None,
+        name: str | None = None,
+        resolver: PackageResolver | None = None,
+    ) -> None:
         self.urdf, self.urdf_path, self.srdf_path = urdf, Path(urdf_path), srdf_path
         self.name = name or urdf.robot.name
         self.filename_handler = resolver or PackageResolver(self.urdf_path.parent)
@@ -260,8 +276,11 @@ class Robot:
         resolver = PackageResolver(urdf_path.parent)
         try:
             urdf = yourdfpy.URDF.load(
-                str(urdf_path), build_scene_graph=False, load_meshes=False,
-                build_collision_scene_graph=False, load_collision_meshes=False,
+                str(urdf_path),
+                build_scene_graph=False,
+                load_meshes=False,
+                build_collision_scene_graph=False,
+                load_collision_meshes=False,
                 filename_handler=resolver,
             )
         except Exception as err:  # yourdfpy raises many types on malformed XML
@@ -291,8 +310,10 @@ class Robot:
         self.groups["base"] = list(self.base.dofs)
 
     def __repr__(self) -> str:
-        return (f"Robot({self.name!r}, {len(self.joint_names)} joints, "
-                f"{len(self.link_names)} links, groups={sorted(self.groups)})")
+        return (
+            f"Robot({self.name!r}, {len(self.joint_names)} joints, "
+            f"{len(self.link_names)} links, groups={sorted(self.groups)})"
+        )
 
     def _dof_error(self, name: str) -> RobotModelError:
         """The error for a name that is not a settable DOF."""
@@ -316,8 +337,10 @@ class Robot:
                 a repeated name.
         """
         if isinstance(dofs, str):
-            raise RobotModelError(f"expected a list of DOF names, got the string '{dofs}' "
-                                  "(use robot.resolve_group for a group name)")
+            raise RobotModelError(
+                f"expected a list of DOF names, got the string '{dofs}' "
+                "(use robot.resolve_group for a group name)"
+            )
         known = set(self.dof_names)
         for name in dofs:
             if name not in known:
@@ -361,8 +384,9 @@ class Robot:
 
     def set_active_dofs(self, dofs: Sequence[str] | str) -> None:
         """Set :attr:`active_dofs` from a list of DOF names (validated) or a manip string."""
-        self.active_dofs = self.resolve_group(dofs) if isinstance(dofs, str) else \
-            self.check_dofs(dofs)
+        self.active_dofs = (
+            self.resolve_group(dofs) if isinstance(dofs, str) else self.check_dofs(dofs)
+        )
 
     def _names(self, group: str | Sequence[str] | None) -> list[str]:
         if group is None:
@@ -395,8 +419,11 @@ class Robot:
         names = self.joint_names if dofs is None else dofs
         return np.array([self._value(n) for n in names], dtype=float)
 
-    def set_joint_values(self, values: Sequence[float] | np.ndarray | Mapping[str, float],
-                         group: str | Sequence[str] | None = None) -> None:
+    def set_joint_values(
+        self,
+        values: Sequence[float] | np.ndarray | Mapping[str, float],
+        group: str | Sequence[str] | None = None,
+    ) -> None:
         """Set current DOF values.
 
         Args:
@@ -421,7 +448,8 @@ class Robot:
             raise RobotModelError(f"joint values must be numbers, got {values!r}") from err
         if vals.size != len(names):
             raise RobotModelError(
-                f"set_joint_values got {vals.size} values for {len(names)} DOFs ({names})")
+                f"set_joint_values got {vals.size} values for {len(names)} DOFs ({names})"
+            )
         bad = [n for n, v in zip(names, vals, strict=True) if not np.isfinite(v)]
         if bad:
             raise RobotModelError(f"joint values must be finite; got {vals} for {bad}")

@@ -9,9 +9,14 @@ from casplan.result import Result, make_result
 from casplan.sqp import SQP, SQPParams
 
 
-def solve(problem, solver: str | None = None, qp: str | None = None,
-          params: SQPParams | None = None, x_init: np.ndarray | None = None,
-          callback=None) -> Result:
+def solve(
+    problem,
+    solver: str | None = None,
+    qp: str | None = None,
+    params: SQPParams | None = None,
+    x_init: np.ndarray | None = None,
+    callback=None,
+) -> Result:
     """Solve a compiled problem.
 
     Args:

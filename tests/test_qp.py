@@ -28,8 +28,13 @@ class Case:
 
 def _qp(P: list, q: list, A: list, lo: list, up: list) -> QP:
     """QP from dense lists; P is given upper-triangular (its stored pattern is the nonzeros)."""
-    return QP(sp.csc_matrix(np.array(P, float)), np.array(q, float),
-              sp.csc_matrix(np.array(A, float)), np.array(lo, float), np.array(up, float))
+    return QP(
+        sp.csc_matrix(np.array(P, float)),
+        np.array(q, float),
+        sp.csc_matrix(np.array(A, float)),
+        np.array(lo, float),
+        np.array(up, float),
+    )
 
 
 def one_active_inequality() -> Case:
@@ -38,8 +43,12 @@ def one_active_inequality() -> Case:
     P = 2I, q = (−2, −2). The projection of (1, 1) on the half-plane: x* = (½, ½),
     f* = ½·2·½ − 2 = −1.5, and Px* + q = (−1, −1) = −Aᵀy gives y* = 1 (upper side active).
     """
-    return Case(_qp([[2, 0], [0, 2]], [-2, -2], [[1, 1]], [-INF], [1]),
-                np.array([0.5, 0.5]), np.array([1.0]), -1.5)
+    return Case(
+        _qp([[2, 0], [0, 2]], [-2, -2], [[1, 1]], [-INF], [1]),
+        np.array([0.5, 0.5]),
+        np.array([1.0]),
+        -1.5,
+    )
 
 
 def equality_constrained() -> Case:
@@ -47,8 +56,12 @@ def equality_constrained() -> Case:
 
     The minimum-norm point: x* = (1, 1, 1), f* = 1.5; x* + Aᵀy = 0 gives y* = (−1, 0).
     """
-    return Case(_qp(np.eye(3).tolist(), [0, 0, 0], [[1, 1, 1], [1, -1, 0]], [3, 0], [3, 0]),
-                np.ones(3), np.array([-1.0, 0.0]), 1.5)
+    return Case(
+        _qp(np.eye(3).tolist(), [0, 0, 0], [[1, 1, 1], [1, -1, 0]], [3, 0], [3, 0]),
+        np.ones(3),
+        np.array([-1.0, 0.0]),
+        1.5,
+    )
 
 
 def infinite_bounds() -> Case:
@@ -59,8 +72,12 @@ def infinite_bounds() -> Case:
     side of row 0 and the lower side of row 3 are active (negative dual on a lower bound).
     """
     A = [[1, 0], [0, 1], [1, 1], [0, 1]]
-    return Case(_qp([[2, 0], [0, 2]], [-4, -4], A, [-INF, -5, -INF, 2.5], [1, INF, INF, INF]),
-                np.array([1.0, 2.5]), np.array([2.0, 0.0, 0.0, -1.0]), -6.75)
+    return Case(
+        _qp([[2, 0], [0, 2]], [-4, -4], A, [-INF, -5, -INF, 2.5], [1, INF, INF, INF]),
+        np.array([1.0, 2.5]),
+        np.array([2.0, 0.0, 0.0, -1.0]),
+        -6.75,
+    )
 
 
 def box_coupled() -> Case:
@@ -70,8 +87,12 @@ def box_coupled() -> Case:
     x₁ = 1 is at its upper bound; then ∂f/∂x₂ = x₁ + 2x₂ = 0 gives x₂ = −½ (interior).
     x* = (1, −½), f* = ½(2 − 1 + ½) − 6 = −5.25, y* = (4.5, 0) (∂f/∂x₁ = 2 − ½ − 6 = −4.5).
     """
-    return Case(_qp([[2, 1], [0, 2]], [-6, 0], np.eye(2).tolist(), [-1, -1], [1, 1]),
-                np.array([1.0, -0.5]), np.array([4.5, 0.0]), -5.25)
+    return Case(
+        _qp([[2, 1], [0, 2]], [-6, 0], np.eye(2).tolist(), [-1, -1], [1, 1]),
+        np.array([1.0, -0.5]),
+        np.array([4.5, 0.0]),
+        -5.25,
+    )
 
 
 CASES = [one_active_inequality, equality_constrained, infinite_bounds, box_coupled]
@@ -207,8 +228,13 @@ def test_osqp_recovers_after_infeasible() -> None:
     backend = make_backend("osqp")
     assert backend.solve(primal_infeasible()).status == "primal_infeasible"
     case = one_active_inequality()
-    qp = QP(case.qp.P, case.qp.q, sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 1.0]])),
-            np.array([-INF, -INF]), np.array([1.0, INF]))  # same pattern as primal_infeasible
+    qp = QP(
+        case.qp.P,
+        case.qp.q,
+        sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 1.0]])),
+        np.array([-INF, -INF]),
+        np.array([1.0, INF]),
+    )  # same pattern as primal_infeasible
     sol = backend.solve(qp)
     assert not sol.setup and sol.found
     np.testing.assert_allclose(sol.x, case.x, atol=TOL)

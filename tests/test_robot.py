@@ -16,9 +16,15 @@ from casplan.kinematics import Kinematics
 from casplan.robot import KNOWN_ROBOTS, PackageResolver, Robot, erd_robots_dir
 
 NAMES = ["pr2", "panda", "talos", "ur5"]
-RIGHTARM = ["r_shoulder_pan_joint", "r_shoulder_lift_joint", "r_upper_arm_roll_joint",
-            "r_elbow_flex_joint", "r_forearm_roll_joint", "r_wrist_flex_joint",
-            "r_wrist_roll_joint"]
+RIGHTARM = [
+    "r_shoulder_pan_joint",
+    "r_shoulder_lift_joint",
+    "r_upper_arm_roll_joint",
+    "r_elbow_flex_joint",
+    "r_forearm_roll_joint",
+    "r_wrist_flex_joint",
+    "r_wrist_roll_joint",
+]
 BASE = ["base_x", "base_y", "base_yaw"]
 
 
@@ -32,8 +38,11 @@ def references(robots: dict[str, Robot]) -> dict[str, yourdfpy.URDF]:
     """yourdfpy models with a scene graph (for get_transform), meshes not loaded."""
     return {
         name: yourdfpy.URDF.load(
-            str(robot.urdf_path), build_scene_graph=True, load_meshes=False,
-            build_collision_scene_graph=False, load_collision_meshes=False,
+            str(robot.urdf_path),
+            build_scene_graph=True,
+            load_meshes=False,
+            build_collision_scene_graph=False,
+            load_collision_meshes=False,
             filename_handler=robot.filename_handler,
         )
         for name, robot in robots.items()
@@ -94,7 +103,8 @@ def test_model_sizes(robots: dict[str, Robot]) -> None:
     assert len(robots["pr2"].disabled_collision_pairs) > 1000
     assert frozenset(("base_link", "torso_lift_link")) in robots["pr2"].disabled_collision_pairs
     assert robots["talos"].named_states["half_sitting"]["leg_left_4_joint"] == pytest.approx(
-        0.859395)
+        0.859395
+    )
     assert "root_joint" not in robots["talos"].named_states["half_sitting"]
 
 
@@ -153,9 +163,14 @@ def test_groups_pr2(pr2: Robot) -> None:
     assert pr2.resolve_group("rightarm+base") == [*RIGHTARM, *BASE]
     assert pr2.resolve_group("base+rightarm") == [*RIGHTARM, *BASE]
     assert pr2.resolve_group("base_yaw+torso_lift_joint+base_x") == [
-        "torso_lift_joint", "base_x", "base_yaw"]
+        "torso_lift_joint",
+        "base_x",
+        "base_yaw",
+    ]
     assert pr2.resolve_group("torso+r_wrist_roll_joint+torso") == [
-        "torso_lift_joint", "r_wrist_roll_joint"]
+        "torso_lift_joint",
+        "r_wrist_roll_joint",
+    ]
     assert pr2.resolve_group("whole_body")[-3:] == BASE  # SRDF planar virtual joint → base
     assert pr2.resolve_group("active") == pr2.joint_names
     pr2.set_active_dofs(["head_pan_joint", "base_x"])
@@ -171,12 +186,18 @@ def test_groups_srdf_panda_and_talos(robots: dict[str, Robot]) -> None:
     talos = robots["talos"]
     assert talos.groups["r_leg"] == [f"leg_right_{i}_joint" for i in range(1, 7)]
     assert talos.groups["r_arm_torso"] == [
-        *[f"arm_right_{i}_joint" for i in range(1, 8)], "torso_1_joint", "torso_2_joint"]
+        *[f"arm_right_{i}_joint" for i in range(1, 8)],
+        "torso_1_joint",
+        "torso_2_joint",
+    ]
 
 
 def test_group_errors(pr2: Robot) -> None:
-    with pytest.raises(RobotModelError, match=r"unknown group or joint 'rightarn' of pr2 "
-                       r"\(did you mean 'rightarm'\?\); groups: .*, or a joint name"):
+    with pytest.raises(
+        RobotModelError,
+        match=r"unknown group or joint 'rightarn' of pr2 "
+        r"\(did you mean 'rightarm'\?\); groups: .*, or a joint name",
+    ):
         pr2.resolve_group("rightarn+base")
     with pytest.raises(RobotModelError, match=r"mimic.*r_gripper_l_finger_joint"):
         pr2.resolve_group("r_gripper_r_finger_joint")
@@ -190,8 +211,9 @@ def test_group_errors(pr2: Robot) -> None:
 
 
 def test_limits(pr2: Robot) -> None:
-    lower, upper = pr2.dof_limits(["r_wrist_flex_joint", "r_forearm_roll_joint",
-                                   "torso_lift_joint", *BASE])
+    lower, upper = pr2.dof_limits(
+        ["r_wrist_flex_joint", "r_forearm_roll_joint", "torso_lift_joint", *BASE]
+    )
     assert lower[0] == pytest.approx(-2.094, abs=1e-3) and upper[0] == pytest.approx(0.0)
     assert lower[1] == -math.inf and upper[1] == math.inf  # continuous
     assert (lower[2], upper[2]) == pytest.approx((0.0, 0.31))
@@ -333,10 +355,12 @@ def test_small_model_clipping_and_mimic_chain(tmp_path: Path) -> None:
     kin = robot.kinematics(["j1"])
     q = np.array([1.0])
     pose = kin.link_transform_numeric("e", q)
-    ref = yourdfpy.URDF.load(str(path), load_meshes=False, build_collision_scene_graph=False,
-                             load_collision_meshes=False)
+    ref = yourdfpy.URDF.load(
+        str(path), load_meshes=False, build_collision_scene_graph=False, load_collision_meshes=False
+    )
     ref.update_cfg({"j1": 1.0, "j4": -0.15})
     # yourdfpy ignores mimic-of-mimic (j3 := offset), so compare up to link c only
-    np.testing.assert_allclose(kin.link_transform_numeric("c", q), ref.get_transform("c", "a"),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        kin.link_transform_numeric("c", q), ref.get_transform("c", "a"), atol=1e-12
+    )
     assert pose.shape == (4, 4) and kin.moving_links() == ["b", "c", "d", "e"]

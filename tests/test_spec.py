@@ -42,23 +42,58 @@ def _error(source) -> SpecError:
     ("mutate", "path", "words"),
     [
         (lambda d: d["basic_info"].update(foo=1), "basic_info", "unknown key 'foo'"),
-        (lambda d: d["costs"][0].update(type="joint_vell"), "costs[0].type", "did you mean 'joint_vel'"),
-        (lambda d: d["costs"][0]["params"].update(coefs=[1]), "costs[0].params", "did you mean 'coeffs'"),
-        (lambda d: d["costs"][0]["params"].update(coeffs=[float("nan")]), "costs[0].params.coeffs[0]",
-         "finite"),
-        (lambda d: d["costs"][0]["params"].update(coeffs=[-1]), "costs[0].params.coeffs[0]",
-         "greater than or equal to 0"),
-        (lambda d: d["basic_info"].update(n_steps=0), "basic_info.n_steps", "greater than or equal"),
+        (
+            lambda d: d["costs"][0].update(type="joint_vell"),
+            "costs[0].type",
+            "did you mean 'joint_vel'",
+        ),
+        (
+            lambda d: d["costs"][0]["params"].update(coefs=[1]),
+            "costs[0].params",
+            "did you mean 'coeffs'",
+        ),
+        (
+            lambda d: d["costs"][0]["params"].update(coeffs=[float("nan")]),
+            "costs[0].params.coeffs[0]",
+            "finite",
+        ),
+        (
+            lambda d: d["costs"][0]["params"].update(coeffs=[-1]),
+            "costs[0].params.coeffs[0]",
+            "greater than or equal to 0",
+        ),
+        (
+            lambda d: d["basic_info"].update(n_steps=0),
+            "basic_info.n_steps",
+            "greater than or equal",
+        ),
         (lambda d: d.pop("init_info"), "init_info", "missing"),
-        (lambda d: d["init_info"].update(type="straightline"), "init_info.type",
-         "did you mean 'straight_line'"),
-        (lambda d: d["constraints"][0].update(type="joint_vel"), "constraints[0].type",
-         "only usable in costs"),
-        (lambda d: d["costs"][0].update(type="joint"), "costs[0].type", "only usable in constraints"),
-        (lambda d: d.update(solver={"params": {"max_itr": 3}}), "solver.params.max_itr",
-         "did you mean 'max_iter'"),
+        (
+            lambda d: d["init_info"].update(type="straightline"),
+            "init_info.type",
+            "did you mean 'straight_line'",
+        ),
+        (
+            lambda d: d["constraints"][0].update(type="joint_vel"),
+            "constraints[0].type",
+            "only usable in costs",
+        ),
+        (
+            lambda d: d["costs"][0].update(type="joint"),
+            "costs[0].type",
+            "only usable in constraints",
+        ),
+        (
+            lambda d: d.update(solver={"params": {"max_itr": 3}}),
+            "solver.params.max_itr",
+            "did you mean 'max_iter'",
+        ),
         (lambda d: d.update(solver={"qp": "osq"}), "solver.qp", "did you mean 'osqp'"),
-        (lambda d: d["constraints"][0].update(penalty="abs"), "constraints[0].penalty", "costs only"),
+        (
+            lambda d: d["constraints"][0].update(penalty="abs"),
+            "constraints[0].penalty",
+            "costs only",
+        ),
     ],
 )
 def test_errors_name_the_path(request_dict, mutate, path, words):
@@ -107,7 +142,9 @@ def test_missing_file_and_non_mapping(tmp_path):
 
 def test_schema_lists_every_term_type():
     schema = json_schema()
-    costs = {e["properties"]["type"]["const"] for e in schema["properties"]["costs"]["items"]["oneOf"]}
+    costs = {
+        e["properties"]["type"]["const"] for e in schema["properties"]["costs"]["items"]["oneOf"]
+    }
     constraints = {
         e["properties"]["type"]["const"]
         for e in schema["properties"]["constraints"]["items"]["oneOf"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,8 +34,13 @@ class ToyProblem:
         self.linear_A, self.linear_l, self.linear_u = sp.csc_matrix(A), np.asarray(l), np.asarray(u)
         weights = np.ones(m) if self.weights is None else np.asarray(self.weights, float)
         constraint = [k in (RowKind.EQ, RowKind.INEQ) for k in self.kinds]
-        self.rows = RowInfo(np.array(self.kinds), weights, np.arange(m),
-                            tuple(f"row{i}" for i in range(m)), np.array(constraint))
+        self.rows = RowInfo(
+            np.array(self.kinds),
+            weights,
+            np.arange(m),
+            tuple(f"row{i}" for i in range(m)),
+            np.array(constraint),
+        )
         self.jac_rows, self.jac_cols = (a.ravel() for a in np.indices((m, self.n_vars)))
 
     def evaluate(self, x):
@@ -44,8 +50,9 @@ class ToyProblem:
 def squares_to(target) -> ToyProblem:
     """min Σ (xᵢ − targetᵢ)²: optimum x = target."""
     t = np.asarray(target, float)
-    return ToyProblem(lambda x: x - t, lambda x: np.eye(len(t)), [RowKind.SQUARED] * len(t),
-                      n_vars=len(t))
+    return ToyProblem(
+        lambda x: x - t, lambda x: np.eye(len(t)), [RowKind.SQUARED] * len(t), n_vars=len(t)
+    )
 
 
 def disk_problem() -> ToyProblem:
@@ -53,7 +60,8 @@ def disk_problem() -> ToyProblem:
     return ToyProblem(
         lambda x: [x[0] - 2, x[1] - 2, x[0] ** 2 + x[1] ** 2 - 1],
         lambda x: [[1, 0], [0, 1], [2 * x[0], 2 * x[1]]],
-        [RowKind.SQUARED, RowKind.SQUARED, RowKind.INEQ])
+        [RowKind.SQUARED, RowKind.SQUARED, RowKind.INEQ],
+    )
 
 
 def circle_eq_problem() -> ToyProblem:
@@ -61,7 +69,8 @@ def circle_eq_problem() -> ToyProblem:
     return ToyProblem(
         lambda x: [x[0] + x[1] + 2, x[0] ** 2 + x[1] ** 2 - 1],
         lambda x: [[1, 1], [2 * x[0], 2 * x[1]]],
-        [RowKind.ABS, RowKind.EQ])
+        [RowKind.ABS, RowKind.EQ],
+    )
 
 
 TIGHT = SQPParams(min_approx_improve=1e-9, min_approx_improve_frac=0.0, max_iter=400)
@@ -113,8 +122,11 @@ def test_infeasible_constraint_is_never_reported_converged():
 
 def test_per_constraint_penalties_grow_only_where_violated():
     """Row 0 (x0 = 0.5) is satisfiable, row 1 (x1² + 1 = 0) is not: only μ₁ grows."""
-    prob = ToyProblem(lambda x: [x[0] - 0.5, x[1] ** 2 + 1],
-                      lambda x: [[1, 0], [0, 2 * x[1]]], [RowKind.EQ, RowKind.EQ])
+    prob = ToyProblem(
+        lambda x: [x[0] - 0.5, x[1] ** 2 + 1],
+        lambda x: [[1, 0], [0, 2 * x[1]]],
+        [RowKind.EQ, RowKind.EQ],
+    )
     res = SQP(prob).solve(np.array([0.0, 0.4]))
     assert res.mu[0] == pytest.approx(20.0)
     assert res.mu[1] > 20.0
@@ -163,14 +175,14 @@ def test_callback_can_stop_the_solve():
 
 def test_accepted_steps_lower_the_merit_and_rejections_shrink_the_box():
     res = SQP(disk_problem()).solve(np.zeros(2))
-    merits = [0.0]
     log = res.log
-    for prev, rec in zip(log, log[1:], strict=False):
+    assert sum(r.outcome == "accepted" for r in log) >= 2
+    assert any(r.outcome == "rejected" for r in log)
+    for prev, rec in itertools.pairwise(log):
         if rec.outcome == "accepted" and rec.round == prev.round and prev.outcome == "accepted":
             assert rec.merit < prev.merit
         if prev.outcome == "rejected" and rec.round == prev.round:
             assert rec.trust_box == pytest.approx(prev.trust_box * 0.1)
-    assert merits
 
 
 def test_solver_is_reusable_and_state_is_per_solve():

@@ -28,8 +28,14 @@ EXAMPLES: dict[str, dict] = {
     "joint_pos": {"vals": MID, "coeffs": [1, 0, 2, 1, 1, 1, 3], "timestep": 2},
     "joint": {"vals": MID, "timestep": 2},
     "joint_vel_limits": {"vals": [0.1], "first_step": 1},
-    "pose": {"xyz": [0.6, -0.3, 0.8], "wxyz": [0.9, 0.1, -0.3, 0.3], "link": TOOL, "timestep": 3,
-             "rot_coeffs": [1, 2, 3], "pos_coeffs": [3, 2, 1]},
+    "pose": {
+        "xyz": [0.6, -0.3, 0.8],
+        "wxyz": [0.9, 0.1, -0.3, 0.3],
+        "link": TOOL,
+        "timestep": 3,
+        "rot_coeffs": [1, 2, 3],
+        "pos_coeffs": [3, 2, 1],
+    },
     "cart_vel": {"max_displacement": 0.05, "first_step": 0, "last_step": 4, "link": TOOL},
 }
 
@@ -95,8 +101,9 @@ def test_jacobian_matches_finite_differences(pr2, term_type, role):
     for _ in range(3):
         x = _random_x(problem, rng)
         if problem.rows.n_rows:
-            np.testing.assert_allclose(_dense_jacobian(problem, x), _fd_jacobian(problem, x),
-                                       atol=1e-6, rtol=1e-5)
+            np.testing.assert_allclose(
+                _dense_jacobian(problem, x), _fd_jacobian(problem, x), atol=1e-6, rtol=1e-5
+            )
         if problem.linear_A.shape[0]:
             linear_residual = problem.linear_A @ x - problem.linear_u
             np.testing.assert_allclose(linear_residual, _term_residual(problem, x), atol=1e-12)
@@ -110,12 +117,17 @@ def test_zero_weight_is_the_same_as_absent(pr2):
 
 def test_pose_residual_is_zero_at_the_target(pr2):
     T = pr2.kinematics("rightarm").link_transform_numeric(TOOL, MID)
-    w = np.sqrt(1 + np.trace(T[:3, :3])) / 2
     R = T[:3, :3]
-    wxyz = [w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)]
+    w = np.sqrt(1 + np.trace(R)) / 2
+    vec = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (4 * w)
+    wxyz = [w, *vec]
     spec = _spec("pose", "constraint")
-    spec["constraints"][0]["params"] = {"xyz": T[:3, 3].tolist(), "wxyz": wxyz, "link": TOOL,
-                                        "timestep": 3}
+    spec["constraints"][0]["params"] = {
+        "xyz": T[:3, 3].tolist(),
+        "wxyz": wxyz,
+        "link": TOOL,
+        "timestep": 3,
+    }
     problem = casplan.compile(spec, pr2)
     x = np.zeros((N_STEPS, 7))
     x[3] = MID

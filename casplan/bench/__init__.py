@@ -13,7 +13,9 @@ BENCHMARKS = ("core",)
 def run_benchmark(name: str, argv: Sequence[str]) -> int:
     """Run benchmark ``name`` with its own command-line options."""
     if name not in BENCHMARKS:
-        raise CasplanError(f"unknown benchmark '{name}'{did_you_mean(name, list(BENCHMARKS))}; "
-                           f"available: {', '.join(BENCHMARKS)}")
+        raise CasplanError(
+            f"unknown benchmark '{name}'{did_you_mean(name, list(BENCHMARKS))}; "
+            f"available: {', '.join(BENCHMARKS)}"
+        )
     module = importlib.import_module(f"casplan.bench.{name}")
     return int(module.main(list(argv)) or 0)

@@ -67,11 +67,15 @@ def make_backend(name: str, **settings: Any) -> Any:
         SolverNotFound: If ``name`` is unknown or its solver package is not installed.
     """
     if name not in _LOADERS:
-        raise SolverNotFound(f"unknown QP backend '{name}'{did_you_mean(name, list(_LOADERS))}; "
-                             f"available: {', '.join(available_backends()) or 'none'}")
+        raise SolverNotFound(
+            f"unknown QP backend '{name}'{did_you_mean(name, list(_LOADERS))}; "
+            f"available: {', '.join(available_backends()) or 'none'}"
+        )
     cls = _load(name)
     if cls is None:
-        raise SolverNotFound(f"QP backend '{name}' is not installed (pip install "
-                             f"{_PIP_PACKAGES[name]}); available: "
-                             f"{', '.join(available_backends()) or 'none'}")
+        raise SolverNotFound(
+            f"QP backend '{name}' is not installed (pip install "
+            f"{_PIP_PACKAGES[name]}); available: "
+            f"{', '.join(available_backends()) or 'none'}"
+        )
     return cls(**settings)

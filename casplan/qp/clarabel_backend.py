@@ -28,8 +28,12 @@ import scipy.sparse as sp
 from casplan.errors import QPSolverError
 from casplan.qp.problem import QP, QPSolution, make_solution
 
-_DEFAULTS: dict[str, Any] = {"tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
-                             "verbose": False}
+_DEFAULTS: dict[str, Any] = {
+    "tol_gap_abs": 1e-8,
+    "tol_gap_rel": 1e-8,
+    "tol_feas": 1e-8,
+    "verbose": False,
+}
 
 _C = clarabel.SolverStatus
 _STATUS = {
@@ -66,8 +70,9 @@ def _make_settings(settings: dict[str, Any]) -> clarabel.DefaultSettings:
     st = clarabel.DefaultSettings()
     for key, value in {**_DEFAULTS, **settings}.items():
         if key not in known:
-            raise ValueError(f"unknown Clarabel setting '{key}'; Clarabel's settings are: "
-                             f"{', '.join(known)}")
+            raise ValueError(
+                f"unknown Clarabel setting '{key}'; Clarabel's settings are: {', '.join(known)}"
+            )
         try:
             setattr(st, key, value)
         except (TypeError, OverflowError) as err:
@@ -91,8 +96,8 @@ class _ConeForm:
         ne, nu = len(self.eq), len(self.up)
         y = np.zeros(m)
         y[self.eq] = z[:ne]
-        y[self.up] += z[ne:ne + nu]
-        y[self.lo] -= z[ne + nu:]
+        y[self.up] += z[ne : ne + nu]
+        y[self.lo] -= z[ne + nu :]
         return y
 
 
@@ -147,14 +152,25 @@ class ClarabelBackend:
             res = solver.solve()
         except Exception as err:
             raise QPSolverError(
-                f"Clarabel failed on a QP with n={qp.n}, m={qp.m}: {err!r}") from err
+                f"Clarabel failed on a QP with n={qp.n}, m={qp.m}: {err!r}"
+            ) from err
         elapsed = time.perf_counter() - start
         status = _STATUS.get(res.status, "failed")
         usable = status not in _NO_PRIMAL
         y = form.osqp_duals(np.asarray(res.z, dtype=np.float64), qp.m) if usable else None
         return make_solution(
-            qp, res.x if usable else None, y, status,
-            iterations=res.iterations, solve_time=elapsed, setup=True,
-            extras={"raw_status": str(res.status), "r_prim": res.r_prim, "r_dual": res.r_dual,
-                    "obj_val_dual": res.obj_val_dual, "clarabel_solve_time": res.solve_time},
+            qp,
+            res.x if usable else None,
+            y,
+            status,
+            iterations=res.iterations,
+            solve_time=elapsed,
+            setup=True,
+            extras={
+                "raw_status": str(res.status),
+                "r_prim": res.r_prim,
+                "r_dual": res.r_dual,
+                "obj_val_dual": res.obj_val_dual,
+                "clarabel_solve_time": res.solve_time,
+            },
         )

@@ -92,16 +92,24 @@ def _normalize_settings(settings: dict[str, Any]) -> dict[str, Any]:
     for key, value in settings.items():
         name = _ALIASES.get(key, key)
         if name not in known:
-            raise ValueError(f"unknown OSQP setting '{key}'; OSQP's settings are: "
-                             f"{', '.join(known)} (aliases: {', '.join(_ALIASES)})")
+            raise ValueError(
+                f"unknown OSQP setting '{key}'; OSQP's settings are: "
+                f"{', '.join(known)} (aliases: {', '.join(_ALIASES)})"
+            )
         out[name] = value
     return out
 
 
 def _pattern(qp: QP) -> tuple:
     """The structural key of a QP: shapes and the CSC index arrays of P and A (copied)."""
-    return (qp.P.shape, qp.A.shape, qp.P.indptr.copy(), qp.P.indices.copy(),
-            qp.A.indptr.copy(), qp.A.indices.copy())
+    return (
+        qp.P.shape,
+        qp.A.shape,
+        qp.P.indptr.copy(),
+        qp.P.indices.copy(),
+        qp.A.indptr.copy(),
+        qp.A.indices.copy(),
+    )
 
 
 def _same_pattern(a: tuple | None, b: tuple) -> bool:
@@ -114,8 +122,13 @@ def _same_pattern(a: tuple | None, b: tuple) -> bool:
 def _values(qp: QP) -> dict[str, np.ndarray]:
     """Copies of the QP's values as OSQP's ``update`` names them; ±inf → OSQP's ±1e30."""
     inf = osqp.constant("OSQP_INFTY")
-    return {"Px": qp.P.data.copy(), "Ax": qp.A.data.copy(), "q": qp.q.copy(),
-            "l": np.clip(qp.l, -inf, inf), "u": np.clip(qp.u, -inf, inf)}
+    return {
+        "Px": qp.P.data.copy(),
+        "Ax": qp.A.data.copy(),
+        "q": qp.q.copy(),
+        "l": np.clip(qp.l, -inf, inf),
+        "u": np.clip(qp.u, -inf, inf),
+    }
 
 
 class OSQPBackend:
@@ -177,8 +190,9 @@ class OSQPBackend:
         """Create and set up a fresh OSQP object (copies, so OSQP never aliases the caller's QP)."""
         values = _values(qp)
         solver = osqp.OSQP()
-        solver.setup(qp.P.copy(), values["q"], qp.A.copy(), values["l"], values["u"],
-                     **self.settings)
+        solver.setup(
+            qp.P.copy(), values["q"], qp.A.copy(), values["l"], values["u"], **self.settings
+        )
         self._solver, self._pattern, self._values = solver, key, values
 
     def _update(self, qp: QP) -> None:
@@ -209,13 +223,25 @@ class OSQPBackend:
         status = _STATUS.get(info.status_val, "failed")
         usable = status not in _NO_PRIMAL
         sol = make_solution(
-            qp, res.x if usable else None, res.y if usable else None, status,
-            iterations=info.iter, solve_time=elapsed, setup=setup,
-            extras={"raw_status": info.status, "status_val": int(info.status_val),
-                    "status_polish": int(info.status_polish), "prim_res": info.prim_res,
-                    "dual_res": info.dual_res, "osqp_setup_time": info.setup_time,
-                    "osqp_solve_time": info.solve_time, "osqp_update_time": info.update_time,
-                    "osqp_polish_time": info.polish_time, "rho_estimate": info.rho_estimate},
+            qp,
+            res.x if usable else None,
+            res.y if usable else None,
+            status,
+            iterations=info.iter,
+            solve_time=elapsed,
+            setup=setup,
+            extras={
+                "raw_status": info.status,
+                "status_val": int(info.status_val),
+                "status_polish": int(info.status_polish),
+                "prim_res": info.prim_res,
+                "dual_res": info.dual_res,
+                "osqp_setup_time": info.setup_time,
+                "osqp_solve_time": info.solve_time,
+                "osqp_update_time": info.update_time,
+                "osqp_polish_time": info.polish_time,
+                "rho_estimate": info.rho_estimate,
+            },
         )
         self._warm = (sol.x, sol.y) if sol.found and sol.y is not None else None
         return sol

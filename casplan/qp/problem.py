@@ -109,16 +109,23 @@ class QP:
         rows = P.indices
         cols = np.repeat(np.arange(n), np.diff(P.indptr))
         if (rows > cols).any():
-            raise ValueError("QP.P must hold the upper triangle only (found entries below the "
-                             "diagonal); pass scipy.sparse.triu(P, format='csc').")
+            raise ValueError(
+                "QP.P must hold the upper triangle only (found entries below the "
+                "diagonal); pass scipy.sparse.triu(P, format='csc')."
+            )
         m = A.shape[0]
         l_ = _as_vector("l", self.l, m, allow_inf="-")
         u_ = _as_vector("u", self.u, m, allow_inf="+")
         if (l_ > u_).any():
             i = int(np.flatnonzero(l_ > u_)[0])
             raise ValueError(f"QP.l must be <= QP.u, but row {i} has l={l_[i]} > u={u_[i]}.")
-        for name, value in (("P", P), ("A", A), ("l", l_), ("u", u_),
-                            ("q", _as_vector("q", self.q, n))):
+        for name, value in (
+            ("P", P),
+            ("A", A),
+            ("l", l_),
+            ("u", u_),
+            ("q", _as_vector("q", self.q, n)),
+        ):
             object.__setattr__(self, name, value)
 
     @property
@@ -184,7 +191,10 @@ def make_solution(qp: QP, x: object, y: object, status: str, **info: object) -> 
     ya = ya if ya is not None and ya.shape == (qp.m,) and np.isfinite(ya).all() else None
     found = status in FOUND_STATUSES and xa is not None
     return QPSolution(
-        x=xa, y=ya, status=status, found=found,
+        x=xa,
+        y=ya,
+        status=status,
+        found=found,
         iterations=int(info.get("iterations", 0)),
         solve_time=float(info.get("solve_time", 0.0)),
         setup=bool(info.get("setup", True)),

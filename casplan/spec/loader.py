@@ -72,16 +72,20 @@ def _read_text(text: str, name: str) -> Any:
         if isinstance(err, json.JSONDecodeError):
             where = f" at line {err.lineno}"
         reason = getattr(err, "problem", None) or getattr(err, "msg", None) or str(err)
-        raise SpecError("", f"{name}: not valid {'JSON' if name.endswith('.json') else 'YAML'}"
-                            f"{where}: {reason}") from err
+        raise SpecError(
+            "", f"{name}: not valid {'JSON' if name.endswith('.json') else 'YAML'}{where}: {reason}"
+        ) from err
 
 
 def _read_source(source: Any) -> tuple[Any, Path, str]:
     """(data, base directory, source name) from a path, a JSON/YAML string or a dict."""
     if isinstance(source, dict):
         return source, Path.cwd(), "<dict>"
-    looks_like_path = isinstance(source, str) and "\n" not in source and source.endswith(
-        (".json", ".yaml", ".yml"))
+    looks_like_path = (
+        isinstance(source, str)
+        and "\n" not in source
+        and source.endswith((".json", ".yaml", ".yml"))
+    )
     if isinstance(source, os.PathLike) or looks_like_path:
         path = Path(source)
         if not path.is_file():
@@ -108,15 +112,24 @@ def _check_init(init: InitInfo) -> None:
     """Per-type fields of init_info (lengths are checked against the robot at compile)."""
     if init.type not in INIT_TYPES:
         hint = did_you_mean(init.type, list(INIT_TYPES))
-        raise SpecError("init_info.type", f"unknown init type '{init.type}'{hint}; "
-                                          f"known: {', '.join(INIT_TYPES)}")
+        raise SpecError(
+            "init_info.type",
+            f"unknown init type '{init.type}'{hint}; known: {', '.join(INIT_TYPES)}",
+        )
     given = {k for k, v in init if v is not None and k != "type"}
-    needed = {"stationary": set(), "straight_line": {"endpoint"}, "given_traj": {"data"},
-              "ik": {"link", "xyz", "wxyz"}}[init.type]
+    needed = {
+        "stationary": set(),
+        "straight_line": {"endpoint"},
+        "given_traj": {"data"},
+        "ik": {"link", "xyz", "wxyz"},
+    }[init.type]
     optional = {"ik": {"pos_coeffs", "rot_coeffs"}}.get(init.type, set())
     if init.type == "given_traj" and "endpoint" in given and "data" not in given:
-        raise SpecError("init_info", "given_traj needs 'data' (the whole trajectory); for a "
-                                     "straight line to 'endpoint' use type 'straight_line'")
+        raise SpecError(
+            "init_info",
+            "given_traj needs 'data' (the whole trajectory); for a "
+            "straight line to 'endpoint' use type 'straight_line'",
+        )
     if missing := sorted(needed - given):
         raise SpecError(f"init_info.{missing[0]}", f"missing required field for '{init.type}'")
     if extra := sorted(given - needed - optional):
@@ -128,17 +141,23 @@ def _sqp_params(raw: RawSpec) -> SQPParams:
     for key in raw.solver.params:
         if key not in names:
             hint = did_you_mean(key, names)
-            raise SpecError(f"solver.params.{key}",
-                            f"unknown SQP parameter{hint}; known: {', '.join(names)}")
+            raise SpecError(
+                f"solver.params.{key}", f"unknown SQP parameter{hint}; known: {', '.join(names)}"
+            )
     if raw.solver.qp not in QP_BACKENDS:
-        raise SpecError("solver.qp", f"unknown QP backend '{raw.solver.qp}'"
-                                     f"{did_you_mean(raw.solver.qp, list(QP_BACKENDS))}; "
-                                     f"available: {', '.join(QP_BACKENDS)}")
+        raise SpecError(
+            "solver.qp",
+            f"unknown QP backend '{raw.solver.qp}'"
+            f"{did_you_mean(raw.solver.qp, list(QP_BACKENDS))}; "
+            f"available: {', '.join(QP_BACKENDS)}",
+        )
     for key in raw.solver.qp_options:
         if key not in QP_BACKENDS:
-            raise SpecError(f"solver.qp_options.{key}",
-                            f"unknown QP backend{did_you_mean(key, list(QP_BACKENDS))}; "
-                            f"settings are given per backend: {', '.join(QP_BACKENDS)}")
+            raise SpecError(
+                f"solver.qp_options.{key}",
+                f"unknown QP backend{did_you_mean(key, list(QP_BACKENDS))}; "
+                f"settings are given per backend: {', '.join(QP_BACKENDS)}",
+            )
     try:
         return SQPParams(**raw.solver.params)
     except (TypeError, ValueError) as err:
@@ -159,14 +178,18 @@ def load_spec(source: Any) -> ProblemSpec:
     """
     data, base_dir, name = _read_source(source)
     if not isinstance(data, dict):
-        raise SpecError("", f"expected a mapping with basic_info, costs, constraints, init_info; "
-                            f"got {type(data).__name__}")
+        raise SpecError(
+            "",
+            f"expected a mapping with basic_info, costs, constraints, init_info; "
+            f"got {type(data).__name__}",
+        )
     try:
         raw = RawSpec.model_validate(data)
     except ValidationError as err:
         raise spec_error_from(err, RawSpec) from None
     terms = [_validate_term(e, "cost", f"costs[{i}]") for i, e in enumerate(raw.costs)]
-    terms += [_validate_term(e, "constraint", f"constraints[{i}]")
-              for i, e in enumerate(raw.constraints)]
+    terms += [
+        _validate_term(e, "constraint", f"constraints[{i}]") for i, e in enumerate(raw.constraints)
+    ]
     _check_init(raw.init_info)
     return ProblemSpec(raw, tuple(terms), _sqp_params(raw), base_dir, name)

@@ -116,6 +116,8 @@ class Obstacle(StrictModel):
     """Cylinder, capsule: full length along the local z axis [m]."""
     file: str | None = None
     """Mesh: path of the mesh file."""
+    decomposition: Literal["hull", "pieces"] = "hull"
+    """Mesh: one convex hull, or convex pieces (V-HACD; needs a watertight mesh)."""
     pose: Pose = Field(default_factory=Pose)
 
     @model_validator(mode="after")

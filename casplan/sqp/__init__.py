@@ -5,5 +5,13 @@ from casplan.sqp.params import SQPParams
 from casplan.sqp.result import IterationRecord, SQPResult, SQPStatus
 from casplan.sqp.solver import SQP
 
-__all__ = ["SQP", "IterationRecord", "NLProblem", "RowInfo", "RowKind", "SQPParams",
-           "SQPResult", "SQPStatus"]
+__all__ = [
+    "SQP",
+    "IterationRecord",
+    "NLProblem",
+    "RowInfo",
+    "RowKind",
+    "SQPParams",
+    "SQPResult",
+    "SQPStatus",
+]

@@ -57,11 +57,13 @@ class ConvexModel:
         ia, ih, iz = np.arange(na), np.arange(nh), np.arange(self.n_z)
         r = [lin.row, pos[p.jac_rows[self.jac_in_A]], k + ia, k + ia, k + na + ih, k + na + nh + iz]
         c = [lin.col, p.jac_cols[self.jac_in_A], n + ia, n + na + ia, n + 2 * na + ih, iz]
-        self._A_const = np.concatenate([lin.data, np.ones(na), -np.ones(na), -np.ones(nh),
-                                        np.ones(self.n_z)])
+        self._A_const = np.concatenate(
+            [lin.data, np.ones(na), -np.ones(na), -np.ones(nh), np.ones(self.n_z)]
+        )
         self.n_A_rows = k + na + nh + self.n_z
         self.A, self._A_perm = _csc_with_permutation(
-            np.concatenate(r), np.concatenate(c), (self.n_A_rows, self.n_z))
+            np.concatenate(r), np.concatenate(c), (self.n_A_rows, self.n_z)
+        )
         self._A_coo = np.empty(len(self._A_perm))
         self._n_lin_nz = lin.nnz
 
@@ -116,13 +118,15 @@ class ConvexModel:
 
     def _linear_cost(self, c, jac, mu) -> np.ndarray:
         p, rows = self.problem, self.problem.rows
-        w_eff = rows.weights * np.where(np.isin(rows.kinds, (RowKind.EQ, RowKind.INEQ)),
-                                        mu[rows.groups], 1.0)
+        w_eff = rows.weights * np.where(
+            np.isin(rows.kinds, (RowKind.EQ, RowKind.INEQ)), mu[rows.groups], 1.0
+        )
         q = np.zeros(self.n_z)
         e = self._sq_entries
         r = p.jac_rows[e]
-        q[: self.n] = np.bincount(p.jac_cols[e], weights=2 * rows.weights[r] * c[r] * jac[e],
-                                  minlength=self.n)
+        q[: self.n] = np.bincount(
+            p.jac_cols[e], weights=2 * rows.weights[r] * c[r] * jac[e], minlength=self.n
+        )
         na = len(self.abs_rows)
         q[self.n : self.n + na] = w_eff[self.abs_rows]
         q[self.n + na : self.n + 2 * na] = w_eff[self.abs_rows]
@@ -134,8 +138,16 @@ class ConvexModel:
         lo = np.minimum(np.maximum(x0 - box, p.lower), p.upper)
         hi = np.maximum(np.minimum(x0 + box, p.upper), p.lower)
         slack = self.n_z - self.n
-        l = np.concatenate([p.linear_l, -c[self.abs_rows], np.full(len(self.hinge_rows), -np.inf),
-                            lo, np.zeros(slack)])
-        u = np.concatenate([p.linear_u, -c[self.abs_rows], -c[self.hinge_rows], hi,
-                            np.full(slack, np.inf)])
+        l = np.concatenate(
+            [
+                p.linear_l,
+                -c[self.abs_rows],
+                np.full(len(self.hinge_rows), -np.inf),
+                lo,
+                np.zeros(slack),
+            ]
+        )
+        u = np.concatenate(
+            [p.linear_u, -c[self.abs_rows], -c[self.hinge_rows], hi, np.full(slack, np.inf)]
+        )
         return l, u

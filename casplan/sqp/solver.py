@@ -46,8 +46,14 @@ class SQP:
         qp_options: Settings passed to the backend.
     """
 
-    def __init__(self, problem: NLProblem, params: SQPParams | None = None, qp: str = "osqp",
-                 qp_options: dict | None = None, qp_fallback: str | None = "clarabel") -> None:
+    def __init__(
+        self,
+        problem: NLProblem,
+        params: SQPParams | None = None,
+        qp: str = "osqp",
+        qp_options: dict | None = None,
+        qp_fallback: str | None = "clarabel",
+    ) -> None:
         self.problem = problem
         self.params = params or SQPParams()
         self.model = ConvexModel(problem)
@@ -108,8 +114,11 @@ class _Run:
         self.n_qp += 1
         x, ok = project_point(self.p, self.x_init, backend)
         if not ok:
-            raise _Stop(SQPStatus.QP_FAILED, "the bounds and linear constraints are infeasible "
-                                             "(projection of the initial trajectory failed)")
+            raise _Stop(
+                SQPStatus.QP_FAILED,
+                "the bounds and linear constraints are infeasible "
+                "(projection of the initial trajectory failed)",
+            )
         return x
 
     def _penalty_loop(self) -> tuple[SQPStatus, str]:
@@ -122,10 +131,12 @@ class _Run:
                 if outcome == "converged":
                     return SQPStatus.CONVERGED, "converged with all constraints satisfied"
                 return SQPStatus.ITERATION_LIMIT, (
-                    f"constraints satisfied, but the round reached max_iter = {pr.max_iter}")
+                    f"constraints satisfied, but the round reached max_iter = {pr.max_iter}"
+                )
             self.mu = np.where(violated, self.mu * pr.merit_coeff_increase_ratio, self.mu)
         return SQPStatus.PENALTY_ITERATION_LIMIT, (
-            f"constraints still violated after {pr.max_merit_coeff_increases} penalty rounds")
+            f"constraints still violated after {pr.max_merit_coeff_increases} penalty rounds"
+        )
 
     def _round(self, round_index: int) -> str:
         """One convexify loop; returns 'converged' or 'iteration_limit'."""
@@ -171,8 +182,9 @@ class _Run:
     def _model_values(self, x_new: np.ndarray) -> np.ndarray:
         p = self.p
         dx = x_new - self.x
-        return self.values + np.bincount(p.jac_rows, weights=self.jac * dx[p.jac_cols],
-                                         minlength=p.rows.n_rows)
+        return self.values + np.bincount(
+            p.jac_rows, weights=self.jac * dx[p.jac_cols], minlength=p.rows.n_rows
+        )
 
     def _check_time(self) -> None:
         pr = self.params
@@ -183,11 +195,20 @@ class _Run:
 
     def _record(self, round_index, merit, approx, exact, box, outcome) -> None:
         viol = row_violations(self.values, self.p.rows)
-        self.log.append(IterationRecord(
-            round=round_index, iteration=self.iteration, merit=merit, approx_improve=approx,
-            exact_improve=exact, trust_box=box, max_penalty=float(self.mu.max(initial=0.0)),
-            max_violation=float(viol.max(initial=0.0)), outcome=outcome,
-            time=time.perf_counter() - self.start))
+        self.log.append(
+            IterationRecord(
+                round=round_index,
+                iteration=self.iteration,
+                merit=merit,
+                approx_improve=approx,
+                exact_improve=exact,
+                trust_box=box,
+                max_penalty=float(self.mu.max(initial=0.0)),
+                max_violation=float(viol.max(initial=0.0)),
+                outcome=outcome,
+                time=time.perf_counter() - self.start,
+            )
+        )
 
     def _notify(self) -> None:
         if self.callback is not None and self.callback(self.log[-1], self.x.copy()) is False:
@@ -202,11 +223,20 @@ class _Run:
         if status == SQPStatus.CONVERGED and max_viol > self.params.cnt_tolerance:
             status = SQPStatus.PENALTY_ITERATION_LIMIT
             message = f"constraint violation {max_viol:.3g} exceeds cnt_tolerance"
-        return SQPResult(x=self.x, status=status, message=message, values=values, mu=self.mu,
-                         merit=self.sqp.merit(values, self.mu), max_violation=max_viol,
-                         iterations=self.iteration, qp_solves=self.n_qp,
-                         evaluations=self.n_eval, log=self.log,
-                         solve_time=time.perf_counter() - self.start)
+        return SQPResult(
+            x=self.x,
+            status=status,
+            message=message,
+            values=values,
+            mu=self.mu,
+            merit=self.sqp.merit(values, self.mu),
+            max_violation=max_viol,
+            iterations=self.iteration,
+            qp_solves=self.n_qp,
+            evaluations=self.n_eval,
+            log=self.log,
+            solve_time=time.perf_counter() - self.start,
+        )
 
 
 def linear_violation(problem: NLProblem, x: np.ndarray) -> float:

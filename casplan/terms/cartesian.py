@@ -54,8 +54,9 @@ def _check_quaternion(wxyz: list[float], ctx: BuildContext) -> None:
 
     norm = float(np.linalg.norm(wxyz))
     if abs(norm - 1.0) > 1e-3:
-        raise SpecError(f"{ctx.path}.params.wxyz",
-                        f"expected a unit quaternion, norm is {norm:.4g}")
+        raise SpecError(
+            f"{ctx.path}.params.wxyz", f"expected a unit quaternion, norm is {norm:.4g}"
+        )
 
 
 def build_pose(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
@@ -77,8 +78,9 @@ def build_cart_vel(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]
     first = ctx.check_step(params.first_step, "first_step")
     last = ctx.check_step(params.last_step, "last_step")
     if last <= first:
-        raise SpecError(f"{ctx.path}.params.last_step",
-                        f"expected last_step > first_step ({first}), got {last}")
+        raise SpecError(
+            f"{ctx.path}.params.last_step", f"expected last_step > first_step ({first}), got {last}"
+        )
     positions = [ctx.link_pose(params.link, t)[:3, 3] for t in range(first, last + 1)]
     rows, labels = [], []
     d = params.max_displacement
@@ -90,7 +92,23 @@ def build_cart_vel(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]
     return [Residual(ca.vertcat(*rows), np.ones(len(labels)), "ineq", tuple(labels))]
 
 
-register(TermType("pose", PoseParams, frozenset({"cost", "constraint"}), "abs", build_pose,
-                  "pose of a link at one timestep, T_target⁻¹·T_link (ℓ1 cost or equality)"))
-register(TermType("cart_vel", CartVelParams, frozenset({"constraint"}), "hinge", build_cart_vel,
-                  "per-axis displacement of a link origin between consecutive steps ≤ d"))
+register(
+    TermType(
+        "pose",
+        PoseParams,
+        frozenset({"cost", "constraint"}),
+        "abs",
+        build_pose,
+        "pose of a link at one timestep, T_target⁻¹·T_link (ℓ1 cost or equality)",
+    )
+)
+register(
+    TermType(
+        "cart_vel",
+        CartVelParams,
+        frozenset({"constraint"}),
+        "hinge",
+        build_cart_vel,
+        "per-axis displacement of a link origin between consecutive steps ≤ d",
+    )
+)

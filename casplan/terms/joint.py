@@ -105,9 +105,10 @@ def _check_within_limits(vals: np.ndarray, ctx: BuildContext) -> None:
     lower, upper = ctx.kinematics.lower, ctx.kinematics.upper
     for j, v in enumerate(vals):
         if not lower[j] - 1e-9 <= v <= upper[j] + 1e-9:
-            raise SpecError(f"{ctx.path}.params.vals[{j}]",
-                            f"{v:.6g} is outside the limits [{lower[j]:.6g}, {upper[j]:.6g}] "
-                            f"of {ctx.dofs[j]}")
+            raise SpecError(
+                f"{ctx.path}.params.vals[{j}]",
+                f"{v:.6g} is outside the limits [{lower[j]:.6g}, {upper[j]:.6g}] of {ctx.dofs[j]}",
+            )
 
 
 def build_joint_target(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
@@ -144,13 +145,43 @@ for _name, _summary in (
     ("joint_jerk", "joint jerk cost Σ c (third difference)²"),
 ):
     register(
-        TermType(_name, CoeffsParams, frozenset({"cost"}), "squared",
-                 _difference_builder(_name), _summary)
+        TermType(
+            _name,
+            CoeffsParams,
+            frozenset({"cost"}),
+            "squared",
+            _difference_builder(_name),
+            _summary,
+        )
     )
 
-register(TermType("joint_pos", JointPosParams, frozenset({"cost"}), "squared", build_joint_pos,
-                  "joint position cost Σ c (x[t] − vals)² at one timestep"))
-register(TermType("joint", JointTargetParams, frozenset({"constraint"}), "squared",
-                  build_joint_target, "joint target x[t] = vals (hard linear equality)"))
-register(TermType("joint_vel_limits", JointVelLimitsParams, frozenset({"constraint"}), "squared",
-                  build_joint_vel_limits, "|x[i+1] − x[i]| ≤ vals per DOF (hard linear)"))
+register(
+    TermType(
+        "joint_pos",
+        JointPosParams,
+        frozenset({"cost"}),
+        "squared",
+        build_joint_pos,
+        "joint position cost Σ c (x[t] − vals)² at one timestep",
+    )
+)
+register(
+    TermType(
+        "joint",
+        JointTargetParams,
+        frozenset({"constraint"}),
+        "squared",
+        build_joint_target,
+        "joint target x[t] = vals (hard linear equality)",
+    )
+)
+register(
+    TermType(
+        "joint_vel_limits",
+        JointVelLimitsParams,
+        frozenset({"constraint"}),
+        "squared",
+        build_joint_vel_limits,
+        "|x[i+1] − x[i]| ≤ vals per DOF (hard linear)",
+    )
+)
