@@ -1,0 +1,98 @@
+"""``casplan bench core``: compile and solve times of the tutorial specs with both QP backends.
+
+Compile time is measured with the robot already loaded (the spec's robot section is replaced by
+the loaded model); solve time is the SQP alone. Medians over ``--runs`` repetitions, and the
+largest difference between the two backends' trajectories.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from casplan.problem import compile as compile_problem
+from casplan.robot import Robot
+from casplan.solve import solve
+from casplan.spec import load_spec
+
+SPECS = ("pr2_arm_to_joint_target.yaml", "pr2_arm_to_cart_target.yaml")
+BACKENDS = ("osqp", "clarabel")
+
+
+def _specs_dir() -> Path:
+    return Path(__file__).resolve().parents[2] / "specs"
+
+
+def _time_compile(spec, robot: Robot, runs: int) -> tuple[float, object]:
+    times, problem = [], None
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        problem = compile_problem(spec, robot)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), problem
+
+
+def _time_solve(problem, qp: str, runs: int) -> tuple[float, object]:
+    times, result = [], None
+    for _ in range(runs):
+        result = solve(problem, qp=qp)
+        times.append(result.timings["solve"])
+    return statistics.median(times), result
+
+
+def run(runs: int, specs_dir: Path) -> list[dict]:
+    """One row per (spec, backend): median compile and solve [s], status, QPs, and the gap."""
+    robot = Robot.load("pr2")
+    rows = []
+    for name in SPECS:
+        spec = load_spec(specs_dir / name)
+        compile_s, problem = _time_compile(spec, robot, runs)
+        trajectories = {}
+        for qp in BACKENDS:
+            solve_s, result = _time_solve(problem, qp, runs)
+            trajectories[qp] = result.trajectory
+            rows.append(
+                {
+                    "spec": name,
+                    "qp": qp,
+                    "compile_ms": compile_s * 1e3,
+                    "solve_ms": solve_s * 1e3,
+                    "status": result.status,
+                    "qp_solves": result.qp_solves,
+                }
+            )
+        gap = float(np.abs(trajectories["osqp"] - trajectories["clarabel"]).max())
+        for row in rows[-len(BACKENDS) :]:
+            row["backend_gap"] = gap
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    head = (
+        f"{'spec':<30} {'qp':<9} {'compile ms':>10} {'solve ms':>9} {'QPs':>4}  {'status':<10} gap"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['spec']:<30} {r['qp']:<9} {r['compile_ms']:>10.2f} {r['solve_ms']:>9.2f} "
+            f"{r['qp_solves']:>4}  {r['status']:<10} {r['backend_gap']:.1e}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="casplan bench core", description=__doc__)
+    parser.add_argument("--runs", type=int, default=15, help="repetitions per figure (≥ 10)")
+    parser.add_argument("--specs", type=Path, default=_specs_dir(), help="folder of the specs")
+    args = parser.parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rows = run(max(args.runs, 1), args.specs)
+    print(f"casplan bench core: medians over {args.runs} runs (compile with the robot loaded)")
+    print(format_table(rows))
+    return 0

@@ -1,0 +1,338 @@
+"""Scenes: named obstacles with world poses, read from ``casplan-scene-v1`` files or a spec.
+
+A scene file (see ``shared/scenes/trajopt/README.md``)::
+
+    format: casplan-scene-v1
+    name: table                       # ignored
+    source: https://...               # ignored
+    robot: {model: pr2, base_pose: {xyz: [0, 0, 0], wxyz: [1, 0, 0, 0]}}   # base_pose kept
+    obstacles:
+      - {name: table, type: box, size: [1.7, 1.1, 0.02],
+         pose: {xyz: [1.1, 0.0, 0.635], wxyz: [1, 0, 0, 0]}}
+
+Sizes are full edge lengths [m]; cylinders and capsules lie along their local z axis with the
+full ``length`` [m]; quaternions are (w, x, y, z). Obstacle poses can change at any time through
+:meth:`Scene.set_pose`; collision worlds subscribed to the scene follow without rebuilding.
+"""
+
+from __future__ import annotations
+
+import os
+import weakref
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import ValidationError
+
+from casplan.errors import CasplanError, SpecError, did_you_mean
+from casplan.spec import models
+from casplan.spec.errors import spec_error_from
+
+SCENE_FORMAT = "casplan-scene-v1"
+OBSTACLE_TYPES = ("box", "sphere", "cylinder", "capsule", "mesh")
+_TOP_KEYS = ("format", "name", "source", "robot", "obstacles")
+_NEEDED = {"box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length"),
+           "capsule": ("radius", "length"), "mesh": ("file",)}
+
+SceneListener = Callable[[str, "Obstacle"], None]
+"""``listener(event, obstacle)`` with event ``"add"``, ``"remove"`` or ``"pose"``."""
+
+
+def pose_matrix(xyz: Any, wxyz: Any) -> np.ndarray:
+    """The 4x4 transform of a position [m] and a (w, x, y, z) quaternion (normalised here).
+
+    Raises:
+        ValueError: For a zero quaternion or wrong lengths.
+    """
+    t = np.asarray(xyz, dtype=float).reshape(3)
+    q = np.asarray(wxyz, dtype=float).reshape(4)
+    norm = float(np.linalg.norm(q))
+    if not norm > 1e-12:
+        raise ValueError(f"quaternion {list(q)} has zero norm")
+    w, x, y, z = q / norm
+    T = np.eye(4)
+    T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    T[:3, 3] = t
+    return T
+
+
+def check_transform(T: Any, what: str) -> np.ndarray:
+    """``T`` as a float (4, 4) rigid transform; raises CasplanError naming ``what`` otherwise."""
+    M = np.array(T, dtype=float)
+    if M.shape != (4, 4) or not np.all(np.isfinite(M)):
+        raise CasplanError(f"{what}: expected a finite 4x4 transform, got shape {M.shape}")
+    R = M[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or not np.allclose(M[3], [0, 0, 0, 1]):
+        raise CasplanError(f"{what}: the 4x4 matrix is not a rigid transform")
+    return M
+
+
+@dataclass(eq=False)
+class Obstacle:
+    """One obstacle.
+
+    Attributes:
+        name: Unique name in its scene.
+        type: ``box``, ``sphere``, ``cylinder``, ``capsule`` or ``mesh``.
+        size: Box: full edge lengths (3,) [m].
+        radius: Sphere, cylinder, capsule: radius [m].
+        length: Cylinder, capsule: full length along the local z axis [m].
+        file: Mesh: the mesh file.
+        decomposition: Mesh: ``hull`` (one convex hull) or ``pieces`` (V-HACD convex pieces).
+        T_world: World pose (4, 4).
+        source: Where it was defined (a spec path such as ``scene.obstacles[2]``), for messages.
+    """
+
+    name: str
+    type: str
+    size: np.ndarray | None = None
+    radius: float | None = None
+    length: float | None = None
+    file: Path | None = None
+    decomposition: str = "hull"
+    T_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        where = self.source or f"obstacle '{self.name}'"
+        if self.type not in OBSTACLE_TYPES:
+            raise SpecError(f"{where}.type", f"unknown obstacle type '{self.type}'"
+                            f"{did_you_mean(self.type, OBSTACLE_TYPES)}; "
+                            f"known: {', '.join(OBSTACLE_TYPES)}")
+        missing = [f for f in _NEEDED[self.type] if getattr(self, f) is None]
+        if missing:
+            raise SpecError(f"{where}.{missing[0]}", f"a {self.type} needs {', '.join(missing)}")
+        if self.size is not None:
+            self.size = np.asarray(self.size, dtype=float).reshape(3)
+            if not np.all(self.size > 0):
+                raise SpecError(f"{where}.size", f"box size must be positive, got {self.size}")
+        for key in ("radius", "length"):
+            value = getattr(self, key)
+            if value is not None and not float(value) > 0:
+                raise SpecError(f"{where}.{key}", f"{key} must be positive, got {value}")
+        if self.decomposition not in ("hull", "pieces"):
+            raise SpecError(f"{where}.decomposition", "expected 'hull' or 'pieces', got "
+                            f"'{self.decomposition}'")
+        self.file = None if self.file is None else Path(self.file)
+        self.T_world = check_transform(self.T_world, f"{where}.pose")
+
+    @classmethod
+    def from_model(cls, model: models.Obstacle, base_dir: Path, path: str) -> Obstacle:
+        """An obstacle from its validated spec model; mesh paths are relative to ``base_dir``.
+
+        Raises:
+            SpecError: Missing or unreadable mesh file, a non-watertight mesh with ``pieces``,
+                a zero quaternion (``<path>.file``, ``<path>.decomposition``, ``<path>.pose``).
+        """
+        try:
+            T = pose_matrix(model.pose.xyz, model.pose.wxyz)
+        except ValueError as err:
+            raise SpecError(f"{path}.pose.wxyz", str(err)) from None
+        file = None
+        if model.file is not None:
+            file = Path(os.path.expanduser(model.file))
+            file = file if file.is_absolute() else Path(base_dir) / file
+            _check_mesh_file(file, model.decomposition, path)
+        return cls(model.name, model.type, size=model.size, radius=model.radius,
+                   length=model.length, file=file, decomposition=model.decomposition,
+                   T_world=T, source=path)
+
+
+def _check_mesh_file(file: Path, decomposition: str, path: str) -> None:
+    """A mesh file exists, and is watertight when ``pieces`` are asked for."""
+    if not file.is_file():
+        raise SpecError(f"{path}.file", f"mesh file not found: {file}")
+    if decomposition != "pieces":
+        return
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(file), force="mesh")
+    except Exception as err:  # trimesh raises many types on unreadable files
+        raise SpecError(f"{path}.file", f"cannot read mesh file {file}: {err}") from err
+    if not mesh.is_watertight:
+        raise SpecError(f"{path}.decomposition", f"mesh file {file} is not watertight, so it "
+                        "cannot be decomposed into convex pieces; use decomposition: hull")
+
+
+class Scene:
+    """Named obstacles with world poses.
+
+    Attributes:
+        obstacles: The obstacles, in insertion order (change them through :meth:`add`,
+            :meth:`remove` and :meth:`set_pose`).
+        robot_base_pose: The scene file's ``robot.base_pose`` (4, 4), or None when absent.
+        name: The scene file's ``name`` ("" when none).
+    """
+
+    def __init__(self, obstacles: list[Obstacle] | None = None,
+                 robot_base_pose: np.ndarray | None = None, name: str = "") -> None:
+        self.obstacles: list[Obstacle] = []
+        self._by_name: dict[str, Obstacle] = {}
+        self._listeners: list[weakref.ref | Callable[[], Any]] = []
+        self.robot_base_pose = robot_base_pose
+        self.name = name
+        for obstacle in obstacles or []:
+            self.add(obstacle)
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+    def __iter__(self) -> Iterator[Obstacle]:
+        return iter(list(self.obstacles))
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._by_name
+
+    def __getitem__(self, name: str) -> Obstacle:
+        if name not in self._by_name:
+            raise CasplanError(f"unknown obstacle '{name}'{did_you_mean(name, self.names)}; "
+                               f"the scene has: {', '.join(self.names) or 'none'}")
+        return self._by_name[name]
+
+    def __repr__(self) -> str:
+        return f"Scene({self.name!r}, {len(self)} obstacles)"
+
+    @property
+    def names(self) -> list[str]:
+        """Obstacle names, in order."""
+        return [o.name for o in self.obstacles]
+
+    def add(self, obstacle: Obstacle, path: str = "") -> None:
+        """Add an obstacle.
+
+        Raises:
+            SpecError: If its name is taken (at ``path``, default the obstacle's source).
+        """
+        if obstacle.name in self._by_name:
+            where = path or (f"{obstacle.source}.name" if obstacle.source else "scene")
+            raise SpecError(where, f"duplicate obstacle name '{obstacle.name}'")
+        self.obstacles.append(obstacle)
+        self._by_name[obstacle.name] = obstacle
+        self._notify("add", obstacle)
+
+    def remove(self, name: str) -> Obstacle:
+        """Remove and return the obstacle ``name``."""
+        obstacle = self[name]
+        self.obstacles.remove(obstacle)
+        del self._by_name[name]
+        self._notify("remove", obstacle)
+        return obstacle
+
+    def set_pose(self, name: str, T_world: Any) -> None:
+        """Move obstacle ``name`` to the world pose ``T_world`` (4, 4); subscribers follow."""
+        obstacle = self[name]
+        obstacle.T_world = check_transform(T_world, f"obstacle '{name}' pose")
+        self._notify("pose", obstacle)
+
+    def subscribe(self, listener: SceneListener) -> None:
+        """Call ``listener(event, obstacle)`` on add, remove and pose changes.
+
+        Bound methods are held weakly, so a discarded subscriber stops listening.
+        """
+        if hasattr(listener, "__self__"):
+            self._listeners.append(weakref.WeakMethod(listener))  # type: ignore[arg-type]
+        else:
+            self._listeners.append(lambda: listener)
+
+    def _notify(self, event: str, obstacle: Obstacle) -> None:
+        alive = []
+        for ref in self._listeners:
+            listener = ref()
+            if listener is not None:
+                listener(event, obstacle)
+                alive.append(ref)
+        self._listeners = alive
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Scene:
+        """Read a ``casplan-scene-v1`` YAML file; mesh paths are relative to its folder.
+
+        Raises:
+            SpecError: With a path such as ``"<file>: obstacles[3].size"``.
+        """
+        file = Path(path)
+        if not file.is_file():
+            raise SpecError(str(file), "scene file not found")
+        try:
+            data = yaml.safe_load(file.read_text())
+        except (OSError, yaml.YAMLError) as err:
+            raise SpecError(str(file), f"not a readable YAML file: {err}") from None
+        return cls._from_data(data, str(file), file.resolve().parent)
+
+    @classmethod
+    def _from_data(cls, data: Any, where: str, base_dir: Path) -> Scene:
+        """A scene from parsed scene-file data (``where`` prefixes error paths)."""
+        if not isinstance(data, dict):
+            raise SpecError(where, f"expected a mapping, got {type(data).__name__}")
+        for key in data:
+            if key not in _TOP_KEYS:
+                raise SpecError(where, f"unknown key '{key}'{did_you_mean(str(key), _TOP_KEYS)}"
+                                f"; allowed: {', '.join(_TOP_KEYS)}")
+        if data.get("format") != SCENE_FORMAT:
+            raise SpecError(f"{where}: format", f"expected '{SCENE_FORMAT}', got "
+                            f"{data.get('format')!r}")
+        entries = data.get("obstacles") or []
+        if not isinstance(entries, list):
+            raise SpecError(f"{where}: obstacles", "expected a list of obstacles")
+        scene = cls(robot_base_pose=_robot_base_pose(data.get("robot"), where),
+                    name=str(data.get("name") or ""))
+        for i, entry in enumerate(entries):
+            prefix = f"{where}: obstacles[{i}]"
+            try:
+                model = models.Obstacle.model_validate(entry)
+            except ValidationError as err:
+                raise spec_error_from(err, models.Obstacle, prefix=prefix) from None
+            scene.add(Obstacle.from_model(model, base_dir, prefix), path=f"{prefix}.name")
+        return scene
+
+    @classmethod
+    def from_spec(cls, section: models.SceneSpec | None, base_dir: str | os.PathLike) -> Scene:
+        """The scene of a spec's ``scene`` section: its ``file`` plus inline ``obstacles``.
+
+        Args:
+            section: The validated section, or None for an empty scene.
+            base_dir: The spec file's folder; ``file`` and mesh paths are relative to it.
+
+        Raises:
+            SpecError: ``scene.file`` (missing file), ``scene.obstacles[2].name`` (duplicate),
+                or the scene file's own paths.
+        """
+        base = Path(base_dir)
+        if section is None:
+            return cls()
+        scene = cls()
+        if section.file is not None:
+            file = Path(os.path.expanduser(section.file))
+            file = file if file.is_absolute() else base / file
+            if not file.is_file():
+                raise SpecError("scene.file", f"scene file not found: {file}")
+            scene = cls.load(file)
+        for i, model in enumerate(section.obstacles):
+            path = f"scene.obstacles[{i}]"
+            scene.add(Obstacle.from_model(model, base, path), path=f"{path}.name")
+        return scene
+
+
+def _robot_base_pose(robot: Any, where: str) -> np.ndarray | None:
+    """The ``robot.base_pose`` of a scene file as a 4x4 matrix, or None."""
+    if robot is None:
+        return None
+    if not isinstance(robot, dict):
+        raise SpecError(f"{where}: robot", "expected a mapping {model, base_pose}")
+    if robot.get("base_pose") is None:
+        return None
+    try:
+        pose = models.Pose.model_validate(robot["base_pose"])
+    except ValidationError as err:
+        raise spec_error_from(err, models.Pose, prefix=f"{where}: robot.base_pose") from None
+    try:
+        return pose_matrix(pose.xyz, pose.wxyz)
+    except ValueError as err:
+        raise SpecError(f"{where}: robot.base_pose.wxyz", str(err)) from None

@@ -1,0 +1,64 @@
+"""The casplan command: exit codes, one-line errors, outputs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from casplan.cli import main
+
+from .conftest import SPECS
+
+JOINT_SPEC = str(SPECS / "pr2_arm_to_joint_target.yaml")
+
+
+def test_solve_prints_a_summary_and_writes_the_result(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["solve", JOINT_SPEC, "--out", str(out), "--qp", "clarabel"]) == 0
+    printed = capsys.readouterr()
+    assert "converged" in printed.out and "joint_vel" in printed.out
+    assert "r_wrist_flex_joint" in printed.err  # the start-outside-limits warning
+    assert json.loads(out.read_text())["solver"] == "sqp/clarabel"
+
+
+def test_check_validates_without_solving(capsys):
+    assert main(["check", JOINT_SPEC]) == 0
+    assert "10 steps × 7 DOFs" in capsys.readouterr().out
+
+
+def test_schema_is_json(capsys):
+    assert main(["schema"]) == 0
+    assert "casplan problem spec" in json.loads(capsys.readouterr().out)["title"]
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("basic_info: {n_steps: 3, manip: rightarm}\ninit_info: {type: stationary}\n", "robot"),
+        ("basic_info: {n_steps: 3, manip: rightarm, foo: 1}\n", "unknown key 'foo'"),
+        ("basic_info: [\n", "not valid YAML"),
+    ],
+)
+def test_bad_specs_exit_non_zero_with_one_line(tmp_path, capsys, text, words):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    assert main(["check", str(path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and words in err and "\n" not in err
+
+
+def test_console_script_runs_as_a_process(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    proc = subprocess.run([sys.executable, "-m", "casplan.cli", "solve", str(bad)],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr and proc.stderr.startswith("error: ")
+
+
+def test_unknown_benchmark(capsys):
+    assert main(["bench", "cor"]) == 1
+    assert "did you mean 'core'" in capsys.readouterr().err
