@@ -69,3 +69,38 @@ def linear_rows(x: ca.SX, p: ca.SX, expr: ca.SX, p_value: np.ndarray):
 def is_affine(expr: ca.SX, x: ca.SX) -> bool:
     """Whether an expression is affine in x (its Jacobian does not depend on x)."""
     return not ca.depends_on(ca.jacobian(expr, x), x)
+
+
+class BlockStack:
+    """Several row blocks seen as one: rows and Jacobian entries concatenated in block order.
+
+    Every block has ``n_rows``, ``kinds``, ``weights``, ``groups``, ``labels``, ``jac_rows``,
+    ``jac_cols`` (fixed for its life) and ``evaluate(x) -> (values, jac_values)``.
+    """
+
+    def __init__(self, blocks: list) -> None:
+        self.blocks = list(blocks)
+        offsets = np.cumsum([0] + [b.n_rows for b in self.blocks])
+        self.n_rows = int(offsets[-1])
+        self.row_offsets = offsets[:-1]
+
+        def cat(name: str, dtype) -> np.ndarray:
+            parts = [np.asarray(getattr(b, name), dtype=dtype) for b in self.blocks]
+            return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+        self.kinds, self.weights, self.groups = (
+            cat("kinds", np.int64), cat("weights", float), cat("groups", np.int64))
+        self.labels = tuple(lab for b in self.blocks for lab in b.labels)
+        self.jac_rows = np.concatenate(
+            [b.jac_rows + off for b, off in zip(self.blocks, self.row_offsets, strict=True)]
+            or [np.zeros(0, dtype=np.int64)])
+        self.jac_cols = cat("jac_cols", np.int64)
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values and Jacobian entries of every block, concatenated."""
+        if len(self.blocks) == 1:
+            return self.blocks[0].evaluate(x)
+        out = [b.evaluate(x) for b in self.blocks]
+        if not out:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate([v for v, _ in out]), np.concatenate([j for _, j in out])

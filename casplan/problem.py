@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from casplan import init as init_module
-from casplan.blocks import CasadiBlock, RowGroup, is_affine, linear_rows
+from casplan.blocks import BlockStack, CasadiBlock, RowGroup, is_affine, linear_rows
 from casplan.errors import RobotModelError, SpecError
 from casplan.robot import Robot
 from casplan.spec import ProblemSpec, TermSpec, load_spec
@@ -63,6 +63,8 @@ class Problem:
         start: (n_dof,) start values.
         x_init: (n_steps, n_dof) initial trajectory.
         terms: One TermInfo per group (index = group id).
+        blocks: The residual row blocks (the smooth CasADi block first, then collision and user
+            blocks); their rows are stacked in this order.
     """
 
     spec: ProblemSpec
@@ -72,7 +74,7 @@ class Problem:
     start: np.ndarray
     x_init: np.ndarray
     terms: list[TermInfo]
-    block: CasadiBlock
+    blocks: list
     lower: np.ndarray
     upper: np.ndarray
     linear_A: sp.csc_matrix
@@ -90,28 +92,48 @@ class Problem:
     def n_vars(self) -> int:
         return self.n_steps * self.n_dof
 
+    def __post_init__(self) -> None:
+        self._stack: BlockStack | None = None
+        self._rows: RowInfo | None = None
+
+    @property
+    def stack(self) -> BlockStack:
+        """The blocks seen as one (rebuilt after :meth:`add_block`)."""
+        if self._stack is None:
+            self._stack = BlockStack(self.blocks)
+        return self._stack
+
+    def add_block(self, block) -> None:
+        """Append a row block (collision, user functions); its groups must be registered."""
+        self.blocks.append(block)
+        self._stack = None
+
+    def add_term(self, info: TermInfo) -> int:
+        """Register a named group and return its id."""
+        self.terms.append(info)
+        self._stack = None
+        return len(self.terms) - 1
+
     @property
     def rows(self) -> RowInfo:
-        b = self.block
-        return RowInfo(
-            b.kinds.astype(np.int64),
-            b.weights,
-            b.groups.astype(np.int64),
-            tuple(t.name for t in self.terms),
-            np.array([t.role == "constraint" for t in self.terms], dtype=bool),
-        )
+        if self._rows is None or self._stack is None:
+            s = self.stack
+            is_constraint = np.array([t.role == "constraint" for t in self.terms], dtype=bool)
+            self._rows = RowInfo(s.kinds, s.weights, s.groups,
+                                 tuple(t.name for t in self.terms), is_constraint)
+        return self._rows
 
     @property
     def jac_rows(self) -> np.ndarray:
-        return self.block.jac_rows
+        return self.stack.jac_rows
 
     @property
     def jac_cols(self) -> np.ndarray:
-        return self.block.jac_cols
+        return self.stack.jac_cols
 
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals and Jacobian values at x (see :class:`casplan.sqp.NLProblem`)."""
-        return self.block.evaluate(x)
+        return self.stack.evaluate(x)
 
     def trajectory(self, x: np.ndarray) -> np.ndarray:
         """The (n_steps, n_dof) view of a variable vector."""
@@ -331,7 +353,7 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
         start,
         x_init,
         builder.terms,
-        block,
+        [block],
         lower,
         upper,
         A,
