@@ -89,11 +89,15 @@ class BlockStack:
             return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
 
         self.kinds, self.weights, self.groups = (
-            cat("kinds", np.int64), cat("weights", float), cat("groups", np.int64))
+            cat("kinds", np.int64),
+            cat("weights", float),
+            cat("groups", np.int64),
+        )
         self.labels = tuple(lab for b in self.blocks for lab in b.labels)
         self.jac_rows = np.concatenate(
             [b.jac_rows + off for b, off in zip(self.blocks, self.row_offsets, strict=True)]
-            or [np.zeros(0, dtype=np.int64)])
+            or [np.zeros(0, dtype=np.int64)]
+        )
         self.jac_cols = cat("jac_cols", np.int64)
 
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -119,8 +119,9 @@ class Problem:
         if self._rows is None or self._stack is None:
             s = self.stack
             is_constraint = np.array([t.role == "constraint" for t in self.terms], dtype=bool)
-            self._rows = RowInfo(s.kinds, s.weights, s.groups,
-                                 tuple(t.name for t in self.terms), is_constraint)
+            self._rows = RowInfo(
+                s.kinds, s.weights, s.groups, tuple(t.name for t in self.terms), is_constraint
+            )
         return self._rows
 
     @property

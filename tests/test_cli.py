@@ -53,8 +53,12 @@ def test_bad_specs_exit_non_zero_with_one_line(tmp_path, capsys, text, words):
 def test_console_script_runs_as_a_process(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{}")
-    proc = subprocess.run([sys.executable, "-m", "casplan.cli", "solve", str(bad)],
-                          capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", "casplan.cli", "solve", str(bad)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert proc.returncode == 1
     assert "Traceback" not in proc.stderr and proc.stderr.startswith("error: ")
 

@@ -20,20 +20,47 @@ def _compile_error(spec, robot) -> SpecError:
 @pytest.mark.parametrize(
     ("mutate", "path", "words"),
     [
-        (lambda d: d["basic_info"].update(manip="rightarn"), "basic_info.manip", "did you mean 'rightarm'"),
-        (lambda d: d["costs"][0]["params"].update(coeffs=[1, 2, 3]), "costs[0].params.coeffs",
-         "expected 1 or 7 values (one per DOF of 'rightarm'), got 3"),
-        (lambda d: d["constraints"][0]["params"].update(vals=[0.0] * 6), "constraints[0].params.vals",
-         "expected 7 values"),
-        (lambda d: d["constraints"][0]["params"].update(timestep=10), "constraints[0].params.timestep",
-         "out of range: expected 0..9"),
-        (lambda d: d["constraints"][0]["params"].update(timestep=-1), "constraints[0].params.timestep",
-         "out of range"),
-        (lambda d: d["init_info"].update(endpoint=[0.0] * 3), "init_info.endpoint", "expected 7 values"),
-        (lambda d: d["basic_info"].update(dofs_fixed=[7]), "basic_info.dofs_fixed[0]", "out of range"),
+        (
+            lambda d: d["basic_info"].update(manip="rightarn"),
+            "basic_info.manip",
+            "did you mean 'rightarm'",
+        ),
+        (
+            lambda d: d["costs"][0]["params"].update(coeffs=[1, 2, 3]),
+            "costs[0].params.coeffs",
+            "expected 1 or 7 values (one per DOF of 'rightarm'), got 3",
+        ),
+        (
+            lambda d: d["constraints"][0]["params"].update(vals=[0.0] * 6),
+            "constraints[0].params.vals",
+            "expected 7 values",
+        ),
+        (
+            lambda d: d["constraints"][0]["params"].update(timestep=10),
+            "constraints[0].params.timestep",
+            "out of range: expected 0..9",
+        ),
+        (
+            lambda d: d["constraints"][0]["params"].update(timestep=-1),
+            "constraints[0].params.timestep",
+            "out of range",
+        ),
+        (
+            lambda d: d["init_info"].update(endpoint=[0.0] * 3),
+            "init_info.endpoint",
+            "expected 7 values",
+        ),
+        (
+            lambda d: d["basic_info"].update(dofs_fixed=[7]),
+            "basic_info.dofs_fixed[0]",
+            "out of range",
+        ),
         (lambda d: d["basic_info"].update(robot="panda"), "basic_info.robot", "'pr2'"),
-        (lambda d: d["constraints"][0]["params"].update(vals=[*JOINT_TARGET[:5], 0.5, 0.0]),
-         "constraints[0].params.vals[5]", "outside the limits"),
+        (
+            lambda d: d["constraints"][0]["params"].update(vals=[*JOINT_TARGET[:5], 0.5, 0.0]),
+            "constraints[0].params.vals[5]",
+            "outside the limits",
+        ),
     ],
 )
 def test_compile_errors_name_the_path(pr2, request_dict, mutate, path, words):
@@ -44,16 +71,24 @@ def test_compile_errors_name_the_path(pr2, request_dict, mutate, path, words):
 
 
 def test_unknown_link_lists_a_suggestion(pr2, request_dict):
-    request_dict["constraints"] = [{"type": "pose", "params": {
-        "xyz": [0.5, 0, 1], "wxyz": [1, 0, 0, 0], "link": "r_gripper_tool_fram"}}]
+    request_dict["constraints"] = [
+        {
+            "type": "pose",
+            "params": {"xyz": [0.5, 0, 1], "wxyz": [1, 0, 0, 0], "link": "r_gripper_tool_fram"},
+        }
+    ]
     err = _compile_error(request_dict, pr2)
     assert err.path == "constraints[0].params.link"
     assert "did you mean 'r_gripper_tool_frame'" in str(err)
 
 
 def test_non_unit_quaternion_is_an_error(pr2, request_dict):
-    request_dict["constraints"] = [{"type": "pose", "params": {
-        "xyz": [0.5, 0, 1], "wxyz": [1, 1, 0, 0], "link": "r_gripper_tool_frame"}}]
+    request_dict["constraints"] = [
+        {
+            "type": "pose",
+            "params": {"xyz": [0.5, 0, 1], "wxyz": [1, 1, 0, 0], "link": "r_gripper_tool_frame"},
+        }
+    ]
     assert _compile_error(request_dict, pr2).path == "constraints[0].params.wxyz"
 
 
@@ -107,7 +142,11 @@ def test_start_outside_limits_with_a_free_start_moves_inside(pr2, request_dict):
 
 def test_dofs_fixed_holds_columns(pr2, request_dict):
     request_dict["basic_info"]["dofs_fixed"] = [2]
-    request_dict["constraints"][0]["params"]["vals"] = [*JOINT_TARGET[:2], JOINT_START[2], *JOINT_TARGET[3:]]
+    request_dict["constraints"][0]["params"]["vals"] = [
+        *JOINT_TARGET[:2],
+        JOINT_START[2],
+        *JOINT_TARGET[3:],
+    ]
     request_dict["init_info"] = {"type": "stationary"}
     result = casplan.solve(casplan.compile(request_dict, pr2))
     assert result.converged
@@ -123,8 +162,11 @@ def test_joint_vel_limits_are_hard(pr2, request_dict):
 
 
 def test_robot_section_sets_the_start(request_dict):
-    request_dict["robot"] = {"model": "pr2", "start": JOINT_START,
-                             "joint_values": {"torso_lift_joint": 0.2}}
+    request_dict["robot"] = {
+        "model": "pr2",
+        "start": JOINT_START,
+        "joint_values": {"torso_lift_joint": 0.2},
+    }
     problem = casplan.compile(request_dict)
     np.testing.assert_allclose(problem.start, JOINT_START)
     assert problem.robot.joint_values(["torso_lift_joint"])[0] == pytest.approx(0.2)
@@ -133,12 +175,24 @@ def test_robot_section_sets_the_start(request_dict):
 def test_pose_target_is_reached_and_backends_agree(pr2, request_dict):
     kin = pr2.kinematics("rightarm")
     T = kin.link_transform_numeric("r_gripper_tool_frame", JOINT_TARGET)
-    request_dict["constraints"] = [{"type": "pose", "params": {
-        "xyz": T[:3, 3].tolist(), "wxyz": [1, 0, 0, 0], "link": "r_gripper_tool_frame",
-        "rot_coeffs": [0, 0, 0]}}]
-    request_dict["init_info"] = {"type": "ik", "link": "r_gripper_tool_frame",
-                                 "xyz": T[:3, 3].tolist(), "wxyz": [1, 0, 0, 0],
-                                 "rot_coeffs": [0, 0, 0]}
+    request_dict["constraints"] = [
+        {
+            "type": "pose",
+            "params": {
+                "xyz": T[:3, 3].tolist(),
+                "wxyz": [1, 0, 0, 0],
+                "link": "r_gripper_tool_frame",
+                "rot_coeffs": [0, 0, 0],
+            },
+        }
+    ]
+    request_dict["init_info"] = {
+        "type": "ik",
+        "link": "r_gripper_tool_frame",
+        "xyz": T[:3, 3].tolist(),
+        "wxyz": [1, 0, 0, 0],
+        "rot_coeffs": [0, 0, 0],
+    }
     problem = casplan.compile(request_dict, pr2)
     results = [casplan.solve(problem, qp=qp) for qp in ("osqp", "clarabel")]
     for r in results:

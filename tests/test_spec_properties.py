@@ -15,13 +15,39 @@ from casplan import SpecError
 from .conftest import TUTORIAL_REQUEST
 
 LEAVES = st.one_of(
-    st.none(), st.booleans(), st.integers(-20, 20), st.floats(allow_nan=True, allow_infinity=True),
-    st.text(max_size=12), st.lists(st.floats(-5, 5), max_size=9), st.just([]), st.just({}),
+    st.none(),
+    st.booleans(),
+    st.integers(-20, 20),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=12),
+    st.lists(st.floats(-5, 5), max_size=9),
+    st.just([]),
+    st.just({}),
     st.lists(st.lists(st.floats(-3, 3), max_size=8), max_size=11),
 )
-KEYS = st.sampled_from(["type", "params", "coeffs", "vals", "n_steps", "manip", "timestep",
-                        "endpoint", "data", "name", "start_fixed", "dofs_fixed", "link", "xyz",
-                        "wxyz", "first_step", "last_step", "robot", "bogus"])
+KEYS = st.sampled_from(
+    [
+        "type",
+        "params",
+        "coeffs",
+        "vals",
+        "n_steps",
+        "manip",
+        "timestep",
+        "endpoint",
+        "data",
+        "name",
+        "start_fixed",
+        "dofs_fixed",
+        "link",
+        "xyz",
+        "wxyz",
+        "first_step",
+        "last_step",
+        "robot",
+        "bogus",
+    ]
+)
 
 
 def _paths(node, prefix=()):
@@ -60,7 +86,9 @@ def mutated_requests(draw):
     return spec
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(spec=mutated_requests())
 def test_mutations_raise_only_spec_errors(pr2, spec):
     with warnings.catch_warnings():

@@ -27,8 +27,9 @@ def test_spec_solves_with_both_backends(path):
     for qp, result in results.items():
         assert result.converged, f"{qp}: {result.message}"
         assert result.max_violation <= problem.spec.sqp_params.cnt_tolerance
-    np.testing.assert_allclose(results["osqp"].trajectory, results["clarabel"].trajectory,
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        results["osqp"].trajectory, results["clarabel"].trajectory, atol=1e-4
+    )
 
 
 @pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.name)
