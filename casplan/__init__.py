@@ -8,7 +8,7 @@ The small public API::
 """
 
 from casplan.errors import CasplanError, RobotModelError, SolverNotFound, SpecError
-from casplan.problem import Problem, StartOutsideLimitsWarning, compile
+from casplan.problem import Problem, StartInCollisionWarning, StartOutsideLimitsWarning, compile
 from casplan.result import Result
 from casplan.robot import Robot
 from casplan.solve import solve
@@ -26,6 +26,7 @@ __all__ = [
     "SQPStatus",
     "SolverNotFound",
     "SpecError",
+    "StartInCollisionWarning",
     "StartOutsideLimitsWarning",
     "compile",
     "load_spec",

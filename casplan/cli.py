@@ -23,7 +23,7 @@ def _parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="solve a spec and print a summary")
     solve.add_argument("spec", help="a .yaml or .json spec file")
     solve.add_argument("--out", help="write the result as JSON to this file")
-    solve.add_argument("--qp", choices=["osqp", "clarabel"], help="QP backend of the SQP")
+    solve.add_argument("--qp", choices=["osqp", "clarabel", "auto"], help="QP backend of the SQP")
     solve.add_argument("--solver", help="optimizer (default: the spec's solver.type)")
     check = sub.add_parser("check", help="validate a spec against its robot, without solving")
     check.add_argument("spec")

@@ -73,6 +73,8 @@ def solve_ik(
     restarts: int = 20,
     rng_seed: int = 0,
     path: str = "ik",
+    scene=None,
+    margin: float = 0.025,
 ) -> np.ndarray:
     """DOF values of ``manip`` that put ``link`` at the pose (xyz [m], wxyz).
 
@@ -88,6 +90,9 @@ def solve_ik(
         restarts: Random restarts after the seed.
         rng_seed: Seed of the restart generator (results are deterministic).
         path: Spec path for errors.
+        scene: Obstacles; when it has any, the IK adds a discrete collision cost (coeff 20,
+            ``margin``) and a solution counts only if it is collision-free (self included).
+        margin: Collision margin of the IK problem [m].
 
     Raises:
         IKFailed: No start reached the pose.
@@ -104,13 +109,16 @@ def solve_ik(
         for guess in _restart_seeds(lower, upper, seed, restarts, rng):
             robot.set_joint_values(guess, dofs)
             spec = ik_spec(manip, link, xyz, wxyz, seed, pos_coeffs, rot_coeffs)
+            if scene is not None and len(scene):
+                spec["costs"].append({"type": "collision", "name": "ik_collision", "params": {
+                    "coeffs": [20], "dist_pen": [margin], "continuous": False}})
             try:
-                result = solve(compile_problem(spec, robot))
+                result = solve(compile_problem(spec, robot, scene))
             except SpecError as err:
                 field = err.path.rsplit(".", 1)[-1]
                 where = f"{path}.{field}" if field in IK_FIELDS else path
                 raise SpecError(where, f"IK endpoint: {err.message}") from err
-            if result.status == "converged":
+            if result.status == "converged" and result.safe is not False:
                 return result.trajectory[0]
     finally:
         robot.set_joint_values(saved, dofs)

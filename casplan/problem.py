@@ -20,8 +20,9 @@ import scipy.sparse as sp
 
 from casplan import init as init_module
 from casplan.blocks import BlockStack, CasadiBlock, RowGroup, is_affine, linear_rows
-from casplan.errors import RobotModelError, SpecError
+from casplan.errors import CasplanError, RobotModelError, SpecError
 from casplan.robot import Robot
+from casplan.scene import Scene
 from casplan.spec import ProblemSpec, TermSpec, load_spec
 from casplan.spec.expand import expand_params
 from casplan.sqp.model import RowInfo, RowKind
@@ -30,6 +31,10 @@ from casplan.terms import BuildContext, Residual, lookup
 
 class StartOutsideLimitsWarning(UserWarning):
     """The start state lies outside a joint's limits; the start stays, later waypoints obey."""
+
+
+class StartInCollisionWarning(UserWarning):
+    """The start state is in collision; the solve still runs and its check says if it got out."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +88,8 @@ class Problem:
     linear_groups: list[LinearGroup]
     compile_time: float = 0.0
     warnings: list[str] = field(default_factory=list)
+    scene: Scene | None = None
+    shared: dict = field(default_factory=dict)
 
     @property
     def n_dof(self) -> int:
@@ -135,6 +142,11 @@ class Problem:
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals and Jacobian values at x (see :class:`casplan.sqp.NLProblem`)."""
         return self.stack.evaluate(x)
+
+    @property
+    def has_collision(self) -> bool:
+        """Whether a collision term is part of the problem."""
+        return any(t.type == "collision" for t in self.terms)
 
     def trajectory(self, x: np.ndarray) -> np.ndarray:
         """The (n_steps, n_dof) view of a variable vector."""
@@ -217,6 +229,19 @@ def _check_start(start, lower, upper, dofs, start_fixed: bool) -> list[str]:
     return messages
 
 
+def _check_start_collision(shared: dict, start: np.ndarray) -> list[str]:
+    """Warn (by link names and depth) when the start state is already in collision."""
+    world, jac = shared["collision_world"], shared["collision_jacobians"]
+    T = jac.poses(start[None, :], shared["collision_params"])[0]
+    contact = world.first_collision({link: T[k] for k, link in enumerate(jac.links)})
+    if contact is None:
+        return []
+    message = (f"the start is in collision: {contact.link_a} vs {contact.name_b}, depth "
+               f"{-contact.distance * 1e3:.1f} mm; the solve still runs")
+    warnings.warn(message, StartInCollisionWarning, stacklevel=3)
+    return [message]
+
+
 def _term_kind(role: str, sense: str, penalty: str) -> RowKind:
     if role == "constraint":
         return RowKind.EQ if sense == "eq" else RowKind.INEQ
@@ -244,11 +269,15 @@ class _Builder:
         self.lin_u: list[np.ndarray] = []
         self.lin_groups: list[LinearGroup] = []
         self.n_lin = 0
+        self.pending: list[tuple[int, RowKind, object]] = []
 
-    def add(self, info: TermInfo, residuals: list[Residual], penalty: str) -> None:
+    def add(self, info: TermInfo, residuals: list, penalty: str) -> None:
         group = len(self.terms)
         self.terms.append(info)
         for res in residuals:
+            if hasattr(res, "make_block"):  # rows computed outside the graph (collision)
+                self.pending.append((group, _term_kind(info.role, "ineq", penalty), res))
+                continue
             kind = _term_kind(info.role, res.sense, penalty)
             if info.role == "constraint" and is_affine(res.expr, self.x):
                 self._add_linear(group, kind, res)
@@ -277,7 +306,7 @@ class _Builder:
 
 
 def _build_term(term: TermSpec, ctx: BuildContext, manip: str) -> list[Residual]:
-    expanded = expand_params(term.params, f"{term.path}.params", ctx.n_dof, manip)
+    expanded = expand_params(term.params, f"{term.path}.params", ctx.n_dof, manip, ctx.n_steps)
     term_type = lookup(term.type, term.role, term.path)  # type: ignore[arg-type]
     return term_type.build(SimpleNamespace(**expanded), ctx)
 
@@ -295,6 +324,37 @@ def _dofs_fixed_residual(spec: ProblemSpec, ctx: BuildContext) -> list[Residual]
         return []
     labels = tuple(f"t={t} {ctx.dofs[j]}" for t in range(1, ctx.n_steps) for j in cols)
     return [Residual(ca.vertcat(*rows), np.ones(len(rows)), "eq", labels)]
+
+
+def fixed_steps(lower, upper, A, l, u, n_steps: int, n_dof: int) -> frozenset[int]:
+    """Waypoints whose every DOF is pinned: by equal bounds or a one-variable linear equality."""
+    pinned = lower == upper
+    A = sp.csr_matrix(A)
+    single = np.diff(A.indptr) == 1
+    equal = single & (l == u)
+    pinned[A.indices[A.indptr[:-1][equal]]] = True
+    per_step = pinned.reshape(n_steps, n_dof).all(axis=1)
+    return frozenset(int(t) for t in np.flatnonzero(per_step))
+
+
+def collision_options(spec: ProblemSpec, robot: Robot) -> dict:
+    """CollisionWorld options from the spec's robot section (mode, per-link, URDF, ACM edits)."""
+    section = spec.raw.robot
+    if section is None:
+        return {}
+    from casplan.collision.acm import AllowedCollisionMatrix
+
+    acm = AllowedCollisionMatrix(robot)
+    for key, pairs, action in (("allow_collisions", section.allow_collisions, acm.allow),
+                               ("check_collisions", section.check_collisions, acm.disallow)):
+        for i, (a, b) in enumerate(pairs):
+            try:
+                action(a, b)
+            except CasplanError as err:
+                raise SpecError(f"robot.{key}[{i}]", str(err)) from err
+    urdf = spec.base_dir / section.collision_urdf if section.collision_urdf else None
+    return {"acm": acm, "mode": section.collision_mode,
+            "per_link": dict(section.collision_per_link) or None, "urdf": urdf}
 
 
 def _bounds(kin, start, n_steps: int, start_fixed: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -323,6 +383,8 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
     info = spec.raw.basic_info
     dofs = _resolve_dofs(spec, robot)
     _apply_robot_state(spec, robot, dofs)
+    scene = scene if scene is not None else Scene.from_spec(spec.raw.scene, spec.base_dir)
+    shared = {"collision_options": collision_options(spec, robot)}
     kin = robot.kinematics(dofs)
     start = robot.joint_values(dofs)
     messages = _check_start(start, kin.lower, kin.upper, dofs, info.start_fixed)
@@ -330,13 +392,13 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
     x = ca.SX.sym("x", n_steps * n_dof)
     builder = _Builder(x, kin.p, kin.parameter_values())
     for term, name in zip(spec.terms, _unique_names(spec.terms), strict=True):
-        ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, term.path)
+        ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, term.path, robot, scene, shared)
         builder.add(
             TermInfo(name, term.path, term.role, term.type),
             _build_term(term, ctx, info.manip),
             term.penalty,
         )
-    ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, "basic_info")
+    ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, "basic_info", robot, scene, shared)
     builder.add(
         TermInfo("dofs_fixed", "basic_info.dofs_fixed", "constraint", "dofs_fixed"),
         _dofs_fixed_residual(spec, ctx),
@@ -345,7 +407,12 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
     block = CasadiBlock(x, kin.p, builder.parts, builder.p_value)
     lower, upper = _bounds(kin, start, n_steps, info.start_fixed)
     A, l, u = builder.linear(n_steps * n_dof)
-    x_init = _initial(spec, robot, dofs, start, n_steps)
+    fixed = fixed_steps(lower, upper, A, l, u, n_steps, n_dof)
+    blocks = [block] + [factory.make_block(group, kind, fixed)
+                        for group, kind, factory in builder.pending]
+    x_init = _initial(spec, robot, dofs, start, n_steps, scene)
+    if "collision_world" in shared:
+        messages += _check_start_collision(shared, start)
     return Problem(
         spec,
         robot,
@@ -354,7 +421,7 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
         start,
         x_init,
         builder.terms,
-        [block],
+        blocks,
         lower,
         upper,
         A,
@@ -363,10 +430,12 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
         builder.lin_groups,
         compile_time=time.perf_counter() - t0,
         warnings=messages,
+        scene=scene,
+        shared=shared,
     )
 
 
-def _initial(spec: ProblemSpec, robot: Robot, dofs, start, n_steps: int) -> np.ndarray:
+def _initial(spec: ProblemSpec, robot: Robot, dofs, start, n_steps: int, scene) -> np.ndarray:
     init = spec.raw.init_info
 
     def ik_endpoint() -> np.ndarray:
@@ -382,6 +451,7 @@ def _initial(spec: ProblemSpec, robot: Robot, dofs, start, n_steps: int) -> np.n
             rot_coeffs=init.rot_coeffs,
             seed=start,
             path="init_info",
+            scene=scene,
         )
 
     return init_module.initial_trajectory(

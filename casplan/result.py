@@ -49,10 +49,36 @@ class Result:
     robot: str = ""
     solver: str = ""
     warnings: list[str] = field(default_factory=list)
+    cnt_tolerance: float = 1e-4
+    safe: bool | None = None
+    """Dense safety check passed (None when not run: no collision term)."""
+    safety: dict | None = None
+    """The check's report (:class:`casplan.check.SafetyReport` as a dict)."""
+    init: str = ""
+    """Which start produced this result (``straight_line``, ``waypoint 2`` …)."""
+    attempts: list[dict] = field(default_factory=list)
+    """Every start tried: init, status, safe, success, iterations, cost, violation, time."""
 
     @property
     def converged(self) -> bool:
         return self.status == "converged"
+
+    @property
+    def success(self) -> bool:
+        """Usable: constraints hold within cnt_tolerance and the dense check (if run) passed.
+
+        The SQP status is reported beside it: ``iteration_limit`` with satisfied constraints is
+        a success that is not known to be locally optimal.
+        """
+        feasible = self.max_violation <= self.cnt_tolerance and self.status != "qp_failed"
+        return feasible and self.safe is not False
+
+    def attempt_summary(self) -> dict:
+        t = self.timings
+        return {"init": self.init, "status": self.status, "safe": self.safe,
+                "success": self.success, "iterations": self.iterations,
+                "cost": self.total_cost, "max_violation": self.max_violation,
+                "time": t.get("solve", 0.0) + t.get("check", 0.0)}
 
     @property
     def max_violation(self) -> float:
@@ -88,10 +114,16 @@ class Result:
             raise ValueError(f"{path}: not a casplan result (format {data.get('format')!r})")
         return cls.from_dict(data)
 
+    def _safety_text(self) -> str:
+        from casplan.check import SafetyReport
+
+        return SafetyReport(**self.safety).describe()
+
     def summary(self) -> str:
         """A readable table of status, costs and violations."""
         lines = [
             f"status      {self.status}  ({self.message})",
+            f"success     {self.success}" + (f"  ({self._safety_text()})" if self.safety else ""),
             f"iterations  {self.iterations} accepted steps, {self.qp_solves} QPs",
             f"time        compile {self.timings.get('compile', 0) * 1e3:.1f} ms, "
             f"solve {self.timings.get('solve', 0) * 1e3:.1f} ms",
@@ -143,4 +175,5 @@ def make_result(problem, sqp: SQPResult, solver: str) -> Result:
         robot=problem.robot.name,
         solver=solver,
         warnings=list(problem.warnings),
+        cnt_tolerance=problem.spec.sqp_params.cnt_tolerance,
     )

@@ -35,8 +35,13 @@ from casplan.spec.errors import spec_error_from
 SCENE_FORMAT = "casplan-scene-v1"
 OBSTACLE_TYPES = ("box", "sphere", "cylinder", "capsule", "mesh")
 _TOP_KEYS = ("format", "name", "source", "robot", "obstacles")
-_NEEDED = {"box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length"),
-           "capsule": ("radius", "length"), "mesh": ("file",)}
+_NEEDED = {
+    "box": ("size",),
+    "sphere": ("radius",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "mesh": ("file",),
+}
 
 SceneListener = Callable[[str, "Obstacle"], None]
 """``listener(event, obstacle)`` with event ``"add"``, ``"remove"`` or ``"pose"``."""
@@ -55,9 +60,11 @@ def pose_matrix(xyz: Any, wxyz: Any) -> np.ndarray:
         raise ValueError(f"quaternion {list(q)} has zero norm")
     w, x, y, z = q / norm
     T = np.eye(4)
-    T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    T[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
     T[:3, 3] = t
     return T
 
@@ -102,9 +109,12 @@ class Obstacle:
     def __post_init__(self) -> None:
         where = self.source or f"obstacle '{self.name}'"
         if self.type not in OBSTACLE_TYPES:
-            raise SpecError(f"{where}.type", f"unknown obstacle type '{self.type}'"
-                            f"{did_you_mean(self.type, OBSTACLE_TYPES)}; "
-                            f"known: {', '.join(OBSTACLE_TYPES)}")
+            raise SpecError(
+                f"{where}.type",
+                f"unknown obstacle type '{self.type}'"
+                f"{did_you_mean(self.type, OBSTACLE_TYPES)}; "
+                f"known: {', '.join(OBSTACLE_TYPES)}",
+            )
         missing = [f for f in _NEEDED[self.type] if getattr(self, f) is None]
         if missing:
             raise SpecError(f"{where}.{missing[0]}", f"a {self.type} needs {', '.join(missing)}")
@@ -117,8 +127,9 @@ class Obstacle:
             if value is not None and not float(value) > 0:
                 raise SpecError(f"{where}.{key}", f"{key} must be positive, got {value}")
         if self.decomposition not in ("hull", "pieces"):
-            raise SpecError(f"{where}.decomposition", "expected 'hull' or 'pieces', got "
-                            f"'{self.decomposition}'")
+            raise SpecError(
+                f"{where}.decomposition", f"expected 'hull' or 'pieces', got '{self.decomposition}'"
+            )
         self.file = None if self.file is None else Path(self.file)
         self.T_world = check_transform(self.T_world, f"{where}.pose")
 
@@ -139,9 +150,17 @@ class Obstacle:
             file = Path(os.path.expanduser(model.file))
             file = file if file.is_absolute() else Path(base_dir) / file
             _check_mesh_file(file, model.decomposition, path)
-        return cls(model.name, model.type, size=model.size, radius=model.radius,
-                   length=model.length, file=file, decomposition=model.decomposition,
-                   T_world=T, source=path)
+        return cls(
+            model.name,
+            model.type,
+            size=model.size,
+            radius=model.radius,
+            length=model.length,
+            file=file,
+            decomposition=model.decomposition,
+            T_world=T,
+            source=path,
+        )
 
 
 def _check_mesh_file(file: Path, decomposition: str, path: str) -> None:
@@ -157,8 +176,11 @@ def _check_mesh_file(file: Path, decomposition: str, path: str) -> None:
     except Exception as err:  # trimesh raises many types on unreadable files
         raise SpecError(f"{path}.file", f"cannot read mesh file {file}: {err}") from err
     if not mesh.is_watertight:
-        raise SpecError(f"{path}.decomposition", f"mesh file {file} is not watertight, so it "
-                        "cannot be decomposed into convex pieces; use decomposition: hull")
+        raise SpecError(
+            f"{path}.decomposition",
+            f"mesh file {file} is not watertight, so it "
+            "cannot be decomposed into convex pieces; use decomposition: hull",
+        )
 
 
 class Scene:
@@ -171,8 +193,12 @@ class Scene:
         name: The scene file's ``name`` ("" when none).
     """
 
-    def __init__(self, obstacles: list[Obstacle] | None = None,
-                 robot_base_pose: np.ndarray | None = None, name: str = "") -> None:
+    def __init__(
+        self,
+        obstacles: list[Obstacle] | None = None,
+        robot_base_pose: np.ndarray | None = None,
+        name: str = "",
+    ) -> None:
         self.obstacles: list[Obstacle] = []
         self._by_name: dict[str, Obstacle] = {}
         self._listeners: list[weakref.ref | Callable[[], Any]] = []
@@ -192,8 +218,10 @@ class Scene:
 
     def __getitem__(self, name: str) -> Obstacle:
         if name not in self._by_name:
-            raise CasplanError(f"unknown obstacle '{name}'{did_you_mean(name, self.names)}; "
-                               f"the scene has: {', '.join(self.names) or 'none'}")
+            raise CasplanError(
+                f"unknown obstacle '{name}'{did_you_mean(name, self.names)}; "
+                f"the scene has: {', '.join(self.names) or 'none'}"
+            )
         return self._by_name[name]
 
     def __repr__(self) -> str:
@@ -273,16 +301,22 @@ class Scene:
             raise SpecError(where, f"expected a mapping, got {type(data).__name__}")
         for key in data:
             if key not in _TOP_KEYS:
-                raise SpecError(where, f"unknown key '{key}'{did_you_mean(str(key), _TOP_KEYS)}"
-                                f"; allowed: {', '.join(_TOP_KEYS)}")
+                raise SpecError(
+                    where,
+                    f"unknown key '{key}'{did_you_mean(str(key), _TOP_KEYS)}"
+                    f"; allowed: {', '.join(_TOP_KEYS)}",
+                )
         if data.get("format") != SCENE_FORMAT:
-            raise SpecError(f"{where}: format", f"expected '{SCENE_FORMAT}', got "
-                            f"{data.get('format')!r}")
+            raise SpecError(
+                f"{where}: format", f"expected '{SCENE_FORMAT}', got {data.get('format')!r}"
+            )
         entries = data.get("obstacles") or []
         if not isinstance(entries, list):
             raise SpecError(f"{where}: obstacles", "expected a list of obstacles")
-        scene = cls(robot_base_pose=_robot_base_pose(data.get("robot"), where),
-                    name=str(data.get("name") or ""))
+        scene = cls(
+            robot_base_pose=_robot_base_pose(data.get("robot"), where),
+            name=str(data.get("name") or ""),
+        )
         for i, entry in enumerate(entries):
             prefix = f"{where}: obstacles[{i}]"
             try:

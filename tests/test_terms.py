@@ -37,13 +37,29 @@ EXAMPLES: dict[str, dict] = {
         "pos_coeffs": [3, 2, 1],
     },
     "cart_vel": {"max_displacement": 0.05, "first_step": 0, "last_step": 4, "link": TOOL},
+    "collision": {"coeffs": [10], "dist_pen": [0.05], "continuous": False, "query_distance": 0.3,
+                  "self_collision": False},
 }
+"""Parameters of each term type for the PR2 right arm (collision: with the SCENE below).
+
+The collision example uses a sphere obstacle: the distance from a sphere to a convex hull is
+continuously differentiable outside contact, so finite differences are meaningful everywhere
+(face-face contacts between polyhedra have kinks); test_collision.py covers the other pairs."""
+
+SCENE = {"obstacles": [{"name": "ball", "type": "sphere", "radius": 0.15,
+                        "pose": {"xyz": [0.55, -0.45, 0.75]}}]}
+
+FD_STEP = {"collision": (1e-3, 5e-3)}
+"""(step, absolute tolerance) of the finite differences where the default (1e-6, 1e-6) does not
+fit: FCL (libccd GJK) distances carry ~1e-6 m of noise, so their differences need a larger step."""
 
 
 def _spec(term_type: str, role: str) -> dict:
     """A 5-step PR2 right-arm problem with the single term; the start is free."""
     entry = {"type": term_type, "params": EXAMPLES[term_type]}
+    scene = SCENE if term_type == "collision" else None
     return {
+        "scene": scene,
         "basic_info": {"n_steps": N_STEPS, "manip": "rightarm", "start_fixed": False},
         "costs": [entry] if role == "cost" else [],
         "constraints": [entry] if role == "constraint" else [],
@@ -71,7 +87,7 @@ def _dense_jacobian(problem, x) -> np.ndarray:
     return J
 
 
-def _fd_jacobian(problem, x, eps=1e-6) -> np.ndarray:
+def _fd_jacobian(problem, x, eps) -> np.ndarray:
     cols = []
     for i in range(problem.n_vars):
         e = np.zeros_like(x)
@@ -98,11 +114,12 @@ def test_jacobian_matches_finite_differences(pr2, term_type, role):
     rng = np.random.default_rng(7)
     n_checked = problem.rows.n_rows + problem.linear_A.shape[0]
     assert n_checked > 0, "the term produced no rows"
+    eps, atol = FD_STEP.get(term_type, (1e-6, 1e-6))
     for _ in range(3):
         x = _random_x(problem, rng)
         if problem.rows.n_rows:
             np.testing.assert_allclose(
-                _dense_jacobian(problem, x), _fd_jacobian(problem, x), atol=1e-6, rtol=1e-5
+                _dense_jacobian(problem, x), _fd_jacobian(problem, x, eps), atol=atol, rtol=1e-5
             )
         if problem.linear_A.shape[0]:
             linear_residual = problem.linear_A @ x - problem.linear_u

@@ -10,10 +10,18 @@ distance); ``p_a`` on A and ``p_b`` on B in the world frame; the unit normal fro
 in both regimes (when penetrating, ``p_b - p_a`` and ``d`` both flip). To first order a motion
 ``δa`` of A's witness point and ``δb`` of B's changes the distance by ``nᵀ(δb - δa)``.
 
-Sphere–sphere and sphere–capsule pairs are computed in closed form (libccd's EPA loops forever
-on near-concentric spheres); every other pair uses ``fcl.distance`` with
-``enable_signed_distance=True``, nearest points, ``GST_LIBCCD`` and a fresh ``DistanceResult``
-per query. Never pass BVH meshes here: their signed distances and points are wrong.
+Dispatch (see :mod:`casplan.collision.closed_form`):
+
+- sphere vs sphere, capsule, box, cylinder: closed form (libccd's EPA hangs on near-concentric
+  spheres, and GJK on smooth shapes leaves ~1e-4 m errors in the witness points);
+- sphere vs convex: FCL between the *centre point* and the polytope (exact), inflated by r;
+- capsule vs box or convex: FCL between the axis segment (a 3-point Convex) and the polytope,
+  inflated by r;
+- everything else: ``fcl.distance`` with ``enable_signed_distance=True``, nearest points,
+  ``GST_LIBCCD`` and a fresh ``DistanceResult`` per query (witness points of smooth shapes —
+  cylinders, capsules against each other — are good to ~1e-4 m).
+
+Never pass BVH meshes here: their signed distances and points are wrong.
 """
 
 from __future__ import annotations
@@ -23,18 +31,30 @@ from collections.abc import Callable
 import fcl
 import numpy as np
 
-SIGNED_REQUEST = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True,
-                                     gjk_solver_type=fcl.GJKSolverType.GST_LIBCCD)
+from casplan.collision.closed_form import (
+    DistanceTuple,
+    inflate,
+    point_box,
+    point_cylinder,
+    sphere_capsule,
+    sphere_sphere,
+)
+
+SIGNED_REQUEST = fcl.DistanceRequest(
+    enable_nearest_points=True,
+    enable_signed_distance=True,
+    gjk_solver_type=fcl.GJKSolverType.GST_LIBCCD,
+)
 """The request of every FCL signed-distance query."""
 _PLAIN_REQUEST = fcl.DistanceRequest()
-"""Unsigned, no points: used only to learn the geometries of a pair (closed-form cases)."""
+"""Unsigned, no points: used only to learn the geometries of a callback pair."""
 _SPHERE = fcl.NODE_TYPE.GEOM_SPHERE
 _CAPSULE = fcl.NODE_TYPE.GEOM_CAPSULE
+_ROUND = (_SPHERE, _CAPSULE)
+_POINT = fcl.Sphere(0.0)
 NORMAL_EPS = 1e-7
 """|d| [m] below which the witness points are treated as coincident (normal from collide)."""
 _Z = np.array([0.0, 0.0, 1.0])
-
-DistanceTuple = tuple[float, np.ndarray, np.ndarray]
 
 
 def fcl_transform(T: np.ndarray) -> fcl.Transform:
@@ -42,44 +62,10 @@ def fcl_transform(T: np.ndarray) -> fcl.Transform:
     return fcl.Transform(T[:3, :3], T[:3, 3])
 
 
-def sphere_sphere(c_a: np.ndarray, r_a: float, c_b: np.ndarray, r_b: float) -> DistanceTuple:
-    """Closed form: ``d = |c_b - c_a| - r_a - r_b``, points ``c_a + r_a u``, ``c_b - r_b u``.
-
-    ``u`` is the unit vector from ``c_a`` to ``c_b`` (+z for coincident centres).
-    """
-    delta = np.asarray(c_b, dtype=float) - c_a
-    dist = float(np.linalg.norm(delta))
-    u = delta / dist if dist > 1e-12 else _Z
-    return dist - r_a - r_b, c_a + r_a * u, c_b - r_b * u
-
-
-def _segment_point(p0: np.ndarray, p1: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """The point of segment ``p0 p1`` nearest to ``c``."""
-    axis = p1 - p0
-    length2 = float(axis @ axis)
-    s = 0.0 if length2 < 1e-24 else float(np.clip((c - p0) @ axis / length2, 0.0, 1.0))
-    return p0 + s * axis
-
-
-def sphere_capsule(c: np.ndarray, r: float, p0: np.ndarray, p1: np.ndarray,
-                   r_cap: float) -> DistanceTuple:
-    """Closed form sphere (centre ``c``, radius ``r``) vs capsule (segment ``p0 p1``, ``r_cap``).
-
-    Returns (d, point on the sphere, point on the capsule). When the centre lies on the axis the
-    direction is any unit vector perpendicular to it.
-    """
-    q = _segment_point(p0, p1, c)
-    delta = q - c
-    dist = float(np.linalg.norm(delta))
-    if dist > 1e-12:
-        u = delta / dist
-    else:
-        axis = p1 - p0
-        u = np.cross(axis, [1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 * np.linalg.norm(axis) \
-            else np.cross(axis, [0.0, 1.0, 0.0])
-        norm = float(np.linalg.norm(u))
-        u = u / norm if norm > 1e-12 else _Z
-    return dist - r - r_cap, c + r * u, q - r_cap * u
+def _pose(obj: fcl.CollisionObject) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = obj.getRotation(), obj.getTranslation()
+    return T
 
 
 def _capsule_ends(obj: fcl.CollisionObject, geom: fcl.Capsule) -> tuple[np.ndarray, np.ndarray]:
@@ -88,39 +74,96 @@ def _capsule_ends(obj: fcl.CollisionObject, geom: fcl.Capsule) -> tuple[np.ndarr
     return t - axis, t + axis
 
 
-def _closed_form(o1: fcl.CollisionObject, g1: object, o2: fcl.CollisionObject,
-                 g2: object) -> DistanceTuple:
-    """Sphere–sphere or sphere–capsule (either order) in closed form."""
-    if isinstance(g1, fcl.Sphere) and isinstance(g2, fcl.Sphere):
-        return sphere_sphere(o1.getTranslation(), g1.radius, o2.getTranslation(), g2.radius)
+def _fcl(o1: fcl.CollisionObject, o2: fcl.CollisionObject) -> DistanceTuple:
+    res = fcl.DistanceResult()
+    d = fcl.distance(o1, o2, SIGNED_REQUEST, res)
+    p1, p2 = res.nearest_points
+    return d, p1, p2
+
+
+def _sphere_vs(c: np.ndarray, r: float, o2: fcl.CollisionObject, g2: object) -> DistanceTuple:
+    """A sphere (centre, radius) vs another object: closed form or point query, inflated."""
+    if isinstance(g2, fcl.Sphere):
+        return sphere_sphere(c, r, o2.getTranslation(), g2.radius)
+    if isinstance(g2, fcl.Capsule):
+        return sphere_capsule(c, r, *_capsule_ends(o2, g2), g2.radius)
+    if isinstance(g2, fcl.Box):
+        found = inflate(c, r, *point_box(c, _pose(o2), np.asarray(g2.side) / 2.0))
+    elif isinstance(g2, fcl.Cylinder):
+        found = inflate(c, r, *point_cylinder(c, _pose(o2), g2.radius, g2.lz))
+    elif isinstance(g2, fcl.Convex):
+        d, _, q = _fcl(fcl.CollisionObject(_POINT, fcl.Transform(c)), o2)
+        found = inflate(c, r, d, q)
+    else:
+        found = None
+    if found is not None:
+        return found
+    return _fcl(fcl.CollisionObject(fcl.Sphere(r), fcl.Transform(c)), o2)
+
+
+def _capsule_vs(o1: fcl.CollisionObject, g1: fcl.Capsule, o2: fcl.CollisionObject) -> DistanceTuple:
+    """A capsule vs a polytope: its axis segment (3-point Convex) vs the polytope, inflated."""
+    from casplan.collision.shapes import convex_geometry
+
+    p0, p1 = _capsule_ends(o1, g1)
+    segment = fcl.CollisionObject(convex_geometry(np.array([p0, p1, (p0 + p1) / 2.0]), None))
+    d, q1, q2 = _fcl(segment, o2)
+    n = (q2 - q1) / d if abs(d) > 1e-12 else None
+    if n is None:
+        return _fcl(o1, o2)
+    return d - g1.radius, q1 + g1.radius * n, q2
+
+
+def _round_pair(
+    o1: fcl.CollisionObject, g1: object, o2: fcl.CollisionObject, g2: object
+) -> DistanceTuple:
+    """Pairs with a sphere or capsule (see the module docstring)."""
     if isinstance(g1, fcl.Sphere):
-        return sphere_capsule(o1.getTranslation(), g1.radius, *_capsule_ends(o2, g2), g2.radius)
-    d, p_sphere, p_cap = sphere_capsule(o2.getTranslation(), g2.radius, *_capsule_ends(o1, g1),
-                                        g1.radius)
-    return d, p_cap, p_sphere
+        return _sphere_vs(o1.getTranslation(), g1.radius, o2, g2)
+    if isinstance(g2, fcl.Sphere):
+        d, p2, p1 = _sphere_vs(o2.getTranslation(), g2.radius, o1, g1)
+        return d, p1, p2
+    if isinstance(g1, fcl.Capsule) and isinstance(g2, fcl.Box | fcl.Convex):
+        return _capsule_vs(o1, g1, o2)
+    if isinstance(g2, fcl.Capsule) and isinstance(g1, fcl.Box | fcl.Convex):
+        d, p2, p1 = _capsule_vs(o2, g2, o1)
+        return d, p1, p2
+    return _fcl(o1, o2)
 
 
-def pair_distance(o1: fcl.CollisionObject,
-                  o2: fcl.CollisionObject) -> tuple[float, np.ndarray, np.ndarray, object, object]:
+def pair_distance(
+    o1: fcl.CollisionObject, o2: fcl.CollisionObject, g1: object = None, g2: object = None
+) -> tuple[float, np.ndarray, np.ndarray, object, object]:
     """Signed distance of two collision objects, also usable on broadphase callback copies.
+
+    Args:
+        o1: First object (or a callback copy).
+        o2: Second object.
+        g1: o1's geometry when known (saves an identity query for spheres and capsules).
+        g2: o2's geometry when known.
 
     Returns:
         (d, p1, p2, g1, g2): distance [m], world witness points on o1 and o2, and the two
-        original Python geometry objects (the identity of callback copies).
+        original Python geometry objects (the identity of callback copies; None for non-round
+        pairs when not given).
     """
     t1, t2 = o1.getNodeType(), o2.getNodeType()
+    if t1 in _ROUND or t2 in _ROUND:
+        if g1 is None or g2 is None:
+            res = fcl.DistanceResult()
+            fcl.distance(o1, o2, _PLAIN_REQUEST, res)
+            g1, g2 = res.o1, res.o2
+        d, p1, p2 = _round_pair(o1, g1, o2, g2)
+        return d, p1, p2, g1, g2
     res = fcl.DistanceResult()
-    if (t1 == _SPHERE and t2 in (_SPHERE, _CAPSULE)) or (t1 == _CAPSULE and t2 == _SPHERE):
-        fcl.distance(o1, o2, _PLAIN_REQUEST, res)
-        d, p1, p2 = _closed_form(o1, res.o1, o2, res.o2)
-        return d, p1, p2, res.o1, res.o2
     d = fcl.distance(o1, o2, SIGNED_REQUEST, res)
     p1, p2 = res.nearest_points
-    return float(d), np.asarray(p1, dtype=float), np.asarray(p2, dtype=float), res.o1, res.o2
+    return d, p1, p2, res.o1, res.o2
 
 
-def signed_distance(geom_a: fcl.CollisionGeometry, T_a: np.ndarray,
-                    geom_b: fcl.CollisionGeometry, T_b: np.ndarray) -> DistanceTuple:
+def signed_distance(
+    geom_a: fcl.CollisionGeometry, T_a: np.ndarray, geom_b: fcl.CollisionGeometry, T_b: np.ndarray
+) -> DistanceTuple:
     """Signed distance between two geometries at world poses ``T_a``, ``T_b`` (4, 4).
 
     Returns:
@@ -128,7 +171,7 @@ def signed_distance(geom_a: fcl.CollisionGeometry, T_a: np.ndarray,
     """
     o_a = fcl.CollisionObject(geom_a, fcl_transform(np.asarray(T_a, dtype=float)))
     o_b = fcl.CollisionObject(geom_b, fcl_transform(np.asarray(T_b, dtype=float)))
-    d, p_a, p_b, _, _ = pair_distance(o_a, o_b)
+    d, p_a, p_b, _, _ = pair_distance(o_a, o_b, geom_a, geom_b)
     return d, p_a, p_b
 
 
@@ -143,9 +186,12 @@ def collide_normal(o_a: fcl.CollisionObject, o_b: fcl.CollisionObject) -> np.nda
     return n / norm if norm > 1e-12 else None
 
 
-def contact_normal(d: float, p_a: np.ndarray, p_b: np.ndarray,
-                   fallback: np.ndarray | Callable[[], np.ndarray | None] | None = None
-                   ) -> np.ndarray:
+def contact_normal(
+    d: float,
+    p_a: np.ndarray,
+    p_b: np.ndarray,
+    fallback: np.ndarray | Callable[[], np.ndarray | None] | None = None,
+) -> np.ndarray:
     """The unit normal from A to B: ``(p_b - p_a) / d``, or ``fallback`` when |d| ≈ 0.
 
     Args:

@@ -30,8 +30,11 @@ from casplan.errors import CasplanError
 SHAPE_KINDS = ("box", "sphere", "cylinder", "capsule", "convex")
 CYLINDER_SIDES = 16
 """Sides of the circumscribed polygon prism used as a cylinder's core points."""
-DEFAULT_VHACD: dict[str, Any] = {"maxConvexHulls": 16, "resolution": 100_000,
-                                 "maxNumVerticesPerCH": 64}
+DEFAULT_VHACD: dict[str, Any] = {
+    "maxConvexHulls": 16,
+    "resolution": 100_000,
+    "maxNumVerticesPerCH": 64,
+}
 """V-HACD settings for ``pieces`` (trimesh/vhacdx keyword names); part of the cache key."""
 CACHE_VERSION = 1
 CACHE_STATS = {"computed": 0, "disk_hits": 0, "memory_hits": 0}
@@ -78,6 +81,21 @@ class Shape:
         if self.kind == "capsule":
             return fcl.Capsule(*self.dims)
         return convex_geometry(self.vertices, self.faces)
+
+    def local_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centre, half extents) of a box around the shape in its own frame [m]."""
+        if self.kind == "box":
+            return np.zeros(3), np.asarray(self.dims) / 2.0
+        if self.kind in ("sphere", "cylinder", "capsule"):
+            r = self.dims[0]
+            half = (
+                r
+                if self.kind == "sphere"
+                else self.dims[1] / 2.0 + (r if self.kind == "capsule" else 0.0)
+            )
+            return np.zeros(3), np.array([r, r, half])
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        return (lo + hi) / 2.0, (hi - lo) / 2.0
 
     def aabb(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact world axis-aligned bounds (lo, hi) [m] of the shape at pose ``T`` (4, 4).
@@ -167,15 +185,20 @@ def _scale_key(scale: Any) -> list[float]:
 
 def cache_key(file_bytes: bytes, scale: Any, mode: str, vhacd: dict[str, Any] | None) -> str:
     """sha256 of the mesh bytes, the scale, the mode and (for pieces) the V-HACD settings."""
-    meta = {"v": CACHE_VERSION, "scale": _scale_key(scale), "mode": mode,
-            "vhacd": dict(sorted((vhacd or {}).items())) if mode == "pieces" else None}
+    meta = {
+        "v": CACHE_VERSION,
+        "scale": _scale_key(scale),
+        "mode": mode,
+        "vhacd": dict(sorted((vhacd or {}).items())) if mode == "pieces" else None,
+    }
     digest = hashlib.sha256(file_bytes)
     digest.update(json.dumps(meta, sort_keys=True).encode())
     return digest.hexdigest()
 
 
-def compute_convex_sets(path: Path, scale: Any, mode: str,
-                        vhacd: dict[str, Any] | None) -> list[tuple[np.ndarray, np.ndarray]]:
+def compute_convex_sets(
+    path: Path, scale: Any, mode: str, vhacd: dict[str, Any] | None
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Convex hull(s) of a mesh file: ``[(V, F)]`` for ``hull``, one per piece for ``pieces``.
 
     Raises:
@@ -200,16 +223,16 @@ def compute_convex_sets(path: Path, scale: Any, mode: str,
     hulls = [trimesh.convex.convex_hull(np.asarray(v, dtype=float)) for v in parts if len(v) >= 4]
     if not hulls:
         raise MeshError(f"mesh file {path} gave no convex piece")
-    return [(np.asarray(h.vertices, dtype=float), np.asarray(h.faces, dtype=np.int64))
-            for h in hulls]
+    return [
+        (np.asarray(h.vertices, dtype=float), np.asarray(h.faces, dtype=np.int64)) for h in hulls
+    ]
 
 
 def _read_cache(file: Path) -> list[tuple[np.ndarray, np.ndarray]] | None:
     try:
         with np.load(file) as data:
             n = int(data["count"])
-            return [(data[f"v{i}"].astype(float), data[f"f{i}"].astype(np.int64))
-                    for i in range(n)]
+            return [(data[f"v{i}"].astype(float), data[f"f{i}"].astype(np.int64)) for i in range(n)]
     except (OSError, KeyError, ValueError):
         return None
 
@@ -226,17 +249,19 @@ def _write_cache(file: Path, sets: list[tuple[np.ndarray, np.ndarray]]) -> None:
         os.replace(tmp, file)
 
 
-def convex_sets(path: str | os.PathLike, scale: Any = None, mode: str = "hull",
-                vhacd: dict[str, Any] | None = None,
-                directory: Path | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+def convex_sets(
+    path: str | os.PathLike,
+    scale: Any = None,
+    mode: str = "hull",
+    vhacd: dict[str, Any] | None = None,
+    directory: Path | None = None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Cached :func:`compute_convex_sets`: memory, then disk, then compute and store.
 
     Args:
-        path: Mesh file.
-        scale: None, a scalar or (3,) per-axis scale applied to the vertices.
-        mode: ``hull`` or ``pieces``.
-        vhacd: V-HACD settings for ``pieces`` (default :data:`DEFAULT_VHACD`).
-        directory: Cache folder (default :func:`cache_dir`).
+        path: Mesh file; ``scale``: None, a scalar or (3,) per-axis scale; ``mode``: ``hull`` or
+            ``pieces``; ``vhacd``: V-HACD settings (default :data:`DEFAULT_VHACD`);
+            ``directory``: cache folder (default :func:`cache_dir`).
 
     Raises:
         MeshError: Missing, unreadable or empty mesh; unknown mode.
@@ -270,8 +295,12 @@ def clear_memory_cache() -> None:
     _MEMORY.clear()
 
 
-def mesh_shapes(path: str | os.PathLike, scale: Any = None, mode: str = "hull",
-                vhacd: dict[str, Any] | None = None) -> list[Shape]:
+def mesh_shapes(
+    path: str | os.PathLike,
+    scale: Any = None,
+    mode: str = "hull",
+    vhacd: dict[str, Any] | None = None,
+) -> list[Shape]:
     """Convex shapes of a mesh file: one hull, or one per V-HACD piece (cached)."""
     return [convex_shape(V, F) for V, F in convex_sets(path, scale, mode, vhacd)]
 

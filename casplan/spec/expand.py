@@ -7,6 +7,7 @@ one rule per field kind, declared by each params model in its ``expand`` class v
 - ``dof``: 1 value → one per DOF of the manip; n_dof values kept; anything else is an error.
 - ``dof_exact``: exactly n_dof values (targets such as ``vals``).
 - ``xyz``: 1 value → 3 (x, y, z); 3 kept.
+- ``steps``: 1 value → one per timestep of the term (last_step − first_step + 1); that many kept.
 """
 
 from __future__ import annotations
@@ -20,16 +21,17 @@ from casplan.errors import SpecError
 
 
 def expand_values(
-    values: Sequence[float], rule: str, n_dof: int, path: str, manip: str
+    values: Sequence[float], rule: str, n_dof: int, path: str, manip: str, n_terms: int = 1
 ) -> np.ndarray:
     """Expand one list by a rule.
 
     Args:
         values: The list from the spec.
-        rule: ``dof``, ``dof_exact`` or ``xyz``.
+        rule: ``dof``, ``dof_exact``, ``xyz`` or ``steps``.
         n_dof: Number of DOFs of the manip.
         path: Spec path of the field, for the error.
         manip: The manip string, for the error.
+        n_terms: For ``steps``: the number of timesteps the term covers.
 
     Returns:
         A float array of the expanded length.
@@ -42,6 +44,8 @@ def expand_values(
         allowed, what = (1, 3), "(x, y, z)"
     elif rule == "dof":
         allowed, what = (1, n_dof), f"(one per DOF of '{manip}')"
+    elif rule == "steps":
+        allowed, what = (1, n_terms), "(one per timestep of the term)"
     elif rule == "dof_exact":
         allowed, what = (n_dof,), f"(one per DOF of '{manip}')"
     else:
@@ -54,12 +58,22 @@ def expand_values(
     return arr
 
 
-def expand_params(params: BaseModel, path: str, n_dof: int, manip: str) -> dict[str, object]:
-    """Apply a params model's ``expand`` rules; returns the fields as a dict of expanded values."""
+def expand_params(
+    params: BaseModel, path: str, n_dof: int, manip: str, n_steps: int = 1
+) -> dict[str, object]:
+    """Apply a params model's ``expand`` rules; returns the fields as a dict of expanded values.
+
+    For ``steps`` the count is ``last_step − first_step + 1`` of the params (``last_step``
+    defaulting to n_steps − 1, ``first_step`` to 0).
+    """
     rules: dict[str, str] = getattr(type(params), "expand", {})
     out: dict[str, object] = dict(params)
+    first = out.get("first_step") or 0
+    last = out.get("last_step")
+    n_terms = (n_steps - 1 if last is None else last) - first + 1
     for field_name, rule in rules.items():
         value = out.get(field_name)
         if value is not None:
-            out[field_name] = expand_values(value, rule, n_dof, f"{path}.{field_name}", manip)
+            out[field_name] = expand_values(
+                value, rule, n_dof, f"{path}.{field_name}", manip, max(n_terms, 1))
     return out

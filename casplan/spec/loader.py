@@ -116,7 +116,7 @@ def _check_init(init: InitInfo) -> None:
             "init_info.type",
             f"unknown init type '{init.type}'{hint}; known: {', '.join(INIT_TYPES)}",
         )
-    given = {k for k, v in init if v is not None and k != "type"}
+    given = {k for k, v in init if v is not None and k not in ("type", "waypoints")}
     needed = {
         "stationary": set(),
         "straight_line": {"endpoint"},
@@ -144,7 +144,7 @@ def _sqp_params(raw: RawSpec) -> SQPParams:
             raise SpecError(
                 f"solver.params.{key}", f"unknown SQP parameter{hint}; known: {', '.join(names)}"
             )
-    if raw.solver.qp not in QP_BACKENDS:
+    if raw.solver.qp not in (*QP_BACKENDS, "auto"):
         raise SpecError(
             "solver.qp",
             f"unknown QP backend '{raw.solver.qp}'"

@@ -69,6 +69,9 @@ class InitInfo(StrictModel):
     """``ik``: weights of the position error (default [1, 1, 1])."""
     rot_coeffs: list[float] | None = None
     """``ik``: weights of the rotation error (default [1, 1, 1])."""
+    waypoints: list[list[float]] = Field(default_factory=list)
+    """Multi-start: if the first init does not give a safe solution, try start → waypoint →
+    goal through each of these postures (n_dof values), the waypoint at row (n_steps − 1) // 2."""
 
 
 class RobotSpec(StrictModel):
@@ -86,6 +89,16 @@ class RobotSpec(StrictModel):
     """Start values of the manip DOFs, in the order of ``basic_info.manip``."""
     base_pose: list[float] | None = None
     """Planar base pose (x [m], y [m], yaw [rad])."""
+    collision_mode: Literal["hull", "pieces"] = "hull"
+    """Collision geometry of mesh links: one convex hull, or convex pieces (a decomposition)."""
+    collision_per_link: dict[str, Literal["hull", "pieces"]] = Field(default_factory=dict)
+    """Per-link override of ``collision_mode``."""
+    collision_urdf: str | None = None
+    """Another URDF giving the collision elements (e.g. a sphere model), relative to the spec."""
+    allow_collisions: list[tuple[str, str]] = Field(default_factory=list)
+    """Link pairs never checked (added to the ACM: adjacent links and the SRDF's pairs)."""
+    check_collisions: list[tuple[str, str]] = Field(default_factory=list)
+    """Link pairs checked even if the SRDF disables them."""
 
     @model_validator(mode="after")
     def _one_source(self) -> RobotSpec:
@@ -149,8 +162,12 @@ class SolverSpec(StrictModel):
     """The ``solver`` section: which optimizer, which QP backend, and their parameters."""
 
     type: Literal["sqp", "ipopt"] = "sqp"
-    qp: str = "osqp"
-    """QP backend of the SQP: ``osqp`` or ``clarabel``."""
+    qp: str = "auto"
+    """QP backend of the SQP: ``osqp``, ``clarabel``, or ``auto`` (Clarabel when the problem has
+    a collision term, OSQP otherwise). Measured on MotionBenchMaker Panda problems, OSQP's ADMM
+    needs thousands of iterations on the hinge-heavy QPs of collision terms (0.1–0.5 s each)
+    where Clarabel's interior point takes 13 (5 ms); OSQP is faster on smooth problems and
+    warm-starts."""
     params: dict[str, Any] = Field(default_factory=dict)
     """SQP parameters (:class:`casplan.sqp.SQPParams` fields)."""
     qp_options: dict[str, dict[str, Any]] = Field(default_factory=dict)

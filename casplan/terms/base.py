@@ -49,6 +49,12 @@ class BuildContext:
         dofs: Names of the optimized DOFs, in column order.
         kinematics: Forward kinematics of the group.
         path: Spec path of the term being built (``costs[1]``), for error messages.
+        robot: The robot.
+        scene: The obstacles (a :class:`casplan.scene.Scene`), or None.
+        shared: Objects shared by the terms of one problem (e.g. the collision world), so
+            FCL objects and compiled functions are built once.
+        fixed_steps: Waypoints whose every DOF is fixed (the start when start_fixed, steps pinned
+            by a joint target); collision terms skip or clip them.
     """
 
     x: ca.SX
@@ -57,6 +63,10 @@ class BuildContext:
     dofs: tuple[str, ...]
     kinematics: Kinematics
     path: str
+    robot: object = None
+    scene: object = None
+    shared: dict = field(default_factory=dict)
+    fixed_steps: frozenset[int] = frozenset()
 
     @property
     def n_dof(self) -> int:

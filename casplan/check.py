@@ -1,0 +1,143 @@
+"""The dense safety check of a finished trajectory.
+
+Waypoints are interpolated linearly in joint space, finely enough that between two samples no
+joint moves more than ``max_joint_step`` [rad or m] and no point of a link's collision shapes
+more than ``max_point_step`` [m]; every sample is checked against the obstacles and for
+self-collision (the ACM's pairs excepted). This is the check that decides success, independent
+of the optimizer's own linearized view (which only sees waypoints and swept hulls).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from casplan.collision.kinematics import LinkJacobians
+from casplan.collision.world import CollisionWorld
+
+
+@dataclass(frozen=True)
+class SafetyReport:
+    """What the dense check found.
+
+    Attributes:
+        safe: No sample is in collision.
+        samples: Number of samples checked.
+        first_collision: The first colliding sample, or None: ``segment`` (waypoint index t of
+            the segment t → t+1), ``fraction`` along it, ``link``, ``other``, ``depth`` [m].
+        min_clearance: The smallest distance seen within ``clearance_query`` [m] (None when
+            nothing came that close); negative when in collision.
+    """
+
+    safe: bool
+    samples: int
+    first_collision: dict | None
+    min_clearance: float | None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def describe(self) -> str:
+        if self.safe:
+            clear = "n/a" if self.min_clearance is None else f"{self.min_clearance * 1e3:.1f} mm"
+            return f"safe ({self.samples} samples, min clearance {clear})"
+        c = self.first_collision
+        return (f"in collision at segment {c['segment']} + {c['fraction']:.2f}: {c['link']} vs "
+                f"{c['other']}, depth {c['depth'] * 1e3:.1f} mm")
+
+
+def collision_world(problem) -> CollisionWorld:
+    """The problem's collision world (built on first use when it has no collision term)."""
+    world = problem.shared.get("collision_world")
+    if world is None:
+        options = problem.shared.get("collision_options", {})
+        world = CollisionWorld(problem.robot, problem.scene, **options)
+        problem.shared["collision_world"] = world
+    return world
+
+
+def _poser(problem, world: CollisionWorld) -> LinkJacobians:
+    key = "safety_poser"
+    if key not in problem.shared:
+        kin = problem.robot.kinematics(list(problem.dofs))
+        moving = [link for link in kin.moving_links() if link in world.links]
+        static = [link for link in world.links if link not in set(moving)]
+        p = kin.parameter_values()
+        world.set_link_poses({k: kin.link_transform_numeric(k, np.zeros(kin.n_dof), p)
+                              for k in static})
+        problem.shared[key] = (LinkJacobians(kin, moving, 1), p)
+    return problem.shared[key]
+
+
+def _vertices(world: CollisionWorld, links: list[str]) -> list[np.ndarray]:
+    out = []
+    for link in links:
+        pts = [s.vertices for s in world.shapes[link]]
+        out.append(np.vstack(pts) if pts else np.zeros((0, 3)))
+    return out
+
+
+def _max_point_step(T0: np.ndarray, T1: np.ndarray, verts: list[np.ndarray]) -> float:
+    worst = 0.0
+    for k, v in enumerate(verts):
+        if len(v):
+            a = v @ T0[k, :3, :3].T + T0[k, :3, 3]
+            b = v @ T1[k, :3, :3].T + T1[k, :3, 3]
+            worst = max(worst, float(np.linalg.norm(a - b, axis=1).max()))
+    return worst
+
+
+def _segment_samples(q0, q1, poser, p, verts, max_joint_step, max_point_step):
+    """(fractions, poses) of a segment sampled finely enough for both step limits."""
+    n = max(1, math.ceil(float(np.max(np.abs(q1 - q0))) / max_joint_step))
+    while True:
+        fractions = np.linspace(0.0, 1.0, n + 1)
+        poses = np.array([poser._evaluate_loop(((1 - f) * q0 + f * q1)[None], p)[0][0]
+                          for f in fractions])
+        worst = max((_max_point_step(poses[i], poses[i + 1], verts) for i in range(n)),
+                    default=0.0)
+        if worst <= max_point_step or n >= 10_000:
+            return fractions, poses
+        n = math.ceil(n * worst / max_point_step * 1.05)
+
+
+def trajectory_is_safe(trajectory, problem, max_joint_step: float = 0.01,
+                       max_point_step: float = 0.01, clearance_query: float = 0.05
+                       ) -> SafetyReport:
+    """Check a trajectory densely for collisions (obstacles and self).
+
+    Args:
+        trajectory: (n_steps, n_dof) waypoints of the problem's DOFs.
+        problem: The compiled problem (robot, scene, ACM and collision geometry).
+        max_joint_step: Largest joint change between samples [rad or m].
+        max_point_step: Largest displacement of a collision-shape point between samples [m].
+        clearance_query: Distances up to this are measured for ``min_clearance`` [m].
+    """
+    world = collision_world(problem)
+    poser, p = _poser(problem, world)
+    links = poser.links
+    verts = _vertices(world, links)
+    traj = np.asarray(trajectory, float).reshape(-1, len(problem.dofs))
+    samples, min_clear = 0, math.inf
+    segments = max(len(traj) - 1, 1)
+    for t in range(segments):
+        q0, q1 = traj[t], traj[min(t + 1, len(traj) - 1)]
+        fractions, poses = _segment_samples(q0, q1, poser, p, verts, max_joint_step,
+                                            max_point_step)
+        start = 0 if t == 0 else 1
+        for f, T in zip(fractions[start:], poses[start:], strict=True):
+            samples += 1
+            world.set_link_poses({link: T[k] for k, link in enumerate(links)})
+            found = world.contacts(clearance_query, links=links)
+            if not found:
+                continue
+            worst = min(found, key=lambda c: c.distance)
+            min_clear = min(min_clear, worst.distance)
+            if worst.distance < 0:
+                hit = {"segment": t, "fraction": float(f), "link": worst.link_a,
+                       "other": worst.name_b, "depth": float(-worst.distance)}
+                return SafetyReport(False, samples, hit, float(worst.distance))
+    clearance = None if math.isinf(min_clear) else float(min_clear)
+    return SafetyReport(True, samples, None, clearance)

@@ -1,0 +1,86 @@
+"""Link poses and point Jacobians of the collision links at every waypoint, in one CasADi call.
+
+For link L with world pose T_L(q) = [R | t] and a point p fixed in L's frame, the world point is
+p_w = R p + t and its Jacobian is
+
+    J_L(p) = ∂p_w/∂q = Σ_c ∂T_L[:3, c]/∂q · [p; 1]_c        (3 × n_dof)
+
+One mapped CasADi Function returns T_L and ∂T_L[:3, :]/∂q for every link and waypoint, so a whole
+trajectory costs one call; point Jacobians are then a small contraction in numpy.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+
+class LinkJacobians:
+    """World poses (4×4) and pose derivatives of a fixed list of links at many waypoints.
+
+    Args:
+        kinematics: The group's :class:`casplan.kinematics.Kinematics`.
+        links: The links whose poses are needed (e.g. every link with collision geometry that
+            moves with the group).
+        n_steps: Number of waypoints evaluated per call.
+    """
+
+    def __init__(self, kinematics, links: list[str], n_steps: int) -> None:
+        self.links = list(links)
+        self.index = {name: i for i, name in enumerate(self.links)}
+        self.n_dof = kinematics.n_dof
+        self.n_steps = n_steps
+        q, p = kinematics.q, kinematics.p
+        tops = [ca.vec(kinematics.link_pose(link)[:3, :]) for link in self.links]
+        flat = ca.vertcat(*tops) if tops else ca.SX(0, 1)
+        jac = ca.densify(ca.jacobian(flat, q)) if tops else ca.SX(0, self.n_dof)
+        single = ca.Function("collision_fk", [q, p], [ca.densify(flat), jac])
+        self._single = single
+        self._mapped = single.map(n_steps) if n_steps > 1 else single
+
+    def evaluate(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Poses and derivatives at every waypoint.
+
+        Args:
+            X: (n_steps, n_dof) waypoints.
+            p: Parameter values of the kinematics.
+
+        Returns:
+            T: (n_steps, n_links, 4, 4) world poses.
+            dT: (n_steps, n_links, 3, 4, n_dof) derivatives of T[:3, :] with respect to q.
+        """
+        n_steps, k = X.shape[0], len(self.links)
+        if n_steps == self.n_steps:
+            P = np.repeat(np.asarray(p, float).reshape(-1, 1), n_steps, axis=1)
+            flat, jac = self._mapped(X.T, P)
+        else:
+            return self._evaluate_loop(X, p)
+        top = np.asarray(flat).reshape(k, 4, 3, n_steps)  # rows k*12 + c*3 + r (vec is column-major)
+        T = np.zeros((n_steps, k, 4, 4))
+        T[:, :, :3, :] = np.transpose(top, (3, 0, 2, 1))
+        T[:, :, 3, 3] = 1.0
+        J = np.asarray(jac).reshape(k, 4, 3, n_steps, self.n_dof)
+        dT = np.transpose(J, (3, 0, 2, 1, 4))
+        return T, dT
+
+    def _evaluate_loop(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        parts = [self._single(x, p) for x in X]
+        k = len(self.links)
+        T = np.zeros((len(X), k, 4, 4))
+        dT = np.zeros((len(X), k, 3, 4, self.n_dof))
+        for t, (flat, jac) in enumerate(parts):
+            T[t, :, :3, :] = np.transpose(np.asarray(flat).reshape(k, 4, 3), (0, 2, 1))
+            T[t, :, 3, 3] = 1.0
+            dT[t] = np.transpose(
+                np.asarray(jac).reshape(k, 4, 3, self.n_dof), (0, 2, 1, 3))
+        return T, dT
+
+    def poses(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """(n, n_links, 4, 4) world poses only."""
+        return self.evaluate(X, p)[0]
+
+
+def point_jacobian(dT_link: np.ndarray, point_local: np.ndarray) -> np.ndarray:
+    """(3, n_dof) Jacobian of a point fixed in a link's frame, from the link's ∂T[:3, :]/∂q."""
+    homogeneous = np.append(np.asarray(point_local, float), 1.0)
+    return np.einsum("rcn,c->rn", dT_link, homogeneous)

@@ -1,0 +1,107 @@
+"""The obstacle side of a collision world: FCL objects that follow a scene.
+
+Each obstacle piece owns one FCL object (and geometry instance), moved in place when the scene
+reports a pose change; additions and removals register with, or leave, the obstacle broadphase.
+Nothing is rebuilt on a pose change, so a planner can move obstacles every control tick.
+"""
+
+from __future__ import annotations
+
+import fcl
+import numpy as np
+
+from casplan.collision.distance import fcl_transform
+from casplan.collision.pairs import ObstacleEntry
+from casplan.collision.shapes import MeshError, obstacle_shapes
+from casplan.errors import SpecError
+from casplan.scene import Obstacle, Scene
+
+
+class ObstacleSet:
+    """FCL objects and world bounds of a scene's obstacle pieces.
+
+    Args:
+        scene: The scene to follow (subscribed to).
+        owner: Shared map ``id(geometry) → entry`` (the broadphase identifies pairs with it).
+
+    Attributes:
+        entries: One entry per obstacle piece, in scene order.
+        lo: (m, 3) world AABB lower corners [m]; ``hi`` the upper corners.
+        R: (m, 3, 3) world rotations of the pieces' boxes; ``c`` (m, 3) their world centres,
+            ``h`` (m, 3) their half extents [m].
+        manager: The obstacle broadphase (``update()`` is called lazily via :meth:`manager_ready`).
+
+    Raises:
+        SpecError: For an obstacle mesh that cannot be used (at the obstacle's spec path).
+    """
+
+    def __init__(self, scene: Scene, owner: dict[int, object]) -> None:
+        self._owner = owner
+        self.entries: list[ObstacleEntry] = []
+        self.manager = fcl.DynamicAABBTreeCollisionManager()
+        objects = []
+        for obstacle in scene.obstacles:
+            objects += [e.obj for e in self._add(obstacle)]
+        self.manager.registerObjects(objects)
+        self.manager.setup()
+        self._refresh()
+        scene.subscribe(self._on_scene_event)
+
+    def _add(self, obstacle: Obstacle) -> list[ObstacleEntry]:
+        try:
+            shapes = obstacle_shapes(obstacle)
+        except MeshError as err:
+            where = obstacle.source or f"obstacle '{obstacle.name}'"
+            raise SpecError(f"{where}.file", str(err)) from err
+        added = []
+        for index, shape in enumerate(shapes):
+            geom = shape.make()
+            obj = fcl.CollisionObject(geom, fcl_transform(obstacle.T_world))
+            entry = ObstacleEntry(obstacle, index, shape, geom, obj)
+            self._owner[id(geom)] = entry
+            added.append(entry)
+        self.entries += added
+        return added
+
+    def _refresh(self) -> None:
+        """World AABBs and oriented boxes of every piece."""
+        bounds = [e.shape.aabb(e.obstacle.T_world) for e in self.entries]
+        self.lo = np.array([b[0] for b in bounds]).reshape(-1, 3)
+        self.hi = np.array([b[1] for b in bounds]).reshape(-1, 3)
+        boxes = [e.shape.local_box() for e in self.entries]
+        poses = [e.obstacle.T_world for e in self.entries]
+        self.R = np.array([T[:3, :3] for T in poses]).reshape(-1, 3, 3)
+        self.c = np.array(
+            [T[:3, :3] @ c + T[:3, 3] for T, (c, _) in zip(poses, boxes, strict=True)]
+        ).reshape(-1, 3)
+        self.h = np.array([h for _, h in boxes]).reshape(-1, 3)
+        self._dirty = True
+
+    def _on_scene_event(self, event: str, obstacle: Obstacle) -> None:
+        """Follow the scene: add, remove or move an obstacle's objects."""
+        if event == "add":
+            for entry in self._add(obstacle):
+                self.manager.registerObject(entry.obj)
+        elif event == "remove":
+            for entry in [e for e in self.entries if e.obstacle is obstacle]:
+                self.manager.unregisterObject(entry.obj)
+                self.entries.remove(entry)
+                del self._owner[id(entry.geom)]
+        else:
+            for entry in self.entries:
+                if entry.obstacle is obstacle:
+                    entry.obj.setTransform(fcl_transform(obstacle.T_world))
+        self._refresh()
+
+    def sync(self) -> None:
+        """Re-read every obstacle's ``T_world`` (after changing it without ``set_pose``)."""
+        for entry in self.entries:
+            entry.obj.setTransform(fcl_transform(entry.obstacle.T_world))
+        self._refresh()
+
+    def manager_ready(self) -> fcl.DynamicAABBTreeCollisionManager:
+        """The broadphase, updated if poses changed since the last call."""
+        if self._dirty:
+            self.manager.update()
+            self._dirty = False
+        return self.manager

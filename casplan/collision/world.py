@@ -1,0 +1,399 @@
+"""A collision world: the robot's link shapes and a scene's obstacles as FCL objects.
+
+Link poses are world poses ``T_world_link`` (4, 4) given by the caller (any FK); obstacle poses
+follow :meth:`casplan.scene.Scene.set_pose` without rebuilding anything.
+
+Two broadphases give the same pairs (a test checks it):
+
+- ``"aabb"`` (default): exact world AABBs of every link shape (from a link-frame box around its
+  core points, ``|R| h``) and obstacle piece, compared in one vectorized step, then a
+  separating-axis test of the oriented boxes (face axes); the FCL objects of link shapes are
+  only moved when a candidate pair needs them.
+- ``"fcl"``: two ``fcl.DynamicAABBTreeCollisionManager`` (links, obstacles) and a collecting
+  callback that never stops and keeps the pruning radius at the margin; callback objects are
+  copies, so pairs are mapped back through their geometry objects (each CollisionObject owns its
+  own geometry instance). FCL's AABB of a rotated object is the cube around its bounding sphere,
+  so many more pairs reach the narrow phase (about 3× slower on the Panda in a bookshelf).
+
+Self pairs (not allowed by the ACM) are enumerated once and pruned by the bounding-sphere
+bound ``|c_a - c_b| - r_a - r_b < margin`` before the narrow phase: a broadphase callback cannot
+tell links apart before a narrow-phase query, and adjacent links always overlap.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import fcl
+import numpy as np
+
+from casplan.collision.acm import AllowedCollisionMatrix
+from casplan.collision.distance import pair_distance
+from casplan.collision.obstacles import ObstacleSet
+from casplan.collision.pairs import (
+    Contact,
+    LinkEntry,
+    ObstacleEntry,
+    aabb_gap,
+    collect,
+    fallback_normal,
+    link_boxes,
+    normal_of,
+    obb_gap,
+    to_local,
+    world_boxes,
+)
+from casplan.collision.robot_geometry import LinkShape, link_shapes
+from casplan.errors import CasplanError, RobotModelError, did_you_mean
+from casplan.scene import Scene
+
+if TYPE_CHECKING:
+    from casplan.collision.swept import SweptContact
+    from casplan.robot import Robot
+
+BROADPHASES = ("aabb", "fcl")
+Poses = Mapping[str, np.ndarray]
+"""Link name → world pose ``T_world_link`` (4, 4)."""
+
+
+class CollisionWorld:
+    """FCL objects for a robot's link shapes and a scene's obstacles.
+
+    Args:
+        robot: The robot.
+        scene: The obstacles (default: an empty scene); the world subscribes to its changes.
+        links: Links to include (default: every link with collision geometry).
+        acm: Allowed collision matrix (default: adjacent links and the SRDF's pairs).
+        mode: ``hull`` or ``pieces`` for mesh links (see :func:`link_shapes`).
+        per_link: Per-link mode overrides.
+        urdf: Another URDF supplying the collision elements (e.g. a spherized model).
+        broadphase: ``aabb`` (vectorized, default) or ``fcl`` (FCL managers + callback).
+
+    Raises:
+        RobotModelError: Unknown links, unusable link meshes.
+        SpecError: Unusable obstacle meshes (at the obstacle's spec path).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        scene: Scene | None = None,
+        links: Sequence[str] | None = None,
+        acm: AllowedCollisionMatrix | None = None,
+        mode: str = "hull",
+        per_link: dict[str, str] | None = None,
+        urdf: Any = None,
+        broadphase: str = "aabb",
+    ) -> None:
+        if broadphase not in BROADPHASES:
+            raise CasplanError(f"unknown broadphase '{broadphase}'; expected aabb or fcl")
+        self.robot, self.broadphase = robot, broadphase
+        self.scene = scene if scene is not None else Scene()
+        self.acm = acm if acm is not None else AllowedCollisionMatrix(robot)
+        shapes = link_shapes(robot, mode, per_link, urdf)
+        wanted = self._check_links(links) if links is not None else list(shapes)
+        self.shapes: dict[str, list[LinkShape]] = {k: shapes[k] for k in wanted if k in shapes}
+        self.links = list(self.shapes)
+        self._owner: dict[int, LinkEntry | ObstacleEntry] = {}
+        self._build_links()
+        self._acm_version = -1
+        self._pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
+        self._obstacles = ObstacleSet(self.scene, self._owner)
+
+    def _build_links(self) -> None:
+        """Entries, per-link slices, link-frame boxes and pose arrays of the link shapes."""
+        self.entries: list[LinkEntry] = []
+        self._slots: dict[str, slice] = {}
+        for link, items in self.shapes.items():
+            start = len(self.entries)
+            for shape in items:
+                self._add_link_entry(shape)
+            self._slots[link] = slice(start, len(self.entries))
+        self._by_link = {k: self.entries[s] for k, s in self._slots.items()}
+        self._box_c, self._box_h = link_boxes([e.shape for e in self.entries])
+        self.radii = np.array([e.shape.radius for e in self.entries], dtype=float)
+        self._T = np.tile(np.eye(4), (len(self.entries), 1, 1))
+        self._stale: set[int] = set()
+        self._bounds: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.link_poses: dict[str, np.ndarray] = {k: np.eye(4) for k in self.links}
+        self._unposed = set(self.links)
+        self._robot_manager = fcl.DynamicAABBTreeCollisionManager()
+        self._robot_manager.registerObjects([e.obj for e in self.entries])
+        self._robot_manager.setup()
+
+    def _check_links(self, links: Iterable[str]) -> list[str]:
+        """Validate link names (RobotModelError with a hint for an unknown one)."""
+        names = list(links)
+        for link in names:
+            if link not in self.robot.link_names:
+                raise RobotModelError(
+                    f"unknown link '{link}' of {self.robot.name}"
+                    f"{did_you_mean(link, self.robot.link_names)}"
+                )
+        return names
+
+    def _add_link_entry(self, shape: LinkShape) -> None:
+        geom = shape.make_geometry()
+        obj = fcl.CollisionObject(geom, fcl.Transform())
+        offset = not np.array_equal(shape.T_link_shape, np.eye(4))
+        entry = LinkEntry(shape, geom, obj, len(self.entries), offset)
+        self.entries.append(entry)
+        self._owner[id(geom)] = entry
+
+    @property
+    def obstacle_entries(self) -> list[ObstacleEntry]:
+        """One entry per obstacle piece (FCL object, shape, obstacle)."""
+        return self._obstacles.entries
+
+    @property
+    def obstacle_lo(self) -> np.ndarray:
+        """(m, 3) world AABB lower corners of the obstacle pieces [m]."""
+        return self._obstacles.lo
+
+    @property
+    def obstacle_hi(self) -> np.ndarray:
+        """(m, 3) world AABB upper corners of the obstacle pieces [m]."""
+        return self._obstacles.hi
+
+    def sync_obstacles(self) -> None:
+        """Re-read every obstacle's ``T_world`` (after changing it without ``set_pose``)."""
+        self._obstacles.sync()
+
+    # ----------------------------------------------------------------------------- robot
+
+    def set_link_poses(self, poses: Poses) -> None:
+        """Place links at world poses ``T_world_link`` (4, 4); other links keep theirs.
+
+        Links of the robot without collision geometry (or not in this world) are ignored.
+        The FCL objects move lazily, when a query needs them.
+
+        Raises:
+            RobotModelError: For a name that is not a link of the robot.
+        """
+        for link, T in poses.items():
+            slots = self._slots.get(link)
+            if slots is None:
+                self._check_links([link])
+                continue
+            T = np.asarray(T, dtype=float)
+            self.link_poses[link] = T
+            self._T[slots] = T
+            self._stale.update(range(slots.start, slots.stop))
+            self._unposed.discard(link)
+        self._bounds = None
+
+    def poses_at(
+        self, q: Sequence[float] | np.ndarray, dofs: Sequence[str] | str | None = None
+    ) -> dict[str, np.ndarray]:
+        """World poses of this world's links at DOF values ``q`` (other DOFs: robot state).
+
+        Args:
+            q: Values of ``dofs`` [rad or m].
+            dofs: A DOF list or manip string (default: ``robot.active_dofs``).
+        """
+        kin = self.robot.kinematics(self.robot.active_dofs if dofs is None else dofs)
+        return {link: kin.link_transform_numeric(link, q) for link in self.links}
+
+    def _push(self, entry: LinkEntry) -> None:
+        """Move a link shape's FCL object to its current pose, if it is stale."""
+        if entry.slot in self._stale:
+            T = self._T[entry.slot]
+            Tw = T @ entry.shape.T_link_shape if entry.offset else T
+            entry.obj.setRotation(Tw[:3, :3])
+            entry.obj.setTranslation(Tw[:3, 3])
+            self._stale.discard(entry.slot)
+
+    def _check_posed(self, links: Iterable[str]) -> None:
+        missing = sorted(set(links) & self._unposed)
+        if missing:
+            raise CasplanError(f"link poses were never set for {missing}; call set_link_poses")
+
+    def link_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World (lo, hi, centre) (n_shapes, 3) of every link shape's box at the current poses."""
+        if self._bounds is None:
+            self._bounds = world_boxes(self._T, self._box_c, self._box_h)
+        return self._bounds
+
+    # ----------------------------------------------------------------------------- queries
+
+    def contacts(
+        self,
+        max_distance: float,
+        self_collision: bool = True,
+        obstacles: bool = True,
+        links: Sequence[str] | None = None,
+    ) -> list[Contact]:
+        """Every pair with signed distance below ``max_distance`` [m] at the current poses.
+
+        Args:
+            max_distance: The margin [m]; pairs with d < max_distance are returned.
+            self_collision: Include link–link pairs not allowed by the ACM.
+            obstacles: Include link–obstacle pairs.
+            links: Only pairs involving these links (self pairs: at least one of them).
+
+        Returns:
+            Contacts, obstacle pairs first, each pair once.
+        """
+        every = links is None
+        chosen = self.links if every else [k for k in self._check_links(links) if k in self._slots]
+        self._check_posed(chosen)
+        out: list[Contact] = []
+        if obstacles and self.obstacle_entries:
+            fcl_phase = self.broadphase == "fcl"
+            found = (
+                self._fcl_pairs(max_distance, chosen, every)
+                if fcl_phase
+                else self._aabb_pairs(max_distance, chosen)
+            )
+            out += [self._obstacle_contact(*item) for item in found]
+        if self_collision:
+            out += self._self_contacts(max_distance, None if links is None else set(chosen))
+        return out
+
+    def _aabb_pairs(self, margin: float, links: list[str]) -> list[tuple]:
+        """Narrow-phase results of the link–obstacle pairs whose AABBs are within ``margin``."""
+        lo, hi, c = self.link_bounds()
+        bound = aabb_gap(
+            lo[:, None, :], hi[:, None, :], self.obstacle_lo[None], self.obstacle_hi[None]
+        )
+        hits = (bound < margin) | (bound <= 0.0)
+        if len(links) != len(self.links):
+            keep = np.zeros(len(self.entries), dtype=bool)
+            for link in links:
+                keep[self._slots[link]] = True
+            hits &= keep[:, None]
+        I, J = np.nonzero(hits)
+        if I.size > 3:  # the box test costs about two narrow-phase queries
+            box = obb_gap(
+                self._T[I, :3, :3],
+                c[I],
+                self._box_h[I],
+                self._obstacles.R[J],
+                self._obstacles.c[J],
+                self._obstacles.h[J],
+            )
+            near = (box < margin) | (box <= 0.0)
+            I, J = I[near], J[near]
+        found = []
+        for i, j in zip(I.tolist(), J.tolist(), strict=True):
+            entry, other = self.entries[i], self.obstacle_entries[j]
+            self._push(entry)
+            d, p1, p2, g1, g2 = pair_distance(entry.obj, other.obj, entry.geom, other.geom)
+            if d < margin:
+                found.append((g1, g2, d, p1, p2))
+        return found
+
+    def _fcl_pairs(self, margin: float, links: list[str], every: bool) -> list[tuple]:
+        """Narrow-phase results of the FCL broadphase (managers and a collecting callback)."""
+        for entry in self.entries:
+            self._push(entry)
+        self._robot_manager.update()
+        obstacles = self._obstacles.manager_ready()
+        found: list[tuple] = []
+        if every:
+            self._robot_manager.distance(obstacles, (margin, found), collect)
+        else:
+            for entry in (e for k in links for e in self._by_link[k]):
+                obstacles.distance(entry.obj, (margin, found), collect)
+        return found
+
+    def _obstacle_contact(self, g1: Any, g2: Any, d: float, p1: Any, p2: Any) -> Contact:
+        a, b = self._owner[id(g1)], self._owner[id(g2)]
+        if isinstance(a, ObstacleEntry):
+            a, b, p1, p2 = b, a, p2, p1
+        n = normal_of(d, p1, p2, lambda: fallback_normal(a.obj, b.obj))
+        local = to_local(self.link_poses[a.shape.link], p1)
+        head = (a.shape.link, b.obstacle.name, False, a.shape.index, b.index)
+        return Contact(*head, d, p1, p2, n, local, None)
+
+    def _self_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Entry index pairs (i < j) of different links not allowed by the ACM (cached)."""
+        if self._acm_version != self.acm.version:
+            links = [e.shape.link for e in self.entries]
+            pairs = [
+                (i, j)
+                for i in range(len(links))
+                for j in range(i + 1, len(links))
+                if links[i] != links[j] and not self.acm.is_allowed(links[i], links[j])
+            ]
+            arr = np.array(pairs, dtype=int).reshape(-1, 2)
+            self._pairs = (arr[:, 0], arr[:, 1])
+            self._radius_sums = self.radii[arr[:, 0]] + self.radii[arr[:, 1]]
+            self._acm_version = self.acm.version
+        return self._pairs
+
+    def _self_contacts(self, margin: float, links: set[str] | None) -> list[Contact]:
+        I, J = self._self_pairs()
+        if I.size == 0:
+            return []
+        c = self.link_bounds()[2]
+        dc = c[I] - c[J]
+        reach = self._radius_sums + margin  # |c_i - c_j| - r_i - r_j < margin, squared
+        hits = np.flatnonzero((np.einsum("ij,ij->i", dc, dc) < reach * reach) & (reach > 0.0))
+        out = []
+        for i, j in zip(I[hits].tolist(), J[hits].tolist(), strict=True):
+            a, b = self.entries[i], self.entries[j]
+            if links is not None and a.shape.link not in links and b.shape.link not in links:
+                continue
+            self._push(a)
+            self._push(b)
+            d, p1, p2, _, _ = pair_distance(a.obj, b.obj, a.geom, b.geom)
+            if d < margin:
+                n = normal_of(d, p1, p2, lambda a=a, b=b: fallback_normal(a.obj, b.obj))
+                Ta, Tb = self.link_poses[a.shape.link], self.link_poses[b.shape.link]
+                head = (a.shape.link, b.shape.link, True, a.shape.index, b.shape.index)
+                out.append(Contact(*head, d, p1, p2, n, to_local(Ta, p1), to_local(Tb, p2)))
+        return out
+
+    def swept_contacts(
+        self,
+        poses0: Poses,
+        poses1: Poses,
+        max_distance: float,
+        links: Sequence[str] | None = None,
+    ) -> list[SweptContact]:
+        """Swept-hull contacts of link shapes moving from ``poses0`` to ``poses1`` vs obstacles.
+
+        See :func:`casplan.collision.swept.swept_contacts` (the world's own link poses are not
+        changed).
+        """
+        from casplan.collision.swept import swept_contacts
+
+        return swept_contacts(self, poses0, poses1, max_distance, links)
+
+    def first_collision(
+        self,
+        poses: Poses | None = None,
+        threshold: float = 0.0,
+        self_collision: bool = True,
+        obstacles: bool = True,
+    ) -> Contact | None:
+        """The deepest pair with d < ``threshold`` [m] (after setting ``poses``), or None."""
+        if poses is not None:
+            self.set_link_poses(poses)
+        found = self.contacts(threshold, self_collision=self_collision, obstacles=obstacles)
+        return min(found, key=lambda c: c.distance) if found else None
+
+    def in_collision(
+        self, poses: Poses | None = None, threshold: float = 0.0, self_collision: bool = True
+    ) -> bool:
+        """True when some pair is closer than ``threshold`` [m] (default: penetrating)."""
+        return self.first_collision(poses, threshold, self_collision) is not None
+
+    def min_distance(
+        self,
+        poses: Poses | None = None,
+        max_distance: float = math.inf,
+        self_collision: bool = True,
+        obstacles: bool = True,
+    ) -> Contact | None:
+        """The closest checked pair within ``max_distance`` [m] (default: all pairs), or None."""
+        return self.first_collision(poses, max_distance, self_collision, obstacles)
+
+    def __repr__(self) -> str:
+        return (
+            f"CollisionWorld({self.robot.name!r}, {len(self.links)} links, "
+            f"{len(self.entries)} shapes, {len(self.obstacle_entries)} obstacle pieces)"
+        )

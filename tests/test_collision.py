@@ -1,0 +1,137 @@
+"""The collision term in problems: pushing a path clear, the safety check, ACM edits, roles."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+import casplan
+from casplan import SpecError, StartInCollisionWarning
+from casplan.check import collision_world, trajectory_is_safe
+
+from .conftest import JOINT_START, JOINT_TARGET, SPECS
+
+TABLE = {"name": "table", "type": "box", "size": [1.7, 1.1, 0.02],
+         "pose": {"xyz": [1.1, 0.0, 0.635], "wxyz": [1, 0, 0, 0]}}
+
+
+def _spec(obstacles, costs=None, constraints=None, n_steps=10, torso=0.3, init=None):
+    return {
+        "robot": {"model": "pr2", "start": JOINT_START,
+                  "joint_values": {"torso_lift_joint": torso}},
+        "scene": {"obstacles": obstacles},
+        "basic_info": {"n_steps": n_steps, "manip": "rightarm"},
+        "costs": costs if costs is not None else [
+            {"type": "joint_vel", "params": {"coeffs": [1]}},
+            {"type": "collision", "params": {"coeffs": [20], "dist_pen": [0.025]}}],
+        "constraints": constraints if constraints is not None else [
+            {"type": "joint", "params": {"vals": JOINT_TARGET}}],
+        "init_info": init or {"type": "straight_line", "endpoint": JOINT_TARGET},
+    }
+
+
+def _midway_box(size=(0.12, 0.12, 0.12)) -> dict:
+    """A box around the gripper at the middle of the straight-line path."""
+    robot = casplan.Robot.load("pr2")
+    robot.set_joint_values([0.3], ["torso_lift_joint"])
+    mid = (np.asarray(JOINT_START) + np.asarray(JOINT_TARGET)) / 2
+    T = robot.kinematics("rightarm").link_transform_numeric("r_wrist_roll_link", mid)
+    return {"name": "block", "type": "box", "size": list(size),
+            "pose": {"xyz": T[:3, 3].tolist(), "wxyz": [1, 0, 0, 0]}}
+
+
+def test_tutorial_with_table_is_solved_and_safe():
+    result = casplan.solve(casplan.compile(SPECS / "pr2_arm_to_joint_target_table.yaml"))
+    assert result.converged and result.safe and result.success
+    assert result.safety["min_clearance"] > 0
+
+
+def test_a_straight_line_through_a_box_is_pushed_clear():
+    problem = casplan.compile(_spec([_midway_box()]))
+    assert not trajectory_is_safe(problem.x_init, problem).safe
+    result = casplan.solve(problem)
+    assert result.safe, result.safety
+    assert result.success
+
+
+def test_safety_check_catches_tunnelling_through_a_thin_wall(pr2):
+    """Two waypoints on either side of a 1 cm wall: both collision-free, the motion is not."""
+    kin = pr2.kinematics("rightarm")
+    a, b = np.asarray(JOINT_START), np.asarray(JOINT_TARGET)
+    pa = kin.link_transform_numeric("r_gripper_tool_frame", a)[:3, 3]
+    pb = kin.link_transform_numeric("r_gripper_tool_frame", b)[:3, 3]
+    mid = (pa + pb) / 2
+    wall = {"name": "wall", "type": "box", "size": [0.01, 0.3, 0.3],
+            "pose": {"xyz": mid.tolist(), "wxyz": [1, 0, 0, 0]}}
+    assert min(pa[0], pb[0]) < mid[0] < max(pa[0], pb[0])
+    spec = _spec([wall], costs=[], torso=0.0, n_steps=2)
+    problem = casplan.compile(spec, pr2)
+    world = collision_world(problem)
+    for q in (a, b):
+        poses = world.poses_at(q, "rightarm")
+        assert world.first_collision(poses, self_collision=False) is None
+    report = trajectory_is_safe(np.vstack([a, b]), problem)
+    assert not report.safe
+    assert report.first_collision["other"] == "wall"
+    assert report.first_collision["depth"] > 0
+
+
+def test_collision_as_a_constraint_counts_violations():
+    spec = _spec([_midway_box()], costs=[{"type": "joint_vel", "params": {"coeffs": [1]}}],
+                 constraints=[{"type": "joint", "params": {"vals": JOINT_TARGET}},
+                              {"type": "collision", "params": {"coeffs": [1],
+                                                               "dist_pen": [0.02]}}])
+    problem = casplan.compile(spec)
+    assert "collision" in {t.type for t in problem.terms if t.role == "constraint"}
+    result = casplan.solve(problem)
+    assert "collision" in result.violations
+    assert result.success == (result.violations["collision"] <= 1e-4 and result.safe)
+    assert result.safe
+
+
+def test_start_in_collision_is_reported_by_name_and_depth():
+    robot = casplan.Robot.load("pr2")
+    robot.set_joint_values([0.3], ["torso_lift_joint"])
+    T = robot.kinematics("rightarm").link_transform_numeric("r_forearm_link", JOINT_START)
+    blob = {"name": "blob", "type": "sphere", "radius": 0.05,
+            "pose": {"xyz": T[:3, 3].tolist()}}
+    with pytest.warns(StartInCollisionWarning, match=r"start is in collision: r_\w+ vs blob, depth \d"):
+        problem = casplan.compile(_spec([blob]))
+    result = casplan.solve(problem)
+    assert result.safe is False and not result.success
+
+
+def test_acm_edits_from_the_spec(request_dict):
+    spec = _spec([TABLE])
+    spec["robot"]["allow_collisions"] = [["r_forearm_link", "tabel"]]
+    with pytest.raises(SpecError) as err:
+        casplan.compile(spec)
+    assert err.value.path == "robot.allow_collisions[0]"
+    spec["robot"]["allow_collisions"] = [["r_elbow_flex_link", "base_link"]]
+    problem = casplan.compile(spec)
+    assert problem.shared["collision_world"].acm.is_allowed("base_link", "r_elbow_flex_link")
+
+
+def test_multi_init_records_the_attempts():
+    problem = casplan.compile(_spec([_midway_box((0.3, 0.3, 0.3))]))
+    waypoint = [-0.5, 0.8, -1.5, -1.2, -1.0, -1.0, 3.0]
+    result = casplan.solve(problem, waypoints=[waypoint])
+    assert 1 <= len(result.attempts) <= 2
+    assert result.attempts[0]["init"] == "straight_line"
+    assert result.init == result.attempts[-1]["init"]
+    if len(result.attempts) == 2:
+        assert not result.attempts[0]["success"]
+
+
+def test_collision_coeff_lengths_follow_the_steps_rule():
+    spec = _spec([TABLE])
+    spec["costs"][1]["params"]["coeffs"] = [20, 20, 20]
+    with pytest.raises(SpecError) as err:
+        casplan.compile(spec)
+    assert err.value.path == "costs[1].params.coeffs"
+    assert "one per timestep" in str(err.value)
+    spec = copy.deepcopy(_spec([TABLE]))
+    spec["costs"][1]["params"]["coeffs"] = [20.0] * 10
+    casplan.compile(spec)

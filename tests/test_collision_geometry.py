@@ -1,0 +1,646 @@
+"""Tests of casplan.scene and casplan.collision: signed distances, shapes, the ACM, the hull
+cache, collision worlds (discrete and swept) and scene files."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import fcl
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from casplan import Robot
+from casplan.collision import (
+    AllowedCollisionMatrix,
+    CollisionWorld,
+    clear_memory_cache,
+    contact_normal,
+    convex_geometry,
+    convex_sets,
+    link_shapes,
+    pair_distance,
+    signed_distance,
+    swept_object,
+)
+from casplan.collision import shapes as shapes_module
+from casplan.errors import RobotModelError, SpecError
+from casplan.scene import Obstacle, Scene
+from casplan.spec.models import SceneSpec
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+if not SHARED.is_dir():
+    SHARED = Path("/work/shared")
+PANDA = SHARED / "bench" / "robots" / "panda"
+SCENES = SHARED / "scenes" / "trajopt"
+PR2_START = [-1.832, -0.332, -1.011, -1.437, -1.1, -2.106, 3.074]
+PR2_TARGET = [0.062, 1.287, 0.1, -1.554, -3.011, -0.268, 2.988]
+ARM = [f"panda_joint{i}" for i in range(1, 8)]
+READY = [0, -0.785, 0, -2.356, 0, 1.571, 0.785]
+
+
+def pose(R: np.ndarray | None = None, t: tuple | np.ndarray = (0.0, 0.0, 0.0)) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.eye(3) if R is None else R
+    T[:3, 3] = t
+    return T
+
+
+def rot(seed: int) -> np.ndarray:
+    return Rotation.random(random_state=seed).as_matrix()
+
+
+@pytest.fixture(scope="module")
+def panda() -> Robot:
+    return Robot.load(PANDA / "panda.urdf")
+
+
+@pytest.fixture(scope="module")
+def pr2() -> Robot:
+    return Robot.load("pr2")
+
+
+@pytest.fixture(scope="module")
+def panda_hull(panda: Robot):
+    """The Panda link4 convex hull shape."""
+    return link_shapes(panda)["panda_link4"][0].shape
+
+
+@pytest.fixture(scope="module")
+def shelf_world(panda: Robot) -> CollisionWorld:
+    """Panda hulls vs a small shelf of boxes and a cylinder, close to the arm."""
+    scene = Scene()
+    for name, size, t in [
+        ("back", (0.05, 0.8, 0.8), (0.55, 0, 0.4)),
+        ("board", (0.4, 0.8, 0.02), (0.45, 0, 0.45)),
+        ("floor", (1.2, 1.2, 0.02), (0.3, 0, -0.02)),
+    ]:
+        scene.add(Obstacle(name, "box", size=size, T_world=pose(t=t)))
+    scene.add(
+        Obstacle(
+            "can", "cylinder", radius=0.04, length=0.2, T_world=pose(rot(3), (0.35, 0.25, 0.6))
+        )
+    )
+    return CollisionWorld(panda, scene)
+
+
+# ----------------------------------------------------------------------------- signed distance
+
+
+def test_sphere_sphere_closed_form_including_coincident_centres() -> None:
+    d, pa, pb = signed_distance(fcl.Sphere(0.1), pose(), fcl.Sphere(0.2), pose(t=(1.0, 0, 0)))
+    assert d == pytest.approx(0.7)
+    np.testing.assert_allclose(pa, [0.1, 0, 0])
+    np.testing.assert_allclose(pb, [0.8, 0, 0])
+    d, pa, pb = signed_distance(fcl.Sphere(0.1), pose(), fcl.Sphere(0.2), pose(t=(0.2, 0, 0)))
+    assert d == pytest.approx(-0.1)
+    np.testing.assert_allclose(contact_normal(d, pa, pb), [1, 0, 0], atol=1e-12)
+    for offset in (0.0, 1e-3):  # libccd's EPA would hang here
+        d, pa, pb = signed_distance(
+            fcl.Sphere(0.1), pose(), fcl.Sphere(0.2), pose(t=(offset, 0, 0))
+        )
+        assert d == pytest.approx(offset - 0.3)
+        assert np.linalg.norm(pb - pa) == pytest.approx(abs(d))
+
+
+def test_box_sphere_witness_points_on_surfaces() -> None:
+    d, pa, pb = signed_distance(
+        fcl.Box(1, 1, 1), pose(rot(1)), fcl.Sphere(0.1), pose(t=rot(1) @ [1.0, 0, 0])
+    )
+    assert d == pytest.approx(0.4, abs=1e-6)  # libccd GJK tolerance when separated
+    np.testing.assert_allclose(rot(1).T @ pa, [0.5, 0, 0], atol=1e-6)
+    assert np.linalg.norm(pb - rot(1) @ [1.0, 0, 0]) == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize(("x", "expected"), [(1.5, 0.5), (0.8, -0.2), (1.0, 0.0)])
+def test_box_box_separated_and_penetrating(x: float, expected: float) -> None:
+    d, pa, pb = signed_distance(fcl.Box(1, 1, 1), pose(), fcl.Box(1, 1, 1), pose(t=(x, 0.1, 0)))
+    assert d == pytest.approx(expected, abs=1e-6)
+    if abs(expected) > 1e-6:
+        np.testing.assert_allclose(contact_normal(d, pa, pb), [1, 0, 0], atol=1e-6)
+        assert pa[0] == pytest.approx(0.5, abs=1e-6)
+        assert pb[0] == pytest.approx(x - 0.5, abs=1e-6)
+
+
+def test_capsule_in_box_minimum_translation() -> None:
+    """Capsule along x, radius 0.1, centre 0.05 below the box's y = 0.5 face: depth 0.15 along y
+    (libccd's MPR collide would report a wrong, larger depth)."""
+    Ry = Rotation.from_euler("y", 90, degrees=True).as_matrix()
+    d, pa, pb = signed_distance(
+        fcl.Box(2, 1, 2), pose(), fcl.Capsule(0.1, 1.0), pose(Ry, (0, 0.45, 0))
+    )
+    assert d == pytest.approx(-0.15, abs=1e-6)
+    np.testing.assert_allclose(
+        contact_normal(d, pa, pb), [0, 1, 0], atol=1e-9
+    )  # moving B along +n separates
+
+
+def test_convex_box_matches_box_box() -> None:
+    cube = trimesh.creation.box((1, 1, 1))
+    convex = convex_geometry(cube.vertices, cube.faces)
+    for x in (1.3, 0.9):
+        T = pose(t=(x, 0.2, -0.1))
+        d_conv = signed_distance(convex, pose(), fcl.Box(1, 1, 1), T)[0]
+        d_box = signed_distance(fcl.Box(1, 1, 1), pose(), fcl.Box(1, 1, 1), T)[0]
+        assert d_conv == pytest.approx(d_box, abs=1e-6)
+
+
+def test_normal_matches_collide_normal_and_zero_distance_fallback() -> None:
+    oa = fcl.CollisionObject(fcl.Box(1, 1, 1), fcl.Transform(rot(5), np.zeros(3)))
+    ob = fcl.CollisionObject(
+        fcl.Box(0.5, 0.5, 0.5), fcl.Transform(rot(6), np.array([0.6, 0.2, 0.1]))
+    )
+    d, pa, pb, _, _ = pair_distance(oa, ob)
+    assert d < 0
+    n = contact_normal(d, pa, pb)
+    assert np.linalg.norm(n) == pytest.approx(1.0)
+    assert n @ (ob.getTranslation() - oa.getTranslation()) > 0  # from a toward b
+    np.testing.assert_allclose(
+        contact_normal(0.0, pa, pa, lambda: np.array([0, 2.0, 0])), [0, 1, 0]
+    )
+
+
+# ----------------------------------------------------------------------------- finite differences
+
+
+def _moved(T: np.ndarray, omega: np.ndarray, v: np.ndarray, eps: float) -> np.ndarray:
+    """T moved by a rotation eps*omega about its own origin and a translation eps*v."""
+    out = T.copy()
+    out[:3, :3] = Rotation.from_rotvec(eps * omega).as_matrix() @ T[:3, :3]
+    out[:3, 3] = T[:3, 3] + eps * v
+    return out
+
+
+def _pairs(panda_hull):
+    hull = panda_hull.make
+    return [
+        ("box-box sep", lambda: fcl.Box(0.4, 0.3, 0.2), lambda: fcl.Box(0.3, 0.2, 0.5), 0.55),
+        ("box-box pen", lambda: fcl.Box(0.4, 0.3, 0.2), lambda: fcl.Box(0.3, 0.2, 0.5), 0.2),
+        ("hull-box sep", hull, lambda: fcl.Box(0.2, 0.2, 0.2), 0.35),
+        ("hull-box pen", hull, lambda: fcl.Box(0.2, 0.2, 0.2), 0.1),
+        ("sphere-box pen", lambda: fcl.Sphere(0.1), lambda: fcl.Box(0.3, 0.3, 0.3), 0.2),
+        ("sphere-sphere sep", lambda: fcl.Sphere(0.1), lambda: fcl.Sphere(0.15), 0.4),
+        ("sphere-sphere pen", lambda: fcl.Sphere(0.1), lambda: fcl.Sphere(0.15), 0.1),
+        ("sphere-hull sep", lambda: fcl.Sphere(0.05), hull, 0.3),
+        ("capsule-sphere pen", lambda: fcl.Capsule(0.05, 0.3), lambda: fcl.Sphere(0.1), 0.1),
+    ]
+
+
+def test_witness_point_gradient_matches_finite_differences(panda_hull) -> None:
+    """d(Δ) ≈ d + nᵀ(δp_b − δp_a): move B (translation + rotation) and A, compare to FD."""
+    rng = np.random.default_rng(0)
+    eps = 1e-5
+    for name, make_a, make_b, offset in _pairs(panda_hull):
+        for trial in range(3):
+            ga, gb = make_a(), make_b()
+            Ta = pose(rot(trial), rng.normal(size=3) * 0.01)
+            Tb = pose(
+                rot(trial + 7),
+                Ta[:3, 3] + offset * Rotation.random(random_state=trial + 20).apply([1.0, 0, 0]),
+            )
+            d, pa, pb = signed_distance(ga, Ta, gb, Tb)
+            assert (d < 0) == ("pen" in name), (name, d)
+            n = contact_normal(d, pa, pb)
+            omega, v = rng.normal(size=3), rng.normal(size=3)
+            for which, sign in (("b", 1.0), ("a", -1.0)):
+                T0 = Tb if which == "b" else Ta
+                p = pb if which == "b" else pa
+                predicted = sign * n @ (v + np.cross(omega, p - T0[:3, 3]))
+                args = [ga, Ta, gb, Tb]
+                idx = 3 if which == "b" else 1
+                args[idx] = _moved(T0, omega, v, eps)
+                d_plus = signed_distance(*args)[0]
+                args[idx] = _moved(T0, omega, v, -eps)
+                d_minus = signed_distance(*args)[0]
+                fd = (d_plus - d_minus) / (2 * eps)
+                assert fd == pytest.approx(predicted, abs=2e-3), (name, trial, which)
+
+
+# ----------------------------------------------------------------------------- swept hulls
+
+
+def test_point_cloud_convex_equals_trimesh_hull(panda_hull) -> None:
+    """The point-cloud Convex (one dummy face) gives the distance of the real convex hull."""
+    rng = np.random.default_rng(1)
+    V = panda_hull.vertices
+    for trial in range(40):
+        T0, T1 = (
+            pose(rot(trial), rng.normal(size=3) * 0.05),
+            pose(rot(trial + 100), rng.normal(size=3) * 0.1),
+        )
+        W = np.vstack([V @ T0[:3, :3].T + T0[:3, 3], V @ T1[:3, :3].T + T1[:3, 3]])
+        hull = trimesh.convex.convex_hull(W)
+        box_T = pose(rot(trial + 200), rng.normal(size=3) * 0.25)
+        box = fcl.CollisionObject(
+            fcl.Box(0.2, 0.3, 0.1), fcl.Transform(box_T[:3, :3], box_T[:3, 3])
+        )
+        cloud = fcl.CollisionObject(convex_geometry(W, None))
+        real = fcl.CollisionObject(convex_geometry(hull.vertices, hull.faces))
+        d_cloud = pair_distance(cloud, box)[0]
+        d_real = pair_distance(real, box)[0]
+        assert d_cloud == pytest.approx(d_real, abs=1e-6), trial
+
+
+def test_swept_sphere_is_the_capsule_between_centres() -> None:
+    obj, rest = swept_object(np.array([[0.0, 0, 0]]), np.array([[1.0, 0, 0]]), 0.1)
+    assert rest == 0.0
+    box = fcl.CollisionObject(fcl.Box(0.2, 0.2, 0.2), fcl.Transform(np.array([0.5, 0.5, 0])))
+    assert pair_distance(obj, box)[0] == pytest.approx(0.3, abs=1e-6)
+    ball = fcl.CollisionObject(fcl.Sphere(0.1), fcl.Transform(np.array([0.5, 0.1, 0])))
+    assert pair_distance(obj, ball)[0] == pytest.approx(-0.1)
+
+
+def _brute_swept(world: CollisionWorld, P0: dict, P1: dict, margin: float) -> dict:
+    """Swept distance of every (link, shape, obstacle) pair, no prefilter."""
+    out = {}
+    for link in P0:
+        for s in world.shapes[link]:
+            V0 = s.vertices @ P0[link][:3, :3].T + P0[link][:3, 3]
+            V1 = s.vertices @ P1[link][:3, :3].T + P1[link][:3, 3]
+            obj, rest = swept_object(V0, V1, s.inflate)
+            for o in world.obstacle_entries:
+                d = pair_distance(obj, o.obj)[0] - rest
+                if d < margin:
+                    out[(link, s.index, o.obstacle.name)] = d
+    return out
+
+
+def test_prefilter_never_skips_a_close_swept_pair(
+    panda: Robot, shelf_world: CollisionWorld
+) -> None:
+    rng = np.random.default_rng(2)
+    kin = panda.kinematics(ARM)
+    lower, upper = panda.dof_limits(ARM)
+    links = [k for k in shelf_world.links if k != "panda_link0"]
+    margin = 0.05
+    for _ in range(12):
+        q0 = rng.uniform(lower, upper)
+        q1 = q0 + rng.normal(size=7) * 0.15
+        P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
+        P1 = {k: kin.link_transform_numeric(k, q1) for k in links}
+        got = {(c.link, c.shape, c.obstacle): c for c in shelf_world.swept_contacts(P0, P1, margin)}
+        want = _brute_swept(shelf_world, P0, P1, margin)
+        assert set(got) == set(want)
+        for key, d in want.items():
+            c = got[key]
+            assert c.distance == pytest.approx(d, abs=1e-6)
+            assert c.distance <= min(c.distance0, c.distance1) + 1e-6
+            delta = np.max(
+                np.linalg.norm(
+                    shelf_world.shapes[key[0]][key[1]].vertices
+                    @ (P1[key[0]][:3, :3] - P0[key[0]][:3, :3]).T
+                    + (P1[key[0]][:3, 3] - P0[key[0]][:3, 3]),
+                    axis=1,
+                )
+            )
+            assert max(c.distance0, c.distance1) - delta <= c.distance + 1e-6  # the bound holds
+
+
+CUBE_URDF = """<robot name="cube"><link name="root"/>
+<link name="cube"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+<joint name="slide" type="prismatic"><parent link="root"/><child link="cube"/>
+<axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"""
+
+
+def test_swept_alpha_and_support_points(tmp_path: Path) -> None:
+    """A 0.1 m cube moving toward (α = 1), away from (α = 0) and along (0 < α < 1) a wall."""
+    (tmp_path / "cube.urdf").write_text(CUBE_URDF)
+    robot = Robot.load(tmp_path / "cube.urdf")
+    scene = Scene([Obstacle("wall", "box", size=(0.1, 2, 2), T_world=pose(t=(1.0, 0, 0)))])
+    world = CollisionWorld(robot, scene)
+    near, far, side = pose(t=(0.8, 0, 0)), pose(t=(0.5, 0, 0)), pose(t=(0.8, 0.3, 0))
+    for T0, T1, alpha in [(far, near, 1.0), (near, far, 0.0)]:
+        (c,) = world.swept_contacts({"cube": T0}, {"cube": T1}, 0.2)
+        assert c.distance == pytest.approx(0.1, abs=1e-6)
+        assert c.alpha == alpha
+        np.testing.assert_allclose(c.normal, [1, 0, 0], atol=1e-6)
+        np.testing.assert_allclose(c.p0_local, [0.05, 0, 0], atol=1e-9)  # the face's centre
+        assert sorted([c.distance0, c.distance1]) == pytest.approx([0.1, 0.4], abs=1e-6)
+    (c,) = world.swept_contacts({"cube": near}, {"cube": side}, 0.2)
+    assert 0.0 < c.alpha < 1.0
+    np.testing.assert_allclose(c.p0_local, [0.05, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(c.p1_local, [0.05, 0, 0], atol=1e-9)
+    assert c.point_link[0] == pytest.approx(0.85, abs=1e-6)
+
+
+# ----------------------------------------------------------------------------- ACM
+
+
+def test_acm_adjacency_srdf_and_overrides(panda: Robot) -> None:
+    acm = AllowedCollisionMatrix(panda)
+    assert acm.is_allowed("panda_link1", "panda_link2")
+    assert acm.is_allowed("panda_link7", "panda_hand")  # via the fixed link8
+    assert acm.is_allowed("panda_link7", "panda_leftfinger")  # neighbour of the rigid hand
+    assert not acm.is_allowed("panda_link1", "panda_link5")
+    srdf_only = [
+        tuple(p)
+        for p in panda.disabled_collision_pairs
+        if not AllowedCollisionMatrix(panda, use_srdf=False).is_allowed(*p)
+    ]
+    assert srdf_only and all(acm.is_allowed(*p) for p in srdf_only)
+    assert not acm.is_allowed("panda_link5", "panda_link7")
+    acm.allow("panda_link5", "panda_link7")
+    assert acm.is_allowed("panda_link7", "panda_link5")
+    acm.disallow("panda_link1", "panda_link2")
+    assert not acm.is_allowed("panda_link1", "panda_link2")
+    with pytest.raises(RobotModelError, match=r"unknown link 'panda_lnk3'.*panda_link3"):
+        acm.is_allowed("panda_lnk3", "panda_link1")
+
+
+def test_world_skips_allowed_pairs(panda: Robot) -> None:
+    world = CollisionWorld(panda)
+    world.set_link_poses(world.poses_at(READY, ARM))
+    found = world.contacts(0.5, obstacles=False)
+    assert found and all(not world.acm.is_allowed(c.link_a, c.name_b) for c in found)
+    assert not any({c.link_a, c.name_b} == {"panda_link6", "panda_link7"} for c in found)
+
+
+# ----------------------------------------------------------------------------- hull cache
+
+
+def test_hull_cache_second_load_does_not_recompute(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("CASPLAN_CACHE_DIR", str(tmp_path))
+    mesh = PANDA / "meshes" / "collision" / "link3.obj"
+    clear_memory_cache()
+    before = dict(shapes_module.CACHE_STATS)
+    first = convex_sets(mesh, scale=[1.0, 1.0, 1.0])
+    assert shapes_module.CACHE_STATS["computed"] == before["computed"] + 1
+    assert len(list(tmp_path.glob("*.npz"))) == 1
+    clear_memory_cache()
+
+    def boom(*args, **kwargs):
+        raise AssertionError("hull recomputed")
+
+    monkeypatch.setattr(shapes_module, "compute_convex_sets", boom)
+    second = convex_sets(mesh, scale=1.0)
+    assert shapes_module.CACHE_STATS["disk_hits"] == before["disk_hits"] + 1
+    np.testing.assert_array_equal(first[0][0], second[0][0])
+    np.testing.assert_array_equal(first[0][1], second[0][1])
+    with pytest.raises(AssertionError, match="recomputed"):
+        convex_sets(mesh, scale=2.0)  # another key
+    clear_memory_cache()
+
+
+# ----------------------------------------------------------------------------- robots
+
+
+def _pr2_distances(pr2: Robot, world: CollisionWorld, torso: float, q: list[float]):
+    pr2.set_joint_values({"torso_lift_joint": torso})
+    pr2.set_joint_values(q, "rightarm")
+    kin = pr2.kinematics(pr2.joint_names)
+    q_all = pr2.joint_values(pr2.joint_names)
+    world.set_link_poses({k: kin.link_transform_numeric(k, q_all) for k in world.links})
+    found = world.contacts(0.3)
+    world_min = min((c for c in found if not c.is_self), key=lambda c: c.distance)
+    self_min = min((c for c in found if c.is_self), key=lambda c: c.distance)
+    return world_min, self_min
+
+
+def test_pr2_table_start_and_target(pr2: Robot) -> None:
+    """Torso 0.3: start and target clear (target 9 mm from the table); torso 0: the target puts
+    r_elbow_flex_link about 9 cm inside base_link's hull."""
+    saved = pr2.joint_values(pr2.dof_names)
+    try:
+        world = CollisionWorld(pr2, Scene.load(SCENES / "table.yaml"))
+        w, s = _pr2_distances(pr2, world, 0.3, PR2_START)
+        assert min(w.distance, s.distance) > 0.1
+        w, s = _pr2_distances(pr2, world, 0.3, PR2_TARGET)
+        assert (w.link_a, w.name_b) == ("r_elbow_flex_link", "table")
+        assert w.distance == pytest.approx(0.009, abs=0.003)
+        assert s.distance > 0
+        _, s = _pr2_distances(pr2, world, 0.0, PR2_TARGET)
+        assert {s.link_a, s.name_b} == {"base_link", "r_elbow_flex_link"}
+        assert s.distance == pytest.approx(-0.09, abs=0.01)
+    finally:
+        pr2.set_joint_values(saved, pr2.dof_names)
+
+
+def test_spherized_panda_gives_spheres(panda: Robot) -> None:
+    spheres = Robot.load(PANDA / "panda_spherized.urdf")
+    shapes = link_shapes(spheres)
+    assert sum(len(v) for v in shapes.values()) == 59
+    assert {s.kind for v in shapes.values() for s in v} == {"sphere"}
+    via_urdf = link_shapes(panda, urdf=PANDA / "panda_spherized.urdf")
+    assert sum(len(v) for v in via_urdf.values()) == 59
+    scene = Scene([Obstacle("ball", "sphere", radius=0.05, T_world=pose(t=(0.0, 0, 0.05)))])
+    world = CollisionWorld(spheres, scene)  # concentric with link0's first sphere: closed form
+    world.set_link_poses(world.poses_at(np.zeros(7), ARM))
+    assert world.first_collision() is not None
+    assert all(np.isfinite(c.distance) for c in world.contacts(0.05))
+
+
+def test_link_shapes_errors(panda: Robot) -> None:
+    with pytest.raises(RobotModelError, match="unknown collision mode"):
+        link_shapes(panda, mode="hulls")
+    with pytest.raises(RobotModelError, match="per_link: unknown link 'panda_link9'"):
+        link_shapes(panda, per_link={"panda_link9": "hull"})
+    with pytest.raises(RobotModelError, match=r"panda_link0.*not watertight"):
+        link_shapes(panda, mode="pieces")
+
+
+# ----------------------------------------------------------------------------- scenes
+
+
+def test_scene_files_load() -> None:
+    scene = Scene.load(SCENES / "table.yaml")
+    (table,) = scene.obstacles
+    assert (table.name, table.type) == ("table", "box")
+    np.testing.assert_allclose(table.size, [1.7, 1.1, 0.02])
+    np.testing.assert_allclose(table.T_world[:3, 3], [1.1, 0, 0.635])
+    np.testing.assert_allclose(scene.robot_base_pose, np.eye(4))
+    counts = {f.stem: len(Scene.load(f)) for f in SCENES.glob("*.yaml")}
+    assert counts == {
+        "table": 1,
+        "tabletop": 1,
+        "bookshelves": 6,
+        "kitchen_counter": 52,
+        "kitchen": 50,
+    }
+
+
+def _scene_file(tmp_path: Path, obstacle: str) -> Path:
+    path = tmp_path / "scene.yaml"
+    path.write_text(
+        f"format: casplan-scene-v1\nobstacles:\n  - {{name: a, type: box, "
+        f"size: [1, 1, 1]}}\n  - {obstacle}\n"
+    )
+    return path
+
+
+@pytest.mark.parametrize(
+    ("obstacle", "where", "what"),
+    [
+        ("{name: b, type: sphere, radius: -0.1}", "obstacles[1].radius", "greater than 0"),
+        ("{name: b, type: box}", "obstacles[1]", "needs size"),
+        ("{name: b, type: cone, radius: 1}", "obstacles[1].type", "box"),
+        ("{name: b, type: mesh, file: nothere.stl}", "obstacles[1].file", "not found"),
+        ("{name: a, type: sphere, radius: 0.1}", "obstacles[1].name", "duplicate"),
+        (
+            "{name: b, type: box, size: [1, 1, 1], pose: {wxyz: [0, 0, 0, 0]}}",
+            "obstacles[1].pose.wxyz",
+            "zero norm",
+        ),
+    ],
+)
+def test_bad_scene_files(tmp_path: Path, obstacle: str, where: str, what: str) -> None:
+    path = _scene_file(tmp_path, obstacle)
+    with pytest.raises(SpecError, match=what) as info:
+        Scene.load(path)
+    assert info.value.path == f"{path}: {where}"
+
+
+def test_bad_scene_format(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text("format: casplan-scene-v2\nobstacles: []\n")
+    with pytest.raises(SpecError, match="casplan-scene-v1") as info:
+        Scene.load(path)
+    assert info.value.path == f"{path}: format"
+
+
+def _write_mesh(path: Path, closed: bool = True) -> Path:
+    mesh = trimesh.creation.box((0.2, 0.2, 0.2))
+    if not closed:
+        mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[:-2])
+    mesh.export(path)
+    return path
+
+
+def test_scene_from_spec_and_mesh_obstacles(tmp_path: Path, panda: Robot) -> None:
+    _write_mesh(tmp_path / "cube.stl")
+    _write_mesh(tmp_path / "open.stl", closed=False)
+    spec = SceneSpec(
+        file=str(SCENES / "table.yaml"),
+        obstacles=[
+            {"name": "m", "type": "mesh", "file": "cube.stl", "pose": {"xyz": [0.5, 0, 0.3]}},
+            {"name": "p", "type": "mesh", "file": "cube.stl", "decomposition": "pieces"},
+        ],
+    )
+    scene = Scene.from_spec(spec, tmp_path)
+    assert scene.names == ["table", "m", "p"]
+    assert Scene.from_spec(None, tmp_path).names == []
+    world = CollisionWorld(panda, scene)
+    world.set_link_poses(world.poses_at(np.zeros(7), ARM))
+    near = [c for c in world.contacts(1.0, self_collision=False) if c.name_b == "m"]
+    assert near and all(c.distance > 0 for c in near)
+    bad = [
+        (SceneSpec(file="missing.yaml"), "scene.file", "not found"),
+        (
+            SceneSpec(obstacles=[{"name": "x", "type": "mesh", "file": "nope.obj"}]),
+            "scene.obstacles[0].file",
+            "not found",
+        ),
+        (
+            SceneSpec(
+                obstacles=[
+                    {"name": "x", "type": "mesh", "file": "open.stl", "decomposition": "pieces"}
+                ]
+            ),
+            "scene.obstacles[0].decomposition",
+            "watertight",
+        ),
+        (
+            SceneSpec(
+                file=str(SCENES / "table.yaml"),
+                obstacles=[{"name": "table", "type": "sphere", "radius": 1}],
+            ),
+            "scene.obstacles[0].name",
+            "duplicate",
+        ),
+    ]
+    for section, where, what in bad:
+        with pytest.raises(SpecError, match=what) as info:
+            Scene.from_spec(section, tmp_path)
+        assert info.value.path == where
+
+
+# ----------------------------------------------------------------------------- worlds
+
+
+def test_contact_fields_are_consistent(panda: Robot, shelf_world: CollisionWorld) -> None:
+    rng = np.random.default_rng(3)
+    lower, upper = panda.dof_limits(ARM)
+    seen = 0
+    for _ in range(10):
+        poses = shelf_world.poses_at(rng.uniform(lower, upper), ARM)
+        shelf_world.set_link_poses(poses)
+        for c in shelf_world.contacts(0.1):
+            seen += 1
+            assert c.distance < 0.1
+            assert np.linalg.norm(c.normal) == pytest.approx(1.0)
+            if abs(c.distance) > 1e-6:
+                np.testing.assert_allclose(c.point_b - c.point_a, c.distance * c.normal, atol=1e-6)
+            T = poses[c.link_a]
+            np.testing.assert_allclose(
+                T[:3, :3] @ c.point_a_local + T[:3, 3], c.point_a, atol=1e-12
+            )
+            if c.is_self:
+                Tb = poses[c.name_b]
+                np.testing.assert_allclose(
+                    Tb[:3, :3] @ c.point_b_local + Tb[:3, 3], c.point_b, atol=1e-12
+                )
+            else:
+                assert c.name_b in shelf_world.scene and c.point_b_local is None
+    assert seen > 5
+
+
+def test_fcl_broadphase_agrees_with_aabb(panda: Robot, shelf_world: CollisionWorld) -> None:
+    other = CollisionWorld(panda, shelf_world.scene, broadphase="fcl")
+    rng = np.random.default_rng(4)
+    lower, upper = panda.dof_limits(ARM)
+    for _ in range(10):
+        poses = shelf_world.poses_at(rng.uniform(lower, upper), ARM)
+        for world in (shelf_world, other):
+            world.set_link_poses(poses)
+        for links in (None, ["panda_link5", "panda_hand"]):
+            a = {
+                (c.link_a, c.shape_a, c.name_b, c.shape_b): c.distance
+                for c in shelf_world.contacts(0.07, links=links)
+            }
+            b = {
+                (c.link_a, c.shape_a, c.name_b, c.shape_b): c.distance
+                for c in other.contacts(0.07, links=links)
+            }
+            assert a.keys() == b.keys()
+            for key, d in a.items():
+                assert b[key] == pytest.approx(
+                    d, abs=1e-6
+                )  # GJK on the cylinder depends on the order
+
+
+def test_obstacles_move_without_rebuilding(panda: Robot) -> None:
+    scene = Scene([Obstacle("box", "box", size=(0.2, 0.2, 0.2), T_world=pose(t=(2.0, 0, 0.5)))])
+    world = CollisionWorld(panda, scene)
+    world.set_link_poses(world.poses_at(READY, ARM))
+    objects = [e.obj for e in world.obstacle_entries]
+    assert world.first_collision() is None
+    scene.set_pose("box", pose(t=(0.0, 0.0, 0.5)))
+    hit = world.first_collision()
+    assert hit is not None and hit.name_b == "box" and hit.distance < 0
+    assert [e.obj for e in world.obstacle_entries] == objects
+    assert world.in_collision()
+    scene.obstacles[0].T_world = pose(t=(3.0, 0, 0))
+    world.sync_obstacles()
+    assert not world.in_collision(threshold=0.5, self_collision=False)
+    scene.add(Obstacle("ball", "sphere", radius=0.1, T_world=pose(t=(0.0, 0, 0.5))))
+    assert world.first_collision().name_b == "ball"
+    scene.remove("ball")
+    assert world.first_collision() is None
+    closest = world.min_distance(self_collision=False)
+    assert closest is not None and closest.name_b == "box" and closest.distance > 2.0
+    with pytest.raises(Exception, match="unknown obstacle 'bx'"):
+        scene.set_pose("bx", np.eye(4))
+
+
+def test_world_errors(panda: Robot) -> None:
+    with pytest.raises(RobotModelError, match="unknown link 'panda_link77'"):
+        CollisionWorld(panda, links=["panda_link77"])
+    world = CollisionWorld(panda, links=["panda_link3", "panda_link5"])
+    assert world.links == ["panda_link3", "panda_link5"]
+    with pytest.raises(Exception, match="never set"):
+        world.contacts(0.1)
+    world.set_link_poses({"panda_link3": np.eye(4), "panda_link8": np.eye(4)})
+    with pytest.raises(RobotModelError, match="unknown link"):
+        world.set_link_poses({"nolink": np.eye(4)})
+    assert math.isfinite(len(world.contacts(0.1, links=["panda_link3"])))
