@@ -13,21 +13,32 @@ from casplan.check import collision_world, trajectory_is_safe
 
 from .conftest import JOINT_START, JOINT_TARGET, SPECS
 
-TABLE = {"name": "table", "type": "box", "size": [1.7, 1.1, 0.02],
-         "pose": {"xyz": [1.1, 0.0, 0.635], "wxyz": [1, 0, 0, 0]}}
+TABLE = {
+    "name": "table",
+    "type": "box",
+    "size": [1.7, 1.1, 0.02],
+    "pose": {"xyz": [1.1, 0.0, 0.635], "wxyz": [1, 0, 0, 0]},
+}
 
 
 def _spec(obstacles, costs=None, constraints=None, n_steps=10, torso=0.3, init=None):
     return {
-        "robot": {"model": "pr2", "start": JOINT_START,
-                  "joint_values": {"torso_lift_joint": torso}},
+        "robot": {
+            "model": "pr2",
+            "start": JOINT_START,
+            "joint_values": {"torso_lift_joint": torso},
+        },
         "scene": {"obstacles": obstacles},
         "basic_info": {"n_steps": n_steps, "manip": "rightarm"},
-        "costs": costs if costs is not None else [
+        "costs": costs
+        if costs is not None
+        else [
             {"type": "joint_vel", "params": {"coeffs": [1]}},
-            {"type": "collision", "params": {"coeffs": [20], "dist_pen": [0.025]}}],
-        "constraints": constraints if constraints is not None else [
-            {"type": "joint", "params": {"vals": JOINT_TARGET}}],
+            {"type": "collision", "params": {"coeffs": [20], "dist_pen": [0.025]}},
+        ],
+        "constraints": constraints
+        if constraints is not None
+        else [{"type": "joint", "params": {"vals": JOINT_TARGET}}],
         "init_info": init or {"type": "straight_line", "endpoint": JOINT_TARGET},
     }
 
@@ -38,8 +49,12 @@ def _midway_box(size=(0.12, 0.12, 0.12)) -> dict:
     robot.set_joint_values([0.3], ["torso_lift_joint"])
     mid = (np.asarray(JOINT_START) + np.asarray(JOINT_TARGET)) / 2
     T = robot.kinematics("rightarm").link_transform_numeric("r_wrist_roll_link", mid)
-    return {"name": "block", "type": "box", "size": list(size),
-            "pose": {"xyz": T[:3, 3].tolist(), "wxyz": [1, 0, 0, 0]}}
+    return {
+        "name": "block",
+        "type": "box",
+        "size": list(size),
+        "pose": {"xyz": T[:3, 3].tolist(), "wxyz": [1, 0, 0, 0]},
+    }
 
 
 def test_tutorial_with_table_is_solved_and_safe():
@@ -63,8 +78,12 @@ def test_safety_check_catches_tunnelling_through_a_thin_wall(pr2):
     pa = kin.link_transform_numeric("r_gripper_tool_frame", a)[:3, 3]
     pb = kin.link_transform_numeric("r_gripper_tool_frame", b)[:3, 3]
     mid = (pa + pb) / 2
-    wall = {"name": "wall", "type": "box", "size": [0.01, 0.3, 0.3],
-            "pose": {"xyz": mid.tolist(), "wxyz": [1, 0, 0, 0]}}
+    wall = {
+        "name": "wall",
+        "type": "box",
+        "size": [0.01, 0.3, 0.3],
+        "pose": {"xyz": mid.tolist(), "wxyz": [1, 0, 0, 0]},
+    }
     assert min(pa[0], pb[0]) < mid[0] < max(pa[0], pb[0])
     spec = _spec([wall], costs=[], torso=0.0, n_steps=2)
     problem = casplan.compile(spec, pr2)
@@ -79,10 +98,14 @@ def test_safety_check_catches_tunnelling_through_a_thin_wall(pr2):
 
 
 def test_collision_as_a_constraint_counts_violations():
-    spec = _spec([_midway_box()], costs=[{"type": "joint_vel", "params": {"coeffs": [1]}}],
-                 constraints=[{"type": "joint", "params": {"vals": JOINT_TARGET}},
-                              {"type": "collision", "params": {"coeffs": [1],
-                                                               "dist_pen": [0.02]}}])
+    spec = _spec(
+        [_midway_box()],
+        costs=[{"type": "joint_vel", "params": {"coeffs": [1]}}],
+        constraints=[
+            {"type": "joint", "params": {"vals": JOINT_TARGET}},
+            {"type": "collision", "params": {"coeffs": [1], "dist_pen": [0.02]}},
+        ],
+    )
     problem = casplan.compile(spec)
     assert "collision" in {t.type for t in problem.terms if t.role == "constraint"}
     result = casplan.solve(problem)
@@ -95,9 +118,9 @@ def test_start_in_collision_is_reported_by_name_and_depth():
     robot = casplan.Robot.load("pr2")
     robot.set_joint_values([0.3], ["torso_lift_joint"])
     T = robot.kinematics("rightarm").link_transform_numeric("r_forearm_link", JOINT_START)
-    blob = {"name": "blob", "type": "sphere", "radius": 0.05,
-            "pose": {"xyz": T[:3, 3].tolist()}}
-    with pytest.warns(StartInCollisionWarning, match=r"start is in collision: r_\w+ vs blob, depth \d"):
+    blob = {"name": "blob", "type": "sphere", "radius": 0.05, "pose": {"xyz": T[:3, 3].tolist()}}
+    message = r"start is in collision: r_\w+ vs blob, depth \d"
+    with pytest.warns(StartInCollisionWarning, match=message):
         problem = casplan.compile(_spec([blob]))
     result = casplan.solve(problem)
     assert result.safe is False and not result.success

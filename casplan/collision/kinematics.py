@@ -55,7 +55,7 @@ class LinkJacobians:
             flat, jac = self._mapped(X.T, P)
         else:
             return self._evaluate_loop(X, p)
-        top = np.asarray(flat).reshape(k, 4, 3, n_steps)  # rows k*12 + c*3 + r (vec is column-major)
+        top = np.asarray(flat).reshape(k, 4, 3, n_steps)  # row k*12 + c*3 + r (column-major vec)
         T = np.zeros((n_steps, k, 4, 4))
         T[:, :, :3, :] = np.transpose(top, (3, 0, 2, 1))
         T[:, :, 3, 3] = 1.0

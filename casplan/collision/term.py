@@ -5,7 +5,8 @@ with d linearized at the current trajectory:
 
 - discrete, link a vs obstacle:   ∂r/∂q_t = nᵀ J_a(p_a)                    (n from a to b)
 - discrete, link a vs link b:     ∂r/∂q_t = nᵀ (J_a(p_a) − J_b(p_b))
-- swept over (t, t+gap):          ∂r/∂q_t = (1 − α) nᵀ J_a,t(p₀),  ∂r/∂q_{t+gap} = α nᵀ J_a,t+gap(p₁)
+- swept over (t, t+gap):          ∂r/∂q_t = (1 − α) nᵀ J_a,t(p₀)
+                                  ∂r/∂q_{t+gap} = α nᵀ J_a,t+gap(p₁)
 
 Rows live in slots of fixed size (``max_contacts`` per step or segment: the closest contacts,
 ordered by pair so a row keeps its pair while the set is unchanged), so the Jacobian pattern
