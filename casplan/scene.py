@@ -75,7 +75,7 @@ def check_transform(T: Any, what: str) -> np.ndarray:
     if M.shape != (4, 4) or not np.all(np.isfinite(M)):
         raise CasplanError(f"{what}: expected a finite 4x4 transform, got shape {M.shape}")
     R = M[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or not np.allclose(M[3], [0, 0, 0, 1]):
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.abs(M[3] - (0, 0, 0, 1)).max() > 1e-12:
         raise CasplanError(f"{what}: the 4x4 matrix is not a rigid transform")
     return M
 

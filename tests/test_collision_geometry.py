@@ -41,6 +41,14 @@ ARM = [f"panda_joint{i}" for i in range(1, 8)]
 READY = [0, -0.785, 0, -2.356, 0, 1.571, 0.785]
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _hull_cache(tmp_path_factory: pytest.TempPathFactory):
+    """Keep the hull cache of these tests out of the user's ~/.cache."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("CASPLAN_CACHE_DIR", str(tmp_path_factory.mktemp("hull_cache")))
+        yield
+
+
 def pose(R: np.ndarray | None = None, t: tuple | np.ndarray = (0.0, 0.0, 0.0)) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = np.eye(3) if R is None else R
@@ -162,6 +170,30 @@ def test_normal_matches_collide_normal_and_zero_distance_fallback() -> None:
     )
 
 
+@pytest.mark.parametrize("other", ["box", "cylinder", "convex", "capsule"])
+def test_closed_forms_match_fcl(other: str) -> None:
+    """Sphere vs box/cylinder/convex and capsule vs box: our dispatch equals plain FCL."""
+    rng = np.random.default_rng(7)
+    cube = trimesh.creation.box((0.3, 0.2, 0.4))
+    make = {
+        "box": lambda: fcl.Box(0.3, 0.2, 0.4),
+        "cylinder": lambda: fcl.Cylinder(0.15, 0.4),
+        "convex": lambda: convex_geometry(cube.vertices, cube.faces),
+        "capsule": lambda: fcl.Box(0.3, 0.2, 0.4),
+    }[other]
+    first = (lambda: fcl.Capsule(0.05, 0.2)) if other == "capsule" else (lambda: fcl.Sphere(0.08))
+    for trial in range(30):
+        Ta, Tb = pose(rot(trial), rng.normal(size=3) * 0.2), pose(rot(trial + 50))
+        oa = fcl.CollisionObject(first(), fcl.Transform(Ta[:3, :3], Ta[:3, 3]))
+        ob = fcl.CollisionObject(make(), fcl.Transform(Tb[:3, :3], Tb[:3, 3]))
+        d, pa, pb, _, _ = pair_distance(oa, ob)
+        res = fcl.DistanceResult()
+        reference = fcl.distance(oa, ob, fcl.DistanceRequest(True, True), res)
+        assert d == pytest.approx(reference, abs=1e-5), trial
+        if abs(d) > 1e-6:
+            np.testing.assert_allclose(pb - pa, d * contact_normal(d, pa, pb), atol=1e-9)
+
+
 # ----------------------------------------------------------------------------- finite differences
 
 
@@ -185,6 +217,10 @@ def _pairs(panda_hull):
         ("sphere-sphere pen", lambda: fcl.Sphere(0.1), lambda: fcl.Sphere(0.15), 0.1),
         ("sphere-hull sep", lambda: fcl.Sphere(0.05), hull, 0.3),
         ("capsule-sphere pen", lambda: fcl.Capsule(0.05, 0.3), lambda: fcl.Sphere(0.1), 0.1),
+        ("capsule-box sep", lambda: fcl.Capsule(0.05, 0.3), lambda: fcl.Box(0.2, 0.2, 0.2), 0.45),
+        ("capsule-box pen", lambda: fcl.Capsule(0.05, 0.3), lambda: fcl.Box(0.2, 0.2, 0.2), 0.1),
+        ("sphere-cylinder pen", lambda: fcl.Sphere(0.1), lambda: fcl.Cylinder(0.1, 0.4), 0.1),
+        ("sphere-cylinder sep", lambda: fcl.Sphere(0.1), lambda: fcl.Cylinder(0.1, 0.4), 0.5),
     ]
 
 
@@ -427,8 +463,20 @@ def test_spherized_panda_gives_spheres(panda: Robot) -> None:
     scene = Scene([Obstacle("ball", "sphere", radius=0.05, T_world=pose(t=(0.0, 0, 0.05)))])
     world = CollisionWorld(spheres, scene)  # concentric with link0's first sphere: closed form
     world.set_link_poses(world.poses_at(np.zeros(7), ARM))
-    assert world.first_collision() is not None
+    assert world.first_collision(self_collision=False) is not None
     assert all(np.isfinite(c.distance) for c in world.contacts(0.05))
+
+
+def test_pieces_for_a_watertight_link(pr2: Robot) -> None:
+    hull = link_shapes(pr2)["laser_tilt_mount_link"]
+    pieces = link_shapes(pr2, per_link={"laser_tilt_mount_link": "pieces"})
+    parts = pieces["laser_tilt_mount_link"]
+    assert len(hull) == 1 and len(parts) > 1
+    assert [p.index for p in parts] == list(range(len(parts)))
+    assert {p.kind for p in parts} == {"convex"} and len(pieces["base_link"]) == 1
+    lo, hi = hull[0].vertices.min(axis=0), hull[0].vertices.max(axis=0)
+    for part in parts:  # V-HACD pieces stay (nearly) within the mesh's hull
+        assert np.all(part.vertices >= lo - 0.01) and np.all(part.vertices <= hi + 0.01)
 
 
 def test_link_shapes_errors(panda: Robot) -> None:
@@ -509,50 +557,67 @@ def _write_mesh(path: Path, closed: bool = True) -> Path:
 
 def test_scene_from_spec_and_mesh_obstacles(tmp_path: Path, panda: Robot) -> None:
     _write_mesh(tmp_path / "cube.stl")
-    _write_mesh(tmp_path / "open.stl", closed=False)
-    spec = SceneSpec(
-        file=str(SCENES / "table.yaml"),
-        obstacles=[
-            {"name": "m", "type": "mesh", "file": "cube.stl", "pose": {"xyz": [0.5, 0, 0.3]}},
-            {"name": "p", "type": "mesh", "file": "cube.stl", "decomposition": "pieces"},
-        ],
-    )
+    mesh = {"name": "m", "type": "mesh", "file": "cube.stl", "pose": {"xyz": [0.5, 0, 0.3]}}
+    pieces = {
+        "name": "p",
+        "type": "mesh",
+        "file": "cube.stl",
+        "decomposition": "pieces",
+        "pose": {"xyz": [0.5, 0, 0.6]},
+    }
+    spec = SceneSpec(file=str(SCENES / "table.yaml"), obstacles=[mesh, pieces])
     scene = Scene.from_spec(spec, tmp_path)
     assert scene.names == ["table", "m", "p"]
     assert Scene.from_spec(None, tmp_path).names == []
     world = CollisionWorld(panda, scene)
-    world.set_link_poses(world.poses_at(np.zeros(7), ARM))
-    near = [c for c in world.contacts(1.0, self_collision=False) if c.name_b == "m"]
-    assert near and all(c.distance > 0 for c in near)
-    bad = [
-        (SceneSpec(file="missing.yaml"), "scene.file", "not found"),
-        (
-            SceneSpec(obstacles=[{"name": "x", "type": "mesh", "file": "nope.obj"}]),
-            "scene.obstacles[0].file",
-            "not found",
-        ),
-        (
-            SceneSpec(
-                obstacles=[
-                    {"name": "x", "type": "mesh", "file": "open.stl", "decomposition": "pieces"}
-                ]
-            ),
-            "scene.obstacles[0].decomposition",
-            "watertight",
-        ),
-        (
-            SceneSpec(
-                file=str(SCENES / "table.yaml"),
-                obstacles=[{"name": "table", "type": "sphere", "radius": 1}],
-            ),
-            "scene.obstacles[0].name",
-            "duplicate",
-        ),
-    ]
-    for section, where, what in bad:
-        with pytest.raises(SpecError, match=what) as info:
-            Scene.from_spec(section, tmp_path)
-        assert info.value.path == where
+    world.set_link_poses(world.poses_at(READY, ARM))
+    near = {c.name_b for c in world.contacts(1.0, self_collision=False)}
+    assert {"m", "p"} <= near
+
+
+BAD_SECTIONS = [
+    ({"file": "missing.yaml"}, "scene.file", "not found"),
+    (
+        {"obstacles": [{"name": "x", "type": "mesh", "file": "nope.obj"}]},
+        "scene.obstacles[0].file",
+        "not found",
+    ),
+    (
+        {
+            "obstacles": [
+                {"name": "x", "type": "mesh", "file": "open.stl", "decomposition": "pieces"}
+            ]
+        },
+        "scene.obstacles[0].decomposition",
+        "watertight",
+    ),
+    (
+        {
+            "file": str(SCENES / "table.yaml"),
+            "obstacles": [{"name": "table", "type": "sphere", "radius": 1}],
+        },
+        "scene.obstacles[0].name",
+        "duplicate",
+    ),
+]
+
+
+@pytest.mark.parametrize(("section", "where", "what"), BAD_SECTIONS)
+def test_bad_scene_sections(tmp_path: Path, section: dict, where: str, what: str) -> None:
+    _write_mesh(tmp_path / "open.stl", closed=False)
+    with pytest.raises(SpecError, match=what) as info:
+        Scene.from_spec(SceneSpec(**section), tmp_path)
+    assert info.value.path == where
+
+
+def test_bad_obstacles_in_python() -> None:
+    with pytest.raises(SpecError, match=r"unknown obstacle type 'sphre'.*sphere"):
+        Obstacle("o", "sphre", radius=1.0)
+    with pytest.raises(SpecError, match="radius must be positive"):
+        Obstacle("o", "sphere", radius=-1.0)
+    with pytest.raises(SpecError, match="a cylinder needs length") as info:
+        Obstacle("o", "cylinder", radius=1.0)
+    assert info.value.path == "obstacle 'o'.length"
 
 
 # ----------------------------------------------------------------------------- worlds

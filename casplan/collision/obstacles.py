@@ -64,17 +64,23 @@ class ObstacleSet:
         return added
 
     def _refresh(self) -> None:
-        """World AABBs and oriented boxes of every piece."""
-        bounds = [e.shape.aabb(e.obstacle.T_world) for e in self.entries]
-        self.lo = np.array([b[0] for b in bounds]).reshape(-1, 3)
-        self.hi = np.array([b[1] for b in bounds]).reshape(-1, 3)
-        boxes = [e.shape.local_box() for e in self.entries]
-        poses = [e.obstacle.T_world for e in self.entries]
-        self.R = np.array([T[:3, :3] for T in poses]).reshape(-1, 3, 3)
-        self.c = np.array(
-            [T[:3, :3] @ c + T[:3, 3] for T, (c, _) in zip(poses, boxes, strict=True)]
-        ).reshape(-1, 3)
-        self.h = np.array([h for _, h in boxes]).reshape(-1, 3)
+        """World AABBs and oriented boxes of every piece (after adding or removing pieces)."""
+        m = len(self.entries)
+        self.lo, self.hi, self.c = np.zeros((m, 3)), np.zeros((m, 3)), np.zeros((m, 3))
+        self.R, self.h = np.zeros((m, 3, 3)), np.zeros((m, 3))
+        self._rows: dict[int, list[int]] = {}
+        self._dirty = True
+        for row, entry in enumerate(self.entries):
+            self._rows.setdefault(id(entry.obstacle), []).append(row)
+            self._update_row(row)
+
+    def _update_row(self, row: int) -> None:
+        """Bounds of one piece at its obstacle's current pose."""
+        entry = self.entries[row]
+        T = entry.obstacle.T_world
+        self.lo[row], self.hi[row] = entry.shape.aabb(T)
+        centre, self.h[row] = entry.shape.local_box()
+        self.R[row], self.c[row] = T[:3, :3], T[:3, :3] @ centre + T[:3, 3]
         self._dirty = True
 
     def _on_scene_event(self, event: str, obstacle: Obstacle) -> None:
@@ -88,9 +94,10 @@ class ObstacleSet:
                 self.entries.remove(entry)
                 del self._owner[id(entry.geom)]
         else:
-            for entry in self.entries:
-                if entry.obstacle is obstacle:
-                    entry.obj.setTransform(fcl_transform(obstacle.T_world))
+            for row in self._rows.get(id(obstacle), []):
+                self.entries[row].obj.setTransform(fcl_transform(obstacle.T_world))
+                self._update_row(row)
+            return
         self._refresh()
 
     def sync(self) -> None:
