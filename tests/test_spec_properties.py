@@ -21,8 +21,8 @@ LEAVES = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.text(max_size=12),
     st.lists(st.floats(-5, 5), max_size=9),
-    st.just([]),
-    st.just({}),
+    st.builds(list),
+    st.builds(dict),
     st.lists(st.lists(st.floats(-3, 3), max_size=8), max_size=11),
 )
 KEYS = st.sampled_from(
