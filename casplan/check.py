@@ -71,22 +71,36 @@ def _poser(problem, world: CollisionWorld) -> LinkJacobians:
     return problem.shared[key]
 
 
-def _vertices(world: CollisionWorld, links: list[str]) -> list[np.ndarray]:
-    out = []
-    for link in links:
-        pts = [s.vertices for s in world.shapes[link]]
-        out.append(np.vstack(pts) if pts else np.zeros((0, 3)))
-    return out
+def _vertices(world: CollisionWorld, links: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """All collision-shape points of the links (M, 3) in their link frames, and each one's link."""
+    points, owner = [], []
+    for k, link in enumerate(links):
+        for shape in world.shapes[link]:
+            points.append(shape.vertices)
+            owner.append(np.full(len(shape.vertices), k))
+    if not points:
+        return np.zeros((0, 3)), np.zeros(0, dtype=int)
+    return np.vstack(points), np.concatenate(owner)
 
 
-def _max_point_step(T0: np.ndarray, T1: np.ndarray, verts: list[np.ndarray]) -> float:
-    worst = 0.0
-    for k, v in enumerate(verts):
-        if len(v):
-            a = v @ T0[k, :3, :3].T + T0[k, :3, 3]
-            b = v @ T1[k, :3, :3].T + T1[k, :3, 3]
-            worst = max(worst, float(np.linalg.norm(a - b, axis=1).max()))
-    return worst
+def _max_point_step(poses: np.ndarray, verts: tuple[np.ndarray, np.ndarray]) -> float:
+    """Largest displacement of any shape point between consecutive samples [m].
+
+    poses: (S, n_links, 4, 4). Points at every sample: R[s, link(m)] v_m + t[s, link(m)].
+    """
+    v, owner = verts
+    if len(v) == 0 or len(poses) < 2:
+        return 0.0
+    chosen = poses[:, owner]  # (S, M, 4, 4)
+    R, t = chosen[..., :3, :3], chosen[..., :3, 3]
+    world = np.einsum("smij,mj->smi", R, v) + t
+    return float(np.sqrt((np.diff(world, axis=0) ** 2).sum(axis=2)).max())
+
+
+def _sample_poses(poser: LinkJacobians, p: np.ndarray, q0, q1, fractions) -> np.ndarray:
+    """(S, n_links, 4, 4) link poses at the joint-space interpolation points, one FK call."""
+    Q = (1 - fractions)[:, None] * q0 + fractions[:, None] * q1
+    return poser.poses_many(Q, p)
 
 
 def _segment_samples(q0, q1, poser, p, verts, max_joint_step, max_point_step):
@@ -94,10 +108,8 @@ def _segment_samples(q0, q1, poser, p, verts, max_joint_step, max_point_step):
     n = max(1, math.ceil(float(np.max(np.abs(q1 - q0))) / max_joint_step))
     while True:
         fractions = np.linspace(0.0, 1.0, n + 1)
-        poses = np.array([poser._evaluate_loop(((1 - f) * q0 + f * q1)[None], p)[0][0]
-                          for f in fractions])
-        worst = max((_max_point_step(poses[i], poses[i + 1], verts) for i in range(n)),
-                    default=0.0)
+        poses = _sample_poses(poser, p, q0, q1, fractions)
+        worst = _max_point_step(poses, verts)
         if worst <= max_point_step or n >= 10_000:
             return fractions, poses
         n = math.ceil(n * worst / max_point_step * 1.05)

@@ -27,6 +27,7 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--solver", help="optimizer (default: the spec's solver.type)")
     check = sub.add_parser("check", help="validate a spec against its robot, without solving")
     check.add_argument("spec")
+    check.add_argument("--traj", help="also check a result's trajectory densely for collisions")
     sub.add_parser("schema", help="print the JSON Schema of a spec")
     bench = sub.add_parser("bench", help="run a benchmark (casplan/bench/)")
     bench.add_argument("name", help="benchmark name, e.g. 'core'")
@@ -62,12 +63,31 @@ def _cmd_check(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         problem = compile_problem(args.spec)
     _print_warnings(caught)
+    if args.traj:
+        return _check_trajectory(problem, args.traj)
     print(
         f"ok: {args.spec}: {problem.n_steps} steps × {problem.n_dof} DOFs "
         f"({', '.join(problem.dofs)}), {len(problem.spec.terms)} terms, "
         f"{problem.rows.n_rows} residual rows, {problem.linear_A.shape[0]} linear rows"
     )
     return 0
+
+
+def _check_trajectory(problem, path: str) -> int:
+    """Dense safety check of a result file's trajectory: exit 0 when safe, 3 when not."""
+    from casplan.check import trajectory_is_safe
+    from casplan.result import Result
+
+    try:
+        result = Result.load(path)
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise CasplanError(f"{path}: cannot read the result: {err}") from err
+    if result.dofs != list(problem.dofs) or result.robot != problem.robot.name:
+        raise CasplanError(f"{path}: the result is for {result.robot} {result.dofs}, the spec "
+                           f"plans {problem.robot.name} {list(problem.dofs)}")
+    report = trajectory_is_safe(result.trajectory, problem)
+    print(f"{path}: {report.describe()}")
+    return 0 if report.safe else EXIT_NOT_CONVERGED
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:

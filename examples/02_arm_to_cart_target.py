@@ -27,8 +27,10 @@ def main() -> casplan.Result:
         "basic_info": {"n_steps": 10, "manip": "rightarm", "start_fixed": True},
         "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}}],
         "constraints": [
-            {"type": "pose", "params": {"xyz": XYZ_TARGET, "wxyz": WXYZ_TARGET, "link": LINK,
-                                        "timestep": 9}}
+            {
+                "type": "pose",
+                "params": {"xyz": XYZ_TARGET, "wxyz": WXYZ_TARGET, "link": LINK, "timestep": 9},
+            }
         ],
         "init_info": {"type": "straight_line", "endpoint": ik_solution.tolist()},
     }
@@ -38,7 +40,8 @@ def main() -> casplan.Result:
     print(result.summary())
     print(f"optimization took {time.perf_counter() - t0:.3f} s")
     reached = problem.robot.kinematics("rightarm").link_transform_numeric(
-        LINK, result.trajectory[-1])
+        LINK, result.trajectory[-1]
+    )
     print("gripper position error [m]:", np.abs(reached[:3, 3] - XYZ_TARGET).max())
     assert result.converged, result.message
     return result

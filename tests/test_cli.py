@@ -66,3 +66,30 @@ def test_console_script_runs_as_a_process(tmp_path):
 def test_unknown_benchmark(capsys):
     assert main(["bench", "cor"]) == 1
     assert "did you mean 'core'" in capsys.readouterr().err
+
+
+def test_check_traj_runs_the_dense_check(tmp_path, capsys):
+    table = str(SPECS / "pr2_arm_to_joint_target_table.yaml")
+    out = tmp_path / "r.json"
+    assert main(["solve", table, "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["check", table, "--traj", str(out)]) == 0
+    assert "safe (" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    data["trajectory"] = [data["trajectory"][0], data["trajectory"][-1]]
+    data["trajectory"][1][3] = -0.2  # swing the elbow through the body
+    out.write_text(json.dumps(data))
+    code = main(["check", table, "--traj", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 3 and "in collision" in printed
+
+
+def test_check_traj_rejects_another_robots_result(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["solve", JOINT_SPEC, "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    data["robot"] = "panda"
+    out.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["check", JOINT_SPEC, "--traj", str(out)]) == 1
+    assert "the result is for panda" in capsys.readouterr().err

@@ -37,6 +37,8 @@ class LinkJacobians:
         single = ca.Function("collision_fk", [q, p], [ca.densify(flat), jac])
         self._single = single
         self._mapped = single.map(n_steps) if n_steps > 1 else single
+        self._pose_fn = ca.Function("collision_poses", [q, p], [ca.densify(flat)])
+        self._pose_maps: dict[int, ca.Function] = {}
 
     def evaluate(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Poses and derivatives at every waypoint.
@@ -77,7 +79,22 @@ class LinkJacobians:
 
     def poses(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(n, n_links, 4, 4) world poses only."""
-        return self.evaluate(X, p)[0]
+        return self.poses_many(X, p)
+
+    def poses_many(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """(n, n_links, 4, 4) world poses of any number of waypoints (no derivatives), one call."""
+        n, k = X.shape[0], len(self.links)
+        mapped = self._pose_maps.get(n)
+        if mapped is None:
+            mapped = self._pose_fn.map(n)
+            if len(self._pose_maps) < 64:
+                self._pose_maps[n] = mapped
+        P = np.repeat(np.asarray(p, float).reshape(-1, 1), n, axis=1)
+        top = np.asarray(mapped(X.T, P)).reshape(k, 4, 3, n)
+        T = np.zeros((n, k, 4, 4))
+        T[:, :, :3, :] = np.transpose(top, (3, 0, 2, 1))
+        T[:, :, 3, 3] = 1.0
+        return T
 
 
 def point_jacobian(dT_link: np.ndarray, point_local: np.ndarray) -> np.ndarray:
