@@ -158,3 +158,31 @@ def test_collision_coeff_lengths_follow_the_steps_rule():
     spec = copy.deepcopy(_spec([TABLE]))
     spec["costs"][1]["params"]["coeffs"] = [20.0] * 10
     casplan.compile(spec)
+
+
+def test_sphere_model_and_convex_pieces_work_in_problems(tmp_path, monkeypatch):
+    """The three geometry models: hulls (the other tests), spheres, convex pieces per link."""
+    from casplan.bench.mbm import load_mbm, problem_spec
+
+    from .conftest import SHARED
+
+    urdf = SHARED / "bench" / "robots" / "panda" / "panda.urdf"
+    mbm = load_mbm(SHARED / "bench" / "mbm" / "mbm_panda_dev.json")
+    robot = casplan.Robot.load(urdf)
+    spec = problem_spec(mbm.problems["bookshelf_small"][0], mbm, urdf, robot)
+    spec["robot"]["collision_urdf"] = str(urdf.parent / "panda_spherized.urdf")
+    problem = casplan.compile(spec, robot)
+    kinds = {s.kind for shapes in problem.shared["collision_world"].shapes.values()
+             for s in shapes}
+    assert kinds == {"sphere"}
+    values, _ = problem.evaluate(problem.x_init.ravel())
+    assert np.isfinite(values).all()
+    assert trajectory_is_safe(np.array([problem.start]), problem).safe
+
+    monkeypatch.setenv("CASPLAN_CACHE_DIR", str(tmp_path))
+    spec = casplan.load_spec(SPECS / "pr2_arm_to_joint_target_table.yaml").to_dict()
+    spec["robot"]["collision_per_link"] = {"base_link": "pieces"}
+    problem = casplan.compile(spec)
+    assert len(problem.shared["collision_world"].shapes["base_link"]) > 1
+    result = casplan.solve(problem)
+    assert result.success
