@@ -14,6 +14,7 @@ from casplan.robot import Robot
 from casplan.solve import solve
 from casplan.spec import ProblemSpec, load_spec
 from casplan.sqp import SQPParams, SQPStatus
+from casplan.viewer.interactive import set_interactive
 
 __all__ = [
     "CasplanError",
@@ -30,6 +31,7 @@ __all__ = [
     "StartOutsideLimitsWarning",
     "compile",
     "load_spec",
+    "set_interactive",
     "solve",
 ]
 __version__ = "0.1.0"

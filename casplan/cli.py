@@ -1,4 +1,4 @@
-"""The ``casplan`` command: ``solve``, ``check``, ``schema`` and ``bench``.
+"""The ``casplan`` command: ``solve``, ``check``, ``schema``, ``bench``, ``view`` and ``render``.
 
 Exit status: 0 success, 1 bad input (a one-line message, no traceback), 3 a solve that did not
 converge (its result is still printed and written).
@@ -32,6 +32,9 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="run a benchmark (casplan/bench/)")
     bench.add_argument("name", help="benchmark name, e.g. 'core'")
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="the benchmark's own options")
+    from casplan.viewer.cli import add_parsers
+
+    add_parsers(sub, solve)
     return parser
 
 
@@ -43,16 +46,19 @@ def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
 def _cmd_solve(args: argparse.Namespace) -> int:
     from casplan.problem import compile as compile_problem
     from casplan.solve import solve
+    from casplan.viewer.cli import after_solve, solve_callback
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         problem = compile_problem(args.spec)
-        result = solve(problem, solver=args.solver, qp=args.qp)
+        session = solve_callback(args, problem)
+        result = solve(problem, solver=args.solver, qp=args.qp, callback=session)
     _print_warnings(caught)
     print(result.summary())
     if args.out:
         result.to_json(args.out)
         print(f"result written to {args.out}")
+    after_solve(args, problem, result, session)
     return 0 if result.converged else EXIT_NOT_CONVERGED
 
 
@@ -105,7 +111,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             print(json.dumps(json_schema(), indent=2))
             return 0
-        handler = {"solve": _cmd_solve, "check": _cmd_check, "bench": _cmd_bench}[args.command]
+        from casplan.viewer.cli import cmd_render, cmd_view
+
+        handler = {"solve": _cmd_solve, "check": _cmd_check, "bench": _cmd_bench,
+                   "view": cmd_view, "render": cmd_render}[args.command]
         return handler(args)
     except CasplanError as err:
         print(f"error: {err}", file=sys.stderr)

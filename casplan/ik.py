@@ -105,23 +105,22 @@ def solve_ik(
     seed = saved if seed is None else np.asarray(seed, dtype=float)
     lower, upper = robot.dof_limits(dofs)
     rng = np.random.default_rng(rng_seed)
+    spec = ik_spec(manip, link, xyz, wxyz, seed, pos_coeffs, rot_coeffs)
+    if scene is not None and len(scene):
+        spec["costs"].append({"type": "collision", "name": "ik_collision", "params": {
+            "coeffs": [20], "dist_pen": [margin], "continuous": False}})
     try:
-        for guess in _restart_seeds(lower, upper, seed, restarts, rng):
-            robot.set_joint_values(guess, dofs)
-            spec = ik_spec(manip, link, xyz, wxyz, seed, pos_coeffs, rot_coeffs)
-            if scene is not None and len(scene):
-                spec["costs"].append({"type": "collision", "name": "ik_collision", "params": {
-                    "coeffs": [20], "dist_pen": [margin], "continuous": False}})
-            try:
-                result = solve(compile_problem(spec, robot, scene))
-            except SpecError as err:
-                field = err.path.rsplit(".", 1)[-1]
-                where = f"{path}.{field}" if field in IK_FIELDS else path
-                raise SpecError(where, f"IK endpoint: {err.message}") from err
-            if result.status == "converged" and result.safe is not False:
-                return result.trajectory[0]
+        problem = compile_problem(spec, robot, scene)
+    except SpecError as err:
+        field = err.path.rsplit(".", 1)[-1]
+        where = f"{path}.{field}" if field in IK_FIELDS else path
+        raise SpecError(where, f"IK endpoint: {err.message}") from err
     finally:
         robot.set_joint_values(saved, dofs)
+    for guess in _restart_seeds(lower, upper, seed, restarts, rng):
+        result = solve(problem, x_init=guess[None, :])
+        if result.status == "converged" and result.safe is not False:
+            return result.trajectory[0]
     raise IKFailed(
         f"{path}: no IK solution for {link} at xyz {list(xyz)} wxyz {list(wxyz)} "
         f"after {restarts + 1} starts"

@@ -27,6 +27,7 @@ from casplan.spec import ProblemSpec, TermSpec, load_spec
 from casplan.spec.expand import expand_params
 from casplan.sqp.model import RowInfo, RowKind
 from casplan.terms import BuildContext, Residual, lookup
+from casplan.terms.user import UserTermsMixin
 
 
 class StartOutsideLimitsWarning(UserWarning):
@@ -57,7 +58,7 @@ class LinearGroup:
 
 
 @dataclass
-class Problem:
+class Problem(UserTermsMixin):
     """A compiled trajectory optimization problem (implements :class:`casplan.sqp.NLProblem`).
 
     Attributes:
@@ -70,6 +71,8 @@ class Problem:
         terms: One TermInfo per group (index = group id).
         blocks: The residual row blocks (the smooth CasADi block first, then collision and user
             blocks); their rows are stacked in this order.
+        symbols: (x, p), the trajectory and parameter symbols of the CasADi block, so symbolic
+            user terms (:meth:`add_constraint` …) can join it.
     """
 
     spec: ProblemSpec
@@ -90,6 +93,7 @@ class Problem:
     warnings: list[str] = field(default_factory=list)
     scene: Scene | None = None
     shared: dict = field(default_factory=dict)
+    symbols: tuple = ()
 
     @property
     def n_dof(self) -> int:
@@ -102,10 +106,12 @@ class Problem:
     def __post_init__(self) -> None:
         self._stack: BlockStack | None = None
         self._rows: RowInfo | None = None
+        self._user_parts: list[RowGroup] = []
 
     @property
     def stack(self) -> BlockStack:
         """The blocks seen as one (rebuilt after :meth:`add_block`)."""
+        self._flush_user_parts()
         if self._stack is None:
             self._stack = BlockStack(self.blocks)
         return self._stack
@@ -432,6 +438,7 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
         warnings=messages,
         scene=scene,
         shared=shared,
+        symbols=(x, kin.p),
     )
 
 

@@ -84,3 +84,93 @@ def pose_error(T_world_link: ca.SX, T_world_target: np.ndarray) -> ca.SX:
     E = ca.mtimes(ca.DM(invert_transform(T_world_target)), T_world_link)
     quat = matrix_to_quat(E[:3, :3])
     return ca.vertcat(quat[1:4], E[:3, 3])
+
+
+# --- The robot's link transforms for user terms (numeric or symbolic, by the type of q) -------
+
+
+def _is_symbolic(q) -> bool:
+    return isinstance(q, (ca.SX, ca.MX))
+
+
+def _problem_kinematics(problem):
+    """(kinematics, parameter symbol, parameter values) of a compiled problem's DOF group."""
+    kin = problem.robot.kinematics(list(problem.dofs))
+    p_value = problem.blocks[0].p_value if problem.blocks else kin.parameter_values()
+    return kin, kin.p, p_value
+
+
+def _check_q(problem, q, what: str) -> None:
+    size = int(q.numel()) if _is_symbolic(q) else int(np.asarray(q).size)
+    if size != problem.n_dof:
+        raise ValueError(
+            f"{what} needs the {problem.n_dof} DOF values of one timestep "
+            f"({', '.join(problem.dofs)}), got {size}; slice the variables of one timestep"
+        )
+
+
+def link_pose(problem, link: str, q):
+    """T_world_link (4, 4) of ``link`` at the DOF values q of one timestep.
+
+    The other joints of the robot take their values at compile time. With q a numpy array
+    (n_dof,) the result is a numpy array; with q a CasADi SX/MX (n_dof, 1) it is symbolic, so one
+    user function serves numeric and symbolic (exact-Jacobian) terms alike.
+
+    Args:
+        problem: A compiled :class:`casplan.Problem` (its robot and DOFs).
+        link: A link of the robot.
+        q: (n_dof,) DOF values [rad or m], in the order of ``problem.dofs``.
+
+    Raises:
+        RobotModelError: Unknown link. ValueError: q is not one timestep's DOFs.
+    """
+    _check_q(problem, q, "link_pose")
+    kin, p_sym, p_value = _problem_kinematics(problem)
+    fk = kin.link_transform(link)
+    if isinstance(q, ca.SX):
+        return fk(q, p_sym)
+    if isinstance(q, ca.MX):
+        return fk(q, ca.DM(p_value))
+    return np.asarray(fk(np.asarray(q, float).reshape(-1), p_value), dtype=float)
+
+
+def link_position(problem, link: str, q):
+    """Position (3,) [m] of ``link``'s origin in the world frame (see :func:`link_pose`)."""
+    T = link_pose(problem, link, q)
+    return T[:3, 3]
+
+
+def link_rotation(problem, link: str, q):
+    """R_world_link (3, 3) of ``link`` (see :func:`link_pose`)."""
+    T = link_pose(problem, link, q)
+    return T[:3, :3]
+
+
+def link_direction(problem, link: str, local: Sequence[float], q):
+    """World coordinates (3,) of a direction fixed in ``link``'s frame: R_world_link · local.
+
+    The tutorial's cup: ``link_direction(problem, "r_gripper_tool_frame", [0, 0, 1], q)[:2]``
+    is zero when the gripper's z axis points straight up (or down).
+    """
+    R = link_rotation(problem, link, q)
+    local = np.asarray(local, dtype=float)
+    if _is_symbolic(R):
+        return ca.mtimes(R, ca.DM(local))
+    return R @ local
+
+
+def joint_axis(problem, joint: str, q):
+    """World direction (3,) of a joint's axis: R_world_child · axis (unit, dimensionless).
+
+    For a revolute DOF j this is the axis ω_j of the tutorial's analytic Jacobian: a direction
+    d fixed in a link below the joint turns at ∂d/∂q_j = ω_j × d.
+    """
+    model = problem.robot.tree.joints.get(joint)
+    if model is None:
+        from casplan.errors import RobotModelError
+
+        raise RobotModelError(f"unknown joint '{joint}' of {problem.robot.name}")
+    R = link_rotation(problem, model.child, q)
+    if _is_symbolic(R):
+        return ca.mtimes(R, ca.DM(model.axis))
+    return R @ model.axis

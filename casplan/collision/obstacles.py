@@ -30,6 +30,8 @@ class ObstacleSet:
         R: (m, 3, 3) world rotations of the pieces' boxes; ``c`` (m, 3) their world centres,
             ``h`` (m, 3) their half extents [m].
         manager: The obstacle broadphase (``update()`` is called lazily via :meth:`manager_ready`).
+        version: Incremented whenever a piece moves or pieces are added or removed (results
+            cached against the pieces' poses check it).
 
     Raises:
         SpecError: For an obstacle mesh that cannot be used (at the obstacle's spec path).
@@ -37,6 +39,7 @@ class ObstacleSet:
 
     def __init__(self, scene: Scene, owner: dict[int, object]) -> None:
         self._owner = owner
+        self.version = 0
         self.entries: list[ObstacleEntry] = []
         self.manager = fcl.DynamicAABBTreeCollisionManager()
         objects = []
@@ -70,6 +73,8 @@ class ObstacleSet:
         self.R, self.h = np.zeros((m, 3, 3)), np.zeros((m, 3))
         self._rows: dict[int, list[int]] = {}
         self._dirty = True
+        self._frames: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.version += 1
         for row, entry in enumerate(self.entries):
             self._rows.setdefault(id(entry.obstacle), []).append(row)
             self._update_row(row)
@@ -82,6 +87,25 @@ class ObstacleSet:
         centre, self.h[row] = entry.shape.local_box()
         self.R[row], self.c[row] = T[:3, :3], T[:3, :3] @ centre + T[:3, 3]
         self._dirty = True
+        self._frames = None
+        self.version += 1
+
+    def frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Axes for projection bounds: the world axes, then every piece's box axes (cached).
+
+        Returns:
+            axes: (3 + 3m, 3) unit rows: e_x, e_y, e_z, then row ``3 + 3j + k`` the k-th axis
+                of piece j's box.
+            lo, hi: (3m,) each piece's box interval along its own axes [m] (it contains the
+                piece).
+        """
+        if self._frames is None:
+            m = len(self.entries)
+            axes = np.concatenate([np.eye(3), self.R.transpose(0, 2, 1).reshape(3 * m, 3)])
+            centre = np.einsum("mik,mi->mk", self.R, self.c).reshape(-1)
+            half = self.h.reshape(-1)
+            self._frames = (np.ascontiguousarray(axes), centre - half, centre + half)
+        return self._frames
 
     def _on_scene_event(self, event: str, obstacle: Obstacle) -> None:
         """Follow the scene: add, remove or move an obstacle's objects."""

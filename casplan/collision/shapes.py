@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import os
 import tempfile
 from dataclasses import dataclass
@@ -81,6 +82,27 @@ class Shape:
         if self.kind == "capsule":
             return fcl.Capsule(*self.dims)
         return convex_geometry(self.vertices, self.faces)
+
+    def support(self, T: np.ndarray, u: np.ndarray) -> float:
+        """``max u·z`` over the shape at world pose ``T`` (4, 4), for a unit vector ``u`` [m].
+
+        Exact for every kind (cylinders: ``|a·u| l/2 + r sqrt(1 - (a·u)^2)`` about the centre,
+        ``a = R e_z``), so ``-support(T, -u)`` is the shape's minimum along ``u``.
+        """
+        R, t = T[:3, :3], T[:3, 3]
+        local = u @ R  # u in the shape frame
+        centre = float(u @ t)
+        if self.kind == "box":
+            lx, ly, lz = self.dims
+            return centre + 0.5 * (abs(local[0]) * lx + abs(local[1]) * ly + abs(local[2]) * lz)
+        if self.kind == "sphere":
+            return centre + self.dims[0]
+        if self.kind in ("cylinder", "capsule"):
+            r, half, a = self.dims[0], self.dims[1] / 2.0, float(local[2])
+            if self.kind == "capsule":
+                return centre + abs(a) * half + r
+            return centre + abs(a) * half + r * math.sqrt(max(1.0 - a * a, 0.0))
+        return centre + float((self.vertices @ local).max())
 
     def local_box(self) -> tuple[np.ndarray, np.ndarray]:
         """(centre, half extents) of a box around the shape in its own frame [m]."""

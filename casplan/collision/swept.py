@@ -1,20 +1,37 @@
 """Continuous collision: the swept hull of each link shape between two poses vs obstacles.
 
 For a polyhedral shape with link-frame core points ``V`` the swept hull between poses ``T0`` and
-``T1`` is ``conv(T0 V ∪ T1 V)``, built as a point-cloud ``fcl.Convex`` (no qhull; python-fcl
+``T1`` is ``conv(T0 V ∪ T1 V)``, queried as a point-cloud ``fcl.Convex`` (no qhull; python-fcl
 0.7.0.11's Convex support is a maximum over its vertices). A sphere sweeps the capsule between
 its two centres. Intermediate poses are not modelled (TrajOpt §3.3). Obstacles only, no self
 pairs.
 
-**Exact prefilter.** Every point of the swept hull lies within ``δ`` (the largest displacement
-of a core point between the poses) of the shape at either pose, so
+**Exact prefilters.** For convex sets the signed distance is
 
 .. math::
 
-    d_{swept} \\ge \\max(d_0, d_1) - δ,
+    sd(X, O) = \\max_{|n| = 1} \\big(\\min_{z∈O} n·z - \\max_{p∈X} n·p\\big),
 
-and a pair is skipped when ``max(d0, d1) - δ ≥ max_distance`` (``d0``, ``d1`` the discrete
-distances, a few µs each), after a cheaper AABB test of the swept points against the obstacle.
+so *any* direction gives a lower bound. A pair (swept hull, obstacle piece) is skipped when a
+lower bound reaches ``max_distance``:
+
+1. the gap of the world AABBs, and of the projections on the piece box's own axes (one small
+   matrix product per shape and pose, shared by all pieces);
+2. ``max(d0, d1) - δ`` with the discrete distances ``d0``, ``d1`` at the two poses and ``δ`` the
+   largest displacement of a core point (every swept point is within ``δ`` of either pose);
+3. the plane bound above along the two discrete normals.
+
+**Exact reduced clouds.** Building an ``fcl.Convex`` costs ~0.5 µs per point (a swept Panda hull
+has 2 × 100–260), so a pair that passes is queried with the subset ``W`` of the cloud ``A`` near
+the support along the discrete normals. ``conv(W) ⊆ conv(A)``, so ``sd(W) ≥ sd(A)``; if the
+result's normal ``n`` has ``max_A n·p = max_W n·p``, the plane bound along ``n`` closes the gap
+and ``sd(A) = sd(W)`` (up to FCL's own tolerance). Otherwise the points beyond are added and the
+query repeated, the whole cloud being the last resort. Results are therefore those of the whole
+point cloud.
+
+**Consecutive segments.** A trajectory's segments share poses: the world points, projection
+ranges and discrete distances at the last call's second poses are kept and reused when the next
+call's first poses are the same (byte for byte, obstacles unchanged).
 
 **Support points and α** (TrajOpt §3.3). ``n`` is the unit normal from the link's swept hull to
 the obstacle. The link points most *toward* the obstacle maximise ``n·v``, so the support point
@@ -28,14 +45,15 @@ on the hull. The linearization is then
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import fcl
 import numpy as np
 
-from casplan.collision.distance import contact_normal, fcl_transform, pair_distance
+from casplan.collision.distance import NORMAL_EPS, contact_normal, pair_distance
 from casplan.collision.pairs import aabb_gap, fallback_normal, world_boxes
 from casplan.collision.shapes import convex_geometry
 from casplan.errors import CasplanError
@@ -49,6 +67,20 @@ SUPPORT_TOL = 1e-3
 """Core points within this of the maximum support [m] are averaged into a support point."""
 ALPHA_GAP = 0.01
 """Support difference [m] beyond which α is 0 or 1."""
+REDUCE_MIN = 24
+"""Clouds of at most this many points are always queried whole."""
+SUPPORT_EXACT = 1e-9
+"""A reduced result stands when no point projects beyond the subset by more than this [m]."""
+SUPPORT_BAND = 0.005
+"""Points within this [m] of a direction's largest projection join a reduced cloud."""
+REDUCE_ROUNDS = 4
+"""Reduced queries before the whole cloud is used."""
+CERTIFY_TOL = 1e-6
+"""A reduced result stands when it is within this [m] of the plane bound along its normal."""
+STATS = {"discrete": 0, "reduced": 0, "retry": 0, "uncertified": 0, "full": 0}
+"""Counts: swept pairs answered by a pose's discrete result, by a reduced cloud, extra rounds,
+reduced results that FCL left short of the plane bound (the whole cloud is asked too), queries
+of the whole cloud."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,76 +160,308 @@ def swept_alpha(p0: np.ndarray, p1: np.ndarray, pc: np.ndarray, n: np.ndarray) -
         return 0.0
     if s1 - s0 > ALPHA_GAP:
         return 1.0
-    a, b = float(np.linalg.norm(pc - p0)), float(np.linalg.norm(pc - p1))
+    u, v = pc - p0, pc - p1
+    a, b = math.sqrt(float(u @ u)), math.sqrt(float(v @ v))
     return 0.5 if a + b < 1e-3 else a / (a + b)
 
 
-def _probe_distances(entry: LinkEntry, T: np.ndarray, targets: list[ObstacleEntry]) -> list[float]:
-    """Discrete distances of a link shape at link pose ``T`` to each target obstacle piece."""
-    if entry.probe is None:
-        entry.probe_geom = entry.shape.make_geometry()
-        entry.probe = fcl.CollisionObject(entry.probe_geom, fcl.Transform())
-    Tw = T @ entry.shape.T_link_shape if entry.offset else T
-    entry.probe.setTransform(fcl_transform(Tw))
-    return [pair_distance(entry.probe, o.obj, entry.probe_geom, o.geom)[0] for o in targets]
+@dataclass(eq=False, slots=True)
+class _PoseCache:
+    """Link boxes, world core points (3, N), projection ranges and discrete results at one
+    stack of link poses (``key``: the poses' and slots' bytes; ``version``: the obstacles')."""
+
+    key: bytes
+    version: int
+    boxes: tuple[np.ndarray, np.ndarray] | None = None
+    points: dict[int, np.ndarray] = field(default_factory=dict)
+    ranges: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    probes: dict[tuple[int, int], tuple[float, np.ndarray, np.ndarray]] = field(
+        default_factory=dict
+    )
 
 
-def _candidates(
-    world: CollisionWorld, V0: np.ndarray, V1: np.ndarray, reach: float, max_distance: float
-) -> np.ndarray:
-    """Obstacle pieces whose AABB is within ``max_distance`` of the swept points' AABB."""
-    lo = np.minimum(V0.min(axis=0), V1.min(axis=0)) - reach
-    hi = np.maximum(V0.max(axis=0), V1.max(axis=0)) + reach
-    bound = aabb_gap(lo, hi, world.obstacle_lo, world.obstacle_hi)
-    return np.flatnonzero((bound < max_distance) | (bound <= 0.0))
+def _points(entry: LinkEntry, T: np.ndarray, cache: _PoseCache) -> np.ndarray:
+    """The entry's core points at link pose ``T``, world frame, as (3, N)."""
+    P = cache.points.get(entry.slot)
+    if P is None:
+        core = entry.core_t
+        if core is None:
+            core = entry.core_t = np.ascontiguousarray(entry.shape.vertices.T)
+        P = T[:3, :3] @ core + T[:3, 3:4]
+        cache.points[entry.slot] = P
+    return P
 
 
-def _entry_contacts(
-    world: CollisionWorld, entry: LinkEntry, T0: np.ndarray, T1: np.ndarray, max_distance: float
-) -> list[SweptContact]:
-    """Swept contacts of one link shape."""
-    shape = entry.shape
-    V0 = shape.vertices @ T0[:3, :3].T + T0[:3, 3]
-    V1 = shape.vertices @ T1[:3, :3].T + T1[:3, 3]
-    excess = shape.inflate + shape.shape.excess
-    found = _candidates(world, V0, V1, excess, max_distance)
-    if found.size == 0:
-        return []
-    targets = [world.obstacle_entries[i] for i in found]
-    delta = float(np.sqrt(((V1 - V0) ** 2).sum(axis=1).max())) + shape.shape.excess
-    d0s = _probe_distances(entry, T0, targets)
-    d1s = _probe_distances(entry, T1, targets)
-    out, swept = [], None
-    for target, d0, d1 in zip(targets, d0s, d1s, strict=True):
-        if max(d0, d1) - delta >= max_distance:
-            continue
-        if swept is None:
-            swept = swept_object(V0, V1, shape.inflate)
-        contact = _swept_contact(shape, swept, target, (V0, V1), (T0, T1), (d0, d1))
-        if contact.distance < max_distance:
-            out.append(contact)
+def _ranges(
+    entry: LinkEntry, P: np.ndarray, axes: np.ndarray, cache: _PoseCache
+) -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) of the points' projections on ``axes`` (world axes, then pieces' axes)."""
+    r = cache.ranges.get(entry.slot)
+    if r is None:
+        Q = axes @ P
+        r = cache.ranges[entry.slot] = (Q.min(axis=1), Q.max(axis=1))
+    return r
+
+
+def _probes(
+    entry: LinkEntry, T: np.ndarray, rows: list[int], world: CollisionWorld, cache: _PoseCache
+) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """Discrete (d, point on link, point on obstacle) of a link shape at link pose ``T``."""
+    out, posed = [], False
+    for row in rows:
+        key = (entry.slot, row)
+        found = cache.probes.get(key)
+        if found is None:
+            if entry.probe is None:
+                entry.probe_geom = entry.shape.make_geometry()
+                entry.probe = fcl.CollisionObject(entry.probe_geom, fcl.Transform())
+            if not posed:
+                Tw = T @ entry.shape.T_link_shape if entry.offset else T
+                entry.probe.setRotation(Tw[:3, :3])
+                entry.probe.setTranslation(Tw[:3, 3])
+                posed = True
+            target = world.obstacle_entries[row]
+            found = pair_distance(entry.probe, target.obj, entry.probe_geom, target.geom)[:3]
+            cache.probes[key] = found
+        out.append(found)
     return out
+
+
+def _unit(d: float, p_a: np.ndarray, p_b: np.ndarray) -> np.ndarray | None:
+    """The unit normal from a to b of a result, None when |d| ≈ 0."""
+    if -NORMAL_EPS < d < NORMAL_EPS:
+        return None
+    n = (p_b - p_a) / d
+    nn = float(n @ n)
+    if abs(nn - 1.0) < 1e-9:
+        return n
+    return n / math.sqrt(nn) if nn > 0.25 else None
+
+
+def _lowest(target: ObstacleEntry, n: np.ndarray) -> float:
+    """``min n·z`` over an obstacle piece (exact)."""
+    return -target.shape.support(target.obstacle.T_world, -n)
+
+
+class _Cloud:
+    """The swept core points of one link shape between two poses, and its queries."""
+
+    __slots__ = ("A", "P0", "P1", "_full", "inflate")
+
+    def __init__(self, P0: np.ndarray, P1: np.ndarray, inflate: float) -> None:
+        self.P0, self.P1, self.inflate = P0, P1, inflate
+        self.A = np.concatenate((P0, P1), axis=1)
+        self._full: tuple[fcl.CollisionObject, float] | None = None
+
+    def full(self) -> tuple[fcl.CollisionObject, float]:
+        """The whole swept object (see :func:`swept_object`), built once."""
+        if self._full is None:
+            self._full = swept_object(self.P0.T, self.P1.T, self.inflate)
+        return self._full
+
+    def top(self, n: np.ndarray) -> float:
+        """``max n·p`` over the cloud."""
+        return float((n @ self.A).max())
+
+    def _whole(self, target: ObstacleEntry) -> tuple:
+        obj, _ = self.full()
+        d, pl, po, _, _ = pair_distance(obj, target.obj)
+        n = contact_normal(d, pl, po, lambda: fallback_normal(obj, target.obj))
+        return d, pl, po, n, None
+
+    def distance(
+        self, target: ObstacleEntry, dirs: list[np.ndarray]
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """(d, point on the swept core, point on the piece, normal, ``n·A`` or None)."""
+        if dirs and self.A.shape[1] > REDUCE_MIN and (self.inflate == 0.0 or self.P0.shape[1] > 1):
+            found = self._reduced(target, dirs)
+            if found is not None:
+                return found
+        STATS["full"] += 1
+        return self._whole(target)
+
+    def _reduced(self, target: ObstacleEntry, dirs: list[np.ndarray]) -> tuple | None:
+        """The query through a reduced cloud (see the module docstring); None to use all."""
+        A = self.A
+        S = np.array(dirs) @ A
+        keep = S[0] >= S[0].max() - SUPPORT_BAND
+        for row in S[1:]:
+            keep |= row >= row.max() - SUPPORT_BAND
+        idx = np.flatnonzero(keep)
+        for _ in range(REDUCE_ROUNDS):
+            if idx.size < 3:  # the Convex's dummy face needs three points
+                idx = np.resize(idx, 3)
+            W = np.ascontiguousarray(A[:, idx].T)
+            obj = fcl.CollisionObject(convex_geometry(W, None), fcl.Transform())
+            d, pl, po, _, _ = pair_distance(obj, target.obj)
+            n = _unit(d, pl, po)
+            if n is None:
+                return None
+            s = n @ A
+            top = float(s.max())
+            if top > float(s[idx].max()) + SUPPORT_EXACT:  # a point beyond: add the new support
+                STATS["retry"] += 1
+                idx = np.union1d(idx, np.flatnonzero(s >= top - SUPPORT_BAND))
+                continue
+            if d - (_lowest(target, n) - top) <= CERTIFY_TOL:
+                STATS["reduced"] += 1
+                return d, pl, po, n, s
+            STATS["uncertified"] += 1  # FCL stopped short: also ask the whole cloud
+            whole = self._whole(target)
+            return whole if whole[0] < d else (d, pl, po, n, s)
+        return None
+
+
+def _support_from(P: np.ndarray, s: np.ndarray, n: np.ndarray, inflate: float) -> np.ndarray:
+    """:func:`support_point` of points (3, N) whose projections ``s = n·P`` are known."""
+    w = s >= s.max() - SUPPORT_TOL
+    count = int(np.count_nonzero(w))
+    p = P[:, int(s.argmax())] if count == 1 else (P @ w) / count
+    return p + inflate * n if inflate else p
 
 
 def _swept_contact(
     shape: LinkShape,
-    swept: tuple[fcl.CollisionObject, float],
+    cloud: _Cloud,
     target: ObstacleEntry,
-    V: tuple[np.ndarray, np.ndarray],
     T: tuple[np.ndarray, np.ndarray],
+    result: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     discrete: tuple[float, float],
 ) -> SweptContact:
-    """The swept contact of one hull–obstacle pair: distance, normal, supports and α."""
-    d, pl, po, _, _ = pair_distance(swept[0], target.obj)
-    n = contact_normal(d, pl, po, lambda: fallback_normal(swept[0], target.obj))
-    d, pl = d - swept[1], pl + swept[1] * n
-    p0 = support_point(V[0], n, shape.inflate)
-    p1 = support_point(V[1], n, shape.inflate)
+    """The swept contact of one hull–obstacle pair from its (d, p_link, p_obstacle, n, n·A)."""
+    d, pl, po, n, s = result
+    k = cloud.P0.shape[1]
+    p0 = _support_from(cloud.P0, s[:k], n, shape.inflate)
+    p1 = _support_from(cloud.P1, s[k:], n, shape.inflate)
     local0 = (p0 - T[0][:3, 3]) @ T[0][:3, :3]
     local1 = (p1 - T[1][:3, 3]) @ T[1][:3, :3]
     alpha = swept_alpha(p0, p1, pl, n)
     head = (shape.link, shape.index, target.obstacle.name, target.index)
     return SweptContact(*head, d, pl, po, n, local0, local1, alpha, *discrete)
+
+
+def _pair_result(
+    shape: LinkShape,
+    cloud: _Cloud,
+    target: ObstacleEntry,
+    probes: tuple[tuple, tuple],
+    max_distance: float,
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """(d, p_link, p_obstacle, n, n·A) of a swept pair, or None when a bound shows it is far.
+
+    With ``k`` the pose nearer the piece and ``n`` its discrete normal: when no point of the
+    other pose projects beyond pose k's along ``n`` and the plane bound along ``n`` meets
+    ``d_k``, the swept distance *is* ``d_k`` (the hull holds pose k, so it is at most ``d_k``),
+    with pose k's witness points. Otherwise a (reduced) point-cloud query.
+    """
+    reach = shape.inflate + shape.shape.excess
+    d0, d1 = probes[0][0], probes[1][0]
+    k = 0 if d0 <= d1 else 1
+    near, far = probes[k], probes[1 - k]
+    n_near, n_far = _unit(*near), _unit(*far)
+    A = cloud.A
+    if n_near is not None:
+        s = n_near @ A
+        top = float(s.max())
+        low = _lowest(target, n_near) - top  # the plane bound on the swept core's distance
+        if low - reach >= max_distance:
+            return None
+        size = cloud.P0.shape[1]
+        top_k = float((s[:size] if k == 0 else s[size:]).max())
+        if top <= top_k + SUPPORT_EXACT and near[0] - (low - shape.inflate) <= CERTIFY_TOL:
+            STATS["discrete"] += 1
+            return near[0], near[1], near[2], n_near, s
+    if (
+        n_far is not None
+        and min(d0, d1) >= max_distance  # else the hull, holding both poses, is near
+        and _lowest(target, n_far) - cloud.top(n_far) - reach >= max_distance
+    ):
+        return None
+    dirs = [n for n in (n_near, n_far) if n is not None]
+    d, pl, po, n, s = cloud.distance(target, dirs)
+    if shape.inflate > 0.0 and cloud.P0.shape[1] > 1:  # an inflated cloud (capsule core)
+        d, pl = d - shape.inflate, pl + shape.inflate * n
+    return d, pl, po, n, (n @ A if s is None else s)
+
+
+def _entry_contacts(
+    world: CollisionWorld,
+    entry: LinkEntry,
+    T: tuple[np.ndarray, np.ndarray],
+    P: tuple[np.ndarray, np.ndarray],
+    caches: tuple[_PoseCache, _PoseCache],
+    max_distance: float,
+    rows: list[int],
+) -> list[SweptContact]:
+    """Swept contacts of one link shape (core points ``P`` at both poses) vs pieces ``rows``."""
+    shape = entry.shape
+    P0, P1 = P
+    delta = math.sqrt(float(((P1 - P0) ** 2).sum(axis=0).max())) + shape.shape.excess
+    r0s = _probes(entry, T[0], rows, world, caches[0])
+    r1s = _probes(entry, T[1], rows, world, caches[1])
+    out: list[SweptContact] = []
+    cloud = _Cloud(P0, P1, shape.inflate)
+    for row, r0, r1 in zip(rows, r0s, r1s, strict=True):
+        if max(r0[0], r1[0]) - delta >= max_distance:
+            continue
+        target = world.obstacle_entries[row]
+        result = _pair_result(shape, cloud, target, (r0, r1), max_distance)
+        if result is not None and result[0] < max_distance:
+            out.append(_swept_contact(shape, cloud, target, T, result, (r0[0], r1[0])))
+    return out
+
+
+def _candidates(
+    world: CollisionWorld,
+    entries: list[LinkEntry],
+    T: tuple[np.ndarray, np.ndarray],
+    caches: tuple[_PoseCache, _PoseCache],
+    near: np.ndarray,
+    max_distance: float,
+) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
+    """Core points at both poses and the (entries, pieces) pairs passing the exact bounds.
+
+    The world AABB gap and the projection gaps on each piece box's axes of the swept points,
+    for all the given entries and pieces at once.
+    """
+    axes, o_lo, o_hi = world._obstacles.frames()
+    P0, P1, lo, hi = [], [], [], []
+    for k, entry in enumerate(entries):
+        a, b = _points(entry, T[0][k], caches[0]), _points(entry, T[1][k], caches[1])
+        (lo0, hi0), (lo1, hi1) = (
+            _ranges(entry, a, axes, caches[0]),
+            _ranges(entry, b, axes, caches[1]),
+        )
+        P0.append(a)
+        P1.append(b)
+        lo.append(np.minimum(lo0, lo1))
+        hi.append(np.maximum(hi0, hi1))
+    LO, HI = np.array(lo), np.array(hi)
+    m = len(o_lo) // 3
+    box = aabb_gap(
+        LO[:, None, :3], HI[:, None, :3], world.obstacle_lo[None], world.obstacle_hi[None]
+    )
+    gap = np.maximum(o_lo - HI[:, 3:], LO[:, 3:] - o_hi).reshape(-1, m, 3).max(axis=2)
+    bound = np.maximum(box, gap)  # lower bounds on the cores' unsigned distances
+    reach = np.array([e.shape.inflate + e.shape.shape.excess for e in entries])[:, None]
+    return P0, P1, near & ((bound - reach < max_distance) | (bound <= 0.0))
+
+
+def _pose_caches(
+    world: CollisionWorld, T0: np.ndarray, T1: np.ndarray, slots: list[int]
+) -> tuple[_PoseCache, _PoseCache]:
+    """The caches of both pose stacks: the first reuses the last call's second when equal."""
+    version = world._obstacles.version
+    tag = bytes(np.asarray(slots, dtype=np.int64))
+    key0, key1 = T0.tobytes() + tag, T1.tobytes() + tag
+    last = world._swept_cache
+    if last is not None and last.key == key0 and last.version == version:
+        first = last
+    else:
+        first = _PoseCache(key0, version)
+    second = first if key1 == key0 else _PoseCache(key1, version)
+    world._swept_cache = second
+    return first, second
 
 
 def swept_contacts(
@@ -231,30 +495,47 @@ def swept_contacts(
         return []
     T0 = np.array([poses0[e.shape.link] for e in entries], dtype=float)
     T1 = np.array([poses1[e.shape.link] for e in entries], dtype=float)
+    slots = [e.slot for e in entries]
+    caches = _pose_caches(world, T0, T1, slots)
+    near = _near_entries(world, slots, (T0, T1), caches, max_distance)
+    ks = np.flatnonzero(near.any(axis=1))
+    if ks.size == 0:
+        return []
+    chosen_entries = [entries[k] for k in ks.tolist()]
+    P0, P1, found = _candidates(
+        world, chosen_entries, (T0[ks], T1[ks]), caches, near[ks], max_distance
+    )
     out: list[SweptContact] = []
-    for k in _near_entries(world, entries, T0, T1, max_distance):
-        out += _entry_contacts(world, entries[k], T0[k], T1[k], max_distance)
+    for i in np.flatnonzero(found.any(axis=1)).tolist():
+        k = int(ks[i])
+        rows = np.flatnonzero(found[i]).tolist()
+        T = (T0[k], T1[k])
+        out += _entry_contacts(
+            world, chosen_entries[i], T, (P0[i], P1[i]), caches, max_distance, rows
+        )
     return out
 
 
 def _near_entries(
     world: CollisionWorld,
-    entries: list[LinkEntry],
-    T0: np.ndarray,
-    T1: np.ndarray,
+    slots: list[int],
+    T: tuple[np.ndarray, np.ndarray],
+    caches: tuple[_PoseCache, _PoseCache],
     max_distance: float,
-) -> list[int]:
-    """Entries whose link-frame boxes at both poses come within the margin of some obstacle.
+) -> np.ndarray:
+    """(entries, pieces) mask: the entry's link-frame boxes at both poses may be near the piece.
 
     The swept hull lies in the union of the two boxes' world AABBs (one vectorized test for
-    all entries; the exact vertex AABB test follows per entry).
+    all entries; exact projection bounds follow per entry).
     """
-    slots = [e.slot for e in entries]
-    c, h = world._box_c[slots], world._box_h[slots]
-    lo0, hi0, _ = world_boxes(T0, c, h)
-    lo1, hi1, _ = world_boxes(T1, c, h)
-    lo, hi = np.minimum(lo0, lo1), np.maximum(hi0, hi1)
+    boxes = []
+    for Tk, cache in zip(T, caches, strict=True):
+        if cache.boxes is None:
+            lo, hi, _ = world_boxes(Tk, world._box_c[slots], world._box_h[slots])
+            cache.boxes = (lo, hi)
+        boxes.append(cache.boxes)
+    lo, hi = np.minimum(boxes[0][0], boxes[1][0]), np.maximum(boxes[0][1], boxes[1][1])
     bound = aabb_gap(
         lo[:, None, :], hi[:, None, :], world.obstacle_lo[None], world.obstacle_hi[None]
     )
-    return np.flatnonzero(((bound < max_distance) | (bound <= 0.0)).any(axis=1)).tolist()
+    return (bound < max_distance) | (bound <= 0.0)

@@ -101,6 +101,7 @@ class CollisionWorld:
         self._acm_version = -1
         self._pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
         self._obstacles = ObstacleSet(self.scene, self._owner)
+        self._swept_cache: Any = None  # the last swept query's second poses (see swept.py)
 
     def _build_links(self) -> None:
         """Entries, per-link slices, link-frame boxes and pose arrays of the link shapes."""

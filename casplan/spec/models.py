@@ -172,6 +172,10 @@ class SolverSpec(StrictModel):
     """SQP parameters (:class:`casplan.sqp.SQPParams` fields)."""
     qp_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
     """Settings per QP backend, e.g. ``{osqp: {eps_abs: 1e-5}, clarabel: {tol_feas: 1e-8}}``."""
+    ipopt: dict[str, Any] = Field(default_factory=dict)
+    """Options of ``type: ipopt``: Ipopt's own (``tol``, ``max_iter``, ``print_level``,
+    ``hessian_approximation`` …; casplan's defaults are in :data:`casplan.nlp.DEFAULT_OPTIONS`)
+    plus ``external: callback | linearize`` for the rows computed outside the graph."""
 
 
 class RawSpec(StrictModel):

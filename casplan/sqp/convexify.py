@@ -6,6 +6,7 @@ its kind, through one slack routine (the original's single place for ℓ1 and hi
 - squared: w·a² goes exactly into P = 2 Jᵀ W J and q;
 - abs / eq: a + n − p = 0 with n, p ≥ 0, objective ŵ (n + p);
 - hinge / ineq: a − h ≤ 0 with h ≥ 0, objective ŵ h;
+- linear (a scalar cost): objective w·a, i.e. w·J into q;
 
 with ŵ = w for costs and μ_g·w for constraint rows. The variables are z = [x, n, p, h]. The rows
 of A are [hard linear; abs; hinge; identity (trust box on x, h, n, p ≥ 0)]. The sparsity of P and
@@ -41,6 +42,7 @@ class ConvexModel:
         self.abs_rows = np.flatnonzero(np.isin(kinds, (RowKind.ABS, RowKind.EQ)))
         self.hinge_rows = np.flatnonzero(np.isin(kinds, (RowKind.HINGE, RowKind.INEQ)))
         self.sq_rows = np.flatnonzero(kinds == RowKind.SQUARED)
+        self._lin_entries = np.flatnonzero(kinds[problem.jac_rows] == RowKind.LINEAR)
         na, nh = len(self.abs_rows), len(self.hinge_rows)
         self.n_z = n + 2 * na + nh
         self.n_lin = problem.linear_A.shape[0]
@@ -126,6 +128,10 @@ class ConvexModel:
         r = p.jac_rows[e]
         q[: self.n] = np.bincount(
             p.jac_cols[e], weights=2 * rows.weights[r] * c[r] * jac[e], minlength=self.n
+        )
+        e = self._lin_entries
+        q[: self.n] += np.bincount(
+            p.jac_cols[e], weights=rows.weights[p.jac_rows[e]] * jac[e], minlength=self.n
         )
         na = len(self.abs_rows)
         q[self.n : self.n + na] = w_eff[self.abs_rows]

@@ -7,6 +7,12 @@ kind (how it enters the merit), a weight, and the index of the named group (term
 Merit of the rows, with μ_g the penalty of constraint group g:
 
     Σ_squared w r² + Σ_abs w |r| + Σ_hinge w max(0, r) + Σ_eq μ w |r| + Σ_ineq μ w max(0, r)
+    + Σ_linear w r
+
+A ``linear`` row is a scalar cost c(x) itself (it may be negative); its model is c₀ + gᵀΔx. Its
+curvature, when known, comes as squared rows whose value is always 0 and whose Jacobian row is
+√(h/2)·eᵢ: they add ½ h Δxᵢ² to the model and nothing to the exact merit (the original's
+diagonal Hessian of a scalar cost, negatives clipped to 0, so the model stays convex).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ class RowKind(IntEnum):
     HINGE = 2
     EQ = 3
     INEQ = 4
+    LINEAR = 5
 
 
 @dataclass(frozen=True)
@@ -82,6 +89,7 @@ def row_penalties(values: np.ndarray, rows: RowInfo, mu: np.ndarray) -> np.ndarr
     out = np.abs(values)
     out = np.where(kinds == RowKind.SQUARED, values * values, out)
     out = np.where((kinds == RowKind.HINGE) | (kinds == RowKind.INEQ), np.maximum(values, 0), out)
+    out = np.where(kinds == RowKind.LINEAR, values, out)
     return w * out
 
 

@@ -43,6 +43,13 @@ class SQPParams:
     """Wall-clock limit of one solve [s]; reaching it gives status ``time_limit``."""
     max_qp_solves: int = 10_000
     """Safety cap on QP solves in one solve."""
+    stall_iterations: int = 0
+    """Abandon a solve (status ``stalled``) when the exact merit fell by less than
+    ``stall_improve_frac`` over this many accepted steps, or when a penalty round did not lower
+    the largest violation by 10 %; 0 turns it off. For multi-start runs: a stalled start gives
+    way to the next one instead of running to the iteration cap."""
+    stall_improve_frac: float = 0.01
+    """Relative merit decrease over ``stall_iterations`` steps below which a solve is stalled."""
 
     def __post_init__(self) -> None:
         for f in fields(self):

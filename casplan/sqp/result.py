@@ -17,6 +17,7 @@ class SQPStatus(str, Enum):
     TIME_LIMIT = "time_limit"
     QP_FAILED = "qp_failed"
     STOPPED_BY_CALLBACK = "stopped_by_callback"
+    STALLED = "stalled"
 
 
 @dataclass(frozen=True)

@@ -123,10 +123,16 @@ class _Run:
 
     def _penalty_loop(self) -> tuple[SQPStatus, str]:
         pr = self.params
+        previous = np.inf
         for round_index in range(pr.max_merit_coeff_increases):
             outcome = self._round(round_index)
             viol = group_max(row_violations(self.values, self.p.rows), self.p.rows)
             violated = viol > pr.cnt_tolerance
+            worst = float(viol.max(initial=0.0))
+            if pr.stall_iterations > 0 and violated.any() and worst > 0.9 * previous:
+                raise _Stop(SQPStatus.STALLED, f"stalled: violation {worst:.3g} did not fall "
+                                               f"in penalty round {round_index}")
+            previous = worst
             if not violated.any():
                 if outcome == "converged":
                     return SQPStatus.CONVERGED, "converged with all constraints satisfied"
@@ -142,12 +148,25 @@ class _Run:
         """One convexify loop; returns 'converged' or 'iteration_limit'."""
         box = self.params.trust_box_size
         merit = self.sqp.merit(self.values, self.mu)
+        history = [merit]
         for _ in range(self.params.max_iter):
             step = self._trust_region(round_index, merit, box)
             if step is None:
                 return "converged"
             merit, box = step
+            history.append(merit)
+            self._check_stall(history)
         return "iteration_limit"
+
+    def _check_stall(self, history: list[float]) -> None:
+        """Stop when the last ``stall_iterations`` accepted steps barely lowered the merit."""
+        k = self.params.stall_iterations
+        if k <= 0 or len(history) <= k:
+            return
+        before, now = history[-k - 1], history[-1]
+        if before - now < self.params.stall_improve_frac * abs(before):
+            raise _Stop(SQPStatus.STALLED, f"stalled: merit fell {before - now:.3g} over {k} "
+                                           f"steps")
 
     def _trust_region(self, round_index: int, merit: float, box: float):
         """Solve models until a step is accepted: (new merit, new box), or None if converged."""
@@ -162,7 +181,7 @@ class _Run:
             x_new = sol.x[: self.p.n_vars]
             model_values = self._model_values(x_new)
             approx = merit - self.sqp.merit(model_values, self.mu)
-            if approx < pr.min_approx_improve or approx < pr.min_approx_improve_frac * merit:
+            if approx < pr.min_approx_improve or approx < pr.min_approx_improve_frac * abs(merit):
                 self._record(round_index, merit, approx, 0.0, box, "converged")
                 return None
             values_new, jac_new = self.evaluate(x_new)

@@ -1,0 +1,96 @@
+"""Summaries of benchmark results: per scene and overall, as a table, JSON and a PNG figure."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def _stats(rows: list[dict]) -> dict:
+    valid = [r for r in rows if r.get("valid")]
+    times = [r["time"] for r in valid]
+    solved = [r for r in valid if r["success"]]
+    return {
+        "problems": len(rows),
+        "valid": len(valid),
+        "success_first": sum(r["first_init_success"] for r in valid),
+        "success": len(solved),
+        "success_rate": len(solved) / len(valid) if valid else float("nan"),
+        "first_rate": sum(r["first_init_success"] for r in valid) / len(valid)
+        if valid else float("nan"),
+        "median_time": float(np.median(times)) if times else float("nan"),
+        "p95_time": float(np.percentile(times, 95)) if times else float("nan"),
+        "median_path_length": float(np.median([r["path_length"] for r in solved]))
+        if solved else float("nan"),
+    }
+
+
+def summarize(rows: list[dict]) -> dict:
+    """{"scenes": {scene: stats}, "overall": stats}."""
+    scenes: dict[str, list[dict]] = {}
+    for row in rows:
+        scenes.setdefault(row["scene"], []).append(row)
+    return {"scenes": {s: _stats(r) for s, r in scenes.items()}, "overall": _stats(rows)}
+
+
+def format_table(summary: dict) -> str:
+    """The summary as a fixed-width table."""
+    head = (f"{'scene':<18} {'valid':>9} {'first':>7} {'multi':>7} {'median s':>9} "
+            f"{'p95 s':>7} {'path':>6}")
+    lines = [head, "-" * len(head)]
+    items = [*summary["scenes"].items(), ("overall", summary["overall"])]
+    for name, s in items:
+        if name == "overall":
+            lines.append("-" * len(head))
+        lines.append(
+            f"{name:<18} {s['valid']:>4}/{s['problems']:<4} {100 * s['first_rate']:>6.1f}% "
+            f"{100 * s['success_rate']:>6.1f}% {s['median_time']:>9.3f} {s['p95_time']:>7.2f} "
+            f"{s['median_path_length']:>6.2f}")
+    return "\n".join(lines)
+
+
+def write_outputs(rows: list[dict], summary: dict, out_dir: Path, title: str) -> list[Path]:
+    """results.json (every problem + the summary) and summary.png; returns the paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = out_dir / "results.json"
+    results.write_text(json.dumps({"title": title, "summary": summary, "problems": rows},
+                                  indent=1))
+    written = [results]
+    figure = plot_summary(summary, out_dir / "summary.png", title)
+    if figure is not None:
+        written.append(figure)
+    return written
+
+
+def plot_summary(summary: dict, path: Path, title: str) -> Path | None:
+    """Success (first start and multi-start) and median/p95 time per scene, as a PNG."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    scenes = list(summary["scenes"])
+    stats = [summary["scenes"][s] for s in scenes]
+    x = np.arange(len(scenes))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    ax1.bar(x - 0.2, [100 * s["first_rate"] for s in stats], 0.4, label="first start")
+    ax1.bar(x + 0.2, [100 * s["success_rate"] for s in stats], 0.4, label="multi-start")
+    ax1.set_ylabel("success over valid problems [%]")
+    ax1.set_ylim(0, 105)
+    ax1.legend(loc="lower left")
+    ax2.bar(x - 0.2, [s["median_time"] for s in stats], 0.4, label="median")
+    ax2.bar(x + 0.2, [s["p95_time"] for s in stats], 0.4, label="p95")
+    ax2.set_ylabel("time per problem [s]")
+    ax2.legend()
+    for ax in (ax1, ax2):
+        ax.set_xticks(x, scenes, rotation=30, ha="right")
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,66 @@
+"""Benchmark settings: read from YAML, every field with a default tuned on the dev sets.
+
+The defaults were chosen on the MotionBenchMaker Panda development set (see the closing notes of
+the benchmark work): 20 waypoints, swept + self collision with coeff 20 and a 3 cm margin,
+Clarabel for the hinge-heavy QPs, stalled starts abandoned after 6 steps without 1 % progress.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from casplan.errors import SpecError
+from casplan.spec.errors import spec_error_from
+
+
+class BenchSettings(BaseModel):
+    """How every problem of a benchmark run is posed and solved."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    n_steps: int = Field(default=20, ge=2)
+    """Waypoints per trajectory."""
+    coeff: float = Field(default=20.0, ge=0)
+    """Collision penalty coefficient [cost per m]."""
+    dist_pen: float = 0.03
+    """Collision margin against obstacles [m]."""
+    continuous: bool = True
+    """Swept-hull collision between waypoints (else waypoints only)."""
+    self_collision: bool = True
+    """Self-collision rows at the waypoints."""
+    self_dist_pen: float | None = None
+    """Self-collision margin [m] (default min(0.01, dist_pen))."""
+    max_contacts: int = Field(default=8, ge=1)
+    """Collision rows per waypoint or segment."""
+    waypoints: list[list[float]] | None = None
+    """Waypoint postures of the multi-start (default: the problem set's own)."""
+    waypoint_first_joint: list[Literal["keep", "mean", "goal", "start"]] = Field(
+        default_factory=lambda: ["mean", "goal", "start"])
+    """Variants of each waypoint with its first joint replaced (mean of start and goal …)."""
+    multi_init: bool = True
+    """Try waypoint starts after the straight line (else the straight line only)."""
+    qp: Literal["osqp", "clarabel", "auto"] = "auto"
+    """QP backend of the SQP."""
+    sqp: dict[str, Any] = Field(default_factory=lambda: {"stall_iterations": 6})
+    """SQP parameters (casplan.SQPParams fields)."""
+    time_limit: float = Field(default=10.0, gt=0)
+    """Seconds per problem, all starts together."""
+
+
+def load_settings(path: str | Path | None) -> BenchSettings:
+    """Settings from a YAML file (None: the defaults)."""
+    if path is None:
+        return BenchSettings()
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise SpecError(str(path), f"cannot read the settings: {err}") from err
+    try:
+        return BenchSettings.model_validate(data)
+    except ValidationError as err:
+        raise spec_error_from(err, BenchSettings, prefix=str(path)) from None

@@ -1,0 +1,320 @@
+"""The Ipopt back end: the same problem through ``casadi.nlpsol("ipopt")`` (MUMPS).
+
+The rows of the problem enter one NLP over z = [x, t, h] (t, h ≥ 0 are slacks):
+
+    min  Σ_sq w r² + Σ_linear w r + Σ_abs w t + Σ_hinge w h
+    s.t. r_eq = 0,  r_ineq ≤ 0,  −t ≤ r_abs ≤ t,  r_hinge ≤ h,  l ≤ A x ≤ u,  lower ≤ x ≤ upper
+
+so smooth terms go in as they are, ℓ1 and hinge penalties through slacks, and constraints stay
+constraints (no penalty μ). The compiled CasADi block is called inside the graph (exact
+Hessians). Rows computed outside the graph — collision and numeric user functions — enter in one
+of two ways (``solver.ipopt.external``):
+
+- ``callback`` (default): a :class:`casadi.Callback` evaluates them (FCL distances, user
+  functions) at every point Ipopt asks for, with their Jacobians; their curvature is taken as
+  zero, so squared rows get Gauss-Newton Hessians 2wJᵀJ and constraints none.
+- ``linearize``: an outer loop freezes them at x_k (r_k + J_k (x − x_k)), solves with Ipopt
+  warm-started inside a box |x − x_k| ≤ Δ, accepts the point when an ℓ1 merit
+  (costs + μ·violations, μ above the largest multiplier) decreases, and repeats until the step
+  is below ``step_tol``.
+
+**Choice, by measurement** (``casplan bench solvers``, see the report in the README of the
+bench): on the table specs the callback is faster and reaches a lower cost, because one Ipopt run
+sees the true distances at every trial point, while the outer loop pays a full interior-point
+solve per linearization (Ipopt does not warm-start well) and needs several rounds before the
+contact set settles. The callback is the default; ``linearize`` remains for comparison.
+
+Ipopt's return status is mapped onto casplan's statuses (:data:`STATUS`); a point that violates
+a constraint by more than ``cnt_tolerance`` is never reported as converged.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from casplan.blocks import BlockStack
+from casplan.errors import SpecError
+from casplan.result import Result, term_report
+from casplan.sqp.model import RowKind, row_penalties, row_violations
+from casplan.sqp.solver import linear_violation
+
+DEFAULT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-6, "max_iter": 1000}
+"""Ipopt options casplan sets unless the spec's ``solver.ipopt`` says otherwise."""
+CASPLAN_OPTIONS = {"external": "callback", "step_tol": 1e-4, "max_rounds": 30, "box": 0.2}
+"""casplan's own keys in ``solver.ipopt`` (not passed to Ipopt): see the module docstring."""
+
+STATUS = {
+    "Solve_Succeeded": "converged",
+    "Solved_To_Acceptable_Level": "converged",
+    "Feasible_Point_Found": "converged",
+    "Maximum_Iterations_Exceeded": "iteration_limit",
+    "Maximum_CpuTime_Exceeded": "time_limit",
+    "Maximum_WallTime_Exceeded": "time_limit",
+    "User_Requested_Stop": "stopped_by_callback",
+    "Infeasible_Problem_Detected": "infeasible",
+}
+"""Ipopt return status → casplan status; any other (restoration failed, search direction too
+small, invalid number, …) is ``solver_failed``."""
+
+
+class ExternalRows(ca.Callback):
+    """r_ext(x) of the row blocks outside the graph, with a Jacobian callback (zero curvature).
+
+    Values and Jacobian entries are computed together and cached for the last x, since Ipopt
+    asks for them separately at the same point.
+    """
+
+    def __init__(self, stack: BlockStack, n: int) -> None:
+        ca.Callback.__init__(self)
+        self.stack, self.n, self.m = stack, n, stack.n_rows
+        self.sparsity = ca.Sparsity.triplet(self.m, n, stack.jac_rows.tolist(),
+                                            stack.jac_cols.tolist())
+        self.perm = np.lexsort((stack.jac_rows, stack.jac_cols))
+        self._key: bytes | None = None
+        self._cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
+        self.evaluations = 0
+        self.construct("external_rows", {})
+
+    def at(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = x.tobytes()
+        if key != self._key:
+            self._cache = self.stack.evaluate(x)
+            self._key = key
+            self.evaluations += 1
+        return self._cache
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.n, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.m, 1)
+
+    def eval(self, arg):
+        return [ca.DM(self.at(np.asarray(arg[0], float).ravel())[0])]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _ExternalJacobian(self)
+        x, out = ca.MX.sym("x", self.n), ca.MX.sym("r", self.m)
+        return ca.Function(name, [x, out], [self._jac(x)], inames, onames, opts)
+
+
+class _ExternalJacobian(ca.Callback):
+    def __init__(self, rows: ExternalRows) -> None:
+        ca.Callback.__init__(self)
+        self.rows = rows
+        self.construct("external_jacobian", {})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.rows.n, 1)
+
+    def get_sparsity_out(self, i):
+        return self.rows.sparsity
+
+    def eval(self, arg):
+        jac = self.rows.at(np.asarray(arg[0], float).ravel())[1]
+        return [ca.DM(self.rows.sparsity, jac[self.rows.perm])]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        r = self.rows
+        x, out = ca.MX.sym("x", r.n), ca.MX.sym("o", r.sparsity)
+        return ca.Function(name, [x, out], [ca.MX(r.m * r.n, r.n)], inames, onames, opts)
+
+
+def split_options(options: dict) -> tuple[dict, dict]:
+    """(Ipopt options with casplan's defaults, casplan's own keys) from ``solver.ipopt``."""
+    ours = {k: options.get(k, v) for k, v in CASPLAN_OPTIONS.items()}
+    if ours["external"] not in ("callback", "linearize"):
+        raise SpecError("solver.ipopt.external",
+                        f"expected 'callback' or 'linearize', got {ours['external']!r}")
+    ipopt = {**DEFAULT_OPTIONS, **{k: v for k, v in options.items() if k not in CASPLAN_OPTIONS}}
+    return ipopt, ours
+
+
+class Formulation:
+    """The NLP of a problem (see the module docstring) with its bounds, built once."""
+
+    def __init__(self, problem, external: str) -> None:
+        self.problem = problem
+        stack = problem.stack
+        smooth, rest = stack.blocks[0], stack.blocks[1:]
+        self.n = n = problem.n_vars
+        self.ext = BlockStack(rest) if rest else None
+        self.symbolic = self.ext is None or external == "linearize"
+        X = ca.SX if self.symbolic else ca.MX
+        self.x = X.sym("x", n)
+        self.param = X.sym("lin", 0)
+        r = smooth.function(self.x, smooth.p_value)[0]
+        if self.ext is not None:
+            r = ca.vertcat(r, self._external(external, X))
+        self._rows(r, problem.rows)
+
+    def _external(self, external: str, X):
+        if external == "callback":
+            self.callback = ExternalRows(self.ext, self.n)
+            return self.callback(self.x)
+        ext = self.ext
+        pattern = ca.Sparsity.triplet(ext.n_rows, self.n, ext.jac_rows.tolist(),
+                                      ext.jac_cols.tolist())
+        self.perm = np.lexsort((ext.jac_rows, ext.jac_cols))
+        c, jnz = X.sym("c", ext.n_rows), X.sym("j", pattern.nnz())
+        self.param = ca.vertcat(c, jnz)
+        return c + ca.mtimes(X(pattern, jnz), self.x)
+
+    def _rows(self, r, rows) -> None:
+        kinds, w = rows.kinds, rows.weights
+
+        def pick(*ks):
+            return [int(i) for i in np.flatnonzero(np.isin(kinds, ks))]
+
+        sq, lin, ab, hi = (pick(k) for k in (RowKind.SQUARED, RowKind.LINEAR, RowKind.ABS,
+                                             RowKind.HINGE))
+        eq, ineq = pick(RowKind.EQ), pick(RowKind.INEQ)
+        self.abs_rows, self.hinge_rows = np.array(ab, int), np.array(hi, int)
+        X = type(self.x)
+        t, h = X.sym("t", len(ab)), X.sym("h", len(hi))
+        self.z = ca.vertcat(self.x, t, h)
+        f = ca.dot(ca.DM(w[sq]), r[sq] ** 2) if sq else 0
+        f = f + (ca.dot(ca.DM(w[lin]), r[lin]) if lin else 0)
+        f = f + (ca.dot(ca.DM(w[ab]), t) if ab else 0) + (ca.dot(ca.DM(w[hi]), h) if hi else 0)
+        p = self.problem
+        g = [r[eq], r[ineq], r[ab] - t, -r[ab] - t, r[hi] - h, ca.mtimes(ca.DM(p.linear_A), self.x)]
+        inf = np.inf
+        self.lbg = np.concatenate([np.zeros(len(eq)), np.full(len(ineq) + 2 * len(ab) + len(hi),
+                                                               -inf), p.linear_l])
+        self.ubg = np.concatenate([np.zeros(len(eq) + len(ineq) + 2 * len(ab) + len(hi)),
+                                   p.linear_u])
+        self.nlp = {"x": self.z, "f": f, "g": ca.vertcat(*g), "p": self.param}
+        self.lbz = np.concatenate([p.lower, np.zeros(len(ab) + len(hi))])
+        self.ubz = np.concatenate([p.upper, np.full(len(ab) + len(hi), inf)])
+
+    def start(self, x: np.ndarray) -> np.ndarray:
+        """z₀ = [x, |r_abs(x)|, max(r_hinge(x), 0)]."""
+        values, _ = self.problem.evaluate(x)
+        return np.concatenate([x, np.abs(values[self.abs_rows]),
+                               np.maximum(values[self.hinge_rows], 0.0)])
+
+    def linearization(self, x: np.ndarray) -> np.ndarray:
+        """Parameters [c, J nonzeros] of the frozen external rows at x (linearize mode)."""
+        values, jac = self.ext.evaluate(x)
+        jx = np.bincount(self.ext.jac_rows, weights=jac * x[self.ext.jac_cols],
+                         minlength=self.ext.n_rows)
+        return np.concatenate([values - jx, jac[self.perm]])
+
+
+def make_solver(form: Formulation, options: dict) -> ca.Function:
+    """``nlpsol("ipopt")`` of a formulation; a bad option becomes a SpecError naming it."""
+    opts = {"print_time": 0, "ipopt": dict(options)}
+    if form.symbolic:
+        opts["expand"] = False
+    try:
+        return ca.nlpsol("casplan_ipopt", "ipopt", form.nlp, opts)
+    except RuntimeError as err:
+        text = str(err)
+        key = next((k for k in options if f"option: {k}" in text or f"'{k}'" in text), None)
+        where = f"solver.ipopt.{key}" if key else "solver.ipopt"
+        raise SpecError(where, f"Ipopt rejected the options: {text.splitlines()[-1]}") from err
+
+
+def _merit(problem, x: np.ndarray, mu: float) -> float:
+    """ℓ1 merit of x: costs + μ·(row violations), the linearize loop's acceptance test."""
+    values, _ = problem.evaluate(x)
+    rows = problem.rows
+    mus = np.where(rows.group_is_constraint, mu, 1.0)
+    return float(row_penalties(values, rows, mus).sum())
+
+
+class IpoptSolver:
+    """Ipopt over one problem; reusable across solves.
+
+    Args:
+        problem: From :func:`casplan.compile` (user terms included).
+        options: ``solver.ipopt`` of the spec: Ipopt options plus casplan's keys
+            (:data:`CASPLAN_OPTIONS`).
+    """
+
+    def __init__(self, problem, options: dict | None = None) -> None:
+        ipopt, self.settings = split_options(dict(options or {}))
+        self.problem = problem
+        self.form = Formulation(problem, self.settings["external"])
+        self.solver = make_solver(self.form, ipopt)
+        self.linearize = self.form.ext is not None and self.settings["external"] == "linearize"
+
+    def _call(self, z0, lbx, ubx, param, lam=None) -> tuple[np.ndarray, dict, dict]:
+        f = self.form
+        args = {"x0": z0, "lbx": lbx, "ubx": ubx, "lbg": f.lbg, "ubg": f.ubg, "p": param}
+        if lam is not None:
+            args.update(lam_x0=lam["lam_x"], lam_g0=lam["lam_g"])
+        sol = self.solver(**args)
+        return np.asarray(sol["x"]).ravel(), sol, self.solver.stats()
+
+    def solve(self, x_init: np.ndarray) -> Result:
+        """Solve from x_init (n_steps × n_dof values); the result uses the exact rows."""
+        t0 = time.perf_counter()
+        x0 = np.clip(np.asarray(x_init, float).reshape(-1), self.problem.lower, self.problem.upper)
+        if self.linearize:
+            x, status, iters = self._outer_loop(x0)
+        else:
+            z, _, stats = self._call(self.form.start(x0), self.form.lbz, self.form.ubz, [])
+            x, status, iters = z[: self.form.n], stats["return_status"], stats["iter_count"]
+        return self._result(x, status, iters, time.perf_counter() - t0)
+
+    def _outer_loop(self, x: np.ndarray) -> tuple[np.ndarray, str, int]:
+        f, s = self.form, self.settings
+        box, iters, lam, status, mu = float(s["box"]), 0, None, "Maximum_Iterations_Exceeded", 10.0
+        for _ in range(int(s["max_rounds"])):
+            lbx = np.concatenate([np.maximum(f.lbz[: f.n], x - box), f.lbz[f.n :]])
+            ubx = np.concatenate([np.minimum(f.ubz[: f.n], x + box), f.ubz[f.n :]])
+            z, sol, stats = self._call(f.start(x), lbx, ubx, f.linearization(x), lam)
+            iters += stats["iter_count"]
+            x_new, status = z[: f.n], stats["return_status"]
+            mu = max(mu, 2.0 * float(np.abs(np.asarray(sol["lam_g"])).max(initial=0.0)))
+            step = float(np.abs(x_new - x).max(initial=0.0))
+            if _merit(self.problem, x_new, mu) <= _merit(self.problem, x, mu) + 1e-9:
+                x, lam, box = x_new, sol, min(2 * box, 1.0)
+                if step < s["step_tol"]:
+                    return x, status, iters
+            else:
+                box *= 0.25
+                if box < s["step_tol"]:
+                    return x, status, iters
+        return x, "Maximum_Iterations_Exceeded", iters
+
+    def _result(self, x: np.ndarray, ipopt_status: str, iters: int, seconds: float) -> Result:
+        p = self.problem
+        values, _ = p.evaluate(x)
+        costs, violations = term_report(p, x, values)
+        tol = p.spec.sqp_params.cnt_tolerance
+        worst = max(float(row_violations(values, p.rows).max(initial=0.0)),
+                    linear_violation(p, x))
+        status = STATUS.get(ipopt_status, "solver_failed")
+        message = f"Ipopt: {ipopt_status}"
+        if status == "converged" and worst > tol:
+            status, message = "infeasible", f"{message}, but a constraint is violated by " \
+                                             f"{worst:.3g} > cnt_tolerance {tol:g}"
+        return Result(trajectory=p.trajectory(x).copy(), status=status, message=message,
+                      dofs=list(p.dofs), total_cost=float(sum(costs.values())), costs=costs,
+                      violations=violations, iterations=int(iters),
+                      timings={"compile": p.compile_time, "solve": seconds},
+                      robot=p.robot.name, solver="ipopt", warnings=list(p.warnings),
+                      cnt_tolerance=tol)

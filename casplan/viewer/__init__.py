@@ -1,0 +1,49 @@
+"""Browser inspection of casplan problems with viser (the ``casplan[viewer]`` extra).
+
+- :class:`Viewer`: a problem's robot (URDF visuals), obstacles and targets, and a trajectory
+  with a timeline, ghosts, the end-effector path, contacts, per-term costs and the SQP progress.
+- :func:`view`: a viewer of a result, with the URL said on the terminal.
+- :func:`set_interactive` / :func:`interactive_callback`: pause after each SQP iteration.
+- :func:`render`: a PNG through headless Chromium.
+
+Importing this package does not import viser; the parts that need it import it when used.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from casplan.viewer.interactive import (
+    InteractiveSession,
+    interactive_callback,
+    is_interactive,
+    set_interactive,
+    wrap_callback,
+)
+
+if TYPE_CHECKING:
+    from casplan.viewer.commands import render, view
+    from casplan.viewer.viewer import Viewer
+
+__all__ = [
+    "InteractiveSession",
+    "Viewer",
+    "interactive_callback",
+    "is_interactive",
+    "render",
+    "set_interactive",
+    "view",
+    "wrap_callback",
+]
+
+
+def __getattr__(name: str):
+    if name == "Viewer":
+        from casplan.viewer.viewer import Viewer
+
+        return Viewer
+    if name in ("view", "render"):
+        from casplan.viewer import commands
+
+        return getattr(commands, name)
+    raise AttributeError(f"module 'casplan.viewer' has no attribute '{name}'")

@@ -1,0 +1,211 @@
+"""Interactive solving (the original's ``SetInteractive``): pause after each SQP iteration.
+
+``casplan.set_interactive(True)`` makes every later :func:`casplan.solve` show each accepted
+iterate in the browser (trajectory, contacts, costs, the progress plot) and wait for a button:
+
+- **Step**: run one more iteration and pause again;
+- **Continue**: run to the end, still showing each iterate;
+- **Stop showing**: run to the end without updating the viewer.
+
+A pause ends by itself after ``timeout`` seconds (for scripts), and when the last browser tab
+that was watching closes: closing the browser never stops or hangs a solve. This module does not
+import viser until a session starts, so ``casplan.solve`` can consult the flag cheaply.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from typing import TextIO
+
+from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT
+
+MODES = ("step", "continue", "hidden")
+
+
+@dataclass
+class _Settings:
+    enabled: bool = False
+    timeout: float | None = None
+    host: str = DEFAULT_HOST
+    port: int = DEFAULT_PORT
+
+
+_SETTINGS = _Settings()
+_SHARED: dict = {}
+"""The server of the Python path (one per process) and the session drawing into it."""
+
+
+def set_interactive(enabled: bool = True, timeout: float | None = None,
+                    host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> None:
+    """Pause every later :func:`casplan.solve` after each SQP iteration, in the browser.
+
+    Args:
+        enabled: Turn interactive mode on or off.
+        timeout: A pause ends by itself after this many seconds (None: wait for a button).
+        host: Address of the viewer (loopback by default).
+        port: First port to try.
+
+    Raises:
+        CasplanError: When viser is not installed (``pip install "casplan[viewer]"``).
+    """
+    if enabled:
+        from casplan.viewer.server import import_viser
+
+        import_viser()
+    _SETTINGS.enabled, _SETTINGS.timeout = bool(enabled), timeout
+    _SETTINGS.host, _SETTINGS.port = host, port
+
+
+def is_interactive() -> bool:
+    """Whether :func:`set_interactive` turned interactive mode on."""
+    return _SETTINGS.enabled
+
+
+def wrap_callback(problem, callback):
+    """``callback`` unchanged, or combined with an interactive session when the mode is on."""
+    if not _SETTINGS.enabled:
+        return callback
+    session = _shared_session(problem)
+    if callback is None:
+        return session
+
+    def both(record, x):
+        shown = session(record, x)
+        return callback(record, x) is not False and shown is not False
+
+    return both
+
+
+def _shared_session(problem) -> InteractiveSession:
+    """The session of ``problem`` on the process's one server (a new problem resets it)."""
+    from casplan.viewer.server import start_server
+
+    if "server" not in _SHARED:
+        _SHARED["server"], _SHARED["url"] = start_server(_SETTINGS.host, _SETTINGS.port)
+    session = _SHARED.get("session")
+    if session is None or session.problem is not problem:
+        server = _SHARED["server"]
+        server.scene.reset()
+        server.gui.reset()
+        session = interactive_callback(problem, server=server, url=_SHARED["url"])
+        _SHARED["session"] = session
+    session.timeout = _SETTINGS.timeout
+    return session
+
+
+def interactive_callback(problem, server=None, url: str = "", timeout: float | None = None,
+                         host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+                         out: TextIO | None = sys.stdout) -> InteractiveSession:
+    """A solve callback that shows each iterate and pauses (see the module docstring).
+
+    Args:
+        problem: The compiled problem being solved.
+        server: A viser server to draw into (default: a new one on ``host:port``).
+        url: The page's URL, when ``server`` is given (for the terminal message).
+        timeout: A pause ends by itself after this many seconds (None: wait for a button).
+        host: Address of a new server.
+        port: First port to try for a new server.
+        out: Where to say the URL and the pauses (None: silent).
+
+    Returns:
+        The session; pass it as ``callback=`` to :func:`casplan.solve`.
+    """
+    from casplan.viewer.viewer import Viewer
+
+    viewer = Viewer(problem, server=server, host=host, port=port, out=out)
+    return InteractiveSession(problem, viewer, url or viewer.url, timeout, out)
+
+
+class InteractiveSession:
+    """Shows iterates in a :class:`~casplan.viewer.viewer.Viewer` and pauses between them.
+
+    Attributes:
+        mode: ``step`` (pause after each iteration), ``continue`` or ``hidden``.
+        records: The accepted iterations of the current solve.
+        step_button, continue_button, stop_button: The GUI handles of the three buttons.
+        pauses: How many pauses this session has waited through.
+    """
+
+    def __init__(self, problem, viewer, url: str, timeout: float | None,
+                 out: TextIO | None) -> None:
+        self.problem, self.viewer, self.url = problem, viewer, url
+        self.timeout, self.out = timeout, out
+        self.mode, self.records, self.pauses = "step", [], 0
+        self._resume = threading.Event()
+        self._told = self._waiting = False
+        gui = viewer.server.gui
+        with gui.add_folder("Interactive solve", order=-1):
+            self.status_text = gui.add_markdown("waiting for the first iteration")
+            self.step_button = gui.add_button("Step")
+            self.continue_button = gui.add_button("Continue")
+            self.stop_button = gui.add_button("Stop showing")
+        self.step_button.on_click(lambda _: self.resume("step"))
+        self.continue_button.on_click(lambda _: self.resume("continue"))
+        self.stop_button.on_click(lambda _: self.resume("hidden"))
+
+    @property
+    def paused(self) -> bool:
+        """Whether the solve is waiting for a button now."""
+        return self._waiting
+
+    def resume(self, mode: str) -> None:
+        """End the pause; ``mode`` decides what the next iterations do (see :data:`MODES`)."""
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.mode = mode
+        self._resume.set()
+
+    def __call__(self, record, x) -> bool:
+        """The solve callback: show the iterate, then pause in ``step`` mode. Never stops."""
+        if self.records and record.time < self.records[-1].time:
+            self.records = []  # a new solve (or a new start of the same solve)
+        self.records.append(record)
+        if self.mode == "hidden":
+            return True
+        self._show(record, x)
+        if self.mode == "step":
+            self._pause(record)
+        return True
+
+    def _show(self, record, x) -> None:
+        from casplan.result import term_report
+
+        values, _ = self.problem.evaluate(x)
+        costs, violations = term_report(self.problem, x, values)
+        label = f"iteration {record.iteration + 1} (penalty round {record.round})"
+        self.viewer.show(self.problem.trajectory(x), costs, violations, self.records, label,
+                         self.problem.spec.sqp_params.cnt_tolerance)
+
+    def _say(self, text: str) -> None:
+        if self.out is not None:
+            print(text, file=self.out, flush=True)
+
+    def _pause(self, record) -> None:
+        k = record.iteration + 1
+        self.status_text.content = (f"**paused** after iteration {k}, merit {record.merit:.6g}, "
+                                    f"max violation {record.max_violation:.3g}")
+        if not self._told:
+            self._say(f"interactive solve: open {self.url} and press Step or Continue")
+            self._told = True
+        self._resume.clear()
+        self._waiting, self.pauses = True, self.pauses + 1
+        try:
+            self._wait()
+        finally:
+            self._waiting = False
+        self.status_text.content = f"running ({self.mode}) after iteration {k}"
+
+    def _wait(self) -> None:
+        start, watched = time.monotonic(), False
+        while not self._resume.wait(0.05):
+            if self.timeout is not None and time.monotonic() - start >= self.timeout:
+                return
+            clients = len(self.viewer.server.get_clients())
+            watched = watched or clients > 0
+            if watched and clients == 0:
+                self._say("interactive solve: the browser closed; running to the end")
+                self.mode = "continue"
+                return

@@ -1,0 +1,232 @@
+"""Screenshots of a viewer page through headless Chromium and the DevTools protocol.
+
+``chromium --headless --screenshot`` fires on page load, before the scene arrives over the
+websocket, and gives a blank page. Instead: start Chromium with a DevTools port, navigate to the
+page, then take screenshots until two in a row agree and enough pixels differ from the
+background (the scene has rendered), up to a timeout. WebGL runs on SwiftShader
+(``--enable-unsafe-swiftshader``); the flags that silence background networking keep Chromium
+from calling out on a closed network.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+
+from casplan.errors import CasplanError
+
+CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
+CHROMIUM_FLAGS = (
+    "--headless", "--disable-gpu", "--enable-unsafe-swiftshader", "--no-sandbox",
+    "--disable-quic", "--no-first-run", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--hide-scrollbars", "--mute-audio",
+)
+HIDE_TOASTS = ".mantine-Notifications-root, .mantine-Notification-root {display: none !important}"
+"""CSS that hides viser's toasts (the software-WebGL notice) in pictures."""
+MIN_CONTENT = 0.01
+"""Fraction of pixels that must differ from the background for a non-blank picture."""
+
+
+def find_chromium() -> str | None:
+    """Path of a Chromium binary: ``$CASPLAN_CHROMIUM`` or the first on PATH, else None."""
+    explicit = os.environ.get("CASPLAN_CHROMIUM")
+    if explicit:
+        return explicit if shutil.which(explicit) else None
+    return next((p for p in map(shutil.which, CHROMIUM_NAMES) if p), None)
+
+
+def content_fraction(image: np.ndarray, tolerance: int = 24) -> float:
+    """Fraction of pixels of an (H, W, 3) image that differ from its background.
+
+    The background is the most common colour of the image's border.
+    """
+    img = np.asarray(image, int)[..., :3]
+    border = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
+    colors, counts = np.unique(border, axis=0, return_counts=True)
+    background = colors[np.argmax(counts)]
+    return float((np.abs(img - background).sum(-1) > tolerance).mean())
+
+
+def decode_png(data: bytes) -> np.ndarray:
+    """(H, W, 3) uint8 pixels of PNG bytes."""
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+
+class _DevTools:
+    """A minimal synchronous DevTools-protocol client over one page's websocket."""
+
+    def __init__(self, ws_url: str) -> None:
+        from websockets.sync.client import connect
+
+        self._ws = connect(ws_url, max_size=None, open_timeout=10)
+        self._id = 0
+        self.events: list[str] = []
+        """Names of the events received so far (``Page.loadEventFired`` …)."""
+
+    def _receive(self, deadline: float) -> dict:
+        message = json.loads(self._ws.recv(timeout=max(deadline - time.monotonic(), 0.01)))
+        if "method" in message:
+            self.events.append(message["method"])
+        return message
+
+    def call(self, method: str, timeout: float = 30.0, **params) -> dict:
+        self._id += 1
+        self._ws.send(json.dumps({"id": self._id, "method": method, "params": params}))
+        deadline = time.monotonic() + timeout
+        while True:
+            message = self._receive(deadline)
+            if message.get("id") == self._id:
+                if "error" in message:
+                    raise CasplanError(f"chromium: {method} failed: {message['error']}")
+                return message.get("result", {})
+
+    def wait_event(self, method: str, timeout: float = 30.0) -> None:
+        """Wait until the event ``method`` has arrived (now or before)."""
+        deadline = time.monotonic() + timeout
+        while method not in self.events:
+            self._receive(deadline)
+
+    def close(self) -> None:
+        self._ws.close()
+
+
+class Chromium:
+    """Headless Chromium with a DevTools port, as a context manager.
+
+    Args:
+        width: Viewport width [px].
+        height: Viewport height [px].
+        binary: The Chromium executable (default: :func:`find_chromium`).
+
+    Raises:
+        CasplanError: No Chromium, or it did not start.
+    """
+
+    def __init__(self, width: int = 1280, height: int = 800, binary: str | None = None) -> None:
+        self.binary = binary or find_chromium()
+        if self.binary is None:
+            raise CasplanError("no Chromium found: install it (apt-get install chromium) or "
+                               "set CASPLAN_CHROMIUM to its path")
+        self.width, self.height = width, height
+        self._profile = tempfile.mkdtemp(prefix="casplan-chromium-")
+        self._proc: subprocess.Popen | None = None
+        self.page: _DevTools | None = None
+
+    def __enter__(self) -> Chromium:
+        self._proc = subprocess.Popen(
+            [self.binary, *CHROMIUM_FLAGS, f"--user-data-dir={self._profile}",
+             "--remote-debugging-port=0", f"--window-size={self.width},{self.height}",
+             "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            self.page = _DevTools(self._page_socket())
+            self.page.call("Emulation.setDeviceMetricsOverride", width=self.width,
+                           height=self.height, deviceScaleFactor=1, mobile=False)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def _page_socket(self, timeout: float = 15.0) -> str:
+        """The page's DevTools websocket; the port is the one Chromium chose and wrote to
+        ``DevToolsActivePort`` in its profile (so parallel runs never share a port)."""
+        deadline, active = time.monotonic() + timeout, Path(self._profile) / "DevToolsActivePort"
+        while time.monotonic() < deadline:
+            if self._proc is not None and self._proc.poll() is not None:
+                raise CasplanError(f"chromium exited at start (code {self._proc.returncode})")
+            try:
+                port = int(active.read_text().split()[0])
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/json", timeout=1) as r:
+                    pages = [t for t in json.load(r) if t.get("type") == "page"]
+                if pages:
+                    return pages[0]["webSocketDebuggerUrl"]
+            except (OSError, ValueError, IndexError):
+                pass
+            time.sleep(0.1)
+        raise CasplanError(f"chromium did not open its DevTools port within {timeout:.0f} s")
+
+    def __exit__(self, *exc) -> None:
+        if self.page is not None:
+            self.page.close()
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.terminate()
+            try:
+                self._proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+        shutil.rmtree(self._profile, ignore_errors=True)
+
+    def open(self, url: str, hide_toasts: bool = True) -> None:
+        """Navigate to ``url``; with ``hide_toasts``, viser's notifications are hidden."""
+        self.page.call("Page.enable")
+        if hide_toasts:
+            script = (f"document.addEventListener('DOMContentLoaded', () => {{"
+                      f"const s = document.createElement('style'); s.textContent = "
+                      f"{json.dumps(HIDE_TOASTS)}; document.head.appendChild(s); }});")
+            self.page.call("Page.addScriptToEvaluateOnNewDocument", source=script)
+        self.page.call("Page.navigate", url=url)
+        self.page.wait_event("Page.loadEventFired")
+
+    def screenshot(self) -> bytes:
+        """PNG bytes of the viewport now."""
+        data = self.page.call("Page.captureScreenshot", timeout=60.0, format="png")["data"]
+        return base64.b64decode(data)
+
+    def canvas_opacity(self) -> float:
+        """The computed opacity of the page's WebGL canvas (0 when there is none yet).
+
+        viser keeps its canvas translucent until the environment map has loaded, then fades it
+        in over a few frames; 1 means the scene is drawn at full strength.
+        """
+        expression = ("(() => { const c = document.querySelector('canvas'); "
+                      "return c ? Number(getComputedStyle(c).opacity) : 0; })()")
+        result = self.page.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        return float(result.get("result", {}).get("value", 0.0))
+
+    def wait_for_scene(self, timeout: float = 40.0, interval: float = 0.5,
+                       min_content: float = MIN_CONTENT) -> bytes:
+        """Screenshots until the canvas is opaque, the picture is not blank and two in a row
+        agree (PNG bytes).
+
+        Raises:
+            CasplanError: When the scene has not rendered within ``timeout`` [s].
+        """
+        deadline, previous, fraction = time.monotonic() + timeout, None, 0.0
+        while time.monotonic() < deadline:
+            if self.canvas_opacity() < 1.0:
+                time.sleep(interval / 2)
+                continue
+            png = self.screenshot()
+            image = decode_png(png)
+            fraction = content_fraction(image)
+            if (fraction >= min_content and previous is not None
+                    and previous.shape == image.shape
+                    and np.abs(previous.astype(int) - image).mean() < 0.2):
+                return png
+            previous = image
+            time.sleep(interval)
+        raise CasplanError(f"the scene did not render within {timeout:.0f} s "
+                           f"({fraction:.1%} of the pixels differ from the background)")
+
+
+def screenshot(url: str, out: str | Path | None = None, width: int = 1280, height: int = 800,
+               timeout: float = 40.0) -> bytes:
+    """A PNG of the page at ``url`` once its scene has rendered; written to ``out`` if given."""
+    with Chromium(width, height) as browser:
+        browser.open(url)
+        png = browser.wait_for_scene(timeout)
+    if out is not None:
+        Path(out).write_bytes(png)
+    return png

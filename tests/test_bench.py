@@ -1,0 +1,140 @@
+"""Benchmark loaders, settings and runners on tiny subsets (the full runs are benchmarks)."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import pytest
+
+import casplan
+from casplan import SpecError
+from casplan.bench.mbm import check_robot, load_mbm, mbm_problems, resolve_robot
+from casplan.bench.pr2 import postures, pr2_problems, target_grid
+from casplan.bench.report import format_table, summarize, write_outputs
+from casplan.bench.runner import read_partial, run_all
+from casplan.bench.settings import BenchSettings, load_settings
+
+from .conftest import SHARED
+
+MBM_FILE = SHARED / "bench" / "mbm" / "mbm_panda_dev.json"
+
+
+@pytest.fixture(scope="module")
+def mbm_data() -> dict:
+    return json.loads(MBM_FILE.read_text())
+
+
+def _write(tmp_path, data, name="set.json"):
+    path = tmp_path / name
+    path.write_text(json.dumps(data) if not isinstance(data, str) else data)
+    return path
+
+
+def test_mbm_loader_reads_the_dev_set():
+    mbm = load_mbm(MBM_FILE)
+    assert len(mbm.problems) == 7 and all(len(p) == 50 for p in mbm.problems.values())
+    first = mbm.problems["bookshelf_small"][0]
+    assert first.index == 1 and len(first.start) == 7
+    assert all("wxyz" in o["pose"] for o in first.obstacles)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "words"),
+    [
+        (lambda d: d.update(format="other"), "expected 'casplan-mbm-v1'"),
+        (lambda d: d.pop("joints"), "missing or bad field"),
+        (lambda d: d["problems"]["box"][0].update(start=[0.0] * 6), "must have 7 values"),
+        (lambda d: d["problems"]["box"][0]["obstacles"][0].update(type="torus"), "unsupported"),
+    ],
+)
+def test_mbm_loader_rejects_broken_files(tmp_path, mbm_data, mutate, words):
+    data = copy.deepcopy(mbm_data)
+    mutate(data)
+    with pytest.raises(SpecError, match=words):
+        load_mbm(_write(tmp_path, data))
+
+
+def test_mbm_loader_rejects_non_json(tmp_path):
+    with pytest.raises(SpecError, match="cannot read"):
+        load_mbm(_write(tmp_path, "{not json"))
+
+
+def test_robot_inferred_from_the_file_and_checked(tmp_path, mbm_data):
+    mbm = load_mbm(MBM_FILE)
+    source = resolve_robot(MBM_FILE, mbm, None)
+    assert source["urdf"].endswith("robots/panda/panda.urdf")
+    robot = casplan.Robot.load(source["urdf"])
+    assert check_robot(mbm, robot, "f") == {}  # the fingers are fixed joints of this URDF
+    with pytest.raises(SpecError, match="not a joint of pr2"):
+        check_robot(mbm, casplan.Robot.load("pr2"), "f")
+    with pytest.raises(SpecError, match="unknown scene"):
+        mbm_problems(mbm, source, {}, ["boxx"])
+
+
+def test_settings_file_errors_name_the_key(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("n_step: 20\n")
+    with pytest.raises(SpecError, match="did you mean 'n_steps'"):
+        load_settings(path)
+    path.write_text("n_steps: 12\nqp: osqp\n")
+    assert load_settings(path).n_steps == 12
+
+
+def _tiny_mbm():
+    mbm = load_mbm(MBM_FILE)
+    source = resolve_robot(MBM_FILE, mbm, None)
+    return mbm_problems(mbm, source, {}, ["box", "table_pick"], limit=1)
+
+
+def _comparable(rows):
+    keep = ("key", "valid", "success", "first_init_success", "init", "status", "iterations")
+    return [{k: r.get(k) for k in keep} for r in rows]
+
+
+def test_mbm_subset_runs_in_workers_with_partial_results(tmp_path):
+    problems = _tiny_mbm()
+    settings = BenchSettings(n_steps=12, time_limit=20)
+    rows = run_all(problems, settings, workers=2, out_file=tmp_path / "p.jsonl", progress=False)
+    assert [r["key"] for r in rows] == [p.key for p in problems]
+    assert {r["key"] for r in read_partial(tmp_path / "p.jsonl")} == {p.key for p in problems}
+    assert all(r["valid"] and r["success"] for r in rows), rows
+    summary = summarize(rows)
+    assert summary["overall"]["success"] == 2
+    assert "box" in format_table(summary)
+    written = write_outputs(rows, summary, tmp_path / "out", "tiny")
+    assert {p.name for p in written} == {"results.json", "summary.png"}
+    serial = run_all(problems, settings, workers=1, progress=False)
+    assert _comparable(serial) == _comparable(rows)
+
+
+def test_ray_gives_the_same_results():
+    ray = pytest.importorskip("ray")
+    problems = _tiny_mbm()
+    settings = BenchSettings(n_steps=12, time_limit=20)
+    local = run_all(problems, settings, workers=1, progress=False)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = run_all(problems, settings, ray_address="local", progress=False)
+    finally:
+        ray.shutdown()
+    assert _comparable(remote) == _comparable(local)
+
+
+def test_pr2_problems_follow_the_original_recipe(tmp_path, monkeypatch):
+    monkeypatch.setenv("CASPLAN_CACHE_DIR", str(tmp_path))
+    grid = target_grid()
+    assert len(grid) == 100 and grid[0] == [0.35, 0.0, 0.8] and grid[1] == [0.35, 0.05, 0.8]
+    assert postures("rightarm")[0][0] == pytest.approx(0.243379)
+    scenes = SHARED / "scenes" / "trajopt"
+    problems = pr2_problems(scenes, ["tabletop"], seed=0, targets=[0, 55, 77])
+    assert [p.index for p in problems] == [55, 77]  # (0.35, 0, 0.8) has no IK solution
+    assert all(p.manip == "leftarm" for p in problems)
+    again = pr2_problems(scenes, ["tabletop"], seed=0, targets=[0, 55, 77])
+    assert [p.goal for p in again] == [p.goal for p in problems]
+    rows = run_all(problems[:1], BenchSettings(n_steps=11, coeff=10, dist_pen=0.05,
+                                               waypoint_first_joint=["keep"]), workers=1,
+                   progress=False)
+    assert rows[0]["valid"] and rows[0]["success"], rows
+    with pytest.raises(SpecError, match="unknown PR2 scene"):
+        pr2_problems(scenes, ["kitchen"])
