@@ -170,7 +170,8 @@ def main(argv: list[str]) -> int:
     _check_meshes(robot)
     problems = mbm_problems(mbm, source, fixed, args.scenes, args.limit)
     settings = settings_for(args, {})
-    return execute(problems, settings, args, f"MotionBenchMaker {mbm.robot} ({Path(args.file).name})")
+    title = f"MotionBenchMaker {mbm.robot} ({Path(args.file).name})"
+    return execute(problems, settings, args, title)
 
 
 def _check_meshes(robot) -> None:
