@@ -198,3 +198,13 @@ def test_backends_agree_on_a_constrained_problem():
     xs = [SQP(disk_problem(), qp=qp).solve(np.zeros(2)).x for qp in BACKENDS]
     for x in xs[1:]:
         np.testing.assert_allclose(x, xs[0], atol=1e-4)
+
+
+def test_a_stalled_solve_is_abandoned_with_its_own_status():
+    """Sliding along the circle gains little per step: with a demanding stall rule it stops."""
+    params = SQPParams(stall_iterations=3, stall_improve_frac=0.5, max_iter=400)
+    res = SQP(circle_eq_problem(), params).solve(np.array([-0.3, -0.9]))
+    assert res.status == SQPStatus.STALLED
+    assert 3 <= res.iterations < 40
+    off = SQP(circle_eq_problem(), SQPParams(max_iter=400)).solve(np.array([-0.3, -0.9]))
+    assert off.status != SQPStatus.STALLED
