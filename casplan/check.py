@@ -71,13 +71,25 @@ def _poser(problem, world: CollisionWorld) -> LinkJacobians:
     return problem.shared[key]
 
 
+def _box_corners(points: np.ndarray, inflate: float) -> np.ndarray:
+    """The 8 corners of the axis-aligned box around ``points`` grown by ``inflate`` (link frame)."""
+    lo, hi = points.min(axis=0) - inflate, points.max(axis=0) + inflate
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                     for z in (lo[2], hi[2])])
+
+
 def _vertices(world: CollisionWorld, links: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """All collision-shape points of the links (M, 3) in their link frames, and each one's link."""
+    """Points bounding the links' collision shapes (M, 3) in their link frames, and their links.
+
+    Between two samples a link moves rigidly, and the displacement |ΔR p + Δt| of a point is
+    convex in p, so its largest value over a shape is at most its largest value over the corners
+    of a box around the shape: 8 corners per shape bound the point steps conservatively.
+    """
     points, owner = [], []
     for k, link in enumerate(links):
         for shape in world.shapes[link]:
-            points.append(shape.vertices)
-            owner.append(np.full(len(shape.vertices), k))
+            points.append(_box_corners(np.asarray(shape.vertices, float), shape.inflate))
+            owner.append(np.full(8, k))
     if not points:
         return np.zeros((0, 3)), np.zeros(0, dtype=int)
     return np.vstack(points), np.concatenate(owner)
@@ -93,7 +105,7 @@ def _max_point_step(poses: np.ndarray, verts: tuple[np.ndarray, np.ndarray]) -> 
         return 0.0
     chosen = poses[:, owner]  # (S, M, 4, 4)
     R, t = chosen[..., :3, :3], chosen[..., :3, 3]
-    world = np.einsum("smij,mj->smi", R, v) + t
+    world = (R @ v[None, :, :, None])[..., 0] + t
     return float(np.sqrt((np.diff(world, axis=0) ** 2).sum(axis=2)).max())
 
 
