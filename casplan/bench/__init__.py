@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 from casplan.errors import CasplanError, did_you_mean
 
-BENCHMARKS = ("core", "collision", "mbm", "pr2")
+BENCHMARKS = ("core", "collision", "mbm", "pr2", "solvers")
 
 
 def run_benchmark(name: str, argv: Sequence[str]) -> int:

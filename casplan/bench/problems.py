@@ -79,9 +79,12 @@ def problem_spec(problem: BenchProblem, settings: BenchSettings) -> dict:
                   "start": list(problem.start)},
         "scene": {"obstacles": problem.obstacles},
         "basic_info": {"n_steps": settings.n_steps, "manip": problem.manip},
-        "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}},
-                  {"type": "collision", "params": collision}],
-        "constraints": [{"type": "joint", "params": {"vals": list(problem.goal)}}],
+        "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}}, *(
+            [{"type": "collision", "params": collision}]
+            if settings.collision_role == "cost" else [])],
+        "constraints": [{"type": "joint", "params": {"vals": list(problem.goal)}}, *(
+            [{"type": "collision", "params": collision}]
+            if settings.collision_role == "constraint" else [])],
         "init_info": {"type": "straight_line", "endpoint": list(problem.goal),
                       "waypoints": waypoints},
         "solver": {"qp": settings.qp, "params": {**settings.sqp,

@@ -11,6 +11,7 @@ import json
 import os
 import time
 import warnings
+import zlib
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -49,6 +50,27 @@ def _validity(problem, spec_problem) -> str | None:
     return None
 
 
+def random_waypoints(problem, key: str, count: int, tries: int = 50) -> list[list[float]]:
+    """Up to ``count`` collision-free postures drawn uniformly within the joint limits
+    (continuous joints in [−π, π]), seeded by the problem's key so runs repeat."""
+    from casplan.check import collision_world
+
+    if count <= 0:
+        return []
+    world = collision_world(problem)
+    lower, upper = problem.robot.dof_limits(list(problem.dofs))
+    lower, upper = np.clip(lower, -np.pi, np.pi), np.clip(upper, -np.pi, np.pi)
+    rng = np.random.default_rng(zlib.crc32(key.encode()))
+    found: list[list[float]] = []
+    for _ in range(tries):
+        q = rng.uniform(lower, upper)
+        if world.first_collision(world.poses_at(q, list(problem.dofs))) is None:
+            found.append(q.tolist())
+            if len(found) == count:
+                break
+    return found
+
+
 def _path_metrics(traj: np.ndarray) -> dict:
     steps = np.abs(np.diff(traj, axis=0))
     return {"path_length": float(np.linalg.norm(np.diff(traj, axis=0), axis=1).sum()),
@@ -70,7 +92,10 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
     reason = _validity(compiled, problem)
     if reason is not None:
         return {**out, "valid": False, "invalid_reason": reason}
-    result = solve(compiled, time_limit=settings.time_limit)
+    waypoints = list(compiled.spec.raw.init_info.waypoints)
+    if settings.multi_init:
+        waypoints += random_waypoints(compiled, problem.key, settings.random_waypoints)
+    result = solve(compiled, time_limit=settings.time_limit, waypoints=waypoints)
     first = result.attempts[0]
     return {**out, "valid": True, "success": result.success,
             "first_init_success": bool(first["success"]), "init": result.init,

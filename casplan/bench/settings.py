@@ -1,8 +1,10 @@
 """Benchmark settings: read from YAML, every field with a default tuned on the dev sets.
 
-The defaults were chosen on the MotionBenchMaker Panda development set (see the closing notes of
-the benchmark work): 20 waypoints, swept + self collision with coeff 20 and a 3 cm margin,
+The defaults were chosen on the MotionBenchMaker Panda development set: 20 waypoints, swept + self
+collision as a cost with coeff 40 (as the TrajOpt paper's benchmark; 20 left more converged
+trajectories a few millimetres inside obstacles between waypoints in the cage) and a 3 cm margin,
 Clarabel for the hinge-heavy QPs, stalled starts abandoned after 6 steps without 1 % progress.
+Collision as a constraint and random waypoints were measured and made things worse.
 """
 
 from __future__ import annotations
@@ -24,10 +26,12 @@ class BenchSettings(BaseModel):
 
     n_steps: int = Field(default=20, ge=2)
     """Waypoints per trajectory."""
-    coeff: float = Field(default=20.0, ge=0)
+    coeff: float = Field(default=40.0, ge=0)
     """Collision penalty coefficient [cost per m]."""
     dist_pen: float = 0.03
     """Collision margin against obstacles [m]."""
+    collision_role: Literal["cost", "constraint"] = "cost"
+    """Collision as a hinge cost (coeff) or as a constraint (its penalty grows until satisfied)."""
     continuous: bool = True
     """Swept-hull collision between waypoints (else waypoints only)."""
     self_collision: bool = True
@@ -43,6 +47,9 @@ class BenchSettings(BaseModel):
     """Variants of each waypoint with its first joint replaced (mean of start and goal …)."""
     multi_init: bool = True
     """Try waypoint starts after the straight line (else the straight line only)."""
+    random_waypoints: int = Field(default=0, ge=0)
+    """Collision-free random postures tried last (seeded by the problem's key); they did not
+    lift success on the MotionBenchMaker dev set, so none by default."""
     qp: Literal["osqp", "clarabel", "auto"] = "auto"
     """QP backend of the SQP."""
     sqp: dict[str, Any] = Field(default_factory=lambda: {"stall_iterations": 6})

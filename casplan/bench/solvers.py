@@ -1,0 +1,147 @@
+"""``casplan bench solvers``: SQP-OSQP, SQP-Clarabel and Ipopt on every spec in ``specs/``.
+
+For each spec and solver: the median solve time over ``--runs`` (the robot loaded and the
+problem compiled beforehand; the dense collision check, when the spec has a collision term, is
+included, since it decides success), iterations (SQP: accepted steps; Ipopt: its iterations,
+summed over rounds with ``linearize``), the final cost, the largest constraint violation, the
+status and whether the dense check passed. ``ipopt/linearize`` is the outer-loop way of handling
+the rows outside the graph (see :mod:`casplan.nlp`); ``--python-terms`` adds the tutorial's
+this_side_up problem with its 'up' constraints written in Python (numerical and symbolic).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from casplan.problem import compile as compile_problem
+from casplan.robot import Robot
+from casplan.solve import solve
+from casplan.spec import load_spec
+
+SOLVERS: dict[str, dict] = {
+    "sqp/osqp": {"solver": "sqp", "qp": "osqp"},
+    "sqp/clarabel": {"solver": "sqp", "qp": "clarabel"},
+    "ipopt": {"solver": "ipopt"},
+    "ipopt/callback": {"solver": "ipopt", "external": "callback"},
+    "ipopt/linearize": {"solver": "ipopt", "external": "linearize"},
+}
+
+
+def _specs_dir() -> Path:
+    return Path(__file__).resolve().parents[2] / "specs"
+
+
+def _problem(path: Path, external: str | None):
+    """The spec at ``path`` compiled with its own (freshly loaded) robot; with ``external``, its
+    solver.ipopt.external set to it."""
+    spec = load_spec(path)
+    if external is None:
+        return compile_problem(spec)
+    data = spec.to_dict()
+    solver = dict(data.get("solver", {}))
+    solver["ipopt"] = {**solver.get("ipopt", {}), "external": external}
+    data["solver"] = solver
+    return compile_problem(dataclasses.replace(load_spec(data), base_dir=spec.base_dir))
+
+
+def measure(make_problem, settings: dict, runs: int) -> dict:
+    """Median time and the last result's figures of one (problem, solver) pair."""
+    problem = make_problem(settings.get("external"))
+    solve(problem, solver=settings["solver"], qp=settings.get("qp"))  # warm-up (first calls)
+    times, result = [], None
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        result = solve(problem, solver=settings["solver"], qp=settings.get("qp"))
+        times.append(time.perf_counter() - t0)
+    return {"time_ms": statistics.median(times) * 1e3, "iterations": result.iterations,
+            "cost": result.total_cost, "max_violation": result.max_violation,
+            "status": result.status, "safe": result.safe, "trajectory": result.trajectory}
+
+
+def _spec_cases(specs_dir: Path) -> list[tuple[str, object]]:
+    paths = sorted(p for p in specs_dir.iterdir() if p.suffix in (".yaml", ".yml", ".json"))
+    return [(p.name, lambda external, p=p: _problem(p, external)) for p in paths]
+
+
+def _python_cases() -> list[tuple[str, object]]:
+    """The this_side_up problem of examples/03 (numerical and symbolic 'up' constraints)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "03_this_side_up.py"
+    module_spec = importlib.util.spec_from_file_location("this_side_up", path)
+    ex = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(ex)
+    from casplan.ik import solve_ik
+
+    robot = Robot.load("pr2")
+    endpoint = solve_ik(robot, "rightarm", ex.LINK, ex.XYZ_TARGET, [1, 0, 0, 0])
+    cases = []
+    for diff in ("numerical", "symbolic"):
+        def make(external, diff=diff):
+            request = ex.make_request(endpoint)
+            if external is not None:
+                request["solver"] = {"ipopt": {"external": external}}
+            problem = compile_problem(request, robot)
+            ex.add_up_terms(problem, diff, False)
+            return problem
+
+        cases.append((f"this_side_up ({diff})", make))
+    return cases
+
+
+def run(runs: int, specs_dir: Path, solvers: list[str], python_terms: bool) -> list[dict]:
+    """One row per (case, solver)."""
+    cases = _spec_cases(specs_dir) + (_python_cases() if python_terms else [])
+    rows = []
+    for name, make in cases:
+        best = None
+        for label in solvers:
+            row = {"spec": name, "solver": label, **measure(make, SOLVERS[label], runs)}
+            rows.append(row)
+            best = row["cost"] if best is None else min(best, row["cost"])
+        for row in rows[-len(solvers) :]:
+            row["cost_gap"] = row["cost"] - best
+            row["traj_gap"] = float(np.abs(row["trajectory"] - rows[-len(solvers)]["trajectory"]
+                                           ).max())
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    head = (f"{'spec':<36} {'solver':<16} {'time ms':>8} {'iters':>5} {'cost':>9} "
+            f"{'Δcost':>8} {'max viol':>8}  {'status':<16} safe")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        safe = "-" if r["safe"] is None else ("yes" if r["safe"] else "NO")
+        lines.append(f"{r['spec']:<36} {r['solver']:<16} {r['time_ms']:>8.1f} "
+                     f"{r['iterations']:>5} {r['cost']:>9.5f} {r['cost_gap']:>8.1e} "
+                     f"{r['max_violation']:>8.1e}  {r['status']:<16} {safe}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="casplan bench solvers", description=__doc__)
+    parser.add_argument("--runs", type=int, default=5, help="repetitions per figure")
+    parser.add_argument("--specs", type=Path, default=_specs_dir(), help="folder of the specs")
+    parser.add_argument("--solvers", default="sqp/osqp,sqp/clarabel,ipopt",
+                        help=f"comma-separated, from {', '.join(SOLVERS)}")
+    parser.add_argument("--python-terms", action="store_true",
+                        help="also the this_side_up problem with Python-written constraints")
+    args = parser.parse_args(argv)
+    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
+    unknown = [s for s in solvers if s not in SOLVERS]
+    if unknown:
+        parser.error(f"unknown solver(s) {unknown}; known: {', '.join(SOLVERS)}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rows = run(max(args.runs, 1), args.specs, solvers, args.python_terms)
+    print(f"casplan bench solvers: medians over {args.runs} runs (solve + dense check; "
+          "Δcost against the best solver on the spec)")
+    print(format_table(rows))
+    return 0
