@@ -24,7 +24,9 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("spec", help="a .yaml or .json spec file")
     solve.add_argument("--out", help="write the result as JSON to this file")
     solve.add_argument("--qp", choices=["osqp", "clarabel", "auto"], help="QP backend of the SQP")
-    solve.add_argument("--solver", help="optimizer (default: the spec's solver.type)")
+    solve.add_argument("--solver", choices=["sqp", "ipopt"],
+                       help="optimizer (default: the spec's solver.type); ipopt options come "
+                            "from the spec's solver.ipopt")
     check = sub.add_parser("check", help="validate a spec against its robot, without solving")
     check.add_argument("spec")
     check.add_argument("--traj", help="also check a result's trajectory densely for collisions")
@@ -119,6 +121,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CasplanError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

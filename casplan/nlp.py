@@ -43,7 +43,7 @@ from casplan.sqp.solver import linear_violation
 
 DEFAULT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-6, "max_iter": 1000}
 """Ipopt options casplan sets unless the spec's ``solver.ipopt`` says otherwise."""
-CASPLAN_OPTIONS = {"external": "callback", "step_tol": 1e-4, "max_rounds": 30, "box": 0.2}
+CASPLAN_OPTIONS = {"external": "auto", "step_tol": 1e-4, "max_rounds": 30, "box": 0.2}
 """casplan's own keys in ``solver.ipopt`` (not passed to Ipopt): see the module docstring."""
 
 STATUS = {
@@ -144,42 +144,88 @@ class _ExternalJacobian(ca.Callback):
 def split_options(options: dict) -> tuple[dict, dict]:
     """(Ipopt options with casplan's defaults, casplan's own keys) from ``solver.ipopt``."""
     ours = {k: options.get(k, v) for k, v in CASPLAN_OPTIONS.items()}
-    if ours["external"] not in ("callback", "linearize"):
+    if ours["external"] not in ("auto", "callback", "linearize"):
         raise SpecError("solver.ipopt.external",
-                        f"expected 'callback' or 'linearize', got {ours['external']!r}")
+                        f"expected 'auto', 'callback' or 'linearize', got {ours['external']!r}")
     ipopt = {**DEFAULT_OPTIONS, **{k: v for k, v in options.items() if k not in CASPLAN_OPTIONS}}
+    for key in ("step_tol", "max_rounds", "box"):
+        if not isinstance(ours[key], (int, float)) or ours[key] <= 0:
+            raise SpecError(f"solver.ipopt.{key}", f"expected a positive number, got {ours[key]!r}")
     return ipopt, ours
 
 
+def _is_user(block) -> bool:
+    """A block of numeric user functions (vs. collision rows)."""
+    return hasattr(block, "fn")
+
+
 class Formulation:
-    """The NLP of a problem (see the module docstring) with its bounds, built once."""
+    """The NLP of a problem (see the module docstring) with its bounds, built once.
+
+    Args:
+        problem: The problem.
+        external: ``auto`` (user blocks by callback, collision linearized), ``callback`` or
+            ``linearize`` (every block outside the graph one way).
+    """
 
     def __init__(self, problem, external: str) -> None:
         self.problem = problem
         stack = problem.stack
         smooth, rest = stack.blocks[0], stack.blocks[1:]
         self.n = n = problem.n_vars
-        self.ext = BlockStack(rest) if rest else None
-        self.symbolic = self.ext is None or external == "linearize"
+        linearized = [external == "linearize" or (external == "auto" and not _is_user(b))
+                      for b in rest]
+        self.cb_blocks = [b for b, lin in zip(rest, linearized, strict=True) if not lin]
+        self.lin_blocks = [b for b, lin in zip(rest, linearized, strict=True) if lin]
+        self.symbolic = not self.cb_blocks
         X = ca.SX if self.symbolic else ca.MX
         self.x = X.sym("x", n)
         self.param = X.sym("lin", 0)
-        r = smooth.function(self.x, smooth.p_value)[0]
-        if self.ext is not None:
-            r = ca.vertcat(r, self._external(external, X))
-        self._rows(r, problem.rows)
+        r_cb = self._callback_rows() if self.cb_blocks else None
+        r_lin = self._linearized_rows(X, stack, linearized) if self.lin_blocks else None
+        parts, offsets = [self._smooth_rows(smooth)], {True: 0, False: 0}
+        for block, lin in zip(rest, linearized, strict=True):
+            source = r_lin if lin else r_cb
+            parts.append(source[offsets[lin] : offsets[lin] + block.n_rows])
+            offsets[lin] += block.n_rows
+        self._rows(ca.vertcat(*parts), problem.rows)
 
-    def _external(self, external: str, X):
-        if external == "callback":
-            self.callback = ExternalRows(self.ext, self.n)
-            return self.callback(self.x)
-        ext = self.ext
+    def _smooth_rows(self, smooth):
+        """r(x) of the CasADi block: inlined (SX), or one SX Function of r alone (MX), so that
+        CasADi does not differentiate the block's Jacobian output too."""
+        if self.symbolic:
+            return smooth.function(self.x, smooth.p_value)[0]
+        xs = ca.SX.sym("x", self.n)
+        rows = ca.Function("smooth_rows", [xs], [smooth.function(xs, smooth.p_value)[0]])
+        return rows(self.x)
+
+    def _callback_rows(self):
+        self.callback = ExternalRows(BlockStack(self.cb_blocks), self.n)
+        return self.callback(self.x)
+
+    def _linearized_rows(self, X, stack: BlockStack, linearized: list[bool]):
+        """c + J x with c and J's nonzeros as NLP parameters; index maps into the stack."""
+        ext = self.ext = BlockStack(self.lin_blocks)
         pattern = ca.Sparsity.triplet(ext.n_rows, self.n, ext.jac_rows.tolist(),
                                       ext.jac_cols.tolist())
         self.perm = np.lexsort((ext.jac_rows, ext.jac_cols))
+        rows, entries, entry = [], [], stack.blocks[0].jac_rows.size
+        for block, offset, lin in zip(stack.blocks[1:], stack.row_offsets[1:], linearized,
+                                      strict=True):
+            if lin:
+                rows.append(np.arange(offset, offset + block.n_rows))
+                entries.append(np.arange(entry, entry + block.jac_rows.size))
+            entry += block.jac_rows.size
+        self.lin_rows, self.lin_entries = np.concatenate(rows), np.concatenate(entries)
         c, jnz = X.sym("c", ext.n_rows), X.sym("j", pattern.nnz())
         self.param = ca.vertcat(c, jnz)
         return c + ca.mtimes(X(pattern, jnz), self.x)
+
+    def needs_quasi_newton(self) -> bool:
+        """Whether user rows by callback lack curvature that matters: constraint, abs or hinge
+        rows (squared rows get Gauss-Newton, scalar costs their diagonal)."""
+        kinds = (RowKind.EQ, RowKind.INEQ, RowKind.ABS, RowKind.HINGE)
+        return any(_is_user(b) and np.isin(b.kinds, kinds).any() for b in self.cb_blocks)
 
     def _rows(self, r, rows) -> None:
         kinds, w = rows.kinds, rows.weights
@@ -208,17 +254,17 @@ class Formulation:
         self.lbz = np.concatenate([p.lower, np.zeros(len(ab) + len(hi))])
         self.ubz = np.concatenate([p.upper, np.full(len(ab) + len(hi), inf)])
 
-    def start(self, x: np.ndarray) -> np.ndarray:
-        """z₀ = [x, |r_abs(x)|, max(r_hinge(x), 0)]."""
-        values, _ = self.problem.evaluate(x)
+    def start(self, x: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """z₀ = [x, |r_abs(x)|, max(r_hinge(x), 0)] from the rows' values at x."""
         return np.concatenate([x, np.abs(values[self.abs_rows]),
                                np.maximum(values[self.hinge_rows], 0.0)])
 
-    def linearization(self, x: np.ndarray) -> np.ndarray:
-        """Parameters [c, J nonzeros] of the frozen external rows at x (linearize mode)."""
-        values, jac = self.ext.evaluate(x)
-        jx = np.bincount(self.ext.jac_rows, weights=jac * x[self.ext.jac_cols],
-                         minlength=self.ext.n_rows)
+    def linearization(self, x: np.ndarray, values: np.ndarray, jac: np.ndarray) -> np.ndarray:
+        """Parameters [c, J nonzeros] of the external rows frozen at x (linearize mode), from
+        the problem's values and Jacobian entries at x (the external ones come last)."""
+        ext = self.ext
+        values, jac = values[self.lin_rows], jac[self.lin_entries]
+        jx = np.bincount(ext.jac_rows, weights=jac * x[ext.jac_cols], minlength=ext.n_rows)
         return np.concatenate([values - jx, jac[self.perm]])
 
 
@@ -236,9 +282,8 @@ def make_solver(form: Formulation, options: dict) -> ca.Function:
         raise SpecError(where, f"Ipopt rejected the options: {text.splitlines()[-1]}") from err
 
 
-def _merit(problem, x: np.ndarray, mu: float) -> float:
-    """ℓ1 merit of x: costs + μ·(row violations), the linearize loop's acceptance test."""
-    values, _ = problem.evaluate(x)
+def _merit(problem, values: np.ndarray, mu: float) -> float:
+    """ℓ1 merit of row values: costs + μ·violations, the linearize loop's acceptance test."""
     rows = problem.rows
     mus = np.where(rows.group_is_constraint, mu, 1.0)
     return float(row_penalties(values, rows, mus).sum())
@@ -257,15 +302,14 @@ class IpoptSolver:
         ipopt, self.settings = split_options(dict(options or {}))
         self.problem = problem
         self.form = Formulation(problem, self.settings["external"])
+        if self.form.needs_quasi_newton():
+            ipopt.setdefault("hessian_approximation", "limited-memory")
         self.solver = make_solver(self.form, ipopt)
-        self.linearize = self.form.ext is not None and self.settings["external"] == "linearize"
+        self.linearize = bool(self.form.lin_blocks)
 
-    def _call(self, z0, lbx, ubx, param, lam=None) -> tuple[np.ndarray, dict, dict]:
+    def _call(self, z0, lbx, ubx, param) -> tuple[np.ndarray, dict, dict]:
         f = self.form
-        args = {"x0": z0, "lbx": lbx, "ubx": ubx, "lbg": f.lbg, "ubg": f.ubg, "p": param}
-        if lam is not None:
-            args.update(lam_x0=lam["lam_x"], lam_g0=lam["lam_g"])
-        sol = self.solver(**args)
+        sol = self.solver(x0=z0, lbx=lbx, ubx=ubx, lbg=f.lbg, ubg=f.ubg, p=param)
         return np.asarray(sol["x"]).ravel(), sol, self.solver.stats()
 
     def solve(self, x_init: np.ndarray) -> Result:
@@ -275,23 +319,28 @@ class IpoptSolver:
         if self.linearize:
             x, status, iters = self._outer_loop(x0)
         else:
-            z, _, stats = self._call(self.form.start(x0), self.form.lbz, self.form.ubz, [])
+            z0 = self.form.start(x0, self.problem.evaluate(x0)[0])
+            z, _, stats = self._call(z0, self.form.lbz, self.form.ubz, [])
             x, status, iters = z[: self.form.n], stats["return_status"], stats["iter_count"]
         return self._result(x, status, iters, time.perf_counter() - t0)
 
     def _outer_loop(self, x: np.ndarray) -> tuple[np.ndarray, str, int]:
-        f, s = self.form, self.settings
-        box, iters, lam, status, mu = float(s["box"]), 0, None, "Maximum_Iterations_Exceeded", 10.0
+        """Linearize the external rows at x, solve in the box, accept on merit, repeat."""
+        f, s, p = self.form, self.settings, self.problem
+        box, iters, mu = float(s["box"]), 0, 10.0
+        values, jac = p.evaluate(x)
         for _ in range(int(s["max_rounds"])):
             lbx = np.concatenate([np.maximum(f.lbz[: f.n], x - box), f.lbz[f.n :]])
             ubx = np.concatenate([np.minimum(f.ubz[: f.n], x + box), f.ubz[f.n :]])
-            z, sol, stats = self._call(f.start(x), lbx, ubx, f.linearization(x), lam)
+            z, sol, stats = self._call(f.start(x, values), lbx, ubx,
+                                       f.linearization(x, values, jac))
             iters += stats["iter_count"]
             x_new, status = z[: f.n], stats["return_status"]
             mu = max(mu, 2.0 * float(np.abs(np.asarray(sol["lam_g"])).max(initial=0.0)))
             step = float(np.abs(x_new - x).max(initial=0.0))
-            if _merit(self.problem, x_new, mu) <= _merit(self.problem, x, mu) + 1e-9:
-                x, lam, box = x_new, sol, min(2 * box, 1.0)
+            values_new, jac_new = p.evaluate(x_new)
+            if _merit(p, values_new, mu) <= _merit(p, values, mu) + 1e-9:
+                x, values, jac, box = x_new, values_new, jac_new, min(2 * box, 1.0)
                 if step < s["step_tol"]:
                     return x, status, iters
             else:

@@ -58,6 +58,9 @@ class Result:
     """Which start produced this result (``straight_line``, ``waypoint 2`` …)."""
     attempts: list[dict] = field(default_factory=list)
     """Every start tried: init, status, safe, success, iterations, cost, violation, time."""
+    spec_path: str = ""
+    """The spec file the problem came from ("" for a dict or text spec), so a viewer or a
+    checker can rebuild the robot and scene."""
 
     @property
     def converged(self) -> bool:
@@ -157,6 +160,13 @@ def term_report(problem, x: np.ndarray, values: np.ndarray) -> tuple[dict, dict]
     return costs, violations
 
 
+def _spec_path(source: str) -> str:
+    """An absolute path for a spec file source, "" for dicts and text."""
+    if source.startswith("<"):
+        return ""
+    return str(Path(source).resolve())
+
+
 def make_result(problem, sqp: SQPResult, solver: str) -> Result:
     """A Result from an SQP result."""
     costs, violations = term_report(problem, sqp.x, sqp.values)
@@ -176,4 +186,5 @@ def make_result(problem, sqp: SQPResult, solver: str) -> Result:
         solver=solver,
         warnings=list(problem.warnings),
         cnt_tolerance=problem.spec.sqp_params.cnt_tolerance,
+        spec_path=_spec_path(problem.spec.source),
     )

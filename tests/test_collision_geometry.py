@@ -26,7 +26,9 @@ from casplan.collision import (
     swept_object,
 )
 from casplan.collision import shapes as shapes_module
-from casplan.errors import RobotModelError, SpecError
+from casplan.collision import swept as swept_module
+from casplan.collision.shapes import box_shape, capsule_shape, cylinder_shape, sphere_shape
+from casplan.errors import CasplanError, RobotModelError, SpecError
 from casplan.scene import Obstacle, Scene
 from casplan.spec.models import SceneSpec
 
@@ -359,6 +361,185 @@ def test_swept_alpha_and_support_points(tmp_path: Path) -> None:
     np.testing.assert_allclose(c.p0_local, [0.05, 0, 0], atol=1e-9)
     np.testing.assert_allclose(c.p1_local, [0.05, 0, 0], atol=1e-9)
     assert c.point_link[0] == pytest.approx(0.85, abs=1e-6)
+
+
+def _qp_distance(points: np.ndarray, T: np.ndarray, size) -> float:
+    """Ground truth: the distance of conv(points) (N, 3) to a box (pose T, full sizes), by a QP."""
+    import clarabel
+    from scipy import sparse
+
+    R, c, h = T[:3, :3], T[:3, 3], np.asarray(size, dtype=float) / 2.0
+    n = len(points)
+    M = np.hstack([points.T, -R])  # x - y = M z - c, z = (convex weights, box-frame point)
+    P = sparse.csc_matrix(np.triu(2.0 * M.T @ M))
+    rows = [
+        np.hstack([np.ones((1, n)), np.zeros((1, 3))]),  # weights sum to 1
+        np.hstack([-np.eye(n), np.zeros((n, 3))]),  # weights >= 0
+        np.hstack([np.zeros((3, n)), np.eye(3)]),  # |y| <= h
+        np.hstack([np.zeros((3, n)), -np.eye(3)]),
+    ]
+    b = np.concatenate([[1.0], np.zeros(n), h, h])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-12
+    cones = [clarabel.ZeroConeT(1), clarabel.NonnegativeConeT(n + 6)]
+    solver = clarabel.DefaultSolver(
+        P, -2.0 * M.T @ c, sparse.csc_matrix(np.vstack(rows)), b, cones, settings
+    )
+    z = np.array(solver.solve().x)
+    return float(np.linalg.norm(M @ z - c))
+
+
+@pytest.mark.parametrize("kind", ["box", "cylinder"])
+def test_swept_distances_are_certified_exact(panda: Robot, kind: str) -> None:
+    """Swept distances answered through a pose's discrete result or a reduced cloud are exact.
+
+    For every contact: between the plane bound along the reported normal (a lower bound on the
+    true distance) and the smallest of FCL's own answers (the whole cloud's and the two poses',
+    upper bounds); nearly always within 1e-6 of that plane bound (certified exact), and then,
+    for separated boxes, within 1e-6 of a QP's ground truth.
+    """
+    rng = np.random.default_rng(11)
+    kin = panda.kinematics(ARM)
+    lower, upper = panda.dof_limits(ARM)
+    links = [f"panda_link{i}" for i in range(3, 8)] + ["panda_hand", "panda_leftfinger"]
+    size = (0.3, 0.04, 0.25)
+    if kind == "box":
+        start = Obstacle("o", "box", size=size, T_world=pose(t=(9.0, 0, 0)))
+    else:
+        start = Obstacle("o", "cylinder", radius=0.04, length=0.25, T_world=pose(t=(9.0, 0, 0)))
+    scene = Scene([start])
+    world = CollisionWorld(panda, scene)
+    before = dict(swept_module.STATS)
+    checked = certified = truths = 0
+    for trial in range(40):
+        q0 = rng.uniform(lower, upper)
+        q1 = q0 + rng.normal(size=7) * rng.choice([0.02, 0.1, 0.25])
+        P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
+        P1 = {k: kin.link_transform_numeric(k, q1) for k in links}
+        link = links[trial % len(links)]
+        T_obs = pose(rot(trial + 300), P0[link][:3, 3] + rng.normal(size=3) * 0.06)
+        scene.set_pose("o", T_obs)  # the world follows (and drops its cached results)
+        piece = world.obstacle_entries[0]
+        for c in world.swept_contacts(P0, P1, 0.05, links):
+            V = world.shapes[c.link][c.shape].vertices
+            A = np.vstack([V @ P[c.link][:3, :3].T + P[c.link][:3, 3] for P in (P0, P1)])
+            whole = pair_distance(swept_object(A[: len(V)], A[len(V) :], 0.0)[0], piece.obj)[0]
+            n = c.normal
+            plane = -piece.shape.support(T_obs, -n) - float((A @ n).max())  # <= the truth
+            assert np.linalg.norm(n) == pytest.approx(1.0)
+            upper = min(whole, c.distance0, c.distance1)  # FCL's own answers (upper bounds)
+            assert plane - 1e-9 <= c.distance <= upper + 1e-6, trial  # (EPA: to ~1e-7)
+            if c.distance <= plane + 1e-6:  # certified: exact to 1e-6
+                certified += 1
+                if kind == "box" and c.distance > 1e-3 and truths < 12:
+                    truth = _qp_distance(A, T_obs, size)
+                    assert c.distance == pytest.approx(truth, abs=1e-6), (trial, truth)
+                    truths += 1
+            checked += 1
+    assert checked > 20 and certified > (0.9 if kind == "box" else 0.5) * checked
+    assert truths > 5 or kind != "box"
+    used = {k: swept_module.STATS[k] - before[k] for k in before}
+    assert used["discrete"] > 0 and used["reduced"] > 0  # both shortcuts were exercised
+
+
+def test_swept_results_follow_moving_obstacles(panda: Robot) -> None:
+    """Consecutive segments reuse the shared pose's results, but never after the scene moves."""
+    scene = Scene([Obstacle("wall", "box", size=(0.05, 1, 1), T_world=pose(t=(0.45, 0, 0.5)))])
+    world = CollisionWorld(panda, scene)
+    kin = panda.kinematics(ARM)
+    qs = [np.array(READY) + np.array([0.25 * k, 0.1 * k, 0, 0, 0, 0, 0]) for k in range(3)]
+    P = [{k: kin.link_transform_numeric(k, q) for k in world.links} for q in qs]
+
+    def swept(w: CollisionWorld, a: dict, b: dict) -> dict:
+        return {(c.link, c.obstacle): c.distance for c in w.swept_contacts(a, b, 0.3)}
+
+    first, second = swept(world, P[0], P[1]), swept(world, P[1], P[2])  # P[1] shared
+    scene.set_pose("wall", pose(t=(0.4, 0.05, 0.5)))
+    moved = swept(world, P[1], P[2])  # same poses as the last call, moved wall
+    fresh = CollisionWorld(panda, scene)
+    assert moved == pytest.approx(swept(fresh, P[1], P[2]), abs=1e-12)
+    assert moved != second and first and second
+    scene.set_pose("wall", pose(t=(0.45, 0, 0.5)))
+    assert swept(world, P[1], P[2]) == pytest.approx(second, abs=1e-12)
+
+
+def test_obstacle_frames_bound_every_piece(panda: Robot) -> None:
+    """The projection intervals of ``frames()`` are each box's exact extent along the axis,
+    also when nearly parallel axes share a row."""
+    yaw = Rotation.from_euler("z", 30, degrees=True).as_matrix()
+    almost = Rotation.from_euler("z", 30 + 1e-7, degrees=True).as_matrix()
+    scene = Scene(
+        [
+            Obstacle("a", "box", size=(0.2, 0.3, 0.4), T_world=pose(yaw, (0.5, 0, 0))),
+            Obstacle("b", "box", size=(0.1, 0.1, 0.6), T_world=pose(almost, (0, 0.5, 0.2))),
+            Obstacle("c", "cylinder", radius=0.1, length=0.3, T_world=pose(rot(4), (0, 0, 1))),
+        ]
+    )
+    world = CollisionWorld(panda, scene)
+    axes, index, lo, hi = world._obstacles.frames()
+    assert len(axes) == 3 + 2 + 3  # the world axes, the shared yaw's x and y, the cylinder's
+    np.testing.assert_allclose(axes @ axes.T * np.eye(len(axes)), np.eye(len(axes)), atol=1e-12)
+    for j, entry in enumerate(world.obstacle_entries):
+        centre, half = entry.shape.local_box()
+        T = entry.obstacle.T_world
+        corners = (box_shape(2 * half).vertices + centre) @ T[:3, :3].T + T[:3, 3]
+        for k in range(3):
+            proj = corners @ axes[index[3 * j + k]]
+            assert lo[3 * j + k] == pytest.approx(proj.min(), abs=1e-12)
+            assert hi[3 * j + k] == pytest.approx(proj.max(), abs=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["box", "sphere", "capsule", "cylinder", "convex"])
+def test_shape_support_is_exact(kind: str, panda_hull) -> None:
+    shape = {
+        "box": box_shape((0.3, 0.2, 0.1)),
+        "sphere": sphere_shape(0.1),
+        "capsule": capsule_shape(0.05, 0.3),
+        "cylinder": cylinder_shape(0.1, 0.3),
+        "convex": panda_hull,
+    }[kind]
+    geom = fcl.CollisionObject(shape.make(), fcl.Transform())
+    rng = np.random.default_rng(8)
+    for trial in range(10):
+        T = pose(rot(trial), rng.normal(size=3))
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        h = shape.support(T, u)
+        # a far plane perpendicular to u: its distance to the shape is (plane offset - support)
+        plane = fcl.CollisionObject(fcl.Box(50, 50, 1.0), fcl.Transform())
+        R = np.column_stack([np.cross(u, [0.6, 0.8, 0]), np.zeros(3), u])
+        R[:, 0] /= np.linalg.norm(R[:, 0])
+        R[:, 1] = np.cross(u, R[:, 0])
+        offset = float(u @ T[:3, 3]) + 2.0
+        plane.setTransform(
+            fcl.Transform(R, u * (offset + 0.5) + (np.eye(3) - np.outer(u, u)) @ T[:3, 3])
+        )
+        geom.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+        d = pair_distance(geom, plane)[0]
+        assert offset - h == pytest.approx(d, abs=2e-6), (kind, trial)
+
+
+def test_set_link_poses_skips_unchanged_poses(panda: Robot, shelf_world: CollisionWorld) -> None:
+    rng = np.random.default_rng(12)
+    lower, upper = panda.dof_limits(ARM)
+    world = CollisionWorld(panda, shelf_world.scene)
+    for _ in range(4):
+        poses = world.poses_at(rng.uniform(lower, upper), ARM)
+        world.set_link_poses(poses)
+        first = sorted((c.link_a, c.name_b, c.distance) for c in world.contacts(0.1))
+        bounds = world.link_bounds()
+        world.set_link_poses({k: T.copy() for k, T in poses.items()})  # equal values
+        assert world.link_bounds() is bounds  # nothing was invalidated
+        assert sorted((c.link_a, c.name_b, c.distance) for c in world.contacts(0.1)) == first
+        for k, T in poses.items():
+            np.testing.assert_array_equal(world.link_poses[k], T)
+    moved = dict(poses)
+    moved["panda_hand"] = pose(t=(5.0, 0, 0)) @ poses["panda_hand"]
+    world.set_link_poses(moved)
+    assert all(c.link_a != "panda_hand" for c in world.contacts(0.1, self_collision=False))
+    with pytest.raises(CasplanError, match="4x4"):
+        world.set_link_poses({"panda_hand": np.eye(3)})
 
 
 # ----------------------------------------------------------------------------- ACM

@@ -32,6 +32,8 @@ class ObstacleSet:
         manager: The obstacle broadphase (``update()`` is called lazily via :meth:`manager_ready`).
         version: Incremented whenever a piece moves or pieces are added or removed (results
             cached against the pieces' poses check it).
+        boxes: Per piece, for box pieces ``((R | t) (3, 4), hx, hy, hz)`` of its pose and half
+            extents (``min n·z = n·t - Σ |n·R_k| h_k``); None for other kinds.
 
     Raises:
         SpecError: For an obstacle mesh that cannot be used (at the obstacle's spec path).
@@ -73,7 +75,8 @@ class ObstacleSet:
         self.R, self.h = np.zeros((m, 3, 3)), np.zeros((m, 3))
         self._rows: dict[int, list[int]] = {}
         self._dirty = True
-        self._frames: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._frames: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.boxes: list[tuple[np.ndarray, float, float, float] | None] = [None] * m
         self.version += 1
         for row, entry in enumerate(self.entries):
             self._rows.setdefault(id(entry.obstacle), []).append(row)
@@ -86,25 +89,40 @@ class ObstacleSet:
         self.lo[row], self.hi[row] = entry.shape.aabb(T)
         centre, self.h[row] = entry.shape.local_box()
         self.R[row], self.c[row] = T[:3, :3], T[:3, :3] @ centre + T[:3, 3]
+        if entry.shape.kind == "box":  # the box itself: (R | t) and its half extents
+            self.boxes[row] = (np.ascontiguousarray(T[:3, :], dtype=float), *self.h[row].tolist())
         self._dirty = True
         self._frames = None
         self.version += 1
 
-    def frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Axes for projection bounds: the world axes, then every piece's box axes (cached).
+    def frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Axes for projection bounds: the world axes, then the pieces' other box axes (cached).
+
+        Parallel axes (up to sign, nearly) are kept once, so a scene of boxes sharing a yaw needs
+        five; each piece's interval is its box's exact extent along the kept axis.
 
         Returns:
-            axes: (3 + 3m, 3) unit rows: e_x, e_y, e_z, then row ``3 + 3j + k`` the k-th axis
-                of piece j's box.
-            lo, hi: (3m,) each piece's box interval along its own axes [m] (it contains the
-                piece).
+            axes: (u, 3) unit rows, the world axes e_x, e_y, e_z first.
+            index: (3m,) for axis k of piece j (entry ``3j + k``), its row in ``axes``.
+            lo, hi: (3m,) the piece's box interval along that row [m] (it contains the piece).
         """
         if self._frames is None:
-            m = len(self.entries)
-            axes = np.concatenate([np.eye(3), self.R.transpose(0, 2, 1).reshape(3 * m, 3)])
-            centre = np.einsum("mik,mi->mk", self.R, self.c).reshape(-1)
-            half = self.h.reshape(-1)
-            self._frames = (np.ascontiguousarray(axes), centre - half, centre + half)
+            rows: list[np.ndarray] = list(np.eye(3))
+            index, lo, hi = [], [], []
+            for R, c, h in zip(self.R, self.c, self.h, strict=True):
+                for k in range(3):
+                    u = _axis_row(rows, R[:, k])
+                    axis = rows[u]  # the box's exact extent along it, parallel or not
+                    centre, half = float(axis @ c), float(np.abs(axis @ R) @ h)
+                    index.append(u)
+                    lo.append(centre - half)
+                    hi.append(centre + half)
+            self._frames = (
+                np.ascontiguousarray(rows),
+                np.array(index, dtype=np.int64),
+                np.array(lo, dtype=float),
+                np.array(hi, dtype=float),
+            )
         return self._frames
 
     def _on_scene_event(self, event: str, obstacle: Obstacle) -> None:
@@ -136,3 +154,12 @@ class ObstacleSet:
             self.manager.update()
             self._dirty = False
         return self.manager
+
+
+def _axis_row(rows: list[np.ndarray], a: np.ndarray) -> int:
+    """The row parallel to unit ``a`` (up to sign, within 1e-9), appending ``a`` if none is."""
+    for u, row in enumerate(rows):
+        if abs(abs(float(a @ row)) - 1.0) < 1e-9:
+            return u
+    rows.append(a)
+    return len(rows) - 1

@@ -72,8 +72,6 @@ class LinkEntry:
         offset: True when ``T_link_shape`` is not the identity.
         probe: A second object for swept queries, made on first use.
         probe_geom: The probe's own geometry instance.
-        core_t: The shape's link-frame core points as a contiguous (3, N) array (swept
-            queries; made on first use).
     """
 
     shape: LinkShape
@@ -83,7 +81,6 @@ class LinkEntry:
     offset: bool
     probe: fcl.CollisionObject | None = None
     probe_geom: Any = None
-    core_t: np.ndarray | None = None
 
 
 @dataclass(eq=False)

@@ -6,31 +6,36 @@ For a polyhedral shape with link-frame core points ``V`` the swept hull between 
 its two centres. Intermediate poses are not modelled (TrajOpt §3.3). Obstacles only, no self
 pairs.
 
-**Exact prefilters.** For convex sets the signed distance is
+**Plane bounds.** For convex sets the signed distance (separated or penetrating) is
 
 .. math::
 
     sd(X, O) = \\max_{|n| = 1} \\big(\\min_{z∈O} n·z - \\max_{p∈X} n·p\\big),
 
-so *any* direction gives a lower bound. A pair (swept hull, obstacle piece) is skipped when a
-lower bound reaches ``max_distance``:
+so *any* direction gives a lower bound ``L(n)``, exact at the optimal normal; ``min_O n·z`` is
+exact for every obstacle kind (:meth:`Shape.support`). Per pair (swept hull, obstacle piece):
 
-1. the gap of the world AABBs, and of the projections on the piece box's own axes (one small
-   matrix product per shape and pose, shared by all pieces);
-2. ``max(d0, d1) - δ`` with the discrete distances ``d0``, ``d1`` at the two poses and ``δ`` the
-   largest displacement of a core point (every swept point is within ``δ`` of either pose);
-3. the plane bound above along the two discrete normals.
+1. **Skip** when a lower bound reaches ``max_distance``: the gap of the world AABBs and of the
+   projections on each piece box's axes (for all shapes and pieces at once), then
+   ``L(n_k)`` along the discrete normal of the nearer pose k, ``max(d0, d1) - δ`` (``δ`` the
+   largest displacement of a core point), and ``L`` along the other pose's normal.
+2. **The nearer pose's result**: the hull holds pose k, so ``sd ≤ d_k``; when no point of the
+   other pose projects beyond pose k's along ``n_k`` and ``d_k - L(n_k) ≤ 1e-6``, the swept
+   distance *is* ``d_k`` (to 1e-6), with pose k's witness points and normal. No swept query.
+   This answers most pairs (a link moving along or away from a face).
+3. **Reduced clouds** otherwise. Building an ``fcl.Convex`` costs ~0.5 µs per point (a swept
+   Panda hull has 2 × 100–260), so the pair is queried with the subset ``W`` of the cloud ``A``
+   within 5 mm of the largest projections along the discrete normals. If the result's normal
+   ``n`` has ``max_A n·p = max_W n·p`` and its distance is within 1e-6 of ``L(n)``, it is the
+   swept distance; a point beyond is added and the query repeated; when FCL stopped short of
+   the bound, the whole cloud is asked too, and the smallest of FCL's answers (all from actual
+   points, so upper bounds) is kept. Clouds of at most 48 points are queried whole.
 
-**Exact reduced clouds.** Building an ``fcl.Convex`` costs ~0.5 µs per point (a swept Panda hull
-has 2 × 100–260), so a pair that passes is queried with the subset ``W`` of the cloud ``A`` near
-the support along the discrete normals. ``conv(W) ⊆ conv(A)``, so ``sd(W) ≥ sd(A)``; if the
-result's normal ``n`` has ``max_A n·p = max_W n·p``, the plane bound along ``n`` closes the gap
-and ``sd(A) = sd(W)`` (up to FCL's own tolerance). Otherwise the points beyond are added and the
-query repeated, the whole cloud being the last resort. Results are therefore those of the whole
-point cloud.
+Every result is thus exact to 1e-6 where certified (nearly always for polytope obstacles) and
+never above the whole cloud's own FCL answer, which libccd's GJK sometimes leaves 1e-4 m long.
 
 **Consecutive segments.** A trajectory's segments share poses: the world points, projection
-ranges and discrete distances at the last call's second poses are kept and reused when the next
+ranges and discrete results at the last call's second poses are kept and reused when the next
 call's first poses are the same (byte for byte, obstacles unchanged).
 
 **Support points and α** (TrajOpt §3.3). ``n`` is the unit normal from the link's swept hull to
@@ -54,7 +59,7 @@ import fcl
 import numpy as np
 
 from casplan.collision.distance import NORMAL_EPS, contact_normal, pair_distance
-from casplan.collision.pairs import aabb_gap, fallback_normal, world_boxes
+from casplan.collision.pairs import aabb_gap, fallback_normal
 from casplan.collision.shapes import convex_geometry
 from casplan.errors import CasplanError
 
@@ -67,7 +72,7 @@ SUPPORT_TOL = 1e-3
 """Core points within this of the maximum support [m] are averaged into a support point."""
 ALPHA_GAP = 0.01
 """Support difference [m] beyond which α is 0 or 1."""
-REDUCE_MIN = 24
+REDUCE_MIN = 48
 """Clouds of at most this many points are always queried whole."""
 SUPPORT_EXACT = 1e-9
 """A reduced result stands when no point projects beyond the subset by more than this [m]."""
@@ -166,41 +171,61 @@ def swept_alpha(p0: np.ndarray, p1: np.ndarray, pc: np.ndarray, n: np.ndarray) -
 
 
 @dataclass(eq=False, slots=True)
+class _Cores:
+    """Link-frame core points of a list of link shapes as one (E, 3, N_max) array.
+
+    Shorter point sets are padded with copies of their first point (which changes no bound).
+    """
+
+    points: np.ndarray
+    counts: list[int]
+    reach: np.ndarray  # (E, 1): inflation radius + core excess
+
+
+def _selection(world: CollisionWorld, links: list[str]) -> tuple:
+    """(entries, their links, the entry slots' bytes, padded cores) of ``links`` (cached)."""
+    key = tuple(links)
+    found = world._swept_cores.get(key)
+    if found is None:
+        entries = [e for k in links for e in world._by_link[k]]
+        names = [e.shape.link for e in entries]
+        tag = bytes(np.array([e.slot for e in entries], dtype=np.int64))
+        found = (entries, names, tag, _cores(entries) if entries else None)
+        world._swept_cores[key] = found
+    return found
+
+
+def _cores(entries: list[LinkEntry]) -> _Cores:
+    """The padded link-frame core points of ``entries``."""
+    counts = [len(e.shape.vertices) for e in entries]
+    points = np.empty((len(entries), 3, max(counts)))
+    for k, e in enumerate(entries):
+        points[k] = e.shape.vertices[0][:, None]
+        points[k, :, : counts[k]] = e.shape.vertices.T
+    reach = np.array([[e.shape.inflate + e.shape.shape.excess] for e in entries])
+    return _Cores(points, counts, reach)
+
+
+@dataclass(eq=False, slots=True)
 class _PoseCache:
-    """Link boxes, world core points (3, N), projection ranges and discrete results at one
-    stack of link poses (``key``: the poses' and slots' bytes; ``version``: the obstacles')."""
+    """World core points and projection ranges of every shape, and discrete results, at one
+    stack of link poses (``key``: the poses' and shapes' bytes; ``version``: the obstacles')."""
 
     key: bytes
     version: int
-    boxes: tuple[np.ndarray, np.ndarray] | None = None
-    points: dict[int, np.ndarray] = field(default_factory=dict)
-    ranges: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    points: np.ndarray | None = None  # (E, 3, N_max) world core points
+    lo: np.ndarray | None = None  # (E, u) smallest projection on each axis of ``frames()``
+    hi: np.ndarray | None = None  # (E, u) largest
     probes: dict[tuple[int, int], tuple[float, np.ndarray, np.ndarray]] = field(
         default_factory=dict
     )
 
-
-def _points(entry: LinkEntry, T: np.ndarray, cache: _PoseCache) -> np.ndarray:
-    """The entry's core points at link pose ``T``, world frame, as (3, N)."""
-    P = cache.points.get(entry.slot)
-    if P is None:
-        core = entry.core_t
-        if core is None:
-            core = entry.core_t = np.ascontiguousarray(entry.shape.vertices.T)
-        P = T[:3, :3] @ core + T[:3, 3:4]
-        cache.points[entry.slot] = P
-    return P
-
-
-def _ranges(
-    entry: LinkEntry, P: np.ndarray, axes: np.ndarray, cache: _PoseCache
-) -> tuple[np.ndarray, np.ndarray]:
-    """(min, max) of the points' projections on ``axes`` (world axes, then pieces' axes)."""
-    r = cache.ranges.get(entry.slot)
-    if r is None:
-        Q = axes @ P
-        r = cache.ranges[entry.slot] = (Q.min(axis=1), Q.max(axis=1))
-    return r
+    def place(self, T: np.ndarray, cores: _Cores, axes: np.ndarray) -> None:
+        """Fill ``points``, ``lo`` and ``hi`` for link poses ``T`` (E, 4, 4), once."""
+        if self.points is None:
+            P = T[:, :3, :3] @ cores.points + T[:, :3, 3:4]
+            Q = axes @ P
+            self.points, self.lo, self.hi = P, Q.min(axis=2), Q.max(axis=2)
 
 
 def _probes(
@@ -238,20 +263,40 @@ def _unit(d: float, p_a: np.ndarray, p_b: np.ndarray) -> np.ndarray | None:
     return n / math.sqrt(nn) if nn > 0.25 else None
 
 
-def _lowest(target: ObstacleEntry, n: np.ndarray) -> float:
-    """``min n·z`` over an obstacle piece (exact)."""
+def _lowest(world: CollisionWorld, row: int, n: np.ndarray) -> float:
+    """``min n·z`` over obstacle piece ``row`` (exact)."""
+    box = world._obstacles.boxes[row]
+    if box is not None:
+        a, b, c, offset = (n @ box[0]).tolist()
+        return offset - (abs(a) * box[1] + abs(b) * box[2] + abs(c) * box[3])
+    target = world.obstacle_entries[row]
     return -target.shape.support(target.obstacle.T_world, -n)
 
 
 class _Cloud:
     """The swept core points of one link shape between two poses, and its queries."""
 
-    __slots__ = ("A", "P0", "P1", "_full", "inflate")
+    __slots__ = ("P0", "P1", "_A", "_delta", "_full", "excess", "inflate")
 
-    def __init__(self, P0: np.ndarray, P1: np.ndarray, inflate: float) -> None:
-        self.P0, self.P1, self.inflate = P0, P1, inflate
-        self.A = np.concatenate((P0, P1), axis=1)
+    def __init__(self, P0: np.ndarray, P1: np.ndarray, inflate: float, excess: float) -> None:
+        self.P0, self.P1, self.inflate, self.excess = P0, P1, inflate, excess
+        self._A: np.ndarray | None = None
+        self._delta: float | None = None
         self._full: tuple[fcl.CollisionObject, float] | None = None
+
+    @property
+    def A(self) -> np.ndarray:
+        """Both poses' points (3, 2N)."""
+        if self._A is None:
+            self._A = np.concatenate((self.P0, self.P1), axis=1)
+        return self._A
+
+    def delta(self) -> float:
+        """The largest displacement of a core point between the poses, plus the core excess."""
+        if self._delta is None:
+            D = self.P1 - self.P0
+            self._delta = math.sqrt(float((D * D).sum(axis=0).max())) + self.excess
+        return self._delta
 
     def full(self) -> tuple[fcl.CollisionObject, float]:
         """The whole swept object (see :func:`swept_object`), built once."""
@@ -261,7 +306,7 @@ class _Cloud:
 
     def top(self, n: np.ndarray) -> float:
         """``max n·p`` over the cloud."""
-        return float((n @ self.A).max())
+        return max(float((n @ self.P0).max()), float((n @ self.P1).max()))
 
     def _whole(self, target: ObstacleEntry) -> tuple:
         obj, _ = self.full()
@@ -270,23 +315,25 @@ class _Cloud:
         return d, pl, po, n, None
 
     def distance(
-        self, target: ObstacleEntry, dirs: list[np.ndarray]
+        self, world: CollisionWorld, row: int, dirs: list[np.ndarray]
     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """(d, point on the swept core, point on the piece, normal, ``n·A`` or None)."""
+        """(d, point on the swept core, point on piece ``row``, normal, ``n·A`` or None)."""
+        target = world.obstacle_entries[row]
         if dirs and self.A.shape[1] > REDUCE_MIN and (self.inflate == 0.0 or self.P0.shape[1] > 1):
-            found = self._reduced(target, dirs)
+            found = self._reduced(world, row, dirs)
             if found is not None:
                 return found
         STATS["full"] += 1
         return self._whole(target)
 
-    def _reduced(self, target: ObstacleEntry, dirs: list[np.ndarray]) -> tuple | None:
+    def _reduced(self, world: CollisionWorld, row: int, dirs: list[np.ndarray]) -> tuple | None:
         """The query through a reduced cloud (see the module docstring); None to use all."""
+        target = world.obstacle_entries[row]
         A = self.A
         S = np.array(dirs) @ A
         keep = S[0] >= S[0].max() - SUPPORT_BAND
-        for row in S[1:]:
-            keep |= row >= row.max() - SUPPORT_BAND
+        for other in S[1:]:
+            keep |= other >= other.max() - SUPPORT_BAND
         idx = np.flatnonzero(keep)
         for _ in range(REDUCE_ROUNDS):
             if idx.size < 3:  # the Convex's dummy face needs three points
@@ -303,7 +350,7 @@ class _Cloud:
                 STATS["retry"] += 1
                 idx = np.union1d(idx, np.flatnonzero(s >= top - SUPPORT_BAND))
                 continue
-            if d - (_lowest(target, n) - top) <= CERTIFY_TOL:
+            if d - (_lowest(world, row, n) - top) <= CERTIFY_TOL:
                 STATS["reduced"] += 1
                 return d, pl, po, n, s
             STATS["uncertified"] += 1  # FCL stopped short: also ask the whole cloud
@@ -312,12 +359,21 @@ class _Cloud:
         return None
 
 
-def _support_from(P: np.ndarray, s: np.ndarray, n: np.ndarray, inflate: float) -> np.ndarray:
-    """:func:`support_point` of points (3, N) whose projections ``s = n·P`` are known."""
-    w = s >= s.max() - SUPPORT_TOL
+def _support_from(
+    P: np.ndarray, s: np.ndarray, top: float, n: np.ndarray, inflate: float
+) -> tuple[np.ndarray, float]:
+    """:func:`support_point` of points (3, N) with known projections ``s = n·P`` (largest
+    ``top``), and its own projection ``n·p``."""
+    w = s >= top - SUPPORT_TOL
     count = int(np.count_nonzero(w))
-    p = P[:, int(s.argmax())] if count == 1 else (P @ w) / count
-    return p + inflate * n if inflate else p
+    if count == 1:
+        p, level = P[:, int(s.argmax())], top
+    else:
+        p = (P @ w) / count
+        level = float(n @ p)
+    if inflate:
+        return p + inflate * n, level + inflate
+    return p, level
 
 
 def _swept_contact(
@@ -325,29 +381,34 @@ def _swept_contact(
     cloud: _Cloud,
     target: ObstacleEntry,
     T: tuple[np.ndarray, np.ndarray],
-    result: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    result: tuple,
     discrete: tuple[float, float],
 ) -> SweptContact:
-    """The swept contact of one hull–obstacle pair from its (d, p_link, p_obstacle, n, n·A)."""
-    d, pl, po, n, s = result
-    k = cloud.P0.shape[1]
-    p0 = _support_from(cloud.P0, s[:k], n, shape.inflate)
-    p1 = _support_from(cloud.P1, s[k:], n, shape.inflate)
+    """The swept contact of one pair from its (d, p_link, p_obstacle, n, projections)."""
+    d, pl, po, n, (s0, s1, top0, top1) = result
+    p0, level0 = _support_from(cloud.P0, s0, top0, n, shape.inflate)
+    p1, level1 = _support_from(cloud.P1, s1, top1, n, shape.inflate)
     local0 = (p0 - T[0][:3, 3]) @ T[0][:3, :3]
     local1 = (p1 - T[1][:3, 3]) @ T[1][:3, :3]
-    alpha = swept_alpha(p0, p1, pl, n)
+    if level0 - level1 > ALPHA_GAP:  # swept_alpha with the supports' projections known
+        alpha = 0.0
+    elif level1 - level0 > ALPHA_GAP:
+        alpha = 1.0
+    else:
+        alpha = swept_alpha(p0, p1, pl, n)
     head = (shape.link, shape.index, target.obstacle.name, target.index)
     return SweptContact(*head, d, pl, po, n, local0, local1, alpha, *discrete)
 
 
 def _pair_result(
+    world: CollisionWorld,
+    row: int,
     shape: LinkShape,
     cloud: _Cloud,
-    target: ObstacleEntry,
     probes: tuple[tuple, tuple],
     max_distance: float,
-) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-    """(d, p_link, p_obstacle, n, n·A) of a swept pair, or None when a bound shows it is far.
+) -> tuple | None:
+    """(d, p_link, p_obstacle, n, (n·P0, n·P1)) of a swept pair, None when a bound rules it out.
 
     With ``k`` the pose nearer the piece and ``n`` its discrete normal: when no point of the
     other pose projects beyond pose k's along ``n`` and the plane bound along ``n`` meets
@@ -357,31 +418,42 @@ def _pair_result(
     reach = shape.inflate + shape.shape.excess
     d0, d1 = probes[0][0], probes[1][0]
     k = 0 if d0 <= d1 else 1
-    near, far = probes[k], probes[1 - k]
-    n_near, n_far = _unit(*near), _unit(*far)
-    A = cloud.A
+    near = probes[k]
+    n_near = _unit(*near)
+    discrete = None
     if n_near is not None:
-        s = n_near @ A
-        top = float(s.max())
-        low = _lowest(target, n_near) - top  # the plane bound on the swept core's distance
+        s0, s1 = n_near @ cloud.P0, n_near @ cloud.P1
+        top0, top1 = float(s0.max()), float(s1.max())
+        top = max(top0, top1)
+        low = _lowest(world, row, n_near) - top  # the plane bound on the swept core's distance
         if low - reach >= max_distance:
             return None
-        size = cloud.P0.shape[1]
-        top_k = float((s[:size] if k == 0 else s[size:]).max())
-        if top <= top_k + SUPPORT_EXACT and near[0] - (low - shape.inflate) <= CERTIFY_TOL:
+        discrete = near[0], near[1], near[2], n_near, (s0, s1, top0, top1)
+        if (top0 if k == 0 else top1) + SUPPORT_EXACT >= top and (
+            near[0] - (low - shape.inflate) <= CERTIFY_TOL
+        ):
             STATS["discrete"] += 1
-            return near[0], near[1], near[2], n_near, s
+            return discrete
+    if max(d0, d1) - cloud.delta() >= max_distance:
+        return None
+    n_far = _unit(*probes[1 - k])
     if (
         n_far is not None
         and min(d0, d1) >= max_distance  # else the hull, holding both poses, is near
-        and _lowest(target, n_far) - cloud.top(n_far) - reach >= max_distance
+        and _lowest(world, row, n_far) - cloud.top(n_far) - reach >= max_distance
     ):
         return None
     dirs = [n for n in (n_near, n_far) if n is not None]
-    d, pl, po, n, s = cloud.distance(target, dirs)
+    d, pl, po, n, s = cloud.distance(world, row, dirs)
     if shape.inflate > 0.0 and cloud.P0.shape[1] > 1:  # an inflated cloud (capsule core)
         d, pl = d - shape.inflate, pl + shape.inflate * n
-    return d, pl, po, n, (n @ A if s is None else s)
+    if discrete is not None and discrete[0] < d:  # FCL stopped short; pose k is closer
+        return discrete
+    if s is None:
+        s = n @ cloud.A
+    size = cloud.P0.shape[1]
+    s0, s1 = s[:size], s[size:]
+    return d, pl, po, n, (s0, s1, float(s0.max()), float(s1.max()))
 
 
 def _entry_contacts(
@@ -395,64 +467,23 @@ def _entry_contacts(
 ) -> list[SweptContact]:
     """Swept contacts of one link shape (core points ``P`` at both poses) vs pieces ``rows``."""
     shape = entry.shape
-    P0, P1 = P
-    delta = math.sqrt(float(((P1 - P0) ** 2).sum(axis=0).max())) + shape.shape.excess
     r0s = _probes(entry, T[0], rows, world, caches[0])
     r1s = _probes(entry, T[1], rows, world, caches[1])
     out: list[SweptContact] = []
-    cloud = _Cloud(P0, P1, shape.inflate)
+    cloud = _Cloud(P[0], P[1], shape.inflate, shape.shape.excess)
     for row, r0, r1 in zip(rows, r0s, r1s, strict=True):
-        if max(r0[0], r1[0]) - delta >= max_distance:
-            continue
-        target = world.obstacle_entries[row]
-        result = _pair_result(shape, cloud, target, (r0, r1), max_distance)
+        result = _pair_result(world, row, shape, cloud, (r0, r1), max_distance)
         if result is not None and result[0] < max_distance:
+            target = world.obstacle_entries[row]
             out.append(_swept_contact(shape, cloud, target, T, result, (r0[0], r1[0])))
     return out
 
 
-def _candidates(
-    world: CollisionWorld,
-    entries: list[LinkEntry],
-    T: tuple[np.ndarray, np.ndarray],
-    caches: tuple[_PoseCache, _PoseCache],
-    near: np.ndarray,
-    max_distance: float,
-) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
-    """Core points at both poses and the (entries, pieces) pairs passing the exact bounds.
-
-    The world AABB gap and the projection gaps on each piece box's axes of the swept points,
-    for all the given entries and pieces at once.
-    """
-    axes, o_lo, o_hi = world._obstacles.frames()
-    P0, P1, lo, hi = [], [], [], []
-    for k, entry in enumerate(entries):
-        a, b = _points(entry, T[0][k], caches[0]), _points(entry, T[1][k], caches[1])
-        (lo0, hi0), (lo1, hi1) = (
-            _ranges(entry, a, axes, caches[0]),
-            _ranges(entry, b, axes, caches[1]),
-        )
-        P0.append(a)
-        P1.append(b)
-        lo.append(np.minimum(lo0, lo1))
-        hi.append(np.maximum(hi0, hi1))
-    LO, HI = np.array(lo), np.array(hi)
-    m = len(o_lo) // 3
-    box = aabb_gap(
-        LO[:, None, :3], HI[:, None, :3], world.obstacle_lo[None], world.obstacle_hi[None]
-    )
-    gap = np.maximum(o_lo - HI[:, 3:], LO[:, 3:] - o_hi).reshape(-1, m, 3).max(axis=2)
-    bound = np.maximum(box, gap)  # lower bounds on the cores' unsigned distances
-    reach = np.array([e.shape.inflate + e.shape.shape.excess for e in entries])[:, None]
-    return P0, P1, near & ((bound - reach < max_distance) | (bound <= 0.0))
-
-
 def _pose_caches(
-    world: CollisionWorld, T0: np.ndarray, T1: np.ndarray, slots: list[int]
+    world: CollisionWorld, T0: np.ndarray, T1: np.ndarray, tag: bytes
 ) -> tuple[_PoseCache, _PoseCache]:
     """The caches of both pose stacks: the first reuses the last call's second when equal."""
     version = world._obstacles.version
-    tag = bytes(np.asarray(slots, dtype=np.int64))
     key0, key1 = T0.tobytes() + tag, T1.tobytes() + tag
     last = world._swept_cache
     if last is not None and last.key == key0 and last.version == version:
@@ -486,56 +517,49 @@ def swept_contacts(
     if links is None:
         chosen = [k for k in world.links if k in poses0 and k in poses1]
     else:
-        chosen = [k for k in world._check_links(links) if k in world.shapes]
+        chosen = world._selected(links)
         missing = [k for k in chosen if k not in poses0 or k not in poses1]
         if missing:
             raise CasplanError(f"swept_contacts: no pose for links {missing} in both pose maps")
-    entries = [e for k in chosen for e in world._by_link[k]]
-    if not world.obstacle_entries or not entries:
+    if not world.obstacle_entries:
         return []
-    T0 = np.array([poses0[e.shape.link] for e in entries], dtype=float)
-    T1 = np.array([poses1[e.shape.link] for e in entries], dtype=float)
-    slots = [e.slot for e in entries]
-    caches = _pose_caches(world, T0, T1, slots)
-    near = _near_entries(world, slots, (T0, T1), caches, max_distance)
-    ks = np.flatnonzero(near.any(axis=1))
-    if ks.size == 0:
+    entries, names, tag, cores = _selection(world, chosen)
+    if not entries:
         return []
-    chosen_entries = [entries[k] for k in ks.tolist()]
-    P0, P1, found = _candidates(
-        world, chosen_entries, (T0[ks], T1[ks]), caches, near[ks], max_distance
-    )
+    T0 = np.array([poses0[k] for k in names], dtype=float)
+    T1 = np.array([poses1[k] for k in names], dtype=float)
+    caches = _pose_caches(world, T0, T1, tag)
+    found = _candidates(world, (T0, T1), cores, caches, max_distance)
     out: list[SweptContact] = []
+    first, second = caches
     for i in np.flatnonzero(found.any(axis=1)).tolist():
-        k = int(ks[i])
+        size = cores.counts[i]
+        P = (first.points[i, :, :size], second.points[i, :, :size])
         rows = np.flatnonzero(found[i]).tolist()
-        T = (T0[k], T1[k])
-        out += _entry_contacts(
-            world, chosen_entries[i], T, (P0[i], P1[i]), caches, max_distance, rows
-        )
+        out += _entry_contacts(world, entries[i], (T0[i], T1[i]), P, caches, max_distance, rows)
     return out
 
 
-def _near_entries(
+def _candidates(
     world: CollisionWorld,
-    slots: list[int],
     T: tuple[np.ndarray, np.ndarray],
+    cores: _Cores,
     caches: tuple[_PoseCache, _PoseCache],
     max_distance: float,
 ) -> np.ndarray:
-    """(entries, pieces) mask: the entry's link-frame boxes at both poses may be near the piece.
+    """(shapes, pieces) mask of the pairs that the exact projection bounds do not rule out.
 
-    The swept hull lies in the union of the two boxes' world AABBs (one vectorized test for
-    all entries; exact projection bounds follow per entry).
+    For every shape and piece at once: the gap of the swept core points' world AABB to the
+    piece's, and the largest gap of their projections on the piece box's axes.
     """
-    boxes = []
-    for Tk, cache in zip(T, caches, strict=True):
-        if cache.boxes is None:
-            lo, hi, _ = world_boxes(Tk, world._box_c[slots], world._box_h[slots])
-            cache.boxes = (lo, hi)
-        boxes.append(cache.boxes)
-    lo, hi = np.minimum(boxes[0][0], boxes[1][0]), np.maximum(boxes[0][1], boxes[1][1])
-    bound = aabb_gap(
-        lo[:, None, :], hi[:, None, :], world.obstacle_lo[None], world.obstacle_hi[None]
+    axes, index, o_lo, o_hi = world._obstacles.frames()
+    first, second = caches
+    first.place(T[0], cores, axes)
+    second.place(T[1], cores, axes)
+    lo, hi = np.minimum(first.lo, second.lo), np.maximum(first.hi, second.hi)
+    box = aabb_gap(
+        lo[:, None, :3], hi[:, None, :3], world.obstacle_lo[None], world.obstacle_hi[None]
     )
-    return (bound < max_distance) | (bound <= 0.0)
+    gap = np.maximum(o_lo - hi[:, index], lo[:, index] - o_hi)
+    bound = np.maximum(box, gap.reshape(len(lo), -1, 3).max(axis=2))  # unsigned, of the cores
+    return (bound - cores.reach < max_distance) | (bound <= 0.0)

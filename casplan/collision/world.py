@@ -102,6 +102,9 @@ class CollisionWorld:
         self._pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
         self._obstacles = ObstacleSet(self.scene, self._owner)
         self._swept_cache: Any = None  # the last swept query's second poses (see swept.py)
+        self._swept_cores: dict[tuple[str, ...], Any] = {}  # per link list (see swept.py)
+        self._selections: dict[tuple[str, ...], list[str]] = {}
+        self._keep: dict[tuple[str, ...], np.ndarray] = {}
 
     def _build_links(self) -> None:
         """Entries, per-link slices, link-frame boxes and pose arrays of the link shapes."""
@@ -118,11 +121,24 @@ class CollisionWorld:
         self._T = np.tile(np.eye(4), (len(self.entries), 1, 1))
         self._stale: set[int] = set()
         self._bounds: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._centre: np.ndarray | None = None
         self.link_poses: dict[str, np.ndarray] = {k: np.eye(4) for k in self.links}
         self._unposed = set(self.links)
+        self._pose_plans: dict[tuple[str, ...], tuple] = {}
+        self._last_plan: tuple | None = None  # the last applied plan and poses' bytes
+        self._last_stamp = b""
         self._robot_manager = fcl.DynamicAABBTreeCollisionManager()
         self._robot_manager.registerObjects([e.obj for e in self.entries])
         self._robot_manager.setup()
+
+    def _selected(self, links: Iterable[str]) -> list[str]:
+        """The world's links among ``links`` (validated; cached per tuple of names)."""
+        key = tuple(links)
+        found = self._selections.get(key)
+        if found is None:
+            found = [k for k in self._check_links(key) if k in self._slots]
+            self._selections[key] = found
+        return found
 
     def _check_links(self, links: Iterable[str]) -> list[str]:
         """Validate link names (RobotModelError with a hint for an unknown one)."""
@@ -168,22 +184,55 @@ class CollisionWorld:
         """Place links at world poses ``T_world_link`` (4, 4); other links keep theirs.
 
         Links of the robot without collision geometry (or not in this world) are ignored.
-        The FCL objects move lazily, when a query needs them.
+        The FCL objects move lazily, when a query needs them; setting the same poses again
+        (equal values) keeps the bounds and moved objects.
 
         Raises:
             RobotModelError: For a name that is not a link of the robot.
         """
-        for link, T in poses.items():
-            slots = self._slots.get(link)
-            if slots is None:
-                self._check_links([link])
-                continue
-            T = np.asarray(T, dtype=float)
-            self.link_poses[link] = T
-            self._T[slots] = T
-            self._stale.update(range(slots.start, slots.stop))
-            self._unposed.discard(link)
-        self._bounds = None
+        plan = self._pose_plans.get(tuple(poses))
+        if plan is None:
+            plan = self._pose_plan(poses)
+        names, rows, source, row_list = plan
+        if not names:
+            return
+        new = np.array([poses[k] for k in names], dtype=float)
+        if new.shape != (len(names), 4, 4):
+            raise CasplanError(f"set_link_poses: poses must be 4x4, got {new.shape[1:]}")
+        stamp = new.tobytes()
+        if plan is self._last_plan and stamp == self._last_stamp:
+            return  # the same poses again: bounds and FCL objects stay valid
+        self.link_poses.update(zip(names, new, strict=True))
+        self._T[rows] = new if source is None else new[source]
+        self._stale.update(row_list)
+        if self._unposed:
+            self._unposed.difference_update(names)
+        self._bounds = self._centre = None
+        self._last_plan, self._last_stamp = plan, stamp
+
+    def _pose_plan(self, poses: Poses) -> tuple:
+        """(world links among the keys, their shapes' rows, each row's link index or None,
+        the rows as a list), cached per key tuple.
+
+        Raises:
+            RobotModelError: For a name that is not a link of the robot.
+        """
+        names = [k for k in poses if k in self._slots]
+        self._check_links([k for k in poses if k not in self._slots])
+        rows, source = [], []
+        for i, link in enumerate(names):
+            slots = self._slots[link]
+            rows += range(slots.start, slots.stop)
+            source += [i] * (slots.stop - slots.start)
+        index = np.array(source, dtype=np.int64)
+        plan = (
+            names,
+            np.array(rows, dtype=np.int64),
+            None if len(rows) == len(names) else index,
+            rows,
+        )
+        self._pose_plans[tuple(poses)] = plan
+        return plan
 
     def poses_at(
         self, q: Sequence[float] | np.ndarray, dofs: Sequence[str] | str | None = None
@@ -210,6 +259,15 @@ class CollisionWorld:
         missing = sorted(set(links) & self._unposed)
         if missing:
             raise CasplanError(f"link poses were never set for {missing}; call set_link_poses")
+
+    def _centres(self) -> np.ndarray:
+        """(n_shapes, 3) world centres of the link shapes' boxes (their bounding spheres')."""
+        if self._bounds is not None:
+            return self._bounds[2]
+        if self._centre is None:
+            T = self._T
+            self._centre = (T[:, :3, :3] @ self._box_c[:, :, None])[:, :, 0] + T[:, :3, 3]
+        return self._centre
 
     def link_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World (lo, hi, centre) (n_shapes, 3) of every link shape's box at the current poses."""
@@ -238,7 +296,7 @@ class CollisionWorld:
             Contacts, obstacle pairs first, each pair once.
         """
         every = links is None
-        chosen = self.links if every else [k for k in self._check_links(links) if k in self._slots]
+        chosen = self.links if every else self._selected(links)
         self._check_posed(chosen)
         out: list[Contact] = []
         if obstacles and self.obstacle_entries:
@@ -261,9 +319,12 @@ class CollisionWorld:
         )
         hits = (bound < margin) | (bound <= 0.0)
         if len(links) != len(self.links):
-            keep = np.zeros(len(self.entries), dtype=bool)
-            for link in links:
-                keep[self._slots[link]] = True
+            keep = self._keep.get(tuple(links))
+            if keep is None:
+                keep = np.zeros(len(self.entries), dtype=bool)
+                for link in links:
+                    keep[self._slots[link]] = True
+                self._keep[tuple(links)] = keep
             hits &= keep[:, None]
         I, J = np.nonzero(hits)
         if I.size > 3:  # the box test costs about two narrow-phase queries
@@ -329,7 +390,7 @@ class CollisionWorld:
         I, J = self._self_pairs()
         if I.size == 0:
             return []
-        c = self.link_bounds()[2]
+        c = self._centres()
         dc = c[I] - c[J]
         reach = self._radius_sums + margin  # |c_i - c_j| - r_i - r_j < margin, squared
         hits = np.flatnonzero((np.einsum("ij,ij->i", dc, dc) < reach * reach) & (reach > 0.0))

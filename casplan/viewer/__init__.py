@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from casplan.viewer.interactive import (
     InteractiveSession,
+    close_shared,
     interactive_callback,
     is_interactive,
     set_interactive,
@@ -28,6 +29,7 @@ if TYPE_CHECKING:
 __all__ = [
     "InteractiveSession",
     "Viewer",
+    "close_shared",
     "interactive_callback",
     "is_interactive",
     "render",

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT
 
@@ -87,4 +86,4 @@ def after_solve(args: argparse.Namespace, problem, result, session) -> None:
         session.viewer.show_result(result)
         serve(session.viewer)
     elif getattr(args, "view", False):
-        serve(view(result, problem, host=args.host, port=args.port, out=sys.stdout))
+        serve(view(result, problem, host=args.host, port=args.port))

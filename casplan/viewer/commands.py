@@ -7,15 +7,13 @@ A result file does not have to name its spec: ``--spec`` gives it, else the resu
 from __future__ import annotations
 
 import json
-import sys
 import time
 import warnings
 from dataclasses import fields
 from pathlib import Path
-from typing import TextIO
 
 from casplan.errors import CasplanError
-from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT
+from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT, Out, say
 
 RENDER_SIZE = (1280, 800)
 """Default picture size [px]."""
@@ -53,9 +51,16 @@ def _spec_file(result_path: Path, named: str | None, given: str | None) -> Path:
                        f"{', '.join(map(str, candidates))}); give it with --spec SPEC")
 
 
+def _say_warnings(caught: list, out: Out) -> None:
+    for w in caught:
+        if not issubclass(w.category, DeprecationWarning):
+            say(out, f"warning: {w.message}")
+
+
 def check_match(result, problem, where: str) -> None:
     """Raise a CasplanError when a result was not solved for this problem's robot and DOFs."""
-    if result.robot and result.robot != problem.robot.name or result.dofs != list(problem.dofs):
+    other_robot = bool(result.robot) and result.robot != problem.robot.name
+    if other_robot or result.dofs != list(problem.dofs):
         raise CasplanError(
             f"{where}: the result is for robot '{result.robot}' with DOFs {result.dofs}, but the "
             f"spec plans '{problem.robot.name}' with {list(problem.dofs)}; give the spec the "
@@ -66,7 +71,7 @@ def check_match(result, problem, where: str) -> None:
             f"{problem.n_steps} (basic_info.n_steps); give the spec the result was solved from")
 
 
-def load(result_path: str | Path, spec: str | None = None, out: TextIO | None = sys.stderr):
+def load(result_path: str | Path, spec: str | None = None, out: Out = "stderr"):
     """(problem, result) of a result file and its spec, checked to belong together."""
     from casplan.problem import compile as compile_problem
 
@@ -77,14 +82,12 @@ def load(result_path: str | Path, spec: str | None = None, out: TextIO | None = 
         warnings.simplefilter("always")
         problem = compile_problem(str(spec_path))
     check_match(result, problem, str(result_path))
-    for w in caught:
-        if out is not None and not issubclass(w.category, DeprecationWarning):
-            print(f"warning: {w.message}", file=out)
+    _say_warnings(caught, out)
     return problem, result
 
 
 def view(result, problem=None, spec: str | None = None, host: str = DEFAULT_HOST,
-         port: int = DEFAULT_PORT, step: int = 0, out: TextIO | None = sys.stdout):
+         port: int = DEFAULT_PORT, step: int = 0, out: Out = "stdout"):
     """A :class:`~casplan.viewer.viewer.Viewer` showing a result (a Result or a file).
 
     Args:
@@ -105,19 +108,16 @@ def view(result, problem=None, spec: str | None = None, host: str = DEFAULT_HOST
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         viewer = Viewer(problem, host=host, port=port, out=out)
-    for w in caught:
-        if out is not None and not issubclass(w.category, DeprecationWarning):
-            print(f"warning: {w.message}", file=out)
+    _say_warnings(caught, out)
     viewer.show_result(result, step=step)
     return viewer
 
 
-def serve(viewer, out: TextIO | None = sys.stdout, seconds: float | None = None) -> None:
+def serve(viewer, out: Out = "stdout", seconds: float | None = None) -> None:
     """Say the URL and keep serving until Ctrl-C (or for ``seconds``)."""
-    if out is not None:
-        print(f"casplan viewer: {viewer.url} (Ctrl-C to stop)", file=out, flush=True)
     end = None if seconds is None else time.monotonic() + seconds
     try:
+        say(out, f"casplan viewer: {viewer.url} (Ctrl-C to stop)")
         while end is None or time.monotonic() < end:
             time.sleep(0.2)
     except KeyboardInterrupt:

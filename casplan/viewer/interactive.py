@@ -14,13 +14,11 @@ import viser until a session starts, so ``casplan.solve`` can consult the flag c
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from dataclasses import dataclass
-from typing import TextIO
 
-from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT
+from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT, Out, say
 
 MODES = ("step", "continue", "hidden")
 
@@ -79,6 +77,20 @@ def wrap_callback(problem, callback):
     return both
 
 
+def close_shared() -> None:
+    """Stop the viewer that :func:`set_interactive` started (a later solve starts a new one)."""
+    session, server = _SHARED.pop("session", None), _SHARED.pop("server", None)
+    _SHARED.pop("url", None)
+    if session is not None:
+        session.resume("hidden")
+    if server is not None:
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
+
+
 def _shared_session(problem) -> InteractiveSession:
     """The session of ``problem`` on the process's one server (a new problem resets it)."""
     from casplan.viewer.server import start_server
@@ -98,7 +110,7 @@ def _shared_session(problem) -> InteractiveSession:
 
 def interactive_callback(problem, server=None, url: str = "", timeout: float | None = None,
                          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
-                         out: TextIO | None = sys.stdout) -> InteractiveSession:
+                         out: Out = "stdout") -> InteractiveSession:
     """A solve callback that shows each iterate and pauses (see the module docstring).
 
     Args:
@@ -129,8 +141,7 @@ class InteractiveSession:
         pauses: How many pauses this session has waited through.
     """
 
-    def __init__(self, problem, viewer, url: str, timeout: float | None,
-                 out: TextIO | None) -> None:
+    def __init__(self, problem, viewer, url: str, timeout: float | None, out: Out) -> None:
         self.problem, self.viewer, self.url = problem, viewer, url
         self.timeout, self.out = timeout, out
         self.mode, self.records, self.pauses = "step", [], 0
@@ -180,8 +191,7 @@ class InteractiveSession:
                          self.problem.spec.sqp_params.cnt_tolerance)
 
     def _say(self, text: str) -> None:
-        if self.out is not None:
-            print(text, file=self.out, flush=True)
+        say(self.out, text)
 
     def _pause(self, record) -> None:
         k = record.iteration + 1

@@ -89,7 +89,8 @@ def link_visuals(robot) -> dict[str, list[LinkVisual]]:
         urdf = _load(Path(robot.urdf_path), robot.filename_handler)
         missing = missing_meshes(urdf, robot.filename_handler)
         if missing:
-            shown = "; ".join(missing[:5]) + (f" (and {len(missing) - 5} more)" * (len(missing) > 5))
+            more = f" (and {len(missing) - 5} more)" if len(missing) > 5 else ""
+            shown = "; ".join(missing[:5]) + more
             warnings.warn(f"{robot.name}: mesh files not found, shown without them: {shown}",
                           MissingMeshWarning, stacklevel=2)
         _CACHE[key] = _group(urdf)
@@ -106,6 +107,7 @@ def _group(urdf: yourdfpy.URDF) -> dict[str, list[LinkVisual]]:
         moved = mesh.copy()
         moved.apply_transform(T_link_geom)
         items = out.setdefault(link, [])
-        items.append(LinkVisual(link, f"visual_{len(items)}", np.asarray(moved.vertices, np.float32),
+        items.append(LinkVisual(link, f"visual_{len(items)}",
+                                np.asarray(moved.vertices, np.float32),
                                 np.asarray(moved.faces, np.uint32), _color(mesh)))
     return out

@@ -18,12 +18,12 @@ import re
 import numpy as np
 import trimesh
 
-GHOST_COLOR, GHOST_OPACITY = (90, 140, 230), 0.12
+GHOST_COLOR, GHOST_OPACITY = (90, 140, 230), 0.15
 OBSTACLE_COLOR = (170, 120, 80)
 PATH_COLOR = (230, 120, 20)
 TARGET_AXES = 0.12
 """Length of a target frame's axes [m]."""
-NORMAL_LENGTH = 0.05
+NORMAL_LENGTH = 0.08
 """Length of a drawn contact normal [m]."""
 
 
@@ -167,10 +167,10 @@ def show_contacts(server, contacts: list) -> list:
     seg_colors = np.repeat(arr["colors"][:, None, :], 2, axis=1)
     return [
         server.scene.add_line_segments(node("contacts", "segments"), arr["segments"],
-                                       colors=seg_colors, thickness=0.004),
+                                       colors=seg_colors, thickness=0.006),
         server.scene.add_point_cloud(node("contacts", "points"), arr["points"],
                                      colors=np.concatenate([arr["colors"], arr["colors"]]),
-                                     point_size=0.015, point_shape="circle"),
+                                     point_size=0.025, point_shape="circle"),
         server.scene.add_arrows(node("contacts", "normals"), arr["normals"], colors=arr["colors"],
-                                shaft_radius=0.003, head_radius=0.008, head_length=0.015),
+                                shaft_radius=0.004, head_radius=0.010, head_length=0.02),
     ]

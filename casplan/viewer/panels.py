@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 VIOLATION_FLOOR = 1e-12
-"""Violations are plotted on a log scale, clipped below at this value [m or rad]."""
+"""Violations are plotted as log10, clipped below at this value [m or rad]."""
 
 
 def costs_markdown(costs: dict[str, float], violations: dict[str, float],
@@ -38,29 +38,29 @@ def contacts_markdown(contacts: Sequence, step: int, limit: int = 8) -> str:
 
 
 def progress_data(log: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(iteration, merit, max violation) of the accepted (and converging) SQP steps.
+    """(iteration, merit, log10 of the max violation) after each accepted SQP step.
 
-    Iteration k is the point after k accepted steps; violations are clipped at
-    :data:`VIOLATION_FLOOR` for the log scale.
+    Iteration k is the point after k accepted steps. A solve that converged without a step
+    gives its one point at iteration 0. Violations are clipped at :data:`VIOLATION_FLOOR`.
     """
-    kept = [r for r in log if r.outcome in ("accepted", "converged")]
+    kept = [r for r in log if r.outcome == "accepted"]
     if not kept:
-        return np.zeros(0), np.zeros(0), np.zeros(0)
+        kept = [r for r in log if r.outcome == "converged"][:1]
     it = np.array([r.iteration + (r.outcome == "accepted") for r in kept], float)
     merit = np.array([r.merit for r in kept], float)
-    viol = np.maximum(np.array([r.max_violation for r in kept], float), VIOLATION_FLOOR)
-    return it, merit, viol
+    viol = np.array([r.max_violation for r in kept], float)
+    return it, merit, np.log10(np.maximum(viol, VIOLATION_FLOOR))
 
 
 def uplot_config() -> dict:
-    """Series, scales and axes of the progress plot: merit (left), max violation (right, log)."""
+    """Series, scales and axes of the progress plot: merit (left), log10 max violation (right)."""
     return {
         "series": (
             {"label": "iteration"},
             {"label": "merit", "stroke": "#1f5fbf", "width": 2, "scale": "merit"},
-            {"label": "max violation", "stroke": "#d03030", "width": 2, "scale": "viol"},
+            {"label": "log10 max violation", "stroke": "#d03030", "width": 2, "scale": "viol"},
         ),
         "scales": {"x": {"time": False, "auto": True}, "merit": {"auto": True},
-                   "viol": {"auto": True, "distr": 3, "log": 10}},
-        "axes": ({}, {"scale": "merit"}, {"scale": "viol", "side": 1}),
+                   "viol": {"auto": True}},
+        "axes": ({}, {"scale": "merit"}, {"scale": "viol", "side": 1, "grid": {"show": False}}),
     }

@@ -188,10 +188,15 @@ class Chromium:
         """The computed opacity of the page's WebGL canvas (0 when there is none yet).
 
         viser keeps its canvas translucent until the environment map has loaded, then fades it
-        in over a few frames; 1 means the scene is drawn at full strength.
+        in over a few frames; 1 means the scene is drawn at full strength. The scene's canvas is
+        the largest one, and it fills at least half the page's width (smaller canvases, such as
+        the axes gizmo, do not count).
         """
-        expression = ("(() => { const c = document.querySelector('canvas'); "
-                      "return c ? Number(getComputedStyle(c).opacity) : 0; })()")
+        expression = ("(() => { const cs = [...document.querySelectorAll('canvas')]; "
+                      "if (!cs.length) return 0; "
+                      "const c = cs.reduce((a, b) => a.width * a.height >= b.width * b.height "
+                      "? a : b); if (c.clientWidth < innerWidth / 2) return 0; "
+                      "return Number(getComputedStyle(c).opacity); })()")
         result = self.page.call("Runtime.evaluate", expression=expression, returnByValue=True)
         return float(result.get("result", {}).get("value", 0.0))
 

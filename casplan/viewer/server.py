@@ -23,6 +23,17 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 PORT_TRIES = 100
 """How many ports after the requested one are tried."""
+Out = TextIO | str | None
+"""Where to say things: a stream, ``"stdout"`` / ``"stderr"`` (the streams current when saying,
+so captured output works), or None for silence."""
+
+
+def say(out: Out, text: str) -> None:
+    """Print ``text`` to ``out`` (see :data:`Out`)."""
+    if out is None:
+        return
+    stream = {"stdout": sys.stdout, "stderr": sys.stderr}.get(out) if isinstance(out, str) else out
+    print(text, file=stream, flush=True)
 
 
 def import_viser():
@@ -40,6 +51,8 @@ def _bind_error(host: str, port: int) -> OSError | None:
     """The error of binding ``(host, port)`` now, or None when it is free."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as sock:
+        # As the server will: a port whose last connection lingers in TIME_WAIT counts as free.
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             sock.bind((host, port))
         except OSError as err:
@@ -68,7 +81,7 @@ def free_port(host: str, port: int) -> int:
 
 
 def start_server(
-    host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, out: TextIO | None = sys.stdout
+    host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, out: Out = "stdout"
 ) -> tuple[viser.ViserServer, str]:
     """Start a viser server on ``host`` at ``port`` or the next free port.
 
@@ -83,13 +96,13 @@ def start_server(
     """
     viser = import_viser()
     chosen = free_port(host, port)
-    if chosen != port and port != 0 and out is not None:
-        print(f"port {port} is in use; using {chosen}", file=out)
+    if chosen != port and port != 0:
+        say(out, f"port {port} is in use; using {chosen}")
     with contextlib.redirect_stdout(io.StringIO()):  # viser's banner; the caller says the URL
         server = viser.ViserServer(host=host, port=chosen, verbose=False)
     actual = server.get_port()
-    if actual != chosen and chosen != 0 and out is not None:
-        print(f"port {chosen} was taken meanwhile; using {actual}", file=out)
+    if actual != chosen and chosen != 0:
+        say(out, f"port {chosen} was taken meanwhile; using {actual}")
     shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
     shown = f"[{shown}]" if ":" in shown else shown
     return server, f"http://{shown}:{actual}/"

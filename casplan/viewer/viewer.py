@@ -4,21 +4,21 @@ from __future__ import annotations
 
 import contextlib
 import io
-import sys
 import threading
 import time
-from typing import TextIO
 
 import numpy as np
 
 from casplan.viewer import nodes
 from casplan.viewer.meshes import link_visuals
 from casplan.viewer.panels import contacts_markdown, costs_markdown, progress_data, uplot_config
-from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT, start_server
+from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT, Out, start_server
 from casplan.viewer.trajectory import TrajectoryView, targets, trajectory_view
 
-CAMERA_DIRECTION = np.array([0.55, -1.0, 0.55])
+CAMERA_DIRECTION = np.array([0.6, -1.0, 0.5])
 """From the scene's centre towards the camera (world frame): front right, above."""
+CAMERA_DISTANCE = 1.6
+"""Camera distance from the scene's centre, in radii of the scene's bounding sphere."""
 
 
 class Viewer:
@@ -36,7 +36,7 @@ class Viewer:
     """
 
     def __init__(self, problem, server=None, host: str = DEFAULT_HOST,
-                 port: int = DEFAULT_PORT, out: TextIO | None = sys.stdout) -> None:
+                 port: int = DEFAULT_PORT, out: Out = "stdout") -> None:
         self.problem = problem
         self.server, self.url = (server, "") if server is not None else start_server(host, port,
                                                                                      out)
@@ -72,7 +72,7 @@ class Viewer:
         radius = max(float(np.linalg.norm(hi - lo)) / 2, 0.5)
         direction = CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
         self.server.initial_camera.look_at = tuple(centre)
-        self.server.initial_camera.position = tuple(centre + 2.2 * radius * direction)
+        self.server.initial_camera.position = tuple(centre + CAMERA_DISTANCE * radius * direction)
 
     # ------------------------------------------------------------------------- GUI
 
@@ -90,7 +90,7 @@ class Viewer:
         with gui.add_folder("Costs and violations"):
             self.costs_text = gui.add_markdown("no trajectory yet")
         with gui.add_folder("SQP progress"):
-            self.plot = gui.add_uplot(data=(np.zeros(1), np.zeros(1), np.ones(1)),
+            self.plot = gui.add_uplot(data=(np.zeros(1), np.zeros(1), np.zeros(1)),
                                       title="merit and max violation", aspect=1.4,
                                       **uplot_config())
         self.slider.on_update(lambda _: self.set_step(int(self.slider.value)))
@@ -166,7 +166,7 @@ class Viewer:
     def _plot(self, log) -> None:
         it, merit, viol = progress_data(log)
         if it.size == 0:
-            it, merit, viol = np.zeros(1), np.zeros(1), np.ones(1)
+            it, merit, viol = np.zeros(1), np.zeros(1), np.zeros(1)
         self.plot.data = (it, merit, viol)
 
     def show_result(self, result, step: int | None = None) -> None:
