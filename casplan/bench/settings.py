@@ -3,7 +3,9 @@
 The defaults were chosen on the MotionBenchMaker Panda development set: 20 waypoints, swept + self
 collision as a cost with coeff 40 (as the TrajOpt paper's benchmark; 20 left more converged
 trajectories a few millimetres inside obstacles between waypoints in the cage) and a 3 cm margin,
-Clarabel for the hinge-heavy QPs, stalled starts abandoned after 6 steps without 1 % progress.
+Clarabel for the hinge-heavy QPs, stalled starts abandoned after 6 steps without 1 % progress, and
+a round converged once the model promises less than 1 % (13 % faster than 0.1 % at the same
+success on 105 problems, paths 1 % longer).
 Collision as a constraint and random waypoints were measured and made things worse.
 """
 
@@ -52,7 +54,8 @@ class BenchSettings(BaseModel):
     lift success on the MotionBenchMaker dev set, so none by default."""
     qp: Literal["osqp", "clarabel", "auto"] = "auto"
     """QP backend of the SQP."""
-    sqp: dict[str, Any] = Field(default_factory=lambda: {"stall_iterations": 6})
+    sqp: dict[str, Any] = Field(
+        default_factory=lambda: {"stall_iterations": 6, "min_approx_improve_frac": 0.01})
     """SQP parameters (casplan.SQPParams fields)."""
     time_limit: float = Field(default=10.0, gt=0)
     """Seconds per problem, all starts together."""
