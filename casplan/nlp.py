@@ -6,23 +6,38 @@ The rows of the problem enter one NLP over z = [x, t, h] (t, h ≥ 0 are slacks)
     s.t. r_eq = 0,  r_ineq ≤ 0,  −t ≤ r_abs ≤ t,  r_hinge ≤ h,  l ≤ A x ≤ u,  lower ≤ x ≤ upper
 
 so smooth terms go in as they are, ℓ1 and hinge penalties through slacks, and constraints stay
-constraints (no penalty μ). The compiled CasADi block is called inside the graph (exact
-Hessians). Rows computed outside the graph — collision and numeric user functions — enter in one
-of two ways (``solver.ipopt.external``):
+constraints (no penalty μ). The compiled CasADi block (smooth spec terms and symbolic user terms)
+is called inside the graph, with exact Hessians. Rows computed outside the graph enter in one of
+two ways:
 
-- ``callback`` (default): a :class:`casadi.Callback` evaluates them (FCL distances, user
-  functions) at every point Ipopt asks for, with their Jacobians; their curvature is taken as
-  zero, so squared rows get Gauss-Newton Hessians 2wJᵀJ and constraints none.
-- ``linearize``: an outer loop freezes them at x_k (r_k + J_k (x − x_k)), solves with Ipopt
-  warm-started inside a box |x − x_k| ≤ Δ, accepts the point when an ℓ1 merit
-  (costs + μ·violations, μ above the largest multiplier) decreases, and repeats until the step
-  is below ``step_tol``.
+- **callback**: a :class:`casadi.Callback` evaluates them at every point Ipopt asks for, with
+  their Jacobians; their curvature is taken as zero, so squared rows get Gauss-Newton Hessians
+  2wJᵀJ, scalar costs their diagonal rows, constraints none. When user constraint, abs or hinge
+  rows come this way, Ipopt runs with ``hessian_approximation: limited-memory`` (unless the spec
+  says otherwise): with zero curvature for them it does not converge.
+- **linearize**: an outer loop freezes them at x_k (r_k + J_k (x − x_k), parameters of one
+  pure-SX NLP), solves with Ipopt from x_k inside a box |x − x_k| ≤ Δ (``box``, 0.2), accepts
+  the point when an ℓ1 merit (costs + μ·violations, μ ≥ 2·max|λ|) decreases (Δ ← min(2Δ, 1)),
+  else Δ ← Δ/4, until the step is below ``step_tol`` (1e-4) or ``max_rounds`` (30).
 
-**Choice, by measurement** (``casplan bench solvers``, see the report in the README of the
-bench): on the table specs the callback is faster and reaches a lower cost, because one Ipopt run
-sees the true distances at every trial point, while the outer loop pays a full interior-point
-solve per linearization (Ipopt does not warm-start well) and needs several rounds before the
-contact set settles. The callback is the default; ``linearize`` remains for comparison.
+``solver.ipopt.external`` chooses: ``auto`` (the default) linearizes collision rows and calls
+numeric user functions back; ``callback`` or ``linearize`` treat every such block one way.
+
+**Choice, by measurement** (``casplan bench solvers --python-terms``, medians of 5 on a loaded
+2-core machine; collision checked densely after the solve in every case):
+
+- cart target + table (collision): callback 176 ms (9 Ipopt iterations, 13 FCL evaluations);
+  linearize 103 ms (3 rounds, 26 iterations); the same cost 1.86724.
+- joint target + table (collision): callback 194 ms, cost 1.92910; linearize 130 ms
+  (8 rounds, 67 iterations), cost 1.92441.
+- this_side_up with numeric 'up' constraints: callback 1.55 s, converged (84 L-BFGS
+  iterations); linearize stops at 30 rounds unconverged, cost 6 % higher.
+
+For collision the outer loop wins: FCL runs once per round (3–8) instead of once per Ipopt
+iterate (9–24) and the NLP stays pure SX (probably also: Ipopt's line search no longer sees
+contacts jump between slots); it also reached the lower cost. For nonlinear user equalities it
+loses: a frozen linearization without their curvature zig-zags (sequential linear
+programming), while the callback lets Ipopt's quasi-Newton model learn it. Hence ``auto``.
 
 Ipopt's return status is mapped onto casplan's statuses (:data:`STATUS`); a point that violates
 a constraint by more than ``cnt_tolerance`` is never reported as converged.
@@ -30,19 +45,24 @@ a constraint by more than ``cnt_tolerance`` is never reported as converged.
 
 from __future__ import annotations
 
+import re
 import time
 
 import casadi as ca
 import numpy as np
 
 from casplan.blocks import BlockStack
-from casplan.errors import SpecError
+from casplan.errors import SpecError, did_you_mean
 from casplan.result import Result, term_report
 from casplan.sqp.model import RowKind, row_penalties, row_violations
 from casplan.sqp.solver import linear_violation
 
 DEFAULT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-6, "max_iter": 1000}
 """Ipopt options casplan sets unless the spec's ``solver.ipopt`` says otherwise."""
+COMMON_OPTIONS = ("tol", "max_iter", "print_level", "acceptable_tol", "constr_viol_tol",
+                  "hessian_approximation", "mu_strategy", "max_wall_time", "max_cpu_time",
+                  "linear_solver", "acceptable_iter", "bound_push", "warm_start_init_point")
+"""Ipopt options offered as 'did you mean' hints."""
 CASPLAN_OPTIONS = {"external": "auto", "step_tol": 1e-4, "max_rounds": 30, "box": 0.2}
 """casplan's own keys in ``solver.ipopt`` (not passed to Ipopt): see the module docstring."""
 
@@ -89,8 +109,7 @@ class ExternalRows(ca.Callback):
     def get_n_in(self):
         return 1
 
-    def get_n_out(self):
-        return 1
+    get_n_out = get_n_in
 
     def get_sparsity_in(self, i):
         return ca.Sparsity.dense(self.n, 1)
@@ -119,8 +138,7 @@ class _ExternalJacobian(ca.Callback):
     def get_n_in(self):
         return 1
 
-    def get_n_out(self):
-        return 1
+    get_n_out = get_n_in
 
     def get_sparsity_in(self, i):
         return ca.Sparsity.dense(self.rows.n, 1)
@@ -271,15 +289,17 @@ class Formulation:
 def make_solver(form: Formulation, options: dict) -> ca.Function:
     """``nlpsol("ipopt")`` of a formulation; a bad option becomes a SpecError naming it."""
     opts = {"print_time": 0, "ipopt": dict(options)}
-    if form.symbolic:
-        opts["expand"] = False
     try:
         return ca.nlpsol("casplan_ipopt", "ipopt", form.nlp, opts)
     except RuntimeError as err:
         text = str(err)
-        key = next((k for k in options if f"option: {k}" in text or f"'{k}'" in text), None)
-        where = f"solver.ipopt.{key}" if key else "solver.ipopt"
-        raise SpecError(where, f"Ipopt rejected the options: {text.splitlines()[-1]}") from err
+        unknown = re.search(r"No such IPOPT option: (\w+)", text)
+        if unknown:
+            name = unknown.group(1)
+            raise SpecError(f"solver.ipopt.{name}", f"unknown Ipopt option "
+                            f"'{name}'{did_you_mean(name, COMMON_OPTIONS)}") from err
+        raise SpecError("solver.ipopt", f"Ipopt rejected the options {options}: "
+                        f"{text.strip().splitlines()[-1]}") from err
 
 
 def _merit(problem, values: np.ndarray, mu: float) -> float:
@@ -305,6 +325,7 @@ class IpoptSolver:
         if self.form.needs_quasi_newton():
             ipopt.setdefault("hessian_approximation", "limited-memory")
         self.solver = make_solver(self.form, ipopt)
+        self.max_wall_time = float(ipopt.get("max_wall_time", np.inf))
         self.linearize = bool(self.form.lin_blocks)
 
     def _call(self, z0, lbx, ubx, param) -> tuple[np.ndarray, dict, dict]:
@@ -317,39 +338,48 @@ class IpoptSolver:
         t0 = time.perf_counter()
         x0 = np.clip(np.asarray(x_init, float).reshape(-1), self.problem.lower, self.problem.upper)
         if self.linearize:
-            x, status, iters = self._outer_loop(x0)
+            x, status, iters, note = self._outer_loop(x0)
         else:
             z0 = self.form.start(x0, self.problem.evaluate(x0)[0])
             z, _, stats = self._call(z0, self.form.lbz, self.form.ubz, [])
             x, status, iters = z[: self.form.n], stats["return_status"], stats["iter_count"]
-        return self._result(x, status, iters, time.perf_counter() - t0)
+            note = ""
+        return self._result(x, status, iters, time.perf_counter() - t0, note)
 
-    def _outer_loop(self, x: np.ndarray) -> tuple[np.ndarray, str, int]:
-        """Linearize the external rows at x, solve in the box, accept on merit, repeat."""
+    def _outer_loop(self, x: np.ndarray) -> tuple[np.ndarray, str, int, str]:
+        """Linearize the external rows at x, solve in the box, accept on merit, repeat.
+
+        Returns: (x, Ipopt status of the last round, Ipopt iterations, a note on the rounds)."""
         f, s, p = self.form, self.settings, self.problem
-        box, iters, mu = float(s["box"]), 0, 10.0
+        box, iters, mu, t0 = float(s["box"]), 0, 10.0, time.perf_counter()
         values, jac = p.evaluate(x)
-        for _ in range(int(s["max_rounds"])):
+        for k in range(1, int(s["max_rounds"]) + 1):
             lbx = np.concatenate([np.maximum(f.lbz[: f.n], x - box), f.lbz[f.n :]])
             ubx = np.concatenate([np.minimum(f.ubz[: f.n], x + box), f.ubz[f.n :]])
             z, sol, stats = self._call(f.start(x, values), lbx, ubx,
                                        f.linearization(x, values, jac))
             iters += stats["iter_count"]
             x_new, status = z[: f.n], stats["return_status"]
+            if STATUS.get(status) in ("time_limit", "stopped_by_callback") or \
+                    time.perf_counter() - t0 > self.max_wall_time:
+                return x, "Maximum_WallTime_Exceeded" if status == "Solve_Succeeded" else status, \
+                    iters, f"; stopped in round {k}"
             mu = max(mu, 2.0 * float(np.abs(np.asarray(sol["lam_g"])).max(initial=0.0)))
             step = float(np.abs(x_new - x).max(initial=0.0))
             values_new, jac_new = p.evaluate(x_new)
             if _merit(p, values_new, mu) <= _merit(p, values, mu) + 1e-9:
                 x, values, jac, box = x_new, values_new, jac_new, min(2 * box, 1.0)
                 if step < s["step_tol"]:
-                    return x, status, iters
+                    return x, status, iters, f"; {k} linearization rounds, last step {step:.1e}"
             else:
                 box *= 0.25
                 if box < s["step_tol"]:
-                    return x, status, iters
-        return x, "Maximum_Iterations_Exceeded", iters
+                    return x, status, iters, f"; {k} rounds, no lower merit within the box"
+        return x, "Maximum_Iterations_Exceeded", iters, (f"; max_rounds = {s['max_rounds']} "
+                                                         "linearization rounds reached")
 
-    def _result(self, x: np.ndarray, ipopt_status: str, iters: int, seconds: float) -> Result:
+    def _result(self, x: np.ndarray, ipopt_status: str, iters: int, seconds: float,
+                note: str = "") -> Result:
         p = self.problem
         values, _ = p.evaluate(x)
         costs, violations = term_report(p, x, values)
@@ -357,7 +387,7 @@ class IpoptSolver:
         worst = max(float(row_violations(values, p.rows).max(initial=0.0)),
                     linear_violation(p, x))
         status = STATUS.get(ipopt_status, "solver_failed")
-        message = f"Ipopt: {ipopt_status}"
+        message = f"Ipopt: {ipopt_status}{note}"
         if status == "converged" and worst > tol:
             status, message = "infeasible", f"{message}, but a constraint is violated by " \
                                              f"{worst:.3g} > cnt_tolerance {tol:g}"

@@ -79,7 +79,7 @@ def _split(args: tuple, default: str, where: str) -> tuple[Callable | None, Sequ
     if not 1 <= len(rest) <= 3:
         raise CasplanError(f"{where}(f, [dfdx,] var_ijs, type, name): got {len(args) + 1} "
                            "arguments")
-    var_ijs, kind, name = (rest + [None, None])[:3]
+    var_ijs, kind, name = [*rest, None, None][:3]
     return dfdx, var_ijs, kind or default, name
 
 

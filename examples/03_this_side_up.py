@@ -13,8 +13,9 @@ of d_world = R_world_tool(q_t) · [0, 0, 1] are zero, two equality rows per time
 - ``symbolic``: the same ``up`` called once with CasADi symbols (``casplan.sym`` answers in
   kind), so the rows join the compiled graph with exact Jacobians.
 
-``--diff all`` (the default) runs the three and prints their solve times and how far apart their
-trajectories are; ``--use-cost`` makes the rows an ℓ1 cost instead (the tutorial's option).
+``--diff all`` (the default) runs the three and prints their times and how far apart their
+trajectories are; ``--use-cost`` makes the rows an ℓ1 cost instead (the tutorial's option), and
+``--solver ipopt`` solves with Ipopt.
 The original also lists a collision cost, but with only the robot in its scene and the swept
 (continuous) term excluding self-collision, that term had nothing to do; it is left out here.
 Run: ``python examples/03_this_side_up.py [--diff numerical|analytic|symbolic|all]``.
@@ -73,16 +74,19 @@ def add_up_terms(problem: casplan.Problem, diff: str, use_cost: bool) -> None:
             problem.add_constraint(up, variables, "eq", **options)
 
 
-def solve(robot: casplan.Robot, endpoint: np.ndarray, diff: str, use_cost: bool):
+def solve(robot: casplan.Robot, endpoint: np.ndarray, diff: str, use_cost: bool, solver: str):
+    """(result, seconds to add the terms and build the rows, seconds to solve)."""
     problem = casplan.compile(make_request(endpoint), robot)
-    add_up_terms(problem, diff, use_cost)
     t0 = time.perf_counter()
-    result = casplan.solve(problem)
-    return result, time.perf_counter() - t0
+    add_up_terms(problem, diff, use_cost)
+    problem.stack  # noqa: B018 -- builds the rows now (symbolic: the CasADi block again)
+    t1 = time.perf_counter()
+    result = casplan.solve(problem, solver=solver)
+    return problem, result, t1 - t0, time.perf_counter() - t1
 
 
 def tilt_deg(problem: casplan.Problem, trajectory: np.ndarray) -> float:
-    """Largest angle between the tool's z axis and the vertical over the trajectory [deg]."""
+    """Largest angle between the tool's z axis and the vertical after the first step [deg]."""
     dz = [sym.link_direction(problem, LINK, LOCAL_DIR, q)[2] for q in trajectory[1:]]
     return float(np.degrees(np.arccos(np.clip(np.abs(dz), 0, 1))).max())
 
@@ -91,22 +95,26 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--diff", choices=[*MODES, "all"], default="all")
     parser.add_argument("--use-cost", action="store_true", help="an abs cost, not a constraint")
+    parser.add_argument("--solver", choices=["sqp", "ipopt"], default="sqp")
     args = parser.parse_args(argv)
     robot = casplan.Robot.load("pr2")  # every joint at 0: the gripper's z axis points up
     endpoint = solve_ik(robot, "rightarm", LINK, XYZ_TARGET, [1, 0, 0, 0])
-    results = {}
+    results, lines = {}, []
     for diff in MODES if args.diff == "all" else (args.diff,):
-        result, seconds = solve(robot, endpoint, diff, args.use_cost)
+        problem, result, add_s, solve_s = solve(robot, endpoint, diff, args.use_cost, args.solver)
         results[diff] = result
-        print(f"--- {diff}: solve {seconds:.3f} s")
-        print(result.summary())
+        print(f"--- {diff}\n{result.summary()}")
+        lines.append(f"{diff:<10} {add_s * 1e3:>7.1f} {solve_s * 1e3:>8.1f} {result.iterations:>5} "
+                     f"{result.total_cost:>9.5f} {result.max_violation:>9.1e} "
+                     f"{tilt_deg(problem, result.trajectory):>8.4f}")
         assert result.success, result.message
+    print(f"\n{'diff':<10} {'add ms':>7} {'solve ms':>8} {'iters':>5} {'cost':>9} "
+          f"{'max viol':>9} {'tilt deg':>8}\n" + "\n".join(lines))
     if len(results) > 1:
         trajs = [r.trajectory for r in results.values()]
         gap = max(float(np.abs(a - trajs[0]).max()) for a in trajs[1:])
-        print(f"largest difference between the three trajectories: {gap:.2e} rad")
-    problem = casplan.compile(make_request(endpoint), robot)
-    print(f"largest tilt of the cup: {tilt_deg(problem, next(iter(results.values())).trajectory):.4f} deg")
+        print(f"largest difference between the trajectories: {gap:.2e} rad")
+        assert gap < 1e-3, "the three ways of differentiating should reach the same trajectory"
     return results
 
 

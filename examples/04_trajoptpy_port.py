@@ -28,21 +28,9 @@ def load_environment() -> trajoptpy.Environment:
     return trajoptpy.Environment(robot, Scene([table]))
 
 
-def main(argv=None) -> trajoptpy.TrajOptResult:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--interactive", action="store_true")
-    args = parser.parse_args(argv)
-
-    env = load_environment()
-    trajoptpy.SetInteractive(args.interactive)  # pause every iteration (needs the viewer)
-    robot = env.GetRobots()[0]
-
-    joint_start = [-1.832, -0.332, -1.011, -1.437, -1.1, -2.106, 3.074]
-    robot.set_joint_values(joint_start, group="rightarm")
-
-    joint_target = [0.062, 1.287, 0.1, -1.554, -3.011, -0.268, 2.988]
-
-    request = {
+def tutorial_request(joint_target: list[float]) -> dict:
+    """The tutorial's request, comments and all."""
+    return {
         "basic_info": {
             "n_steps": 10,
             "manip": "rightarm",  # see below for valid values
@@ -72,13 +60,29 @@ def main(argv=None) -> trajoptpy.TrajOptResult:
             "endpoint": joint_target,
         },
     }
+
+
+def main(argv=None) -> trajoptpy.TrajOptResult:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--interactive", action="store_true")
+    args = parser.parse_args(argv)
+
+    env = load_environment()
+    trajoptpy.SetInteractive(args.interactive)  # pause every iteration (needs the viewer)
+    robot = env.GetRobots()[0]
+
+    joint_start = [-1.832, -0.332, -1.011, -1.437, -1.1, -2.106, 3.074]
+    robot.set_joint_values(joint_start, group="rightarm")
+
+    joint_target = [0.062, 1.287, 0.1, -1.554, -3.011, -0.268, 2.988]
+    request = tutorial_request(joint_target)
     s = json.dumps(request)  # convert the dictionary into JSON text
     prob = trajoptpy.ConstructProblem(s, env)  # the object that stores the optimization problem
     t_start = time.time()
     result = trajoptpy.OptimizeProblem(prob)  # do the optimization
     t_elapsed = time.time() - t_start
     print(result)
-    print("optimization took %.3f seconds" % t_elapsed)
+    print(f"optimization took {t_elapsed:.3f} seconds")
 
     prob.SetRobotActiveDOFs()  # set the robot's DOFs to those of the problem
     assert trajoptpy.traj_is_safe(result.GetTraj(), prob)  # check the trajectory is safe

@@ -37,11 +37,6 @@ def arm(pr2_model):
     return pr2_model
 
 
-def height(problem):
-    """The tool frame's height at one timestep [m], numeric or symbolic."""
-    return lambda q: sym.link_position(problem, LINK, q)[2:3]
-
-
 def test_central_differences_are_accurate():
     v = np.array([0.3, -1.2, 2.0])
     J = central_jacobian(lambda u: np.array([np.sin(u[0]) * u[1], u[2] ** 3]), v)
@@ -54,35 +49,41 @@ def test_central_differences_are_accurate():
     assert 5e-6 < FD_STEP < 7e-6
 
 
-@pytest.mark.parametrize("mode", ["numerical", "analytic", "symbolic"])
-def test_constraint_modes_reach_the_same_trajectory(arm, mode):
-    """Lift the tool by 5 cm at the last step: h(q₃) = h₀ + 0.05 (one nonlinear equality)."""
-    problem = casplan.compile(small_request(), arm)
-    h0 = float(sym.link_position(problem, LINK, np.zeros(7))[2])
-    target = h0 + 0.05
+def solve_lift(robot, mode: str):
+    """Lift the tool by 5 cm at the last step, h(q₃) = h₀ + 0.05: one nonlinear equality whose
+    Jacobian is numerical, analytic (∂p/∂q_j = ω_j × (p − o_j)) or symbolic."""
+    problem = casplan.compile(small_request(), robot)
+    target = float(sym.link_position(problem, LINK, np.zeros(7))[2]) + 0.05
 
     def lift(q):
         return sym.link_position(problem, LINK, q)[2:3] - target
 
     def dlift(q):
-        p = sym.link_position(problem, LINK, q)
+        p, joints = sym.link_position(problem, LINK, q), problem.robot.tree.joints
         return np.array([[np.cross(sym.joint_axis(problem, j, q),
-                                   p - sym.link_position(problem, problem.robot.tree.joints[j]
-                                                         .child, q))[2]
+                                   p - sym.link_position(problem, joints[j].child, q))[2]
                           for j in problem.dofs]])
 
-    jac = dlift if mode == "analytic" else None
-    problem.add_constraint(lift, [(3, j) for j in range(7)], "eq", jac=jac, name="lift",
+    problem.add_constraint(lift, [(3, j) for j in range(7)], "eq", name="lift",
+                           jac=dlift if mode == "analytic" else None,
                            symbolic=mode == "symbolic", check_jacobian=mode == "analytic")
-    result = casplan.solve(problem)
-    assert result.converged, result.message
-    assert result.violations["lift"] < 1e-5
-    reached = sym.link_position(problem, LINK, result.trajectory[3])[2]
-    assert reached == pytest.approx(target, abs=1e-4)
-    reference = test_constraint_modes_reach_the_same_trajectory.__dict__.setdefault("ref", {})
-    reference[mode] = result.trajectory
-    for other in reference.values():
-        np.testing.assert_allclose(result.trajectory, other, atol=1e-5)
+    return problem, casplan.solve(problem), target
+
+
+def test_constraint_modes_reach_the_same_trajectory(arm):
+    trajectories = []
+    for mode in ("numerical", "analytic", "symbolic"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", JacobianMismatchWarning)
+            problem, result, target = solve_lift(arm, mode)
+        assert result.converged, f"{mode}: {result.message}"
+        assert result.violations["lift"] < 1e-5
+        reached = sym.link_position(problem, LINK, result.trajectory[3])[2]
+        assert reached == pytest.approx(target, abs=1e-4)
+        trajectories.append(result.trajectory)
+    for trajectory in trajectories[1:]:
+        np.testing.assert_allclose(trajectory, trajectories[0], atol=1e-5)
+    assert problem.terms[-1].type == "casadi"
 
 
 def test_err_cost_penalties_are_reported_by_name(arm):
@@ -122,7 +123,7 @@ def test_scalar_cost_may_be_negative(arm, mode):
                      else (lambda v: 10 * grad(v)), name="well", symbolic=mode == "symbolic")
     result = casplan.solve(problem)
     assert result.converged, result.message
-    # joint_vel with x0 = 0 and x1 = x2 / 2 costs x2² / 2: the optimum solves x + 10 sin(x − 0.4) = 0
+    # joint_vel (x0 = 0, x1 = x2 / 2) costs x2² / 2: the optimum solves x + 10 sin(x − 0.4) = 0
     optimum = brentq(lambda x: x + 10 * np.sin(x - 0.4), 0.0, 0.4)
     assert result.trajectory[2, 0] == pytest.approx(optimum, abs=1e-3)
     assert result.costs["well"] < -9.9
@@ -220,7 +221,8 @@ def test_wrong_length_during_the_solve_names_term_and_step(arm):
 
 def test_bad_jacobian_shape_and_names(arm):
     problem = casplan.compile(small_request(), arm)
-    with pytest.raises(UserFunctionError, match=r"'j' \(t=1\): jac returned 3 values.*expected 2"):
+    expected = r"'j' \(t=1\): jac returned 3 values.*expected an \(2, 2\) array"
+    with pytest.raises(UserFunctionError, match=expected):
         problem.add_constraint(lambda v: v, [(1, 0), (1, 1)], jac=lambda v: [1, 2, 3], name="j")
     problem.add_constraint(lambda v: v, [(1, 0)], name="dup")
     with pytest.raises(casplan.CasplanError, match="a term named 'dup' already exists"):
@@ -245,3 +247,16 @@ def test_symbolic_function_that_is_not_symbolic_is_explained(arm):
         problem.add_constraint(numeric_only, [(1, 0)], symbolic=True, name="s")
     with pytest.raises(UserFunctionError, match="not finite at the initial trajectory"):
         problem.add_constraint(lambda v: ca.log(v - 1), [(1, 0)], symbolic=True, name="log")
+
+
+def test_user_terms_reach_results_and_viewer_panels(arm):
+    from casplan.viewer.panels import costs_markdown
+
+    problem = casplan.compile(small_request(), arm)
+    problem.add_constraint(lambda v: v - 0.1, [(3, 0)], name="up3")
+    problem.add_err_cost(lambda v: v, [(2, 1)], "abs", name="keep_low", symbolic=True)
+    result = casplan.solve(problem)
+    assert "up3" in result.violations and "keep_low" in result.costs
+    table = costs_markdown(result.costs, result.violations)
+    assert "up3" in table and "keep_low" in table
+    assert casplan.Result.from_dict(result.to_dict()).violations.keys() == result.violations.keys()

@@ -175,7 +175,9 @@ class SolverSpec(StrictModel):
     ipopt: dict[str, Any] = Field(default_factory=dict)
     """Options of ``type: ipopt``: Ipopt's own (``tol``, ``max_iter``, ``print_level``,
     ``hessian_approximation`` …; casplan's defaults are in :data:`casplan.nlp.DEFAULT_OPTIONS`)
-    plus ``external: callback | linearize`` for the rows computed outside the graph."""
+    plus casplan's ``external: auto | callback | linearize`` (how rows computed outside the graph
+    enter), ``box``, ``step_tol`` and ``max_rounds`` (the linearize loop), see
+    :mod:`casplan.nlp`."""
 
 
 class RawSpec(StrictModel):

@@ -127,7 +127,10 @@ class UserFunction:
 
     def matrix(self, v: np.ndarray, shape: tuple[int, int], label: str = "jac") -> np.ndarray:
         """A user Jacobian as an (m, k) array (a (k,) array is accepted when m = 1)."""
-        arr = self.values(v, shape[0] * shape[1], label)
+        arr = self.values(v, None, label)
+        if arr.size != shape[0] * shape[1]:
+            raise self.fail(f"{label} returned {arr.size} values {arr.tolist()}, expected an "
+                            f"{shape} array: {shape[0]} values of f × {shape[1]} variables")
         return arr.reshape(shape)
 
 
@@ -233,9 +236,6 @@ class ScalarCostBlock:
             the Hessian diagonal is the central difference of it (step :data:`FD_STEP`).
     """
 
-    model_only_from = 1
-    """Rows from this index on are model-only (their value is always 0)."""
-
     def __init__(self, fn: UserFunction, cols: np.ndarray, group: int,
                  grad: Callable | None = None) -> None:
         self.fn, self.cols = fn, cols
@@ -245,7 +245,7 @@ class ScalarCostBlock:
         self.kinds = np.array([RowKind.LINEAR] + [RowKind.SQUARED] * k, dtype=np.int64)
         self.weights = np.ones(self.n_rows)
         self.groups = np.full(self.n_rows, group, dtype=np.int64)
-        self.labels = (f"{fn.where} cost",) + tuple(f"{fn.where} curvature {i}" for i in range(k))
+        self.labels = (f"{fn.where} cost", *(f"{fn.where} curvature {i}" for i in range(k)))
         self.jac_rows = np.concatenate([np.zeros(k, np.int64), np.arange(1, k + 1)])
         self.jac_cols = np.concatenate([cols, cols])
 

@@ -24,7 +24,6 @@ from collections.abc import Callable, Sequence
 import casadi as ca
 import numpy as np
 
-import casplan
 from casplan.blocks import CasadiBlock, RowGroup, is_affine, linear_rows
 from casplan.errors import CasplanError
 from casplan.sqp.model import RowKind
@@ -45,7 +44,7 @@ _PENALTIES = {"squared": RowKind.SQUARED, "abs": RowKind.ABS, "hinge": RowKind.H
 
 def _caller() -> str:
     """``python:<file>:<line>`` of the first frame outside the casplan package."""
-    root = os.path.dirname(casplan.__file__)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the casplan package
     frame = sys._getframe(1)
     while frame is not None and frame.f_code.co_filename.startswith(root):
         frame = frame.f_back
@@ -106,6 +105,10 @@ def symbolic_function(f, k: int, p: ca.SX, fn: UserFunction) -> ca.Function:
                 "vector; write it with CasADi operations (casplan.sym gives link poses), or "
                 "drop symbolic=True to differentiate it numerically") from err
     expr = _column(out, fn)
+    if not ca.depends_on(expr, v):
+        raise fn.fail("symbolic f returned a value that does not depend on its argument (a "
+                      "number or numpy computation?); write it with CasADi operations "
+                      "(casplan.sym gives link poses), or drop symbolic=True")
     try:
         return ca.Function(f"user_{abs(hash(fn.name))}", [v, p], [expr])
     except RuntimeError as err:
@@ -115,8 +118,6 @@ def symbolic_function(f, k: int, p: ca.SX, fn: UserFunction) -> ca.Function:
 
 class CurvatureBlock:
     """Model-only rows of a symbolic scalar cost: value 0, Jacobian √(max(hᵢᵢ, 0)/2) eᵢ."""
-
-    model_only_from = 0
 
     def __init__(self, diag: ca.Function, cols: np.ndarray, group: int, p_value) -> None:
         self.diag, self.cols, self.p_value = diag, cols, np.asarray(p_value, float)

@@ -1,0 +1,155 @@
+"""The Ipopt back end: every spec with both back ends, statuses, options, external rows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import casplan
+from casplan import sym
+from casplan.cli import main as cli_main
+from casplan.nlp import STATUS, IpoptSolver, split_options
+
+from .conftest import SPECS
+
+SPEC_FILES = sorted(p for p in SPECS.iterdir() if p.suffix in (".yaml", ".yml", ".json"))
+LINK = "r_gripper_tool_frame"
+
+
+def small_request(n_steps: int = 4, **solver) -> dict:
+    request = {"basic_info": {"n_steps": n_steps, "manip": "rightarm", "start_fixed": True},
+               "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}}],
+               "init_info": {"type": "stationary"}}
+    if solver:
+        request["solver"] = solver
+    return request
+
+
+@pytest.fixture
+def arm(pr2_model):
+    pr2_model.set_joint_values(pr2_model.initial_values, pr2_model.dof_names)
+    return pr2_model
+
+
+@pytest.mark.parametrize("path", SPEC_FILES, ids=lambda p: p.name)
+def test_spec_solves_with_sqp_and_ipopt(path):
+    """Both back ends converge, satisfy the constraints and agree on the cost within 2 %.
+
+    (The SQP stops when its model improves the merit by less than 0.1 %, the original's rule,
+    so its cost may sit slightly above Ipopt's.)"""
+    problem = casplan.compile(path)
+    tol = problem.spec.sqp_params.cnt_tolerance
+    results = {s: casplan.solve(problem, solver=s) for s in ("sqp", "ipopt")}
+    for solver, result in results.items():
+        assert result.converged and result.success, f"{solver}: {result.message}"
+        assert result.max_violation <= tol
+        assert result.safe is not False
+    sqp, ipopt = results["sqp"].total_cost, results["ipopt"].total_cost
+    assert ipopt == pytest.approx(sqp, rel=0.02)
+    assert results["ipopt"].solver == "ipopt" and set(results["ipopt"].costs) == set(
+        results["sqp"].costs)
+
+
+@pytest.mark.parametrize("external", ["auto", "callback", "linearize"])
+def test_collision_rows_every_way(external):
+    problem = casplan.compile(SPECS / "pr2_arm_to_cart_target_table.yaml")
+    result = IpoptSolver(problem, {"external": external}).solve(problem.x_init)
+    assert result.converged, result.message
+    assert casplan.check.trajectory_is_safe(result.trajectory, problem).safe
+
+
+def test_options_pass_through_the_spec(arm):
+    problem = casplan.compile({
+        **small_request(), "solver": {"type": "ipopt", "ipopt": {"max_iter": 1}},
+        "constraints": [{"type": "joint", "params": {"vals": [0.3, 0, 0, -0.3, 0, -0.3, 0]}}],
+        "init_info": {"type": "stationary"}}, arm)
+    result = casplan.solve(problem)  # solver.type: ipopt
+    assert result.solver == "ipopt"
+    assert result.status == "iteration_limit" and "Maximum_Iterations_Exceeded" in result.message
+    assert not result.converged
+
+
+def test_unknown_option_names_the_spec_path(arm):
+    problem = casplan.compile({**small_request(), "solver": {"type": "ipopt",
+                                                             "ipopt": {"tolerance": 1e-6}}}, arm)
+    with pytest.raises(casplan.SpecError, match=r"solver.ipopt.tolerance: unknown Ipopt option"):
+        casplan.solve(problem)
+    problem = casplan.compile({**small_request(), "solver": {"type": "ipopt",
+                                                             "ipopt": {"max_iters": 3}}}, arm)
+    with pytest.raises(casplan.SpecError, match=r"max_iters'.*did you mean 'max_iter'"):
+        casplan.solve(problem)
+    with pytest.raises(casplan.SpecError, match=r"solver\.ipopt\.external"):
+        split_options({"external": "sometimes"})
+
+
+def test_status_is_never_converged_when_violated(arm):
+    """An equality outside the joint limits: Ipopt detects infeasibility; casplan says so."""
+    problem = casplan.compile(small_request(), arm)
+    problem.add_constraint(lambda v: v - 1.2, [(3, 3)], "eq", symbolic=True, name="impossible")
+    result = casplan.solve(problem, solver="ipopt")
+    assert result.status in ("infeasible", "solver_failed"), result.message
+    assert not result.success and result.violations["impossible"] > 0.1
+
+
+def test_status_table_is_honest():
+    assert STATUS["Solve_Succeeded"] == "converged"
+    assert STATUS["Infeasible_Problem_Detected"] == "infeasible"
+    assert STATUS["Maximum_Iterations_Exceeded"] == "iteration_limit"
+    assert "Restoration_Failed" not in STATUS  # → solver_failed
+
+
+@pytest.mark.parametrize("mode", ["numerical", "symbolic"])
+def test_user_terms_solve_with_ipopt(arm, mode):
+    """A nonlinear user equality (tool height) and an abs cost, numeric (callback, L-BFGS) or
+    symbolic (in the graph): Ipopt and the SQP reach the same point."""
+    results = []
+    for solver in ("sqp", "ipopt"):
+        problem = casplan.compile(small_request(), arm)
+        target = float(sym.link_position(problem, LINK, np.zeros(7))[2]) + 0.05
+        problem.add_constraint(lambda q, problem=problem, target=target:
+                               sym.link_position(problem, LINK, q)[2:3] - target,
+                               [(3, j) for j in range(7)], name="lift",
+                               symbolic=mode == "symbolic")
+        problem.add_err_cost(lambda v: v - 0.1, [(3, 0)], "abs", coeff=0.5, name="pan",
+                             symbolic=mode == "symbolic")
+        results.append(casplan.solve(problem, solver=solver))
+        assert results[-1].converged, f"{solver}: {results[-1].message}"
+        assert results[-1].violations["lift"] < 1e-5
+    assert results[1].total_cost == pytest.approx(results[0].total_cost, rel=1e-3)
+    np.testing.assert_allclose(results[1].trajectory, results[0].trajectory, atol=2e-3)
+
+
+def test_scalar_cost_with_ipopt(arm):
+    """c = −10 cos(v − 0.4): exact through the callback (the diagonal rows give its curvature)."""
+    problem = casplan.compile(small_request(3), arm)
+    problem.add_cost(lambda v: -10 * np.cos(v[0] - 0.4), [(2, 0)], name="well")
+    result = casplan.solve(problem, solver="ipopt")
+    assert result.converged
+    from scipy.optimize import brentq
+
+    optimum = brentq(lambda x: x + 10 * np.sin(x - 0.4), 0.0, 0.4)
+    assert result.trajectory[2, 0] == pytest.approx(optimum, abs=1e-5)
+
+
+def test_unknown_solver_and_callback(arm):
+    problem = casplan.compile(small_request(), arm)
+    with pytest.raises(casplan.SolverNotFound, match="did you mean 'ipopt'"):
+        casplan.solve(problem, solver="ipop")
+    with pytest.raises(casplan.CasplanError, match="callback needs solver 'sqp'"):
+        casplan.solve(problem, solver="ipopt", callback=lambda record, x: None)
+
+
+def test_cli_solver_ipopt(capsys):
+    code = cli_main(["solve", str(SPECS / "pr2_arm_to_joint_target.yaml"), "--solver", "ipopt"])
+    out = capsys.readouterr().out
+    assert code == 0 and "Ipopt: Solve_Succeeded" in out
+
+
+def test_bench_solvers_table(tmp_path, capsys):
+    from casplan.bench import run_benchmark
+
+    (tmp_path / "s.yaml").write_text((SPECS / "pr2_arm_to_joint_target.yaml").read_text())
+    code = run_benchmark("solvers", ["--runs", "1", "--specs", str(tmp_path),
+                                     "--solvers", "sqp/osqp,ipopt"])
+    out = capsys.readouterr().out
+    assert code == 0 and "s.yaml" in out and "ipopt" in out and "converged" in out
