@@ -156,6 +156,19 @@ class InteractiveSession:
         self.step_button.on_click(lambda _: self.resume("step"))
         self.continue_button.on_click(lambda _: self.resume("continue"))
         self.stop_button.on_click(lambda _: self.resume("hidden"))
+        self._watched = False
+        viewer.server.on_client_connect(self._on_connect)
+        viewer.server.on_client_disconnect(self._on_disconnect)
+
+    def _on_connect(self, _client) -> None:
+        self._watched = True
+
+    def _on_disconnect(self, _client) -> None:
+        """The last tab closed: a pause ends and the solve runs to the end by itself."""
+        if self._watched and not self.viewer.server.get_clients():
+            if self._waiting:
+                self.mode = "continue"
+                self._resume.set()
 
     @property
     def paused(self) -> bool:
@@ -209,13 +222,12 @@ class InteractiveSession:
         self.status_text.content = f"running ({self.mode}) after iteration {k}"
 
     def _wait(self) -> None:
-        start, watched = time.monotonic(), False
+        start = time.monotonic()
         while not self._resume.wait(0.05):
             if self.timeout is not None and time.monotonic() - start >= self.timeout:
                 return
-            clients = len(self.viewer.server.get_clients())
-            watched = watched or clients > 0
-            if watched and clients == 0:
-                self._say("interactive solve: the browser closed; running to the end")
+            if self._watched and not self.viewer.server.get_clients():
                 self.mode = "continue"
-                return
+                break
+        if self.mode == "continue" and self._watched and not self.viewer.server.get_clients():
+            self._say("interactive solve: the browser closed; running to the end")
