@@ -121,6 +121,15 @@ class Problem(UserTermsMixin):
         self.blocks.append(block)
         self._stack = None
 
+    def scale_weights(self, term_type: str, factor: float) -> None:
+        """Multiply the row weights of every term of ``term_type`` (e.g. ``collision``)."""
+        groups = [g for g, t in enumerate(self.terms) if t.type == term_type]
+        for block in self.blocks:
+            mask = np.isin(block.groups, groups)
+            block.weights[mask] = block.weights[mask] * factor
+        self._stack = None
+        self._rows = None
+
     def add_term(self, info: TermInfo) -> int:
         """Register a named group and return its id."""
         self.terms.append(info)

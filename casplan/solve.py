@@ -69,10 +69,55 @@ def _attempt(problem, run, label: str, start: np.ndarray, check: bool) -> Result
     return result
 
 
+ESCALATION_FACTOR = 10.0
+"""Factor on the collision coefficients per escalation."""
+ESCALATION_SWEEP_STEP = 0.25
+"""Largest joint step [rad] of a swept piece once escalated (see casplan.collision.sweep)."""
+
+
+def _time_left(time_limit: float | None, t0: float, sqp) -> bool:
+    """Whether time remains (and give the SQP what is left)."""
+    if time_limit is None:
+        return True
+    left = time_limit - (time.perf_counter() - t0)
+    if sqp is not None:
+        sqp.params = dataclasses.replace(sqp.params, max_time=max(left, 0.0))
+    return left > 0
+
+
+def _escalate(problem, run, label, result, check, attempts, times: int, time_left) -> Result:
+    """Re-solve an unsafe result with heavier collision costs and finer sweeps.
+
+    A trajectory that converged yet fails the dense check usually collides between waypoints
+    where the two-pose swept hull misses the arc, or sits where the penalty was too cheap:
+    each escalation multiplies the collision coefficients by 10 and sweeps segments in pieces
+    of at most ESCALATION_SWEEP_STEP. Weights and sweeps are restored afterwards.
+    """
+    factor = 1.0
+    sweeps = [(b, b.max_sweep_step) for b in problem.blocks if hasattr(b, "max_sweep_step")]
+    try:
+        for k in range(times):
+            if result.success or result.safe is not False or not time_left():
+                break
+            problem.scale_weights("collision", ESCALATION_FACTOR)
+            factor *= ESCALATION_FACTOR
+            for block, step in sweeps:
+                block.max_sweep_step = min(step, ESCALATION_SWEEP_STEP)
+            result = _attempt(problem, run, f"{label} (collision ×{factor:g})",
+                              result.trajectory, check)
+            attempts.append(result.attempt_summary())
+    finally:
+        if factor != 1.0:
+            problem.scale_weights("collision", 1.0 / factor)
+        for block, step in sweeps:
+            block.max_sweep_step = step
+    return result
+
+
 def solve(problem, solver: str | None = None, qp: str | None = None,
           params: SQPParams | None = None, x_init: np.ndarray | None = None, callback=None,
           waypoints: list | None = None, check: bool | None = None,
-          time_limit: float | None = None) -> Result:
+          time_limit: float | None = None, escalate: int | None = None) -> Result:
     """Solve a compiled problem.
 
     Args:
@@ -87,6 +132,9 @@ def solve(problem, solver: str | None = None, qp: str | None = None,
         check: Run the dense safety check (default: when the problem has a collision term).
         time_limit: Seconds for all attempts together; each attempt's SQP gets what is left
             (its ``max_time``), and no attempt starts once it is spent.
+        escalate: Collision escalations per start (default: ``solver.collision_escalation``):
+            a start whose result fails the dense check is re-solved from that result with the
+            collision coefficients ×10, up to this many times.
 
     Returns:
         The first successful attempt, or the last one; a failed solve still returns its
@@ -113,6 +161,7 @@ def solve(problem, solver: str | None = None, qp: str | None = None,
     check = problem.has_collision if check is None else check
     waypoints = problem.spec.raw.init_info.waypoints if waypoints is None else waypoints
     attempts, result = [], None
+    escalate = problem.spec.raw.solver.collision_escalation if escalate is None else escalate
     t0 = time.perf_counter()
     for label, start in _starts(problem, x_init, waypoints):
         if time_limit is not None:
@@ -123,6 +172,9 @@ def solve(problem, solver: str | None = None, qp: str | None = None,
                 sqp.params = dataclasses.replace(sqp.params, max_time=max(left, 0.0))
         result = _attempt(problem, run, label, start, check)
         attempts.append(result.attempt_summary())
+        if check and not result.success and result.safe is False:
+            result = _escalate(problem, run, label, result, check, attempts, escalate,
+                               lambda: _time_left(time_limit, t0, sqp))
         if result.success or result.status == "stopped_by_callback":
             break
     result.attempts = attempts

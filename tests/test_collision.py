@@ -141,11 +141,25 @@ def test_multi_init_records_the_attempts():
     problem = casplan.compile(_spec([_midway_box((0.3, 0.3, 0.3))]))
     waypoint = [-0.5, 0.8, -1.5, -1.2, -1.0, -1.0, 3.0]
     result = casplan.solve(problem, waypoints=[waypoint])
-    assert 1 <= len(result.attempts) <= 2
-    assert result.attempts[0]["init"] == "straight_line"
-    assert result.init == result.attempts[-1]["init"]
-    if len(result.attempts) == 2:
-        assert not result.attempts[0]["success"]
+    labels = [a["init"] for a in result.attempts]
+    assert labels[0] == "straight_line"
+    assert set(labels) <= {"straight_line", "straight_line (collision ×10)",
+                           "straight_line (collision ×100)", "waypoint 0",
+                           "waypoint 0 (collision ×10)", "waypoint 0 (collision ×100)"}
+    assert result.init == labels[-1]
+    assert not any(a["success"] for a in result.attempts[:-1])
+    for a in result.attempts:
+        if "×" in a["init"]:
+            assert a["safe"] is not None  # an escalation follows an unsafe attempt
+
+
+def test_escalation_restores_weights_and_sweeps():
+    problem = casplan.compile(_spec([_midway_box((0.3, 0.3, 0.3))]))
+    block = problem.blocks[1]
+    weights = block.weights.copy()
+    casplan.solve(problem, waypoints=[], escalate=2)
+    np.testing.assert_array_equal(block.weights, weights)
+    assert block.max_sweep_step == float("inf")
 
 
 def test_collision_coeff_lengths_follow_the_steps_rule():

@@ -79,4 +79,4 @@ def build_collision_block(params: SimpleNamespace, ctx: BuildContext, group: int
     margins = [s.margin for s in slots] or [0.0]
     query = params.query_distance or max(float(np.max(params.dist_pen)) + 0.04, max(margins))
     return CollisionBlock(world, jacobians, ctx.kinematics.parameter_values(), slots, group,
-                          kind, weights, ctx.n_dof, query)
+                          kind, weights, ctx.n_dof, query, params.max_sweep_step)

@@ -39,6 +39,7 @@ class LinkJacobians:
         self._mapped = single.map(n_steps) if n_steps > 1 else single
         self._pose_fn = ca.Function("collision_poses", [q, p], [ca.densify(flat)])
         self._pose_maps: dict[int, ca.Function] = {}
+        self._jac_maps: dict[int, ca.Function] = {}
 
     def evaluate(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Poses and derivatives at every waypoint.
@@ -76,6 +77,31 @@ class LinkJacobians:
             dT[t] = np.transpose(
                 np.asarray(jac).reshape(k, 4, 3, self.n_dof), (0, 2, 1, 3))
         return T, dT
+
+    def evaluate_many(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Like :meth:`evaluate` for any number of waypoints (one mapped call per size)."""
+        n = X.shape[0]
+        if n == self.n_steps:
+            return self.evaluate(X, p)
+        if n == 0:
+            k = len(self.links)
+            return np.zeros((0, k, 4, 4)), np.zeros((0, k, 3, 4, self.n_dof))
+        mapped = self._jac_maps.get(n)
+        if mapped is None:
+            mapped = self._single.map(n)
+            if len(self._jac_maps) < 64:
+                self._jac_maps[n] = mapped
+        return self._unpack(*mapped(X.T, np.repeat(np.asarray(p, float).reshape(-1, 1), n,
+                                                   axis=1)), n)
+
+    def _unpack(self, flat, jac, n: int) -> tuple[np.ndarray, np.ndarray]:
+        k = len(self.links)
+        top = np.asarray(flat).reshape(k, 4, 3, n)
+        T = np.zeros((n, k, 4, 4))
+        T[:, :, :3, :] = np.transpose(top, (3, 0, 2, 1))
+        T[:, :, 3, 3] = 1.0
+        J = np.asarray(jac).reshape(k, 4, 3, n, self.n_dof)
+        return T, np.transpose(J, (3, 0, 2, 1, 4))
 
     def poses(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(n, n_links, 4, 4) world poses only."""

@@ -17,11 +17,13 @@ its margin clipped to that endpoint's own clearance (it cannot do better there).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from casplan.collision.kinematics import LinkJacobians, point_jacobian
+from casplan.collision.sweep import SegmentPoses, combine_gradient
 
 UNUSED = -1.0
 """Residual of an unused slot [m]: far from active, so its hinge stays at zero."""
@@ -41,21 +43,45 @@ class Slots:
     fixed1: bool = False
 
 
-def _margin(s: Slots, contact) -> float:
+@dataclass(frozen=True)
+class Piece:
+    """A swept contact of sub-segment j (fractions f0 → f1) of a segment."""
+
+    contact: object
+    j: int
+    f0: float
+    f1: float
+    last: bool
+
+    @property
+    def distance(self) -> float:
+        return self.contact.distance
+
+
+def _margin(s: Slots, found) -> float:
     """The slot's margin, clipped next to a fixed endpoint to that endpoint's clearance."""
     margin = s.margin
-    if s.fixed0:
-        margin = min(margin, contact.distance0)
-    if s.fixed1:
-        margin = min(margin, contact.distance1)
+    if isinstance(found, Piece):
+        if s.fixed0 and found.j == 0:
+            margin = min(margin, found.contact.distance0)
+        if s.fixed1 and found.last:
+            margin = min(margin, found.contact.distance1)
     return margin
 
 
 def _pair_key(c) -> tuple:
     """A stable order of contacts by pair, so a row keeps its pair while the set is unchanged."""
-    if hasattr(c, "link_a"):
-        return (c.link_a, c.shape_a, c.name_b, c.shape_b)
-    return (c.link, c.shape, c.obstacle, c.obstacle_shape)
+    if isinstance(c, Piece):
+        x = c.contact
+        return (x.link, x.shape, x.obstacle, x.obstacle_shape, c.j)
+    return (c.link_a, c.shape_a, c.name_b, c.shape_b)
+
+
+def _keep(found: list, count: int) -> list:
+    """The ``count`` closest contacts, ordered by pair."""
+    if len(found) > count:
+        found = sorted(found, key=lambda c: c.distance)[:count]
+    return sorted(found, key=_pair_key)
 
 
 class CollisionBlock:
@@ -73,9 +99,10 @@ class CollisionBlock:
 
     def __init__(self, world, jacobians: LinkJacobians, p_value: np.ndarray, slots: list[Slots],
                  group: int, kind: int, weights: np.ndarray, n_dof: int,
-                 query_distance: float) -> None:
+                 query_distance: float, max_sweep_step: float = math.inf) -> None:
         self.world, self.jacobians, self.p_value = world, jacobians, np.asarray(p_value, float)
         self.slots, self.n_dof, self.query = slots, n_dof, query_distance
+        self.max_sweep_step = max_sweep_step
         self.n_rows = sum(s.count for s in slots)
         self.kinds = np.full(self.n_rows, kind, dtype=np.int64)
         self.groups = np.full(self.n_rows, group, dtype=np.int64)
@@ -103,20 +130,40 @@ class CollisionBlock:
         """Hinge residuals and their Jacobian entries at the trajectory x."""
         X = np.asarray(x, float).reshape(-1, self.n_dof)
         T, dT = self.jacobians.evaluate(X, self.p_value)
+        runs = [i for i, s in enumerate(self.slots) if s.kind == "swept"]
+        segments = SegmentPoses(self.jacobians, X, T, dT,
+                                [(self.slots[i].step, self.slots[i].step1) for i in runs],
+                                self.p_value, self.max_sweep_step) if runs else None
+        run_of = {i: k for k, i in enumerate(runs)}
         values = np.full(self.n_rows, UNUSED)
         jac = np.zeros(self.jac_rows.size)
         entry = 0
         for i, s in enumerate(self.slots):
             width = self.n_dof * (2 if s.kind == "swept" else 1)
-            found = self._contacts(s, T)
+            if s.kind == "swept":
+                found = self._swept_pieces(s, segments, run_of[i])
+            else:
+                found = self._contacts(s, T)
             self.last_contacts[i] = found
-            for k, contact in enumerate(found[: s.count]):
-                row = s.first_row + k
-                values[row] = _margin(s, contact) - contact.distance
+            for k, contact in enumerate(found):
+                values[s.first_row + k] = _margin(s, contact) - contact.distance
                 start = entry + k * width
-                jac[start : start + width] = self._gradient(s, contact, dT)
+                jac[start : start + width] = self._gradient(s, contact, dT, segments,
+                                                            run_of.get(i))
             entry += s.count * width
         return values, jac
+
+    def _swept_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
+        """Swept contacts of every sub-segment of a segment: the closest, ordered by pair."""
+        fs, links, found = segments.fractions[run], self.jacobians.links, []
+        for j in range(len(fs) - 1):
+            T0, T1 = segments.at(run, j)[0], segments.at(run, j + 1)[0]
+            pieces = self.world.swept_contacts(
+                {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
+                self.query, links)
+            last = j == len(fs) - 2
+            found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
+        return _keep(found, s.count)
 
     def _poses(self, T: np.ndarray, step: int) -> dict[str, np.ndarray]:
         return {link: T[step, i] for i, link in enumerate(self.jacobians.links)}
@@ -130,9 +177,7 @@ class CollisionBlock:
             self.world.set_link_poses(self._poses(T, s.step))
             found = self.world.contacts(self.query, self_collision=s.kind == "self",
                                         obstacles=s.kind == "obstacle", links=links)
-        if len(found) > s.count:  # keep the closest, then order by pair
-            found = sorted(found, key=lambda c: c.distance)[: s.count]
-        return sorted(found, key=_pair_key)
+        return _keep(found, s.count)
 
     def _link_jacobian(self, dT: np.ndarray, step: int, link: str, point_local) -> np.ndarray:
         index = self.jacobians.index.get(link)
@@ -140,11 +185,14 @@ class CollisionBlock:
             return np.zeros((3, self.n_dof))
         return point_jacobian(dT[step, index], point_local)
 
-    def _gradient(self, s: Slots, c, dT: np.ndarray) -> np.ndarray:
+    def _gradient(self, s: Slots, c, dT: np.ndarray, segments, run) -> np.ndarray:
         if s.kind == "swept":
-            g0 = (1 - c.alpha) * (c.normal @ self._link_jacobian(dT, s.step, c.link, c.p0_local))
-            g1 = c.alpha * (c.normal @ self._link_jacobian(dT, s.step1, c.link, c.p1_local))
-            return np.concatenate([g0, g1])
+            x = c.contact
+            dT0 = segments.at(run, c.j)[1]
+            dT1 = segments.at(run, c.j + 1)[1]
+            g0 = x.normal @ self._link_jacobian(dT0[None], 0, x.link, x.p0_local)
+            g1 = x.normal @ self._link_jacobian(dT1[None], 0, x.link, x.p1_local)
+            return combine_gradient(x.alpha, c.f0, c.f1, g0, g1)
         grad = c.normal @ self._link_jacobian(dT, s.step, c.link_a, c.point_a_local)
         if c.is_self:
             grad = grad - c.normal @ self._link_jacobian(dT, s.step, c.name_b, c.point_b_local)

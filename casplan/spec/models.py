@@ -170,6 +170,9 @@ class SolverSpec(StrictModel):
     warm-starts."""
     params: dict[str, Any] = Field(default_factory=dict)
     """SQP parameters (:class:`casplan.sqp.SQPParams` fields)."""
+    collision_escalation: int = Field(default=2, ge=0, le=10)
+    """When a start ends in collision by the dense check, re-solve from its trajectory with the
+    collision coefficients ×10, up to this many times, before the next start."""
     qp_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
     """Settings per QP backend, e.g. ``{osqp: {eps_abs: 1e-5}, clarabel: {tol_feas: 1e-8}}``."""
     ipopt: dict[str, Any] = Field(default_factory=dict)

@@ -9,6 +9,7 @@ FCL outside the CasADi graph and linearized at each iterate (:mod:`casplan.colli
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 from typing import ClassVar
 
@@ -40,6 +41,10 @@ class CollisionParams(TermParams):
     """Margin of self pairs [m]; default min(0.01, dist_pen) (fixed endpoints sit close)."""
     max_contacts: int = Field(default=8, ge=1, le=1000)
     """Rows (slots) per waypoint or segment; the closest contacts fill them."""
+    max_sweep_step: float = Field(default=math.inf, gt=0)
+    """Continuous: a segment whose largest joint step exceeds this is swept in pieces [rad or
+    m], since the arc a link draws leaves the hull of its end poses (see collision/sweep.py).
+    Off by default (the original's two-pose hull); a collision escalation turns it on."""
     query_distance: float | None = Field(default=None, gt=0)
     """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04."""
 
