@@ -96,7 +96,7 @@ def _escalate(problem, run, label, result, check, attempts, times: int, time_lef
     factor = 1.0
     sweeps = [(b, b.max_sweep_step) for b in problem.blocks if hasattr(b, "max_sweep_step")]
     try:
-        for k in range(times):
+        for _ in range(times):
             if result.success or result.safe is not False or not time_left():
                 break
             problem.scale_weights("collision", ESCALATION_FACTOR)

@@ -165,10 +165,9 @@ class InteractiveSession:
 
     def _on_disconnect(self, _client) -> None:
         """The last tab closed: a pause ends and the solve runs to the end by itself."""
-        if self._watched and not self.viewer.server.get_clients():
-            if self._waiting:
-                self.mode = "continue"
-                self._resume.set()
+        if self._watched and self._waiting and not self.viewer.server.get_clients():
+            self.mode = "continue"
+            self._resume.set()
 
     @property
     def paused(self) -> bool:
