@@ -11,7 +11,6 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 from typing import Any
 
 import casadi as ca
@@ -19,14 +18,23 @@ import numpy as np
 import scipy.sparse as sp
 
 from casplan import init as init_module
-from casplan.blocks import BlockStack, CasadiBlock, RowGroup, is_affine, linear_rows
+from casplan.assembly import (
+    LinearGroup,
+    RowsBuilder,
+    TermInfo,
+    build_term,
+    dofs_fixed_residual,
+    fixed_steps,
+    unique_names,
+    variable_bounds,
+)
+from casplan.blocks import BlockStack, CasadiBlock, RowGroup
 from casplan.errors import CasplanError, RobotModelError, SpecError
 from casplan.robot import Robot
 from casplan.scene import Scene
-from casplan.spec import ProblemSpec, TermSpec, load_spec
-from casplan.spec.expand import expand_params
-from casplan.sqp.model import RowInfo, RowKind
-from casplan.terms import BuildContext, Residual, lookup
+from casplan.spec import ProblemSpec, load_spec
+from casplan.sqp.model import RowInfo
+from casplan.terms import BuildContext
 from casplan.terms.user import UserTermsMixin
 
 
@@ -36,25 +44,6 @@ class StartOutsideLimitsWarning(UserWarning):
 
 class StartInCollisionWarning(UserWarning):
     """The start state is in collision; the solve still runs and its check says if it got out."""
-
-
-@dataclass(frozen=True)
-class TermInfo:
-    """A named group of rows: a spec term or a part the compiler adds."""
-
-    name: str
-    path: str
-    role: str
-    type: str
-
-
-@dataclass(frozen=True)
-class LinearGroup:
-    """Hard linear rows of one term: rows ``rows`` of the linear constraint matrix."""
-
-    group: int
-    rows: slice
-    kinds: np.ndarray
 
 
 @dataclass
@@ -251,105 +240,12 @@ def _check_start_collision(shared: dict, start: np.ndarray) -> list[str]:
     contact = world.first_collision({link: T[k] for k, link in enumerate(jac.links)})
     if contact is None:
         return []
-    message = (f"the start is in collision: {contact.link_a} vs {contact.name_b}, depth "
-               f"{-contact.distance * 1e3:.1f} mm; the solve still runs")
+    message = (
+        f"the start is in collision: {contact.link_a} vs {contact.name_b}, depth "
+        f"{-contact.distance * 1e3:.1f} mm; the solve still runs"
+    )
     warnings.warn(message, StartInCollisionWarning, stacklevel=3)
     return [message]
-
-
-def _term_kind(role: str, sense: str, penalty: str) -> RowKind:
-    if role == "constraint":
-        return RowKind.EQ if sense == "eq" else RowKind.INEQ
-    if sense == "ineq":
-        return RowKind.HINGE
-    return {"squared": RowKind.SQUARED, "abs": RowKind.ABS, "hinge": RowKind.HINGE}[penalty]
-
-
-def _unique_names(terms: tuple[TermSpec, ...]) -> list[str]:
-    seen: dict[str, int] = {}
-    for t in terms:
-        seen[t.name] = seen.get(t.name, 0) + 1
-    return [t.name if seen[t.name] == 1 else f"{t.name} ({t.path})" for t in terms]
-
-
-class _Builder:
-    """Collects row groups (smooth) and linear rows while terms are built."""
-
-    def __init__(self, x: ca.SX, p: ca.SX, p_value: np.ndarray) -> None:
-        self.x, self.p, self.p_value = x, p, p_value
-        self.terms: list[TermInfo] = []
-        self.parts: list[RowGroup] = []
-        self.lin_A: list[sp.csr_matrix] = []
-        self.lin_l: list[np.ndarray] = []
-        self.lin_u: list[np.ndarray] = []
-        self.lin_groups: list[LinearGroup] = []
-        self.n_lin = 0
-        self.pending: list[tuple[int, RowKind, object]] = []
-
-    def add(self, info: TermInfo, residuals: list, penalty: str) -> None:
-        group = len(self.terms)
-        self.terms.append(info)
-        for res in residuals:
-            if hasattr(res, "make_block"):  # rows computed outside the graph (collision)
-                self.pending.append((group, _term_kind(info.role, "ineq", penalty), res))
-                continue
-            kind = _term_kind(info.role, res.sense, penalty)
-            if info.role == "constraint" and is_affine(res.expr, self.x):
-                self._add_linear(group, kind, res)
-            else:
-                self.parts.append(RowGroup(group, kind, res.expr, res.weights, res.labels))
-
-    def _add_linear(self, group: int, kind: RowKind, res: Residual) -> None:
-        A, b = linear_rows(self.x, self.p, res.expr, self.p_value)
-        m = A.shape[0]
-        self.lin_A.append(sp.csr_matrix(A))
-        self.lin_l.append(-b if kind == RowKind.EQ else np.full(m, -np.inf))
-        self.lin_u.append(-b)
-        self.lin_groups.append(
-            LinearGroup(group, slice(self.n_lin, self.n_lin + m), np.full(m, kind))
-        )
-        self.n_lin += m
-
-    def linear(self, n: int):
-        if not self.lin_A:
-            return sp.csc_matrix((0, n)), np.zeros(0), np.zeros(0)
-        return (
-            sp.vstack(self.lin_A, format="csc"),
-            np.concatenate(self.lin_l),
-            np.concatenate(self.lin_u),
-        )
-
-
-def _build_term(term: TermSpec, ctx: BuildContext, manip: str) -> list[Residual]:
-    expanded = expand_params(term.params, f"{term.path}.params", ctx.n_dof, manip, ctx.n_steps)
-    term_type = lookup(term.type, term.role, term.path)  # type: ignore[arg-type]
-    return term_type.build(SimpleNamespace(**expanded), ctx)
-
-
-def _dofs_fixed_residual(spec: ProblemSpec, ctx: BuildContext) -> list[Residual]:
-    cols = spec.raw.basic_info.dofs_fixed
-    for k, j in enumerate(cols):
-        if not 0 <= j < ctx.n_dof:
-            raise SpecError(
-                f"basic_info.dofs_fixed[{k}]",
-                f"DOF index {j} out of range: expected 0..{ctx.n_dof - 1}",
-            )
-    rows = [ctx.q(t)[j] - ctx.q(0)[j] for t in range(1, ctx.n_steps) for j in cols]
-    if not rows:
-        return []
-    labels = tuple(f"t={t} {ctx.dofs[j]}" for t in range(1, ctx.n_steps) for j in cols)
-    return [Residual(ca.vertcat(*rows), np.ones(len(rows)), "eq", labels)]
-
-
-def fixed_steps(lower, upper, A, l, u, n_steps: int, n_dof: int) -> frozenset[int]:
-    """Waypoints whose every DOF is pinned: by equal bounds or a one-variable linear equality."""
-    pinned = lower == upper
-    A = sp.csr_matrix(A)
-    single = np.diff(A.indptr) == 1
-    equal = single & (l == u)
-    pinned[A.indices[A.indptr[:-1][equal]]] = True
-    per_step = pinned.reshape(n_steps, n_dof).all(axis=1)
-    return frozenset(int(t) for t in np.flatnonzero(per_step))
 
 
 def collision_options(spec: ProblemSpec, robot: Robot) -> dict:
@@ -360,24 +256,22 @@ def collision_options(spec: ProblemSpec, robot: Robot) -> dict:
     from casplan.collision.acm import AllowedCollisionMatrix
 
     acm = AllowedCollisionMatrix(robot)
-    for key, pairs, action in (("allow_collisions", section.allow_collisions, acm.allow),
-                               ("check_collisions", section.check_collisions, acm.disallow)):
+    for key, pairs, action in (
+        ("allow_collisions", section.allow_collisions, acm.allow),
+        ("check_collisions", section.check_collisions, acm.disallow),
+    ):
         for i, (a, b) in enumerate(pairs):
             try:
                 action(a, b)
             except CasplanError as err:
                 raise SpecError(f"robot.{key}[{i}]", str(err)) from err
     urdf = spec.base_dir / section.collision_urdf if section.collision_urdf else None
-    return {"acm": acm, "mode": section.collision_mode,
-            "per_link": dict(section.collision_per_link) or None, "urdf": urdf}
-
-
-def _bounds(kin, start, n_steps: int, start_fixed: bool) -> tuple[np.ndarray, np.ndarray]:
-    lower, upper = np.tile(kin.lower, n_steps), np.tile(kin.upper, n_steps)
-    if start_fixed:
-        n = start.size
-        lower[:n] = upper[:n] = start
-    return lower, upper
+    return {
+        "acm": acm,
+        "mode": section.collision_mode,
+        "per_link": dict(section.collision_per_link) or None,
+        "urdf": urdf,
+    }
 
 
 def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem:
@@ -405,26 +299,27 @@ def compile(spec: Any, robot: Robot | None = None, scene: Any = None) -> Problem
     messages = _check_start(start, kin.lower, kin.upper, dofs, info.start_fixed)
     n_steps, n_dof = info.n_steps, len(dofs)
     x = ca.SX.sym("x", n_steps * n_dof)
-    builder = _Builder(x, kin.p, kin.parameter_values())
-    for term, name in zip(spec.terms, _unique_names(spec.terms), strict=True):
+    builder = RowsBuilder(x, kin.p, kin.parameter_values())
+    for term, name in zip(spec.terms, unique_names(spec.terms), strict=True):
         ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, term.path, robot, scene, shared)
         builder.add(
             TermInfo(name, term.path, term.role, term.type),
-            _build_term(term, ctx, info.manip),
+            build_term(term, ctx, info.manip),
             term.penalty,
         )
     ctx = BuildContext(x, kin.p, n_steps, tuple(dofs), kin, "basic_info", robot, scene, shared)
     builder.add(
         TermInfo("dofs_fixed", "basic_info.dofs_fixed", "constraint", "dofs_fixed"),
-        _dofs_fixed_residual(spec, ctx),
+        dofs_fixed_residual(spec, ctx),
         "squared",
     )
     block = CasadiBlock(x, kin.p, builder.parts, builder.p_value)
-    lower, upper = _bounds(kin, start, n_steps, info.start_fixed)
+    lower, upper = variable_bounds(kin, start, n_steps, info.start_fixed)
     A, l, u = builder.linear(n_steps * n_dof)
     fixed = fixed_steps(lower, upper, A, l, u, n_steps, n_dof)
-    blocks = [block] + [factory.make_block(group, kind, fixed)
-                        for group, kind, factory in builder.pending]
+    blocks = [block] + [
+        factory.make_block(group, kind, fixed) for group, kind, factory in builder.pending
+    ]
     x_init = _initial(spec, robot, dofs, start, n_steps, scene)
     if "collision_world" in shared:
         messages += _check_start_collision(shared, start)
