@@ -117,6 +117,11 @@ class Result:
             raise ValueError(f"{path}: not a casplan result (format {data.get('format')!r})")
         return cls.from_dict(data)
 
+    def _iterations_text(self) -> str:
+        if self.solver.startswith("ipopt"):
+            return f"{self.iterations} Ipopt iterations ({self.solver})"
+        return f"{self.iterations} accepted steps, {self.qp_solves} QPs ({self.solver})"
+
     def _safety_text(self) -> str:
         from casplan.check import SafetyReport
 
@@ -127,7 +132,7 @@ class Result:
         lines = [
             f"status      {self.status}  ({self.message})",
             f"success     {self.success}" + (f"  ({self._safety_text()})" if self.safety else ""),
-            f"iterations  {self.iterations} accepted steps, {self.qp_solves} QPs",
+            f"iterations  {self._iterations_text()}",
             f"time        compile {self.timings.get('compile', 0) * 1e3:.1f} ms, "
             f"solve {self.timings.get('solve', 0) * 1e3:.1f} ms",
             f"total cost  {self.total_cost:.6g}",
