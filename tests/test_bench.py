@@ -138,3 +138,16 @@ def test_pr2_problems_follow_the_original_recipe(tmp_path, monkeypatch):
     assert rows[0]["valid"] and rows[0]["success"], rows
     with pytest.raises(SpecError, match="unknown PR2 scene"):
         pr2_problems(scenes, ["kitchen"])
+
+
+def test_a_missing_mesh_stops_the_run_before_any_worker(tmp_path):
+    from casplan.bench.mbm import main
+    from casplan.errors import CasplanError
+
+    urdf = SHARED / "bench" / "robots" / "panda" / "panda.urdf"
+    copy_ = tmp_path / "panda.urdf"
+    copy_.write_text(urdf.read_text())  # its meshes/ folder is not beside the copy
+    with pytest.raises(CasplanError, match=r"mesh|\.obj"):
+        main(["--robot", str(copy_), "--scenes", "box", "--limit", "1",
+              "--out", str(tmp_path / "out"), "--no-progress"])
+    assert not (tmp_path / "out" / "partial.jsonl").exists()
