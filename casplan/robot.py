@@ -208,6 +208,27 @@ def _disabled_pairs(root: ET.Element) -> set[frozenset[str]]:
     }
 
 
+def load_urdf_model(path: Path, what: str = "URDF") -> tuple[yourdfpy.URDF, PackageResolver]:
+    """The yourdfpy model of a URDF (no meshes loaded) and its ``package://`` resolver.
+
+    Raises:
+        RobotModelError: A file yourdfpy cannot read (named with ``what``).
+    """
+    resolver = PackageResolver(Path(path).parent)
+    try:
+        model = yourdfpy.URDF.load(
+            str(path),
+            build_scene_graph=False,
+            load_meshes=False,
+            build_collision_scene_graph=False,
+            load_collision_meshes=False,
+            filename_handler=resolver,
+        )
+    except Exception as err:  # yourdfpy raises many types on malformed XML
+        raise RobotModelError(f"cannot load {what} {path}: {err}") from err
+    return model, resolver
+
+
 class Robot:
     """A robot model with groups, limits and a current state (joint values and base pose).
 
@@ -273,18 +294,7 @@ class Robot:
         name, urdf_path, srdf_path = _locate(name_or_path, srdf)
         if srdf_path is not None and not srdf_path.is_file():
             raise RobotModelError(f"SRDF file not found: {srdf_path}")
-        resolver = PackageResolver(urdf_path.parent)
-        try:
-            urdf = yourdfpy.URDF.load(
-                str(urdf_path),
-                build_scene_graph=False,
-                load_meshes=False,
-                build_collision_scene_graph=False,
-                load_collision_meshes=False,
-                filename_handler=resolver,
-            )
-        except Exception as err:  # yourdfpy raises many types on malformed XML
-            raise RobotModelError(f"cannot load URDF {urdf_path}: {err}") from err
+        urdf, resolver = load_urdf_model(urdf_path, "URDF")
         return cls(urdf, urdf_path, srdf_path, name=name, resolver=resolver)
 
     def _load_srdf(self) -> None:

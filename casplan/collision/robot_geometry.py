@@ -16,7 +16,6 @@ from typing import TYPE_CHECKING, Any
 
 import fcl
 import numpy as np
-import yourdfpy
 
 from casplan.collision.shapes import (
     MeshError,
@@ -132,21 +131,10 @@ def _collision_source(
     if urdf is None:
         handler = robot.filename_handler
         return dict(robot.urdf.link_map), getattr(handler, "resolve", handler)
-    from casplan.robot import PackageResolver
+    from casplan.robot import load_urdf_model
 
     path = Path(urdf)
-    resolver = PackageResolver(path.parent)
-    try:
-        model = yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            load_meshes=False,
-            build_collision_scene_graph=False,
-            load_collision_meshes=False,
-            filename_handler=resolver,
-        )
-    except Exception as err:  # yourdfpy raises many types on malformed XML
-        raise RobotModelError(f"cannot load collision URDF {path}: {err}") from err
+    model, resolver = load_urdf_model(path, "collision URDF")
     unknown = [name for name in model.link_map if name not in robot.link_names]
     if unknown:
         raise RobotModelError(
