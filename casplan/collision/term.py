@@ -163,12 +163,7 @@ class CollisionBlock:
                 self.query, links)
             last = j == len(fs) - 2
             found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
-        closest: dict[tuple, Piece] = {}  # one row per pair: its closest piece
-        for piece in found:
-            key = _pair_key(piece)[:-1]
-            if key not in closest or piece.distance < closest[key].distance:
-                closest[key] = piece
-        return _keep(list(closest.values()), s.count)
+        return _keep(found, s.count)
 
     def _poses(self, T: np.ndarray, step: int) -> dict[str, np.ndarray]:
         return {link: T[step, i] for i, link in enumerate(self.jacobians.links)}
