@@ -31,6 +31,7 @@ from pydantic import ValidationError
 from casplan.errors import CasplanError, SpecError, did_you_mean
 from casplan.spec import models
 from casplan.spec.errors import spec_error_from
+from casplan.sym import pose_matrix
 
 SCENE_FORMAT = "casplan-scene-v1"
 OBSTACLE_TYPES = ("box", "sphere", "cylinder", "capsule", "mesh")
@@ -45,28 +46,6 @@ _NEEDED = {
 
 SceneListener = Callable[[str, "Obstacle"], None]
 """``listener(event, obstacle)`` with event ``"add"``, ``"remove"`` or ``"pose"``."""
-
-
-def pose_matrix(xyz: Any, wxyz: Any) -> np.ndarray:
-    """The 4x4 transform of a position [m] and a (w, x, y, z) quaternion (normalised here).
-
-    Raises:
-        ValueError: For a zero quaternion or wrong lengths.
-    """
-    t = np.asarray(xyz, dtype=float).reshape(3)
-    q = np.asarray(wxyz, dtype=float).reshape(4)
-    norm = float(np.linalg.norm(q))
-    if not norm > 1e-12:
-        raise ValueError(f"quaternion {list(q)} has zero norm")
-    w, x, y, z = q / norm
-    T = np.eye(4)
-    T[:3, :3] = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-    T[:3, 3] = t
-    return T
 
 
 def check_transform(T: Any, what: str) -> np.ndarray:

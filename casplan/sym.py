@@ -13,8 +13,16 @@ import numpy as np
 
 
 def quat_to_matrix(wxyz: Sequence[float]) -> np.ndarray:
-    """Rotation matrix (3, 3) of a quaternion (w, x, y, z); it is normalized first."""
-    w, x, y, z = np.asarray(wxyz, dtype=float) / np.linalg.norm(wxyz)
+    """Rotation matrix (3, 3) of a quaternion (w, x, y, z); it is normalized first.
+
+    Raises:
+        ValueError: For a zero quaternion or a wrong length.
+    """
+    q = np.asarray(wxyz, dtype=float).reshape(4)
+    norm = float(np.linalg.norm(q))
+    if not norm > 1e-12:
+        raise ValueError(f"quaternion {list(q)} has zero norm")
+    w, x, y, z = q / norm
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -28,7 +36,7 @@ def pose_matrix(xyz: Sequence[float], wxyz: Sequence[float]) -> np.ndarray:
     """Homogeneous transform (4, 4) from a position [m] and a quaternion (w, x, y, z)."""
     T = np.eye(4)
     T[:3, :3] = quat_to_matrix(wxyz)
-    T[:3, 3] = xyz
+    T[:3, 3] = np.asarray(xyz, dtype=float).reshape(3)
     return T
 
 
