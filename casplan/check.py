@@ -61,13 +61,10 @@ def collision_world(problem) -> CollisionWorld:
 def _poser(problem, world: CollisionWorld) -> LinkJacobians:
     key = "safety_poser"
     if key not in problem.shared:
+        from casplan.collision.builder import moving_link_jacobians
+
         kin = problem.robot.kinematics(list(problem.dofs))
-        moving = [link for link in kin.moving_links() if link in world.links]
-        static = [link for link in world.links if link not in set(moving)]
-        p = kin.parameter_values()
-        world.set_link_poses({k: kin.link_transform_numeric(k, np.zeros(kin.n_dof), p)
-                              for k in static})
-        problem.shared[key] = (LinkJacobians(kin, moving, 1), p)
+        problem.shared[key] = moving_link_jacobians(kin, world, 1)
     return problem.shared[key]
 
 

@@ -236,7 +236,7 @@ def _check_start(start, lower, upper, dofs, start_fixed: bool) -> list[str]:
 def _check_start_collision(shared: dict, start: np.ndarray) -> list[str]:
     """Warn (by link names and depth) when the start state is already in collision."""
     world, jac = shared["collision_world"], shared["collision_jacobians"]
-    T = jac.poses(start[None, :], shared["collision_params"])[0]
+    T = jac.poses_many(start[None, :], shared["collision_params"])[0]
     contact = world.first_collision({link: T[k] for k, link in enumerate(jac.links)})
     if contact is None:
         return []

@@ -164,12 +164,8 @@ def solve(problem, solver: str | None = None, qp: str | None = None,
     escalate = problem.spec.raw.solver.collision_escalation if escalate is None else escalate
     t0 = time.perf_counter()
     for label, start in _starts(problem, x_init, waypoints):
-        if time_limit is not None:
-            left = time_limit - (time.perf_counter() - t0)
-            if left <= 0 and result is not None:
-                break
-            if sqp is not None:
-                sqp.params = dataclasses.replace(sqp.params, max_time=max(left, 0.0))
+        if not _time_left(time_limit, t0, sqp) and result is not None:
+            break
         result = _attempt(problem, run, label, start, check)
         attempts.append(result.attempt_summary())
         if check and not result.success and result.safe is False:

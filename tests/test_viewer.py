@@ -256,16 +256,22 @@ def test_browser_renders_the_scene(viewer, tmp_path):
 # ----------------------------------------------------------------------------- interactive
 
 
+def _solve_in_thread(problem, session) -> tuple[threading.Thread, dict]:
+    """Start casplan.solve(problem, callback=session) in a thread; its result lands in out["r"]."""
+    out: dict = {}
+    solver = threading.Thread(
+        target=lambda: out.setdefault("r", casplan.solve(problem, callback=session)))
+    solver.start()
+    return solver, out
+
+
 @needs_viser
 def test_interactive_step_then_continue_through_the_gui(table):
     from casplan.viewer import interactive_callback
 
     problem, _ = table
     session = interactive_callback(problem, port=0, out=None)
-    out: dict = {}
-    solver = threading.Thread(target=lambda: out.setdefault("r", casplan.solve(problem,
-                                                                                callback=session)))
-    solver.start()
+    solver, out = _solve_in_thread(problem, session)
     try:
         _wait(lambda: session.paused)
         assert session.pauses == 1 and "paused" in session.status_text.content
@@ -306,10 +312,7 @@ def test_closing_the_browser_never_stops_a_solve(table):
 
     problem, _ = table
     session = interactive_callback(problem, port=0, out=None)
-    out: dict = {}
-    solver = threading.Thread(target=lambda: out.setdefault("r", casplan.solve(problem,
-                                                                                callback=session)))
-    solver.start()
+    solver, out = _solve_in_thread(problem, session)
     try:
         _wait(lambda: session.paused)
         with Chromium(640, 400) as browser:

@@ -23,17 +23,25 @@ def shared_world(ctx: BuildContext) -> CollisionWorld:
     return ctx.shared["collision_world"]
 
 
+def moving_link_jacobians(kin, world: CollisionWorld, n_steps: int
+                          ) -> tuple[LinkJacobians, np.ndarray]:
+    """FK of the world's links that move with the group, and the parameters it uses.
+
+    The links that do not move get their (constant) poses set in the world once, here.
+    """
+    moving = [link for link in kin.moving_links() if link in world.links]
+    static = [link for link in world.links if link not in set(moving)]
+    p = kin.parameter_values()
+    q0 = np.zeros(kin.n_dof)
+    world.set_link_poses({k: kin.link_transform_numeric(k, q0, p) for k in static})
+    return LinkJacobians(kin, moving, n_steps), p
+
+
 def shared_jacobians(ctx: BuildContext, world: CollisionWorld) -> LinkJacobians:
-    """Poses and derivatives of the moving collision links; static link poses set once."""
+    """Poses and derivatives of the moving collision links, built once per problem."""
     if "collision_jacobians" not in ctx.shared:
-        kin = ctx.kinematics
-        moving = [link for link in kin.moving_links() if link in world.links]
-        static = [link for link in world.links if link not in set(moving)]
-        p = kin.parameter_values()
-        q0 = np.zeros(kin.n_dof)
-        world.set_link_poses({k: kin.link_transform_numeric(k, q0, p) for k in static})
-        ctx.shared["collision_jacobians"] = LinkJacobians(kin, moving, ctx.n_steps)
-        ctx.shared["collision_params"] = p
+        jac, p = moving_link_jacobians(ctx.kinematics, world, ctx.n_steps)
+        ctx.shared["collision_jacobians"], ctx.shared["collision_params"] = jac, p
     return ctx.shared["collision_jacobians"]
 
 

@@ -45,48 +45,22 @@ class LinkJacobians:
         """Poses and derivatives at every waypoint.
 
         Args:
-            X: (n_steps, n_dof) waypoints.
+            X: (n, n_dof) waypoints (n = n_steps uses the prebuilt map, any n works).
             p: Parameter values of the kinematics.
 
         Returns:
-            T: (n_steps, n_links, 4, 4) world poses.
-            dT: (n_steps, n_links, 3, 4, n_dof) derivatives of T[:3, :] with respect to q.
+            T: (n, n_links, 4, 4) world poses.
+            dT: (n, n_links, 3, 4, n_dof) derivatives of T[:3, :] with respect to q.
         """
-        n_steps, k = X.shape[0], len(self.links)
-        if n_steps == self.n_steps:
-            P = np.repeat(np.asarray(p, float).reshape(-1, 1), n_steps, axis=1)
-            flat, jac = self._mapped(X.T, P)
-        else:
-            return self._evaluate_loop(X, p)
-        top = np.asarray(flat).reshape(k, 4, 3, n_steps)  # row k*12 + c*3 + r (column-major vec)
-        T = np.zeros((n_steps, k, 4, 4))
-        T[:, :, :3, :] = np.transpose(top, (3, 0, 2, 1))
-        T[:, :, 3, 3] = 1.0
-        J = np.asarray(jac).reshape(k, 4, 3, n_steps, self.n_dof)
-        dT = np.transpose(J, (3, 0, 2, 1, 4))
-        return T, dT
-
-    def _evaluate_loop(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        parts = [self._single(x, p) for x in X]
-        k = len(self.links)
-        T = np.zeros((len(X), k, 4, 4))
-        dT = np.zeros((len(X), k, 3, 4, self.n_dof))
-        for t, (flat, jac) in enumerate(parts):
-            T[t, :, :3, :] = np.transpose(np.asarray(flat).reshape(k, 4, 3), (0, 2, 1))
-            T[t, :, 3, 3] = 1.0
-            dT[t] = np.transpose(
-                np.asarray(jac).reshape(k, 4, 3, self.n_dof), (0, 2, 1, 3))
-        return T, dT
+        return self.evaluate_many(X, p)
 
     def evaluate_many(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Like :meth:`evaluate` for any number of waypoints (one mapped call per size)."""
         n = X.shape[0]
-        if n == self.n_steps:
-            return self.evaluate(X, p)
         if n == 0:
             k = len(self.links)
             return np.zeros((0, k, 4, 4)), np.zeros((0, k, 3, 4, self.n_dof))
-        mapped = self._jac_maps.get(n)
+        mapped = self._mapped if n == self.n_steps else self._jac_maps.get(n)
         if mapped is None:
             mapped = self._single.map(n)
             if len(self._jac_maps) < 64:
@@ -102,10 +76,6 @@ class LinkJacobians:
         T[:, :, 3, 3] = 1.0
         J = np.asarray(jac).reshape(k, 4, 3, n, self.n_dof)
         return T, np.transpose(J, (3, 0, 2, 1, 4))
-
-    def poses(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """(n, n_links, 4, 4) world poses only."""
-        return self.poses_many(X, p)
 
     def poses_many(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(n, n_links, 4, 4) world poses of any number of waypoints (no derivatives), one call."""

@@ -111,7 +111,6 @@ class CollisionBlock:
             f"t={s.step}{'' if s.kind != 'swept' else f'-{s.step1}'} {s.kind} {k}"
             for s in slots for k in range(s.count))
         self.jac_rows, self.jac_cols = self._pattern()
-        self.moving = set(jacobians.links)
         self.last_contacts: list[list] = [[] for _ in slots]
 
     def _pattern(self) -> tuple[np.ndarray, np.ndarray]:
