@@ -1,5 +1,9 @@
 """Assembling a problem's rows while its terms are built: named groups, smooth residual groups,
-hard linear rows, the collision blocks' deferred construction, bounds and fixed waypoints."""
+hard linear rows, blocks computed outside the graph, bounds and fixed waypoints.
+
+:class:`RowsBuilder` is the one place rows are appended — spec terms and Python terms alike
+(through :class:`casplan.builder.ProblemBuilder`).
+"""
 
 from __future__ import annotations
 
@@ -10,17 +14,24 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from casplan.blocks import RowGroup, is_affine, linear_rows
+from casplan.blocks import RowBlock, RowGroup, is_affine, linear_rows
 from casplan.errors import SpecError
 from casplan.spec import ProblemSpec, TermSpec
 from casplan.spec.expand import expand_params
 from casplan.sqp.model import RowKind
-from casplan.terms import BuildContext, Residual, lookup
+from casplan.terms import BuildContext, ExternalTerm, Residual, TermOutput, lookup
 
 
 @dataclass(frozen=True)
 class TermInfo:
-    """A named group of rows: a spec term or a part the compiler adds."""
+    """A named group of rows: a spec term or a part the builder adds.
+
+    Attributes:
+        name: Its name in results (unique in a problem).
+        path: Where it came from: a spec path (``costs[1]``) or ``python:<file>:<line>``.
+        role: ``cost`` or ``constraint``.
+        type: The spec type, ``python`` / ``casadi`` for Python terms, ``dofs_fixed``.
+    """
 
     name: str
     path: str
@@ -37,7 +48,18 @@ class LinearGroup:
     kinds: np.ndarray
 
 
+@dataclass(frozen=True)
+class LinearRows:
+    """Hard linear constraints l ≤ A x ≤ u, kept exactly in every QP, by term."""
+
+    A: sp.csc_matrix
+    l: np.ndarray
+    u: np.ndarray
+    groups: tuple[LinearGroup, ...]
+
+
 def term_kind(role: str, sense: str, penalty: str) -> RowKind:
+    """The RowKind of a residual: constraint sense, or the cost's penalty (ineq → hinge)."""
     if role == "constraint":
         return RowKind.EQ if sense == "eq" else RowKind.INEQ
     if sense == "ineq":
@@ -46,6 +68,7 @@ def term_kind(role: str, sense: str, penalty: str) -> RowKind:
 
 
 def unique_names(terms: tuple[TermSpec, ...]) -> list[str]:
+    """Names of spec terms, with the spec path appended to names that occur twice."""
     seen: dict[str, int] = {}
     for t in terms:
         seen[t.name] = seen.get(t.name, 0) + 1
@@ -53,60 +76,92 @@ def unique_names(terms: tuple[TermSpec, ...]) -> list[str]:
 
 
 class RowsBuilder:
-    """Collects row groups (smooth) and linear rows while terms are built."""
+    """Collects named groups, smooth row groups, hard linear rows and row blocks.
 
-    def __init__(self, x: ca.SX, p: ca.SX, p_value: np.ndarray) -> None:
-        self.x, self.p, self.p_value = x, p, p_value
+    Args:
+        x: The trajectory symbol.
+        p: The parameter symbol [robot parameters; term parameters].
+        p_value: Its default values.
+        n_robot_p: How many of p's entries are robot parameters (the rest are term parameters:
+            a constraint that depends on them stays a smooth row, so a solve can change them).
+    """
+
+    def __init__(self, x: ca.SX, p: ca.SX, p_value: np.ndarray, n_robot_p: int) -> None:
+        self.x, self.p, self.p_value = x, p, np.asarray(p_value, float)
+        self._term_p = p[n_robot_p:]
         self.terms: list[TermInfo] = []
         self.parts: list[RowGroup] = []
-        self.lin_A: list[sp.csr_matrix] = []
-        self.lin_l: list[np.ndarray] = []
-        self.lin_u: list[np.ndarray] = []
-        self.lin_groups: list[LinearGroup] = []
-        self.n_lin = 0
-        self.pending: list[tuple[int, RowKind, object]] = []
+        self.blocks: list[RowBlock] = []
+        self.external: list[tuple[int, RowKind, ExternalTerm]] = []
+        self._lin_A: list[sp.csr_matrix] = []
+        self._lin_l: list[np.ndarray] = []
+        self._lin_u: list[np.ndarray] = []
+        self._lin_groups: list[LinearGroup] = []
+        self._n_lin = 0
 
-    def add(self, info: TermInfo, residuals: list, penalty: str) -> None:
-        group = len(self.terms)
+    def add_group(self, info: TermInfo) -> int:
+        """Register a named group; returns its id."""
         self.terms.append(info)
-        for res in residuals:
-            if hasattr(res, "make_block"):  # rows computed outside the graph (collision)
-                self.pending.append((group, term_kind(info.role, "ineq", penalty), res))
-                continue
-            kind = term_kind(info.role, res.sense, penalty)
-            if info.role == "constraint" and is_affine(res.expr, self.x):
-                self._add_linear(group, kind, res)
+        return len(self.terms) - 1
+
+    def add_term(self, info: TermInfo, outputs: list[TermOutput], penalty: str) -> int:
+        """A term's builder outputs: smooth residuals (linear rows when an affine constraint)
+        and external terms (their blocks are made by :meth:`external_blocks`)."""
+        group = self.add_group(info)
+        for out in outputs:
+            if isinstance(out, Residual):
+                self.add_residual(group, term_kind(info.role, out.sense, penalty), out.expr,
+                                  out.weights, out.labels)
             else:
-                self.parts.append(RowGroup(group, kind, res.expr, res.weights, res.labels))
+                self.external.append((group, term_kind(info.role, "ineq", penalty), out))
+        return group
 
-    def _add_linear(self, group: int, kind: RowKind, res: Residual) -> None:
-        A, b = linear_rows(self.x, self.p, res.expr, self.p_value)
-        m = A.shape[0]
-        self.lin_A.append(sp.csr_matrix(A))
-        self.lin_l.append(-b if kind == RowKind.EQ else np.full(m, -np.inf))
-        self.lin_u.append(-b)
-        self.lin_groups.append(
-            LinearGroup(group, slice(self.n_lin, self.n_lin + m), np.full(m, kind))
+    def add_residual(self, group: int, kind: RowKind, expr: ca.SX, weights: np.ndarray,
+                     labels: tuple[str, ...]) -> None:
+        """Smooth rows of a group; a constraint affine in x (and free of term parameters)
+        becomes hard linear rows."""
+        constraint = kind in (RowKind.EQ, RowKind.INEQ)
+        if constraint and is_affine(expr, self.x) and not ca.depends_on(expr, self._term_p):
+            self._add_linear(group, kind, expr)
+        else:
+            self.parts.append(RowGroup(group, kind, expr, np.asarray(weights, float), labels))
+
+    def add_block(self, block: RowBlock) -> None:
+        """A block of rows computed outside the graph (its groups already added)."""
+        self.blocks.append(block)
+
+    def _add_linear(self, group: int, kind: RowKind, expr: ca.SX) -> None:
+        A, b = linear_rows(self.x, self.p, expr, self.p_value)
+        m = int(expr.shape[0])
+        self._lin_A.append(sp.csr_matrix(A))
+        self._lin_l.append(-b if kind == RowKind.EQ else np.full(m, -np.inf))
+        self._lin_u.append(-b)
+        self._lin_groups.append(
+            LinearGroup(group, slice(self._n_lin, self._n_lin + m), np.full(m, kind))
         )
-        self.n_lin += m
+        self._n_lin += m
 
-    def linear(self, n: int):
-        if not self.lin_A:
-            return sp.csc_matrix((0, n)), np.zeros(0), np.zeros(0)
-        return (
-            sp.vstack(self.lin_A, format="csc"),
-            np.concatenate(self.lin_l),
-            np.concatenate(self.lin_u),
-        )
+    def linear(self, n: int) -> LinearRows:
+        """The hard linear rows collected so far."""
+        if not self._lin_A:
+            return LinearRows(sp.csc_matrix((0, n)), np.zeros(0), np.zeros(0), ())
+        return LinearRows(sp.vstack(self._lin_A, format="csc"), np.concatenate(self._lin_l),
+                          np.concatenate(self._lin_u), tuple(self._lin_groups))
+
+    def external_blocks(self, fixed: frozenset[int]) -> list[RowBlock]:
+        """The blocks of the external terms, now that the fixed waypoints are known."""
+        return [ext.make_block(group, kind, fixed) for group, kind, ext in self.external]
 
 
-def build_term(term: TermSpec, ctx: BuildContext, manip: str) -> list[Residual]:
+def build_term(term: TermSpec, ctx: BuildContext, manip: str) -> list[TermOutput]:
+    """A spec term's builder outputs, its parameters expanded to the robot."""
     expanded = expand_params(term.params, f"{term.path}.params", ctx.n_dof, manip, ctx.n_steps)
     term_type = lookup(term.type, term.role, term.path)  # type: ignore[arg-type]
     return term_type.build(SimpleNamespace(**expanded), ctx)
 
 
-def dofs_fixed_residual(spec: ProblemSpec, ctx: BuildContext) -> list[Residual]:
+def dofs_fixed_residual(spec: ProblemSpec, ctx: BuildContext) -> list[TermOutput]:
+    """``basic_info.dofs_fixed``: x[t, j] − x[0, j] = 0 for t ≥ 1."""
     cols = spec.raw.basic_info.dofs_fixed
     for k, j in enumerate(cols):
         if not 0 <= j < ctx.n_dof:
@@ -121,19 +176,22 @@ def dofs_fixed_residual(spec: ProblemSpec, ctx: BuildContext) -> list[Residual]:
     return [Residual(ca.vertcat(*rows), np.ones(len(rows)), "eq", labels)]
 
 
-def fixed_steps(lower, upper, A, l, u, n_steps: int, n_dof: int) -> frozenset[int]:
+def fixed_steps(lower: np.ndarray, upper: np.ndarray, linear: LinearRows, n_steps: int,
+                n_dof: int) -> frozenset[int]:
     """Waypoints whose every DOF is pinned: by equal bounds or a one-variable linear equality."""
     pinned = lower == upper
-    A = sp.csr_matrix(A)
+    A = sp.csr_matrix(linear.A)
     single = np.diff(A.indptr) == 1
-    equal = single & (l == u)
+    equal = single & (linear.l == linear.u)
     pinned[A.indices[A.indptr[:-1][equal]]] = True
     per_step = pinned.reshape(n_steps, n_dof).all(axis=1)
     return frozenset(int(t) for t in np.flatnonzero(per_step))
 
 
-def variable_bounds(kin, start, n_steps: int, start_fixed: bool) -> tuple[np.ndarray, np.ndarray]:
-    lower, upper = np.tile(kin.lower, n_steps), np.tile(kin.upper, n_steps)
+def variable_bounds(lower_dof: np.ndarray, upper_dof: np.ndarray, start: np.ndarray,
+                    n_steps: int, start_fixed: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of every variable: joint limits, the start pinned when fixed."""
+    lower, upper = np.tile(lower_dof, n_steps), np.tile(upper_dof, n_steps)
     if start_fixed:
         n = start.size
         lower[:n] = upper[:n] = start

@@ -1,18 +1,85 @@
-"""Residual row blocks: the compiled CasADi block of all smooth terms.
+"""Residual row blocks: the interface every block implements, and the compiled CasADi block.
 
 A block has a fixed number of rows, each with a kind, a weight and a group, and a Jacobian whose
-structural pattern never changes. The problem stacks its blocks; collision and user-function
-blocks (fixed-size slots) join the same list.
+structural pattern never changes. A problem stacks its blocks (the smooth CasADi block first,
+then collision and Python-function blocks); the SQP sees the stack as one.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
+from typing import Protocol, runtime_checkable
 
 import casadi as ca
 import numpy as np
 
 from casplan.sqp.model import RowKind
+
+
+class BlockSource(str, Enum):
+    """Where a block's rows come from: what a back end may do with them."""
+
+    SMOOTH = "smooth"
+    """Compiled CasADi expressions (exact Jacobians and Hessians)."""
+    COLLISION = "collision"
+    """Signed distances from FCL, linearized at each point."""
+    PYTHON = "python"
+    """Numeric Python functions (differentiated by the user or by central differences)."""
+    MODEL = "model"
+    """Rows that shape the SQP's convex model only (a scalar cost's clipped curvature): their
+    value is always 0; a back end with exact Hessians ignores them."""
+
+
+@dataclass(frozen=True, eq=False)
+class EvalOptions:
+    """Per-solve settings of an evaluation; never stored on the problem.
+
+    Attributes:
+        parameters: Values of the problem's term parameters (None: their defaults), see
+            :mod:`casplan.parameters`.
+        max_sweep_step: Largest joint step of a swept collision piece [rad or m]; overrides
+            every collision term's ``max_sweep_step`` when smaller (None: the terms' own).
+        sweep_reference: (n_steps, n_dof) trajectory on which swept segments count their
+            pieces (None: the point evaluated); a solve fixes it to its initial trajectory so
+            that the rows are one smooth function of x during the solve.
+    """
+
+    parameters: np.ndarray | None = None
+    max_sweep_step: float | None = None
+    sweep_reference: np.ndarray | None = None
+
+
+DEFAULT_OPTIONS = EvalOptions()
+
+
+@runtime_checkable
+class RowBlock(Protocol):
+    """Rows of residuals r(x) with a fixed Jacobian pattern.
+
+    Attributes:
+        source: Where the rows come from (see :class:`BlockSource`).
+        n_rows: Number of rows m.
+        kinds: (m,) :class:`~casplan.sqp.RowKind` of each row.
+        weights: (m,) non-negative coefficients.
+        groups: (m,) index of each row's term.
+        labels: One label per row (``t=3 x``).
+        jac_rows, jac_cols: Row and column of every structural Jacobian entry (fixed).
+    """
+
+    source: BlockSource
+    n_rows: int
+    kinds: np.ndarray
+    weights: np.ndarray
+    groups: np.ndarray
+    labels: tuple[str, ...]
+    jac_rows: np.ndarray
+    jac_cols: np.ndarray
+
+    def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals (m,) and Jacobian values aligned with (jac_rows, jac_cols) at x."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -29,15 +96,23 @@ class RowGroup:
 class CasadiBlock:
     """All smooth residuals as one CasADi Function F(x, p) → (r, nonzeros of ∂r/∂x).
 
+    The parameter vector is p = [robot parameters; term parameters]: the robot's joints outside
+    the group (fixed for the problem) and the term parameters (per solve, see
+    :class:`EvalOptions`).
+
     Args:
         x: The trajectory symbol (n, 1).
-        p: The parameter symbol.
+        p: The parameter symbol [robot; term].
         parts: The row groups, stacked in order.
-        p_value: Numeric parameter values used at evaluation.
+        robot_p: Values of the robot parameters.
+        term_p: Default values of the term parameters.
     """
 
-    def __init__(self, x: ca.SX, p: ca.SX, parts: list[RowGroup], p_value: np.ndarray) -> None:
-        self.parts = parts
+    source = BlockSource.SMOOTH
+
+    def __init__(self, x: ca.SX, p: ca.SX, parts: list[RowGroup], robot_p: np.ndarray,
+                 term_p: np.ndarray | None = None) -> None:
+        self.parts = tuple(parts)
         exprs = [g.expr for g in parts]
         r = ca.vertcat(*exprs) if exprs else ca.SX(0, 1)
         J = ca.jacobian(r, x) if exprs else ca.SX(0, x.shape[0])
@@ -50,15 +125,25 @@ class CasadiBlock:
         self.weights = np.concatenate([g.weights for g in parts] or [[]])
         self.groups = np.concatenate([np.full(g.expr.shape[0], g.group) for g in parts] or [[]])
         self.labels = tuple(lab for g in parts for lab in g.labels)
-        self.p_value = np.asarray(p_value, dtype=float)
+        self.robot_p = np.asarray(robot_p, dtype=float)
+        term = np.zeros(0) if term_p is None else np.asarray(term_p, dtype=float)
+        self.p_value = np.concatenate([self.robot_p, term])
 
-    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def parameters(self, options: EvalOptions) -> np.ndarray:
+        """The parameter vector p of an evaluation."""
+        if options.parameters is None:
+            return self.p_value
+        return np.concatenate([self.robot_p, options.parameters])
+
+    def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """Residuals (n_rows,) and Jacobian nonzeros aligned with (jac_rows, jac_cols)."""
-        r, jnz = self.function(x, self.p_value)
+        r, jnz = self.function(x, self.parameters(options))
         return np.asarray(r).ravel(), np.asarray(jnz).ravel()
 
 
-def linear_rows(x: ca.SX, p: ca.SX, expr: ca.SX, p_value: np.ndarray):
+def linear_rows(x: ca.SX, p: ca.SX, expr: ca.SX, p_value: np.ndarray
+                ) -> tuple[object, np.ndarray]:
     """(A, b) of an affine expression r(x) = A x + b, evaluated at the parameters."""
     J = ca.jacobian(expr, x)
     f = ca.Function("affine", [x, p], [J, expr])
@@ -72,39 +157,32 @@ def is_affine(expr: ca.SX, x: ca.SX) -> bool:
 
 
 class BlockStack:
-    """Several row blocks seen as one: rows and Jacobian entries concatenated in block order.
+    """Several row blocks seen as one: rows and Jacobian entries concatenated in block order."""
 
-    Every block has ``n_rows``, ``kinds``, ``weights``, ``groups``, ``labels``, ``jac_rows``,
-    ``jac_cols`` (fixed for its life) and ``evaluate(x) -> (values, jac_values)``.
-    """
-
-    def __init__(self, blocks: list) -> None:
-        self.blocks = list(blocks)
+    def __init__(self, blocks: tuple[RowBlock, ...] | list[RowBlock]) -> None:
+        self.blocks: tuple[RowBlock, ...] = tuple(blocks)
         offsets = np.cumsum([0] + [b.n_rows for b in self.blocks])
         self.n_rows = int(offsets[-1])
         self.row_offsets = offsets[:-1]
-
-        def cat(name: str, dtype) -> np.ndarray:
-            parts = [np.asarray(getattr(b, name), dtype=dtype) for b in self.blocks]
-            return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
-
-        self.kinds, self.weights, self.groups = (
-            cat("kinds", np.int64),
-            cat("weights", float),
-            cat("groups", np.int64),
-        )
+        self.kinds = _cat([b.kinds for b in self.blocks], np.int64)
+        self.weights = _cat([b.weights for b in self.blocks], float)
+        self.groups = _cat([b.groups for b in self.blocks], np.int64)
         self.labels = tuple(lab for b in self.blocks for lab in b.labels)
-        self.jac_rows = np.concatenate(
-            [b.jac_rows + off for b, off in zip(self.blocks, self.row_offsets, strict=True)]
-            or [np.zeros(0, dtype=np.int64)]
-        )
-        self.jac_cols = cat("jac_cols", np.int64)
+        self.jac_rows = _cat([b.jac_rows + off for b, off in zip(self.blocks, self.row_offsets,
+                                                                strict=True)], np.int64)
+        self.jac_cols = _cat([b.jac_cols for b in self.blocks], np.int64)
 
-    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """Values and Jacobian entries of every block, concatenated."""
         if len(self.blocks) == 1:
-            return self.blocks[0].evaluate(x)
-        out = [b.evaluate(x) for b in self.blocks]
+            return self.blocks[0].evaluate(x, options)
+        out = [b.evaluate(x, options) for b in self.blocks]
         if not out:
             return np.zeros(0), np.zeros(0)
         return np.concatenate([v for v, _ in out]), np.concatenate([j for _, j in out])
+
+
+def _cat(parts: list[np.ndarray], dtype: type) -> np.ndarray:
+    arrays = [np.asarray(p, dtype=dtype) for p in parts]
+    return np.concatenate(arrays) if arrays else np.zeros(0, dtype=dtype)

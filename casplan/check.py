@@ -3,19 +3,28 @@
 Waypoints are interpolated linearly in joint space, finely enough that between two samples no
 joint moves more than ``max_joint_step`` [rad or m] and no point of a link's collision shapes
 more than ``max_point_step`` [m]; every sample is checked against the obstacles and for
-self-collision (the ACM's pairs excepted). This is the check that decides success, independent
-of the optimizer's own linearized view (which only sees waypoints and swept hulls).
+self-collision (the ACM's pairs excepted), and every waypoint against the joint limits (a fixed
+start outside them excepted: it is the user's, and warned about when the problem is built). This
+is the check that decides success, independent of the optimizer's own linearized view (which
+only sees waypoints and swept hulls).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from casplan.collision.kinematics import LinkJacobians
 from casplan.collision.world import CollisionWorld
+
+if TYPE_CHECKING:
+    from casplan.problem import Problem
+
+LIMIT_TOLERANCE = 1e-6
+"""A waypoint beyond a joint limit by more than this is unsafe [rad or m]."""
 
 
 @dataclass(frozen=True)
@@ -29,17 +38,28 @@ class SafetyReport:
             the segment t → t+1), ``fraction`` along it, ``link``, ``other``, ``depth`` [m].
         min_clearance: The smallest distance seen within ``clearance_query`` [m] (None when
             nothing came that close); negative when in collision.
+        joint_limit: The first waypoint beyond a joint limit, or None: ``step``, ``joint``,
+            ``value``, ``limit``, ``excess`` [rad or m].
     """
 
     safe: bool
     samples: int
     first_collision: dict | None
     min_clearance: float | None
+    joint_limit: dict | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, data: dict) -> SafetyReport:
+        return cls(**data)
+
     def describe(self) -> str:
+        if self.joint_limit is not None:
+            j = self.joint_limit
+            return (f"beyond a joint limit at waypoint {j['step']}: {j['joint']} = "
+                    f"{j['value']:.4g}, limit {j['limit']:.4g} (by {j['excess']:.3g})")
         if self.safe:
             clear = "n/a" if self.min_clearance is None else f"{self.min_clearance * 1e3:.1f} mm"
             return f"safe ({self.samples} samples, min clearance {clear})"
@@ -48,24 +68,29 @@ class SafetyReport:
                 f"{c['other']}, depth {c['depth'] * 1e3:.1f} mm")
 
 
-def collision_world(problem) -> CollisionWorld:
-    """The problem's collision world (built on first use when it has no collision term)."""
-    world = problem.shared.get("collision_world")
-    if world is None:
-        options = problem.shared.get("collision_options", {})
-        world = CollisionWorld(problem.robot, problem.scene, **options)
-        problem.shared["collision_world"] = world
-    return world
+def collision_world(problem: Problem) -> CollisionWorld:
+    """The problem's collision world (built on first use)."""
+    return problem.collision.world
 
 
-def _poser(problem, world: CollisionWorld) -> LinkJacobians:
-    key = "safety_poser"
-    if key not in problem.shared:
-        from casplan.collision.builder import moving_link_jacobians
+def joint_limit_violation(trajectory: np.ndarray, problem: Problem) -> dict | None:
+    """The first waypoint beyond a joint limit by more than :data:`LIMIT_TOLERANCE`, or None.
 
-        kin = problem.robot.kinematics(list(problem.dofs))
-        problem.shared[key] = moving_link_jacobians(kin, world, 1)
-    return problem.shared[key]
+    A fixed start outside a limit is the user's (the robot is there): the limit is widened to
+    the start's value, so staying there or moving back inside is allowed, going further is not.
+    """
+    lower, upper = problem.kinematics.lower, problem.kinematics.upper
+    if problem.spec.raw.basic_info.start_fixed:
+        lower, upper = np.minimum(lower, problem.start), np.maximum(upper, problem.start)
+    for t in range(len(trajectory)):
+        q = trajectory[t]
+        excess = np.maximum(lower - q, q - upper)
+        j = int(np.argmax(excess))
+        if excess[j] > LIMIT_TOLERANCE:
+            limit = lower[j] if q[j] < lower[j] else upper[j]
+            return {"step": t, "joint": problem.dofs[j], "value": float(q[j]),
+                    "limit": float(limit), "excess": float(excess[j])}
+    return None
 
 
 def _box_corners(points: np.ndarray, inflate: float) -> np.ndarray:
@@ -124,7 +149,7 @@ def _segment_samples(q0, q1, poser, p, verts, max_joint_step, max_point_step):
         n = math.ceil(n * worst / max_point_step * 1.05)
 
 
-def trajectory_is_safe(trajectory, problem, max_joint_step: float = 0.01,
+def trajectory_is_safe(trajectory: np.ndarray, problem: Problem, max_joint_step: float = 0.01,
                        max_point_step: float = 0.01, clearance_query: float = 0.05
                        ) -> SafetyReport:
     """Check a trajectory densely for collisions (obstacles and self).
@@ -136,11 +161,14 @@ def trajectory_is_safe(trajectory, problem, max_joint_step: float = 0.01,
         max_point_step: Largest displacement of a collision-shape point between samples [m].
         clearance_query: Distances up to this are measured for ``min_clearance`` [m].
     """
-    world = collision_world(problem)
-    poser, p = _poser(problem, world)
+    context = problem.collision
+    world, poser, p = context.world, context.poser, context.params
     links = poser.links
     verts = _vertices(world, links)
     traj = np.asarray(trajectory, float).reshape(-1, len(problem.dofs))
+    beyond = joint_limit_violation(traj, problem)
+    if beyond is not None:
+        return SafetyReport(False, 0, None, None, beyond)
     samples, min_clear = 0, math.inf
     segments = max(len(traj) - 1, 1)
     for t in range(segments):

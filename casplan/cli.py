@@ -1,7 +1,8 @@
-"""The ``casplan`` command: ``solve``, ``check``, ``schema``, ``bench``, ``view`` and ``render``.
+"""The casplan command: solve, check, schema, bench, view and render.
 
-Exit status: 0 success, 1 bad input (a one-line message, no traceback), 3 a solve that did not
-converge (its result is still printed and written).
+Exit status: 0 success (constraints hold and, with a scene or a collision term, the motion is
+proved collision-free); 1 bad input (a one-line message, no traceback); 3 a solve or check that
+did not succeed (its result is still printed and written); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -14,16 +15,22 @@ from collections.abc import Sequence
 
 from casplan.errors import CasplanError
 
-EXIT_INPUT, EXIT_NOT_CONVERGED = 1, 3
+EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 1, 3, 130
+EPILOG = """exit status: 0 success; 1 bad input; 3 the solve (or check) did not succeed: a
+constraint is violated or the motion is not proved collision-free (the result is still printed
+and written); 130 interrupted."""
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="casplan", description=__doc__.splitlines()[0])
+    from casplan.qp import BACKENDS
+
+    parser = argparse.ArgumentParser(prog="casplan", description=__doc__.splitlines()[0],
+                                     epilog=EPILOG)
     sub = parser.add_subparsers(dest="command", required=True)
-    solve = sub.add_parser("solve", help="solve a spec and print a summary")
+    solve = sub.add_parser("solve", help="solve a spec and print a summary", epilog=EPILOG)
     solve.add_argument("spec", help="a .yaml or .json spec file")
     solve.add_argument("--out", help="write the result as JSON to this file")
-    solve.add_argument("--qp", choices=["osqp", "clarabel", "auto"], help="QP backend of the SQP")
+    solve.add_argument("--qp", choices=[*BACKENDS, "auto"], help="QP backend of the SQP")
     solve.add_argument("--solver", choices=["sqp", "ipopt"],
                        help="optimizer (default: the spec's solver.type); ipopt options come "
                             "from the spec's solver.ipopt")
@@ -46,26 +53,29 @@ def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    from casplan.problem import compile as compile_problem
+    from casplan.compiler import compile as compile_problem
     from casplan.solve import solve
     from casplan.viewer.cli import after_solve, solve_callback
 
+    if args.qp is not None and args.solver == "ipopt":
+        print("warning: --qp is ignored with --solver ipopt (the QP backend is the SQP's)",
+              file=sys.stderr)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         problem = compile_problem(args.spec)
         session = solve_callback(args, problem)
         result = solve(problem, solver=args.solver, qp=args.qp, callback=session)
-    _print_warnings(caught)
+    _print_warnings([w for w in caught if str(w.message) not in result.warnings])
     print(result.summary())
     if args.out:
         result.to_json(args.out)
         print(f"result written to {args.out}")
     after_solve(args, problem, result, session)
-    return 0 if result.converged else EXIT_NOT_CONVERGED
+    return 0 if result.success else EXIT_FAILED
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from casplan.problem import compile as compile_problem
+    from casplan.compiler import compile as compile_problem
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -95,7 +105,7 @@ def _check_trajectory(problem, path: str) -> int:
                            f"plans {problem.robot.name} {list(problem.dofs)}")
     report = trajectory_is_safe(result.trajectory, problem)
     print(f"{path}: {report.describe()}")
-    return 0 if report.safe else EXIT_NOT_CONVERGED
+    return 0 if report.safe else EXIT_FAILED
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -123,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -8,10 +8,19 @@ joint limits (continuous joints clipped to [−π, π]) follow the seed when a s
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from casplan.builder import ProblemBuilder
 from casplan.errors import CasplanError, SpecError
+from casplan.solve import solve
+from casplan.status import Status
+
+if TYPE_CHECKING:
+    from casplan.robot import Robot
+    from casplan.scene import Scene
+    from casplan.spec.models import InitInfo
 
 IK_FIELDS = ("link", "xyz", "wxyz", "pos_coeffs", "rot_coeffs")
 
@@ -62,7 +71,7 @@ def _restart_seeds(lower, upper, seed, n: int, rng) -> list[np.ndarray]:
 
 
 def solve_ik(
-    robot,
+    robot: Robot,
     manip: str,
     link: str,
     xyz: Sequence[float],
@@ -73,7 +82,7 @@ def solve_ik(
     restarts: int = 20,
     rng_seed: int = 0,
     path: str = "ik",
-    scene=None,
+    scene: Scene | None = None,
     margin: float = 0.025,
 ) -> np.ndarray:
     """DOF values of ``manip`` that put ``link`` at the pose (xyz [m], wxyz).
@@ -97,9 +106,6 @@ def solve_ik(
     Raises:
         IKFailed: No start reached the pose.
     """
-    from casplan.problem import compile as compile_problem
-    from casplan.solve import solve
-
     dofs = robot.resolve_group(manip)
     saved = robot.joint_values(dofs)
     seed = saved if seed is None else np.asarray(seed, dtype=float)
@@ -110,7 +116,7 @@ def solve_ik(
         spec["costs"].append({"type": "collision", "name": "ik_collision", "params": {
             "coeffs": [20], "dist_pen": [margin], "continuous": False}})
     try:
-        problem = compile_problem(spec, robot, scene)
+        problem = ProblemBuilder(spec, robot, scene).build()
     except SpecError as err:
         field = err.path.rsplit(".", 1)[-1]
         where = f"{path}.{field}" if field in IK_FIELDS else path
@@ -119,9 +125,18 @@ def solve_ik(
         robot.set_joint_values(saved, dofs)
     for guess in _restart_seeds(lower, upper, seed, restarts, rng):
         result = solve(problem, x_init=guess[None, :])
-        if result.status == "converged" and result.safe is not False:
+        if result.status == Status.CONVERGED and result.safe is not False:
             return result.trajectory[0]
     raise IKFailed(
         f"{path}: no IK solution for {link} at xyz {list(xyz)} wxyz {list(wxyz)} "
         f"after {restarts + 1} starts"
     )
+
+
+def init_endpoint(init: InitInfo, builder: ProblemBuilder) -> np.ndarray:
+    """The endpoint of a spec's ``ik`` init: the IK of its pose, seeded at the start, clear of
+    the builder's scene (see :func:`solve_ik`)."""
+    assert init.link is not None and init.xyz is not None and init.wxyz is not None
+    return solve_ik(builder.robot, builder.spec.raw.basic_info.manip, init.link, init.xyz,
+                    init.wxyz, pos_coeffs=init.pos_coeffs, rot_coeffs=init.rot_coeffs,
+                    seed=builder.start, path="init_info", scene=builder.scene)

@@ -1,18 +1,55 @@
-"""The result of a solve: trajectory, status, per-term costs and violations, log, timings."""
+"""The result of a solve: trajectory, status, per-term costs and violations, log, timings.
+
+One :func:`build_result` makes it for every back end (SQP and Ipopt) from a
+:class:`SolveOutcome`, so the two carry the same fields and judge success the same way.
+"""
 
 from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from casplan.sqp.model import group_max, group_sum, row_penalties, row_violations
-from casplan.sqp.result import IterationRecord, SQPResult
+from casplan.sqp.result import IterationRecord
+from casplan.status import Status
+
+if TYPE_CHECKING:
+    from casplan.problem import Problem
 
 FORMAT = "casplan-result-v1"
+BOUND_NOISE = 1e-9
+"""Bound violations below this are round-off, not reported [rad or m]."""
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    """What a back end reports of one solve, before it becomes a :class:`Result`.
+
+    Attributes:
+        x: (n,) the final point.
+        status: Why the solve ended.
+        message: The same in a sentence.
+        iterations: Accepted SQP steps, or Ipopt iterations.
+        qp_solves: Convex subproblems solved (SQP: QPs; Ipopt: NLP solves of its rounds).
+        log: The SQP's trust-region records (empty for Ipopt).
+        solve_time: Wall time of the solve [s].
+        cnt_tolerance: The constraint tolerance the solve used [m or rad].
+        values: (m,) residuals at x, when the back end has them (else evaluated here).
+    """
+
+    x: np.ndarray
+    status: Status
+    message: str
+    iterations: int
+    qp_solves: int
+    log: tuple[IterationRecord, ...]
+    solve_time: float
+    cnt_tolerance: float
+    values: np.ndarray | None = None
 
 
 @dataclass
@@ -21,22 +58,32 @@ class Result:
 
     Attributes:
         trajectory: (n_steps, n_dof) DOF values [rad or m].
-        status: ``converged``, ``iteration_limit``, ``penalty_iteration_limit``, ``time_limit``,
-            ``qp_failed`` or ``stopped_by_callback``.
+        status: Why the solve ended (:class:`casplan.Status`).
         message: Why the solve ended, in a sentence.
         dofs: Column names of the trajectory.
         total_cost: Sum of the cost terms at the trajectory.
         costs: Cost of each cost term, by name.
         violations: Largest violation of each constraint term, by name [m or rad].
-        iterations: Accepted SQP steps; qp_solves counts every QP.
+        iterations: Accepted SQP steps (or Ipopt iterations); qp_solves counts every QP.
         log: One record per trust-region step.
-        timings: Seconds: ``compile``, ``solve``.
+        timings: Seconds: ``compile``, ``solve``, ``check``, ``total``.
         robot: The robot's name.
-        solver: ``sqp/osqp``, ``sqp/clarabel`` ...
+        solver: ``sqp/osqp``, ``sqp/clarabel``, ``ipopt`` …
+        warnings: What building and checking warned about.
+        cnt_tolerance: The constraint tolerance of the solve [m or rad].
+        safe: The dense check passed (None when not run).
+        safety: The check's report (:class:`casplan.check.SafetyReport` as a dict).
+        check_required: Whether success requires the dense check (the problem has a scene or a
+            collision term); otherwise its finding is a warning.
+        init: Which start produced this result (``straight_line``, ``waypoint 2`` …).
+        attempts: Every start tried: init, status, safe, success, iterations, cost, violation,
+            time.
+        spec_path: The spec file the problem came from ("" for a dict or text spec), so a viewer
+            or a checker can rebuild the robot and scene.
     """
 
     trajectory: np.ndarray
-    status: str
+    status: Status
     message: str
     dofs: list[str]
     total_cost: float
@@ -51,46 +98,53 @@ class Result:
     warnings: list[str] = field(default_factory=list)
     cnt_tolerance: float = 1e-4
     safe: bool | None = None
-    """Dense safety check passed (None when not run: no collision term)."""
     safety: dict | None = None
-    """The check's report (:class:`casplan.check.SafetyReport` as a dict)."""
+    check_required: bool = True
     init: str = ""
-    """Which start produced this result (``straight_line``, ``waypoint 2`` …)."""
     attempts: list[dict] = field(default_factory=list)
-    """Every start tried: init, status, safe, success, iterations, cost, violation, time."""
     spec_path: str = ""
-    """The spec file the problem came from ("" for a dict or text spec), so a viewer or a
-    checker can rebuild the robot and scene."""
 
     @property
     def converged(self) -> bool:
-        return self.status == "converged"
+        return self.status == Status.CONVERGED
+
+    @property
+    def feasible(self) -> bool:
+        """Every constraint holds within ``cnt_tolerance`` (and no QP failed)."""
+        return self.max_violation <= self.cnt_tolerance and self.status != Status.QP_FAILED
 
     @property
     def success(self) -> bool:
-        """Usable: constraints hold within cnt_tolerance and the dense check (if run) passed.
+        """Usable: constraints hold within cnt_tolerance and, when the problem has a scene or a
+        collision term, the dense check proved the motion collision-free.
 
-        The SQP status is reported beside it: ``iteration_limit`` with satisfied constraints is
-        a success that is not known to be locally optimal.
+        The status is reported beside it: ``iteration_limit`` with satisfied constraints is a
+        success that is not known to be locally optimal.
         """
-        feasible = self.max_violation <= self.cnt_tolerance and self.status != "qp_failed"
-        return feasible and self.safe is not False
-
-    def attempt_summary(self) -> dict:
-        t = self.timings
-        return {"init": self.init, "status": self.status, "safe": self.safe,
-                "success": self.success, "iterations": self.iterations,
-                "cost": self.total_cost, "max_violation": self.max_violation,
-                "time": t.get("solve", 0.0) + t.get("check", 0.0)}
+        if not self.feasible:
+            return False
+        if self.check_required:
+            return self.safe is True
+        return True
 
     @property
     def max_violation(self) -> float:
         return max(self.violations.values(), default=0.0)
 
+    def attempt_summary(self) -> dict:
+        """One line of :attr:`attempts` for this result."""
+        t = self.timings
+        return {"init": self.init, "status": str(self.status), "safe": self.safe,
+                "success": self.success, "iterations": self.iterations,
+                "cost": self.total_cost, "max_violation": self.max_violation,
+                "time": t.get("solve", 0.0) + t.get("check", 0.0), "message": self.message}
+
     def to_dict(self) -> dict[str, Any]:
-        """Plain data (JSON-ready)."""
+        """Plain data (JSON-ready), with ``success`` and ``format``."""
         out = asdict(self)
+        out["status"] = str(self.status)
         out["trajectory"] = self.trajectory.tolist()
+        out["success"] = self.success
         out["format"] = FORMAT
         return out
 
@@ -104,8 +158,9 @@ class Result:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Result:
         """Inverse of :meth:`to_dict`."""
-        data = {k: v for k, v in data.items() if k != "format"}
+        data = {k: v for k, v in data.items() if k not in ("format", "success")}
         data["trajectory"] = np.asarray(data["trajectory"], dtype=float)
+        data["status"] = Status(data["status"])
         data["log"] = [IterationRecord(**r) for r in data.get("log", [])]
         return cls(**data)
 
@@ -113,39 +168,21 @@ class Result:
     def load(cls, path: str | Path) -> Result:
         """Read a result written by :meth:`to_json`."""
         data = json.loads(Path(path).read_text())
-        if data.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a casplan result (format {data.get('format')!r})")
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            found = data.get("format") if isinstance(data, dict) else type(data).__name__
+            raise ValueError(f"{path}: not a casplan result (format {found!r})")
         return cls.from_dict(data)
 
-    def _iterations_text(self) -> str:
-        if self.solver.startswith("ipopt"):
-            return f"{self.iterations} Ipopt iterations ({self.solver})"
-        return f"{self.iterations} accepted steps, {self.qp_solves} QPs ({self.solver})"
-
-    def _safety_text(self) -> str:
-        from casplan.check import SafetyReport
-
-        return SafetyReport(**self.safety).describe()
-
     def summary(self) -> str:
-        """A readable table of status, costs and violations."""
-        lines = [
-            f"status      {self.status}  ({self.message})",
-            f"success     {self.success}" + (f"  ({self._safety_text()})" if self.safety else ""),
-            f"iterations  {self._iterations_text()}",
-            f"time        compile {self.timings.get('compile', 0) * 1e3:.1f} ms, "
-            f"solve {self.timings.get('solve', 0) * 1e3:.1f} ms",
-            f"total cost  {self.total_cost:.6g}",
-        ]
-        width = max([len(n) for n in (*self.costs, *self.violations)] + [4])
-        for name, value in self.costs.items():
-            lines.append(f"  cost       {name:<{width}}  {value:.6g}")
-        for name, value in self.violations.items():
-            lines.append(f"  violation  {name:<{width}}  {value:.3g}")
-        return "\n".join(lines)
+        """A readable account of the whole solve: every start, the winner's costs and
+        violations, and the safety check."""
+        from casplan.summary import describe
+
+        return describe(self)
 
 
-def term_report(problem, x: np.ndarray, values: np.ndarray) -> tuple[dict, dict]:
+def term_report(problem: Problem, x: np.ndarray, values: np.ndarray
+                ) -> tuple[dict[str, float], dict[str, float]]:
     """(costs by name, violations by name) of a problem at x with residuals ``values``."""
     rows = problem.rows
     costs_per_group = group_sum(row_penalties(values, rows, np.ones(len(rows.group_names))), rows)
@@ -162,6 +199,10 @@ def term_report(problem, x: np.ndarray, values: np.ndarray) -> tuple[dict, dict]
             costs[term.name] = float(costs_per_group[g])
         elif term.type != "dofs_fixed" or problem.spec.raw.basic_info.dofs_fixed:
             violations[term.name] = float(viol_per_group[g])
+    bounds = float(max(np.max(problem.lower - x, initial=0.0),
+                       np.max(x - problem.upper, initial=0.0)))
+    if bounds > BOUND_NOISE:
+        violations["joint limits"] = bounds
     return costs, violations
 
 
@@ -172,24 +213,40 @@ def _spec_path(source: str) -> str:
     return str(Path(source).resolve())
 
 
-def make_result(problem, sqp: SQPResult, solver: str) -> Result:
-    """A Result from an SQP result."""
-    costs, violations = term_report(problem, sqp.x, sqp.values)
+def build_result(problem: Problem, outcome: SolveOutcome, solver: str,
+                 values: np.ndarray | None = None) -> Result:
+    """The one Result of a solve, for every back end.
+
+    A status never says converged while a constraint is violated: such an outcome becomes
+    ``penalty_iteration_limit`` (SQP) or ``infeasible`` (Ipopt).
+    """
+    x = np.asarray(outcome.x, float)
+    if values is None:
+        values = outcome.values if outcome.values is not None else problem.evaluate(x)[0]
+    costs, violations = term_report(problem, x, values)
+    status, message = outcome.status, outcome.message
+    worst = max(violations.values(), default=0.0)
+    if status == Status.CONVERGED and not worst <= outcome.cnt_tolerance:
+        status = Status.INFEASIBLE if solver.startswith("ipopt") else \
+            Status.PENALTY_ITERATION_LIMIT
+        message = (f"{message}; but a constraint is violated by {worst:.3g} > cnt_tolerance "
+                   f"{outcome.cnt_tolerance:g}")
     return Result(
-        trajectory=problem.trajectory(sqp.x).copy(),
-        status=sqp.status.value,
-        message=sqp.message,
+        trajectory=problem.trajectory(x).copy(),
+        status=status,
+        message=message,
         dofs=list(problem.dofs),
         total_cost=float(sum(costs.values())),
         costs=costs,
         violations=violations,
-        iterations=sqp.iterations,
-        qp_solves=sqp.qp_solves,
-        log=list(sqp.log),
-        timings={"compile": problem.compile_time, "solve": sqp.solve_time},
+        iterations=outcome.iterations,
+        qp_solves=outcome.qp_solves,
+        log=list(outcome.log),
+        timings={"compile": problem.compile_time, "solve": outcome.solve_time},
         robot=problem.robot.name,
         solver=solver,
         warnings=list(problem.warnings),
-        cnt_tolerance=problem.spec.sqp_params.cnt_tolerance,
+        cnt_tolerance=outcome.cnt_tolerance,
+        check_required=problem.needs_check,
         spec_path=_spec_path(problem.spec.source),
     )

@@ -1,178 +1,235 @@
-"""``casplan.solve``: run the solver the spec chooses, check the result, try more starts.
+"""``casplan.solve``: orchestration of a solve — attempts, escalation, the dense check, the budget.
 
-For a problem with collision terms, every attempt is checked densely
-(:func:`casplan.check.trajectory_is_safe`); a result is a success only when the check passes
-and the constraints hold. With waypoint postures (``init_info.waypoints`` or ``waypoints=``), a
-failed first attempt is followed by start → waypoint → goal starts, as the original benchmark
-does, until one succeeds; the result records every attempt and which one won.
+Every attempt runs the back end the spec chooses (the SQP or Ipopt) on a
+:class:`~casplan.problem.ProblemView` of the frozen problem, then the dense check
+(:func:`casplan.check.trajectory_is_safe`) whenever the robot can collide with anything. A result
+is a success when its constraints hold and — if the problem has a scene or a collision term —
+the check proved it collision-free; otherwise the check's finding is a warning in the result.
+
+- **Starts.** With waypoint postures (``init_info.waypoints`` or ``waypoints=``), a failed first
+  attempt is followed by start → waypoint → goal starts, as the original benchmark does, until
+  one succeeds; the result records every attempt and which one won.
+- **Escalation.** A start whose result fails the dense check is re-solved from that result with
+  the collision terms' weights ×10 (a per-group weight factor of the view, as tesseract's
+  ``setConstraintMeritCoeff``) and swept segments in pieces of at most 0.25 rad — arguments of
+  the attempt, never changes to the problem.
+- **Budget.** ``time_limit`` covers all attempts: each gets what is left, and none starts once
+  it is spent.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from casplan.errors import CasplanError, SolverNotFound, SpecError, did_you_mean
-from casplan.init import waypoint_path
-from casplan.result import Result, make_result
-from casplan.sqp import SQP, SQPParams
+from casplan.errors import SolverNotFound, SpecError, did_you_mean
+from casplan.initial import waypoint_path
+from casplan.problem import Problem, ProblemView
+from casplan.result import Result, SolveOutcome, build_result
+from casplan.sqp import SQP, IterationRecord, SQPParams
+from casplan.sqp.result import SQPResult
+from casplan.status import Status
 
 SOLVERS = ("sqp", "ipopt")
+ESCALATION_FACTOR = 10.0
+"""Factor on the collision weights per escalation."""
+ESCALATION_SWEEP_STEP = 0.25
+"""Largest joint step [rad] of a swept piece once escalated (see casplan.collision.segments)."""
+
+Callback = Callable[[IterationRecord, np.ndarray], "bool | None"]
+"""Called after each accepted step with (record, x); returning False stops the solve."""
+Runner = Callable[[ProblemView, np.ndarray, float | None], Result]
+"""``run(view, x0, seconds_left) -> Result``: one attempt of a back end."""
 
 
-def _make_sqp(problem, qp: str, params: SQPParams | None) -> SQP:
+@dataclass(frozen=True)
+class Budget:
+    """A wall-clock budget over all attempts [s] (None: unlimited)."""
+
+    limit: float | None
+    t0: float
+
+    def left(self) -> float | None:
+        if self.limit is None:
+            return None
+        return max(self.limit - (time.perf_counter() - self.t0), 0.0)
+
+    def spent(self) -> bool:
+        left = self.left()
+        return left is not None and left <= 0.0
+
+
+def sqp_outcome(res: SQPResult) -> SolveOutcome:
+    """A back-end neutral outcome from an SQP result."""
+    return SolveOutcome(res.x, res.status, res.message, res.iterations, res.qp_solves,
+                        tuple(res.log), res.solve_time, res.cnt_tolerance, res.values)
+
+
+def sqp_runner(problem: Problem, qp: str, params: SQPParams, callback: Callback | None
+               ) -> Runner:
+    """Attempts through the SQP (a new SQP per attempt: its view differs)."""
     options = problem.spec.raw.solver.qp_options.get(qp, {})
-    try:
-        return SQP(problem, params or problem.spec.sqp_params, qp=qp, qp_options=options)
-    except ValueError as err:
-        raise SpecError(f"solver.qp_options.{qp}", str(err)) from err
+
+    def run(view: ProblemView, x0: np.ndarray, left: float | None) -> Result:
+        try:
+            sqp = SQP(view, params, qp=qp, qp_options=options)
+        except ValueError as err:
+            raise SpecError(f"solver.qp_options.{qp}", str(err)) from err
+        res = sqp.solve(x0, callback=callback, time_limit=left)
+        return build_result(problem, sqp_outcome(res), f"sqp/{qp}")
+
+    return run
 
 
-def _starts(problem, x_init, waypoints) -> list[tuple[str, np.ndarray]]:
+def ipopt_runner(problem: Problem, callback: Callback | None) -> Runner:
+    """Attempts through Ipopt (:mod:`casplan.nlp`), options from the spec's solver.ipopt."""
+    from casplan.nlp import IpoptSolver
+
+    options = dict(problem.spec.raw.solver.ipopt)
+    solvers: dict[bytes, IpoptSolver] = {}  # one NLP per set of row weights
+
+    def run(view: ProblemView, x0: np.ndarray, left: float | None) -> Result:
+        key = view.rows.weights.tobytes()
+        solver = solvers.get(key)
+        if solver is None:
+            solver = solvers[key] = IpoptSolver(problem, options, view.rows)
+        outcome = solver.solve(x0, view.options, time_limit=left, callback=callback)
+        return build_result(problem, outcome, "ipopt")
+
+    return run
+
+
+def starts(problem: Problem, x_init: np.ndarray | None, waypoints: list
+           ) -> list[tuple[str, np.ndarray]]:
     """(label, initial trajectory) of every attempt, in order."""
     first = problem.x_init if x_init is None else np.asarray(x_init, float)
+    if first.size != problem.n_vars:
+        raise SpecError("x_init", f"expected {problem.n_steps} × {problem.n_dof} values, got "
+                        f"shape {first.shape}")
     first = first.reshape(problem.n_steps, problem.n_dof)
-    starts = [(problem.spec.raw.init_info.type if x_init is None else "given", first)]
+    out = [(problem.spec.raw.init_info.type if x_init is None else "given", first)]
     for i, wp in enumerate(waypoints):
         wp = np.asarray(wp, float)
         if wp.shape != (problem.n_dof,):
             raise SpecError(f"init_info.waypoints[{i}]",
                             f"expected {problem.n_dof} values (one per DOF), got {wp.size}")
-        starts.append((f"waypoint {i}", waypoint_path(first[0], wp, first[-1], problem.n_steps)))
-    return starts
+        out.append((f"waypoint {i}", waypoint_path(first[0], wp, first[-1], problem.n_steps)))
+    return out
 
 
-def _ipopt_runner(problem, callback, time_limit: float | None):
-    """x → Result through Ipopt (:mod:`casplan.nlp`), options from the spec's solver.ipopt."""
-    from casplan.nlp import IpoptSolver
+def check_result(problem: Problem, result: Result) -> Result:
+    """Run the dense check on a result and record it (a warning when success does not need it)."""
+    from casplan.check import trajectory_is_safe
 
-    if callback is not None:
-        raise CasplanError("an iteration callback needs solver 'sqp'; Ipopt runs without one")
-    options = dict(problem.spec.raw.solver.ipopt)
-    if time_limit is not None:
-        options.setdefault("max_wall_time", float(time_limit))
-    return IpoptSolver(problem, options).solve
-
-
-def _attempt(problem, run, label: str, start: np.ndarray, check: bool) -> Result:
-    result = run(start.reshape(-1))
-    if check:
-        from casplan.check import trajectory_is_safe
-
-        t0 = time.perf_counter()
-        report = trajectory_is_safe(result.trajectory, problem)
-        result.safe, result.safety = report.safe, report.to_dict()
-        result.timings["check"] = time.perf_counter() - t0
-    result.init = label
+    t0 = time.perf_counter()
+    report = trajectory_is_safe(result.trajectory, problem)
+    result.safe, result.safety = report.safe, report.to_dict()
+    result.timings["check"] = time.perf_counter() - t0
+    if not report.safe and not result.check_required:
+        result.warnings.append(f"the dense check found: {report.describe()} (success does not "
+                               "require it: the problem has no scene or collision term)")
     return result
 
 
-ESCALATION_FACTOR = 10.0
-"""Factor on the collision coefficients per escalation."""
-ESCALATION_SWEEP_STEP = 0.25
-"""Largest joint step [rad] of a swept piece once escalated (see casplan.collision.sweep)."""
+class _Attempts:
+    """The attempts of one solve: the runner, the views, the budget and the record."""
 
+    def __init__(self, problem: Problem, run: Runner, parameters: Mapping[str, Any] | None,
+                 budget: Budget, escalations: int) -> None:
+        self.problem, self.run, self.budget = problem, run, budget
+        self.parameters, self.escalations = parameters, escalations
+        self.record: list[dict] = []
 
-def _time_left(time_limit: float | None, t0: float, sqp) -> bool:
-    """Whether time remains (and give the SQP what is left)."""
-    if time_limit is None:
-        return True
-    left = time_limit - (time.perf_counter() - t0)
-    if sqp is not None:
-        sqp.params = dataclasses.replace(sqp.params, max_time=max(left, 0.0))
-    return left > 0
+    def attempt(self, label: str, start: np.ndarray, reference: np.ndarray, factor: float = 1.0,
+                sweep_step: float | None = None) -> Result:
+        """One solve from ``start``, swept pieces counted on ``reference``, collision weights
+        × ``factor``, then the dense check."""
+        factors = None if factor == 1.0 else self.problem.group_factors("collision", factor)
+        view = self.problem.view(self.parameters, factors, sweep_step, reference)
+        result = check_result(self.problem, self.run(view, start.reshape(-1), self.budget.left()))
+        result.init = label
+        self.record.append(result.attempt_summary())
+        return result
 
+    def escalate(self, label: str, result: Result, start: np.ndarray) -> Result:
+        """Re-solve an unsafe result with heavier collision weights and finer sweeps.
 
-def _escalate(problem, run, label, result, check, attempts, times: int, time_left) -> Result:
-    """Re-solve an unsafe result with heavier collision costs and finer sweeps.
-
-    A trajectory that converged yet fails the dense check usually collides between waypoints
-    where the two-pose swept hull misses the arc, or sits where the penalty was too cheap:
-    each escalation multiplies the collision coefficients by 10 and sweeps segments in pieces
-    of at most ESCALATION_SWEEP_STEP. Weights and sweeps are restored afterwards.
-    """
-    factor = 1.0
-    sweeps = [(b, b.max_sweep_step) for b in problem.blocks if hasattr(b, "max_sweep_step")]
-    try:
-        for _ in range(times):
-            if result.success or result.safe is not False or not time_left():
+        A trajectory that converged yet fails the dense check usually collides between
+        waypoints where the two-pose swept hull misses the arc, or sits where the penalty was
+        too cheap: each escalation multiplies the collision weights by 10 and sweeps segments in
+        pieces of at most :data:`ESCALATION_SWEEP_STEP`, counted on the attempt's start.
+        """
+        factor = 1.0
+        for _ in range(self.escalations):
+            if result.success or result.safe is not False or self.budget.spent():
                 break
-            problem.scale_weights("collision", ESCALATION_FACTOR)
             factor *= ESCALATION_FACTOR
-            for block, step in sweeps:
-                block.max_sweep_step = min(step, ESCALATION_SWEEP_STEP)
-            result = _attempt(problem, run, f"{label} (collision ×{factor:g})",
-                              result.trajectory, check)
-            attempts.append(result.attempt_summary())
-    finally:
-        if factor != 1.0:
-            problem.scale_weights("collision", 1.0 / factor)
-        for block, step in sweeps:
-            block.max_sweep_step = step
-    return result
+            result = self.attempt(f"{label} (collision ×{factor:g})", result.trajectory,
+                                  result.trajectory, factor, ESCALATION_SWEEP_STEP)
+        return result
 
 
-def solve(problem, solver: str | None = None, qp: str | None = None,
-          params: SQPParams | None = None, x_init: np.ndarray | None = None, callback=None,
-          waypoints: list | None = None, check: bool | None = None,
-          time_limit: float | None = None, escalate: int | None = None) -> Result:
-    """Solve a compiled problem.
+def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
+          params: SQPParams | None = None, x_init: np.ndarray | None = None,
+          callback: Callback | None = None, waypoints: list | None = None,
+          time_limit: float | None = None, escalate: int | None = None,
+          parameters: Mapping[str, Any] | None = None) -> Result:
+    """Solve a built problem (see the module docstring).
 
     Args:
-        problem: From :func:`casplan.compile`.
+        problem: From :func:`casplan.compile` or :meth:`casplan.ProblemBuilder.build`.
         solver: ``sqp`` or ``ipopt`` (default: the spec's ``solver.type``); Ipopt options come
             from the spec's ``solver.ipopt`` (:mod:`casplan.nlp`).
-        qp: QP backend of the SQP, ``osqp`` or ``clarabel`` (default: the spec's ``solver.qp``).
+        qp: QP backend of the SQP (:data:`casplan.qp.BACKENDS`, or ``auto``: Clarabel when the
+            problem has a collision term, else OSQP; default: the spec's ``solver.qp``).
         params: SQP parameters (default: the spec's ``solver.params``).
         x_init: (n_steps, n_dof) initial trajectory (default: the spec's ``init_info``).
         callback: Called after each accepted step with (record, x); returning False stops.
+            The viewer's interactive mode is such a callback
+            (:func:`casplan.viewer.interactive_callback`).
         waypoints: Postures (n_dof each) for further starts (default: ``init_info.waypoints``).
-        check: Run the dense safety check (default: when the problem has a collision term).
-        time_limit: Seconds for all attempts together; each attempt's SQP gets what is left
-            (its ``max_time``), and no attempt starts once it is spent.
-        escalate: Collision escalations per start (default: ``solver.collision_escalation``):
-            a start whose result fails the dense check is re-solved from that result with the
-            collision coefficients ×10, up to this many times.
+        time_limit: Seconds for all attempts together; each attempt gets what is left, and no
+            attempt starts once it is spent.
+        escalate: Collision escalations per start (default: ``solver.collision_escalation``).
+        parameters: Values of the problem's term parameters (name → values) for this solve.
 
     Returns:
         The first successful attempt, or the last one; a failed solve still returns its
         trajectory with a status saying why. ``attempts`` summarizes every attempt.
     """
     solver = solver or problem.spec.raw.solver.type
-    if solver not in ("sqp", "ipopt"):
+    if solver not in SOLVERS:
         raise SolverNotFound(f"solver '{solver}' is not available{did_you_mean(solver, SOLVERS)}"
                              f"; available: {', '.join(SOLVERS)}")
-    sqp = None
-    if solver == "ipopt":
-        run = _ipopt_runner(problem, callback, time_limit)
-    else:
-        qp = qp or problem.spec.raw.solver.qp
-        if qp == "auto":
-            qp = "clarabel" if problem.has_collision else "osqp"
-        sqp = _make_sqp(problem, qp, params)
-
-        def run(x: np.ndarray, qp: str = qp) -> Result:
-            return make_result(problem, sqp.solve(x, callback=callback), f"sqp/{qp}")
-    from casplan.viewer.interactive import wrap_callback  # casplan.set_interactive(True)
-
-    callback = wrap_callback(problem, callback)
-    check = problem.has_collision if check is None else check
+    run = _runner(problem, solver, qp, params, callback)
+    budget = Budget(time_limit, time.perf_counter())
+    escalations = problem.spec.raw.solver.collision_escalation if escalate is None else escalate
+    attempts = _Attempts(problem, run, parameters, budget, escalations)
     waypoints = problem.spec.raw.init_info.waypoints if waypoints is None else waypoints
-    attempts, result = [], None
-    escalate = problem.spec.raw.solver.collision_escalation if escalate is None else escalate
-    t0 = time.perf_counter()
-    for label, start in _starts(problem, x_init, waypoints):
-        if not _time_left(time_limit, t0, sqp) and result is not None:
+    result: Result | None = None
+    for label, start in starts(problem, x_init, waypoints):
+        if result is not None and budget.spent():
             break
-        result = _attempt(problem, run, label, start, check)
-        attempts.append(result.attempt_summary())
-        if check and not result.success and result.safe is False:
-            result = _escalate(problem, run, label, result, check, attempts, escalate,
-                               lambda: _time_left(time_limit, t0, sqp))
-        if result.success or result.status == "stopped_by_callback":
+        result = attempts.attempt(label, start, start)
+        if result.check_required and not result.success and result.safe is False:
+            result = attempts.escalate(label, result, start)
+        if result.success or result.status == Status.STOPPED_BY_CALLBACK:
             break
-    result.attempts = attempts
-    result.timings["total"] = sum(a["time"] for a in attempts)
+    assert result is not None  # there is always a first start
+    result.attempts = attempts.record
+    result.timings["total"] = time.perf_counter() - budget.t0
     return result
+
+
+def _runner(problem: Problem, solver: str, qp: str | None, params: SQPParams | None,
+            callback: Callback | None) -> Runner:
+    if solver == "ipopt":
+        return ipopt_runner(problem, callback)
+    qp = qp or problem.spec.raw.solver.qp
+    if qp == "auto":
+        qp = "clarabel" if problem.has_collision else "osqp"
+    return sqp_runner(problem, qp, params or problem.spec.sqp_params, callback)

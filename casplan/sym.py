@@ -7,9 +7,14 @@ Transforms are 4×4 homogeneous matrices named by frame pair, ``T_world_link``; 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Protocol
 
 import casadi as ca
 import numpy as np
+
+if TYPE_CHECKING:
+    from casplan.kinematics import Kinematics
+    from casplan.robot import Robot
 
 
 def quat_to_matrix(wxyz: Sequence[float]) -> np.ndarray:
@@ -101,11 +106,22 @@ def _is_symbolic(q) -> bool:
     return isinstance(q, (ca.SX, ca.MX))
 
 
-def _problem_kinematics(problem):
-    """(kinematics, parameter symbol, parameter values) of a compiled problem's DOF group."""
-    kin = problem.robot.kinematics(list(problem.dofs))
-    p_value = problem.blocks[0].p_value if problem.blocks else kin.parameter_values()
-    return kin, kin.p, p_value
+class HasKinematics(Protocol):
+    """What the link helpers need of a problem or a builder: its DOFs and their FK."""
+
+    dofs: tuple[str, ...]
+    kinematics: Kinematics
+    robot_p: np.ndarray
+    robot: Robot
+
+    @property
+    def n_dof(self) -> int: ...
+
+
+def _problem_kinematics(problem: HasKinematics) -> tuple[Kinematics, ca.SX, np.ndarray]:
+    """(kinematics, parameter symbol, parameter values) of a problem's DOF group."""
+    kin = problem.kinematics
+    return kin, kin.p, problem.robot_p
 
 
 def _check_q(problem, q, what: str) -> None:
@@ -125,7 +141,7 @@ def link_pose(problem, link: str, q):
     user function serves numeric and symbolic (exact-Jacobian) terms alike.
 
     Args:
-        problem: A compiled :class:`casplan.Problem` (its robot and DOFs).
+        problem: A :class:`casplan.Problem` or :class:`casplan.ProblemBuilder` (its DOFs).
         link: A link of the robot.
         q: (n_dof,) DOF values [rad or m], in the order of ``problem.dofs``.
 

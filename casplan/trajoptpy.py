@@ -16,7 +16,9 @@ A TrajOpt script changes its imports and the way it loads the robot, and little 
 
 As in the original, the robot's current DOF values are the start state. Unlike it, names given
 to ``AddCost`` are kept, every constraint term (linear ones too) is in ``GetConstraints``, and the
-casplan :class:`~casplan.Result` (status, timings) is ``result.result``.
+casplan :class:`~casplan.Result` (status, timings) is ``result.result``. A ``TrajOptProb`` holds a
+:class:`casplan.ProblemBuilder` until it is optimized, when the frozen problem is built;
+``SetInteractive(True)`` makes ``OptimizeProblem`` pause after each iteration in the viewer.
 """
 
 from __future__ import annotations
@@ -27,10 +29,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from casplan.builder import ProblemBuilder
+from casplan.compiler import builder
 from casplan.errors import CasplanError
-from casplan.problem import Problem, compile
+from casplan.problem import Problem
 from casplan.result import Result
 from casplan.robot import Robot
+from casplan.solve import solve
 
 _state = {"interactive": False}
 
@@ -55,16 +60,17 @@ class Environment:
 
 
 def SetInteractive(flag: bool) -> None:
-    """Plot and pause every iteration; forwarded to :mod:`casplan.viewer` when installed."""
+    """Plot and pause every iteration of later ``OptimizeProblem`` calls, in the viewer."""
     _state["interactive"] = bool(flag)
+    if not flag:
+        return
     try:
-        from casplan.viewer import set_interactive
+        from casplan.viewer.server import import_viser
 
-        set_interactive(bool(flag))
+        import_viser()
     except (ImportError, CasplanError) as err:
-        if flag:
-            warnings.warn(f"SetInteractive(True): the casplan viewer is not available ({err}); "
-                          "the flag is stored and ignored", ViewerMissingWarning, stacklevel=2)
+        warnings.warn(f"SetInteractive(True): the casplan viewer is not available ({err}); "
+                      "the flag is stored and ignored", ViewerMissingWarning, stacklevel=2)
 
 
 def GetInteractive() -> bool:
@@ -84,40 +90,49 @@ def _split(args: tuple, default: str, where: str) -> tuple[Callable | None, Sequ
 
 
 class TrajOptProb:
-    """A constructed problem (the original ``TrajOptProb``); ``problem`` is casplan's."""
+    """A constructed problem (the original ``TrajOptProb``): a casplan builder until it is
+    optimized; :attr:`problem` builds (once) and returns the frozen problem."""
 
-    def __init__(self, problem: Problem) -> None:
-        self.problem = problem
+    def __init__(self, builder: ProblemBuilder) -> None:
+        self.builder = builder
+        self._problem: Problem | None = None
+
+    @property
+    def problem(self) -> Problem:
+        """The frozen problem (built on first use; Python terms cannot be added after)."""
+        if self._problem is None:
+            self._problem = self.builder.build()
+        return self._problem
 
     def AddConstraint(self, f: Callable, *args) -> None:
         """``AddConstraint(f, [dfdx,] var_ijs, "EQ"|"INEQ", name)``; see
         :meth:`casplan.Problem.add_constraint` (central differences without dfdx)."""
         dfdx, var_ijs, kind, name = _split(args, "EQ", "AddConstraint")
-        self.problem.add_constraint(f, var_ijs, str(kind).lower(), jac=dfdx, name=name)
+        self.builder.add_constraint(f, var_ijs, str(kind).lower(), jac=dfdx, name=name)
 
     def AddErrorCost(self, f: Callable, *args) -> None:
         """``AddErrorCost(f, [dfdx,] var_ijs, "SQUARED"|"ABS"|"HINGE", name)``, coefficient 1."""
         dfdx, var_ijs, penalty, name = _split(args, "SQUARED", "AddErrorCost")
-        self.problem.add_err_cost(f, var_ijs, str(penalty).lower(), jac=dfdx, name=name)
+        self.builder.add_err_cost(f, var_ijs, str(penalty).lower(), jac=dfdx, name=name)
 
     AddErrCost = AddErrorCost
     """The spelling of the original's docs."""
 
     def AddCost(self, f: Callable, var_ijs: Sequence, name: str | None = None) -> None:
         """``AddCost(f, var_ijs, name)``: a scalar cost (numerical gradient, diagonal Hessian)."""
-        self.problem.add_cost(f, var_ijs, name=name)
+        self.builder.add_cost(f, var_ijs, name=name)
 
     def GetDOFIndices(self) -> list[int]:
         """Indices of the problem's DOFs among the robot's DOFs."""
-        names = list(self.problem.robot.dof_names)
-        return [names.index(d) for d in self.problem.dofs]
+        names = list(self.builder.robot.dof_names)
+        return [names.index(d) for d in self.builder.dofs]
 
     def SetRobotActiveDOFs(self) -> None:
         """Make the problem's DOFs the robot's active DOFs."""
-        self.problem.robot.set_active_dofs(list(self.problem.dofs))
+        self.builder.robot.set_active_dofs(list(self.builder.dofs))
 
     def GetNumSteps(self) -> int:
-        return self.problem.n_steps
+        return self.builder.n_steps
 
 
 def ConstructProblem(json_string: str | dict, env: Environment | Robot | tuple) -> TrajOptProb:
@@ -134,7 +149,7 @@ def ConstructProblem(json_string: str | dict, env: Environment | Robot | tuple) 
         robot, scene = env, None
     else:
         robot, scene = env
-    return TrajOptProb(compile(request, robot, scene))
+    return TrajOptProb(builder(request, robot, scene))
 
 
 class TrajOptResult:
@@ -162,12 +177,16 @@ class TrajOptResult:
 def OptimizeProblem(prob: TrajOptProb) -> TrajOptResult:
     """Solve with casplan's defaults (the original's OptimizeProblem settings); the robot's
     state is restored afterwards, as in the original."""
-    robot = prob.problem.robot
+    problem = prob.problem
+    robot = problem.robot
     saved = robot.joint_values(robot.dof_names)
-    try:
-        from casplan.solve import solve
+    callback = None
+    if _state["interactive"]:
+        from casplan.viewer.interactive import interactive
 
-        return TrajOptResult(solve(prob.problem))
+        callback = interactive(problem)
+    try:
+        return TrajOptResult(solve(problem, callback=callback))
     finally:
         robot.set_joint_values(saved, list(robot.dof_names))
 

@@ -53,33 +53,33 @@ def make_request(endpoint: np.ndarray) -> dict:
     }
 
 
-def add_up_terms(problem: casplan.Problem, diff: str, use_cost: bool) -> None:
+def add_up_terms(builder: casplan.ProblemBuilder, diff: str, use_cost: bool) -> None:
     """The 'up' rows at t = 1 … n_steps − 1, differentiated as ``diff`` says."""
 
     def up(q):
-        return sym.link_direction(problem, LINK, LOCAL_DIR, q)[:2]
+        return sym.link_direction(builder, LINK, LOCAL_DIR, q)[:2]
 
     def dup(q):
-        d = sym.link_direction(problem, LINK, LOCAL_DIR, q)
-        return np.array([np.cross(sym.joint_axis(problem, j, q), d)[:2]
-                         for j in problem.dofs]).T
+        d = sym.link_direction(builder, LINK, LOCAL_DIR, q)
+        return np.array([np.cross(sym.joint_axis(builder, j, q), d)[:2]
+                         for j in builder.dofs]).T
 
     for t in range(1, N_STEPS):
-        variables = [(t, j) for j in range(problem.n_dof)]
+        variables = [(t, j) for j in range(builder.n_dof)]
         jac = dup if diff == "analytic" else None
         options = {"jac": jac, "name": f"up{t}", "symbolic": diff == "symbolic"}
         if use_cost:
-            problem.add_err_cost(up, variables, "abs", **options)
+            builder.add_err_cost(up, variables, "abs", **options)
         else:
-            problem.add_constraint(up, variables, "eq", **options)
+            builder.add_constraint(up, variables, "eq", **options)
 
 
 def solve(robot: casplan.Robot, endpoint: np.ndarray, diff: str, use_cost: bool, solver: str):
-    """(result, seconds to add the terms and build the rows, seconds to solve)."""
-    problem = casplan.compile(make_request(endpoint), robot)
+    """(result, seconds to add the terms and build the problem, seconds to solve)."""
+    builder = casplan.builder(make_request(endpoint), robot)
     t0 = time.perf_counter()
-    add_up_terms(problem, diff, use_cost)
-    problem.stack  # noqa: B018 -- builds the rows now (symbolic: the CasADi block again)
+    add_up_terms(builder, diff, use_cost)
+    problem = builder.build()  # the CasADi block is compiled once, here
     t1 = time.perf_counter()
     result = casplan.solve(problem, solver=solver)
     return problem, result, t1 - t0, time.perf_counter() - t1

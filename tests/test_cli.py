@@ -20,7 +20,8 @@ def test_solve_prints_a_summary_and_writes_the_result(tmp_path, capsys):
     assert main(["solve", JOINT_SPEC, "--out", str(out), "--qp", "clarabel"]) == 0
     printed = capsys.readouterr()
     assert "converged" in printed.out and "joint_vel" in printed.out
-    assert "r_wrist_flex_joint" in printed.err  # the start-outside-limits warning
+    # the start-outside-limits warning, said once
+    assert (printed.out + printed.err).count("start value of r_wrist_flex_joint") == 1
     assert json.loads(out.read_text())["solver"] == "sqp/clarabel"
 
 

@@ -134,7 +134,7 @@ def test_acm_edits_from_the_spec(request_dict):
     assert err.value.path == "robot.allow_collisions[0]"
     spec["robot"]["allow_collisions"] = [["r_elbow_flex_link", "base_link"]]
     problem = casplan.compile(spec)
-    assert problem.shared["collision_world"].acm.is_allowed("base_link", "r_elbow_flex_link")
+    assert problem.collision.world.acm.is_allowed("base_link", "r_elbow_flex_link")
 
 
 def test_multi_init_records_the_attempts():
@@ -186,7 +186,7 @@ def test_sphere_model_and_convex_pieces_work_in_problems(tmp_path, monkeypatch):
     spec = problem_spec(mbm.problems["bookshelf_small"][0], mbm, urdf, robot)
     spec["robot"]["collision_urdf"] = str(urdf.parent / "panda_spherized.urdf")
     problem = casplan.compile(spec, robot)
-    kinds = {s.kind for shapes in problem.shared["collision_world"].shapes.values()
+    kinds = {s.kind for shapes in problem.collision.world.shapes.values()
              for s in shapes}
     assert kinds == {"sphere"}
     values, _ = problem.evaluate(problem.x_init.ravel())
@@ -197,6 +197,6 @@ def test_sphere_model_and_convex_pieces_work_in_problems(tmp_path, monkeypatch):
     spec = casplan.load_spec(SPECS / "pr2_arm_to_joint_target_table.yaml").to_dict()
     spec["robot"]["collision_per_link"] = {"base_link": "pieces"}
     problem = casplan.compile(spec)
-    assert len(problem.shared["collision_world"].shapes["base_link"]) > 1
+    assert len(problem.collision.world.shapes["base_link"]) > 1
     result = casplan.solve(problem)
     assert result.success

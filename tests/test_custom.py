@@ -12,7 +12,7 @@ from scipy.optimize import brentq
 import casplan
 from casplan import sym
 from casplan.sqp.model import RowKind
-from casplan.terms.custom import (
+from casplan.terms.python_numeric import (
     FD_STEP,
     JacobianMismatchWarning,
     UserFunctionError,
@@ -52,21 +52,22 @@ def test_central_differences_are_accurate():
 def solve_lift(robot, mode: str):
     """Lift the tool by 5 cm at the last step, h(q₃) = h₀ + 0.05: one nonlinear equality whose
     Jacobian is numerical, analytic (∂p/∂q_j = ω_j × (p − o_j)) or symbolic."""
-    problem = casplan.compile(small_request(), robot)
-    target = float(sym.link_position(problem, LINK, np.zeros(7))[2]) + 0.05
+    builder = casplan.builder(small_request(), robot)
+    target = float(sym.link_position(builder, LINK, np.zeros(7))[2]) + 0.05
 
     def lift(q):
-        return sym.link_position(problem, LINK, q)[2:3] - target
+        return sym.link_position(builder, LINK, q)[2:3] - target
 
     def dlift(q):
-        p, joints = sym.link_position(problem, LINK, q), problem.robot.tree.joints
-        return np.array([[np.cross(sym.joint_axis(problem, j, q),
-                                   p - sym.link_position(problem, joints[j].child, q))[2]
-                          for j in problem.dofs]])
+        p, joints = sym.link_position(builder, LINK, q), builder.robot.tree.joints
+        return np.array([[np.cross(sym.joint_axis(builder, j, q),
+                                   p - sym.link_position(builder, joints[j].child, q))[2]
+                          for j in builder.dofs]])
 
-    problem.add_constraint(lift, [(3, j) for j in range(7)], "eq", name="lift",
+    builder.add_constraint(lift, [(3, j) for j in range(7)], "eq", name="lift",
                            jac=dlift if mode == "analytic" else None,
                            symbolic=mode == "symbolic", check_jacobian=mode == "analytic")
+    problem = builder.build()
     return problem, casplan.solve(problem), target
 
 
@@ -87,13 +88,14 @@ def test_constraint_modes_reach_the_same_trajectory(arm):
 
 
 def test_err_cost_penalties_are_reported_by_name(arm):
-    problem = casplan.compile(small_request(), arm)
+    builder = casplan.builder(small_request(), arm)
 
     def r(v):
         return np.array([v[0] - 0.2, 0.1 - v[0]])
 
     for penalty in ("squared", "abs", "hinge"):
-        problem.add_err_cost(r, [(2, 0)], penalty, coeff=[2.0, 3.0], name=penalty)
+        builder.add_err_cost(r, [(2, 0)], penalty, coeff=[2.0, 3.0], name=penalty)
+    problem = builder.build()
     x = problem.x_init.reshape(-1)
     values, _ = problem.evaluate(x)
     costs, _ = casplan.result.term_report(problem, x, values)
@@ -106,8 +108,9 @@ def test_err_cost_penalties_are_reported_by_name(arm):
 
 def test_hinge_cost_optimum(arm):
     """min Σ joint_vel + 10·max(0, 0.3 − v): the hinge pulls x[3, 0] up to 0.3 exactly."""
-    problem = casplan.compile(small_request(), arm)
-    problem.add_err_cost(lambda v: 0.3 - v, [(3, 0)], "hinge", coeff=10.0, name="at_least")
+    builder = casplan.builder(small_request(), arm)
+    builder.add_err_cost(lambda v: 0.3 - v, [(3, 0)], "hinge", coeff=10.0, name="at_least")
+    problem = builder.build()
     result = casplan.solve(problem)
     assert result.converged and result.trajectory[3, 0] == pytest.approx(0.3, abs=1e-4)
     assert result.costs["at_least"] == pytest.approx(0.0, abs=1e-3)
@@ -116,11 +119,12 @@ def test_hinge_cost_optimum(arm):
 @pytest.mark.parametrize("mode", ["numerical", "analytic", "symbolic"])
 def test_scalar_cost_may_be_negative(arm, mode):
     """c(v) = −cos(v − 0.4) (in [−1, 1]; a √c row would be unsound) is minimal at v = 0.4."""
-    problem = casplan.compile(small_request(3), arm)
+    builder = casplan.builder(small_request(3), arm)
     cos = ca.cos if mode == "symbolic" else np.cos
     grad = (lambda v: np.sin(v - 0.4)) if mode == "analytic" else None
-    problem.add_cost(lambda v: -cos(v[0] - 0.4) * 10, [(2, 0)], grad=None if grad is None
+    builder.add_cost(lambda v: -cos(v[0] - 0.4) * 10, [(2, 0)], grad=None if grad is None
                      else (lambda v: 10 * grad(v)), name="well", symbolic=mode == "symbolic")
+    problem = builder.build()
     result = casplan.solve(problem)
     assert result.converged, result.message
     # joint_vel (x0 = 0, x1 = x2 / 2) costs x2² / 2: the optimum solves x + 10 sin(x − 0.4) = 0
@@ -132,21 +136,22 @@ def test_scalar_cost_may_be_negative(arm, mode):
 
 
 def test_check_jacobian_warns_on_a_wrong_jacobian(arm):
-    problem = casplan.compile(small_request(), arm)
+    builder = casplan.builder(small_request(), arm)
     with pytest.warns(JacobianMismatchWarning, match=r"'wrong' \(t=1\).*row 0, var \(1, 0\)"):
-        problem.add_constraint(lambda v: np.sin(v), [(1, 0)], jac=lambda v: [[2.0]],
+        builder.add_constraint(lambda v: np.sin(v), [(1, 0)], jac=lambda v: [[2.0]],
                                name="wrong", check_jacobian=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        problem.add_constraint(lambda v: np.sin(v), [(1, 1)], jac=lambda v: [[np.cos(v[0])]],
+        builder.add_constraint(lambda v: np.sin(v), [(1, 1)], jac=lambda v: [[np.cos(v[0])]],
                                name="right", check_jacobian=True)
 
 
 def test_affine_symbolic_constraint_becomes_hard_rows(arm):
-    problem = casplan.compile(small_request(), arm)
-    k = problem.linear_A.shape[0]
-    problem.add_constraint(lambda v: v[0] + v[1] - 0.5, [(3, 0), (3, 1)], "eq", symbolic=True,
+    k = casplan.compile(small_request(), arm).linear_A.shape[0]
+    builder = casplan.builder(small_request(), arm)
+    builder.add_constraint(lambda v: v[0] + v[1] - 0.5, [(3, 0), (3, 1)], "eq", symbolic=True,
                            name="sum")
+    problem = builder.build()
     assert problem.linear_A.shape[0] == k + 1
     result = casplan.solve(problem)
     assert result.trajectory[3, 0] + result.trajectory[3, 1] == pytest.approx(0.5, abs=1e-6)
@@ -160,9 +165,9 @@ def test_sym_helpers_agree_numeric_and_symbolic(arm):
     np.testing.assert_allclose(T, problem.robot.kinematics("rightarm")
                                .link_transform_numeric(LINK, q), atol=1e-12)
     qs = ca.SX.sym("q", 7)
-    f = ca.Function("d", [qs, problem.symbols[1]], [sym.link_direction(problem, LINK,
-                                                                        [0, 0, 1], qs)])
-    np.testing.assert_allclose(np.asarray(f(q, problem.blocks[0].p_value)).ravel(),
+    f = ca.Function("d", [qs, problem.kinematics.p], [sym.link_direction(problem, LINK,
+                                                                          [0, 0, 1], qs)])
+    np.testing.assert_allclose(np.asarray(f(q, problem.robot_p)).ravel(),
                                T[:3, 2], atol=1e-12)
     d = lambda u: sym.link_direction(problem, LINK, [0, 0, 1], u)  # noqa: E731
     J = central_jacobian(d, q)
@@ -183,14 +188,15 @@ def test_sym_helpers_agree_numeric_and_symbolic(arm):
     ([3], r"vars\[0\] = 3 is not a \(timestep, dof\) pair"),
 ])
 def test_bad_vars_fail_before_the_solve(arm, vars, message):
-    problem = casplan.compile(small_request(), arm)
+    builder = casplan.builder(small_request(), arm)
     with pytest.raises(casplan.CasplanError, match=message):
-        problem.add_constraint(lambda v: v, vars, name="c")
+        builder.add_constraint(lambda v: v, vars, name="c")
 
 
 def test_dof_names_are_accepted(arm):
-    problem = casplan.compile(small_request(), arm)
-    problem.add_constraint(lambda v: v - 0.1, [(2, "r_elbow_flex_joint")], "ineq", name="c")
+    builder = casplan.builder(small_request(), arm)
+    builder.add_constraint(lambda v: v - 0.1, [(2, "r_elbow_flex_joint")], "ineq", name="c")
+    problem = builder.build()
     assert problem.rows.n_rows > 0
 
 
@@ -200,63 +206,81 @@ def test_dof_names_are_accepted(arm):
     (lambda v: "up", r"f returned 'up', not numbers"),
 ])
 def test_bad_functions_are_named(arm, f, message):
-    problem = casplan.compile(small_request(), arm)
+    builder = casplan.builder(small_request(), arm)
     with pytest.raises(UserFunctionError, match=message):
-        problem.add_constraint(f, [(1, 0), (2, 0)], name="bad")
+        builder.add_constraint(f, [(1, 0), (2, 0)], name="bad")
 
 
 def test_wrong_length_during_the_solve_names_term_and_step(arm):
-    problem = casplan.compile(small_request(), arm)
+    builder = casplan.builder(small_request(), arm)
     calls = []
 
     def shrinking(v):
         calls.append(1)
         return v - 0.2 if len(calls) < 3 else v[:0]
 
-    problem.add_constraint(shrinking, [(2, 1)], name="shrinks")
+    builder.add_constraint(shrinking, [(2, 1)], name="shrinks")
     with pytest.raises(UserFunctionError, match=r"'shrinks' \(t=2\): f returned 0 values "
                                                 r"\[\], expected 1"):
+        problem = builder.build()
         casplan.solve(problem)
 
 
 def test_bad_jacobian_shape_and_names(arm):
-    problem = casplan.compile(small_request(), arm)
+    builder = casplan.builder(small_request(), arm)
     expected = r"'j' \(t=1\): jac returned 3 values.*expected an \(2, 2\) array"
     with pytest.raises(UserFunctionError, match=expected):
-        problem.add_constraint(lambda v: v, [(1, 0), (1, 1)], jac=lambda v: [1, 2, 3], name="j")
-    problem.add_constraint(lambda v: v, [(1, 0)], name="dup")
+        builder.add_constraint(lambda v: v, [(1, 0), (1, 1)], jac=lambda v: [1, 2, 3], name="j")
+    builder.add_constraint(lambda v: v, [(1, 0)], name="dup")
     with pytest.raises(casplan.CasplanError, match="a term named 'dup' already exists"):
-        problem.add_constraint(lambda v: v, [(1, 1)], name="dup")
+        builder.add_constraint(lambda v: v, [(1, 1)], name="dup")
     with pytest.raises(casplan.CasplanError, match="kind must be one of eq, ineq"):
-        problem.add_constraint(lambda v: v, [(1, 1)], kind="less")
+        builder.add_constraint(lambda v: v, [(1, 1)], kind="less")
     with pytest.raises(casplan.CasplanError, match="penalty must be one of"):
-        problem.add_err_cost(lambda v: v, [(1, 1)], penalty="l2")
+        builder.add_err_cost(lambda v: v, [(1, 1)], penalty="l2")
     with pytest.raises(casplan.CasplanError, match="coeff must be one or 1 finite values"):
-        problem.add_err_cost(lambda v: v, [(1, 1)], coeff=[1, 2])
+        builder.add_err_cost(lambda v: v, [(1, 1)], coeff=[1, 2])
     with pytest.raises(UserFunctionError, match="f returned 2 values"):
-        problem.add_cost(lambda v: v, [(1, 0), (1, 1)], name="notscalar")
+        builder.add_cost(lambda v: v, [(1, 0), (1, 1)], name="notscalar")
 
 
 def test_symbolic_function_that_is_not_symbolic_is_explained(arm):
-    problem = casplan.compile(small_request(), arm)
+    builder = casplan.builder(small_request(), arm)
 
     def numeric_only(v):
         return [float(v[0])]
 
     with pytest.raises(UserFunctionError, match="write it with CasADi operations"):
-        problem.add_constraint(numeric_only, [(1, 0)], symbolic=True, name="s")
+        builder.add_constraint(numeric_only, [(1, 0)], symbolic=True, name="s")
     with pytest.raises(UserFunctionError, match="not finite at the initial trajectory"):
-        problem.add_constraint(lambda v: ca.log(v - 1), [(1, 0)], symbolic=True, name="log")
+        builder.add_constraint(lambda v: ca.log(v - 1), [(1, 0)], symbolic=True, name="log")
 
 
 def test_user_terms_reach_results_and_viewer_panels(arm):
     from casplan.viewer.panels import costs_markdown
 
-    problem = casplan.compile(small_request(), arm)
-    problem.add_constraint(lambda v: v - 0.1, [(3, 0)], name="up3")
-    problem.add_err_cost(lambda v: v, [(2, 1)], "abs", name="keep_low", symbolic=True)
+    builder = casplan.builder(small_request(), arm)
+    builder.add_constraint(lambda v: v - 0.1, [(3, 0)], name="up3")
+    builder.add_err_cost(lambda v: v, [(2, 1)], "abs", name="keep_low", symbolic=True)
+    problem = builder.build()
     result = casplan.solve(problem)
     assert "up3" in result.violations and "keep_low" in result.costs
     table = costs_markdown(result.costs, result.violations)
     assert "up3" in table and "keep_low" in table
     assert casplan.Result.from_dict(result.to_dict()).violations.keys() == result.violations.keys()
+
+
+def test_a_built_problem_is_frozen(arm):
+    """Python terms go on the builder; the problem refuses them, and a builder builds once."""
+    builder = casplan.builder(small_request(), arm)
+    problem = builder.build()
+    with pytest.raises(casplan.CasplanError, match=r"frozen.*ProblemBuilder"):
+        problem.add_constraint(lambda v: v, [(1, 0)])
+    with pytest.raises(casplan.CasplanError, match="built its problem"):
+        builder.add_constraint(lambda v: v, [(1, 0)])
+    with pytest.raises(casplan.CasplanError, match="built its problem already"):
+        builder.build()
+    with pytest.raises(AttributeError):
+        problem.n_steps = 3  # type: ignore[misc]
+    with pytest.raises(ValueError):
+        problem.x_init[0, 0] = 1.0

@@ -9,6 +9,7 @@ import casplan
 from casplan import sym
 from casplan.cli import main as cli_main
 from casplan.nlp import STATUS, IpoptSolver, split_options
+from casplan.result import build_result
 
 from .conftest import SPECS
 
@@ -43,7 +44,7 @@ def test_spec_solves_with_sqp_and_ipopt(path):
     for solver, result in results.items():
         assert result.converged and result.success, f"{solver}: {result.message}"
         assert result.max_violation <= tol
-        assert result.safe is not False
+        assert result.safe is True or not result.check_required
     sqp, ipopt = results["sqp"].total_cost, results["ipopt"].total_cost
     assert ipopt == pytest.approx(sqp, rel=0.02)
     assert results["ipopt"].solver == "ipopt" and set(results["ipopt"].costs) == set(
@@ -53,7 +54,8 @@ def test_spec_solves_with_sqp_and_ipopt(path):
 @pytest.mark.parametrize("external", ["auto", "callback", "linearize"])
 def test_collision_rows_every_way(external):
     problem = casplan.compile(SPECS / "pr2_arm_to_cart_target_table.yaml")
-    result = IpoptSolver(problem, {"external": external}).solve(problem.x_init)
+    outcome = IpoptSolver(problem, {"external": external}).solve(problem.x_init)
+    result = build_result(problem, outcome, "ipopt")
     assert result.converged, result.message
     assert casplan.check.trajectory_is_safe(result.trajectory, problem).safe
 
@@ -84,9 +86,9 @@ def test_unknown_option_names_the_spec_path(arm):
 
 def test_status_is_never_converged_when_violated(arm):
     """An equality outside the joint limits: Ipopt detects infeasibility; casplan says so."""
-    problem = casplan.compile(small_request(), arm)
-    problem.add_constraint(lambda v: v - 1.2, [(3, 3)], "eq", symbolic=True, name="impossible")
-    result = casplan.solve(problem, solver="ipopt")
+    builder = casplan.builder(small_request(), arm)
+    builder.add_constraint(lambda v: v - 1.2, [(3, 3)], "eq", symbolic=True, name="impossible")
+    result = casplan.solve(builder.build(), solver="ipopt")
     assert result.status in ("infeasible", "solver_failed"), result.message
     assert not result.success and result.violations["impossible"] > 0.1
 
@@ -104,15 +106,15 @@ def test_user_terms_solve_with_ipopt(arm, mode):
     symbolic (in the graph): Ipopt and the SQP reach the same point."""
     results = []
     for solver in ("sqp", "ipopt"):
-        problem = casplan.compile(small_request(), arm)
-        target = float(sym.link_position(problem, LINK, np.zeros(7))[2]) + 0.05
-        problem.add_constraint(lambda q, problem=problem, target=target:
-                               sym.link_position(problem, LINK, q)[2:3] - target,
+        builder = casplan.builder(small_request(), arm)
+        target = float(sym.link_position(builder, LINK, np.zeros(7))[2]) + 0.05
+        builder.add_constraint(lambda q, builder=builder, target=target:
+                               sym.link_position(builder, LINK, q)[2:3] - target,
                                [(3, j) for j in range(7)], name="lift",
                                symbolic=mode == "symbolic")
-        problem.add_err_cost(lambda v: v - 0.1, [(3, 0)], "abs", coeff=0.5, name="pan",
+        builder.add_err_cost(lambda v: v - 0.1, [(3, 0)], "abs", coeff=0.5, name="pan",
                              symbolic=mode == "symbolic")
-        results.append(casplan.solve(problem, solver=solver))
+        results.append(casplan.solve(builder.build(), solver=solver))
         assert results[-1].converged, f"{solver}: {results[-1].message}"
         assert results[-1].violations["lift"] < 1e-5
     assert results[1].total_cost == pytest.approx(results[0].total_cost, rel=1e-3)
@@ -121,9 +123,9 @@ def test_user_terms_solve_with_ipopt(arm, mode):
 
 def test_scalar_cost_with_ipopt(arm):
     """c = −10 cos(v − 0.4): exact through the callback (the diagonal rows give its curvature)."""
-    problem = casplan.compile(small_request(3), arm)
-    problem.add_cost(lambda v: -10 * np.cos(v[0] - 0.4), [(2, 0)], name="well")
-    result = casplan.solve(problem, solver="ipopt")
+    builder = casplan.builder(small_request(3), arm)
+    builder.add_cost(lambda v: -10 * np.cos(v[0] - 0.4), [(2, 0)], name="well")
+    result = casplan.solve(builder.build(), solver="ipopt")
     assert result.converged
     from scipy.optimize import brentq
 
@@ -131,12 +133,26 @@ def test_scalar_cost_with_ipopt(arm):
     assert result.trajectory[2, 0] == pytest.approx(optimum, abs=1e-5)
 
 
-def test_unknown_solver_and_callback(arm):
+def test_unknown_solver(arm):
     problem = casplan.compile(small_request(), arm)
     with pytest.raises(casplan.SolverNotFound, match="did you mean 'ipopt'"):
         casplan.solve(problem, solver="ipop")
-    with pytest.raises(casplan.CasplanError, match="callback needs solver 'sqp'"):
-        casplan.solve(problem, solver="ipopt", callback=lambda record, x: None)
+
+
+@pytest.mark.parametrize("spec", ["pr2_arm_to_joint_target.yaml",
+                                  "pr2_arm_to_joint_target_table.yaml"])
+def test_ipopt_calls_the_iteration_callback_and_stops_on_false(spec):
+    """Ipopt reports each iterate (or linearization round, with collision) to a callback, and
+    a callback returning False stops it with ``stopped_by_callback``."""
+    problem = casplan.compile(SPECS / spec)
+    seen = []
+    result = casplan.solve(problem, solver="ipopt",
+                           callback=lambda record, x: seen.append((record, x.copy())))
+    assert result.converged and len(seen) >= 1
+    assert all(x.shape == (problem.n_vars,) for _, x in seen)
+    assert [r.iteration for r, _ in seen] == list(range(len(seen)))
+    stopped = casplan.solve(problem, solver="ipopt", callback=lambda record, x: False)
+    assert stopped.status == "stopped_by_callback"
 
 
 def test_cli_solver_ipopt(capsys):

@@ -101,7 +101,8 @@ def _term_residual(problem, x) -> np.ndarray:
     term = problem.spec.terms[0]
     kin = problem.robot.kinematics(list(problem.dofs))
     xs = ca.SX.sym("x", problem.n_vars)
-    ctx = BuildContext(xs, kin.p, problem.n_steps, problem.dofs, kin, term.path)
+    ctx = BuildContext(xs, kin.p, problem.n_steps, problem.dofs, kin, term.path, problem.robot,
+                       problem.scene, problem.collision)
     params = SimpleNamespace(**expand_params(term.params, "p", problem.n_dof, "rightarm"))
     exprs = [r.expr for r in registered_types()[term.type].build(params, ctx)]
     f = ca.Function("f", [xs, kin.p], [ca.vertcat(*exprs)])

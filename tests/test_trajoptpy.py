@@ -57,7 +57,7 @@ def test_add_constraint_both_argument_orders(pr2):
     trajs = []
     for with_jac in (False, True):
         prob = trajoptpy.ConstructProblem(up_request(), pr2)
-        problem = prob.problem
+        problem = prob.builder
 
         def f(x, problem=problem):
             return sym.link_direction(problem, LINK, [0, 0, 1], x)[:2]
@@ -102,12 +102,12 @@ def test_state_is_restored_and_bad_arguments(env):
 
 
 def test_set_interactive_without_viewer_warns(monkeypatch):
-    import casplan.viewer
+    import casplan.viewer.server
 
-    def missing(flag):
+    def missing():
         raise casplan.CasplanError("the viewer needs viser")
 
-    monkeypatch.setattr(casplan.viewer, "set_interactive", missing)
+    monkeypatch.setattr(casplan.viewer.server, "import_viser", missing)
     with pytest.warns(trajoptpy.ViewerMissingWarning, match="stored and ignored"):
         trajoptpy.SetInteractive(True)
     assert trajoptpy.GetInteractive()

@@ -289,19 +289,22 @@ def test_interactive_step_then_continue_through_the_gui(table):
 
 
 @needs_viser
-def test_set_interactive_pauses_end_by_timeout(table):
-    from casplan.viewer.interactive import _SHARED, close_shared
+@pytest.mark.parametrize("solver", ["sqp", "ipopt"])
+def test_solve_interactive_pauses_end_by_timeout(table, solver):
+    """The interactive mode wraps the solve as a callback, for either back end; a plain solve
+    afterwards knows nothing of it."""
+    from casplan.viewer.interactive import _SHARED, close_shared, solve_interactive
 
     problem, _ = table
-    casplan.set_interactive(True, timeout=0.01, port=0)
     try:
-        result = casplan.solve(problem)
+        result = solve_interactive(problem, timeout=0.01, port=0, solver=solver)
         session = _SHARED["session"]
     finally:
-        casplan.set_interactive(False)
         close_shared()
-    assert result.converged and session.pauses == result.iterations
-    assert casplan.solve(problem).converged  # off again: no pause, no server
+    assert result.converged and session.pauses >= 1
+    if solver == "sqp":
+        assert session.pauses == result.iterations
+    assert casplan.solve(problem).converged and "session" not in _SHARED
 
 
 @needs_viser

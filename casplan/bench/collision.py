@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from casplan.bench.mbm import load_mbm, problem_spec
-from casplan.problem import compile as compile_problem
+from casplan.compiler import compile as compile_problem
 from casplan.robot import Robot
 from casplan.solve import solve
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from casplan.problem import compile as compile_problem
+from casplan.compiler import compile as compile_problem
 from casplan.robot import Robot
 from casplan.solve import solve
 from casplan.spec import load_spec

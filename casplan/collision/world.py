@@ -174,6 +174,11 @@ class CollisionWorld:
         """(m, 3) world AABB upper corners of the obstacle pieces [m]."""
         return self._obstacles.hi
 
+    @property
+    def obstacle_version(self) -> int:
+        """Bumped by every obstacle change (pose, addition, removal); caches key on it."""
+        return self._obstacles.version
+
     def sync_obstacles(self) -> None:
         """Re-read every obstacle's ``T_world`` (after changing it without ``set_pose``)."""
         self._obstacles.sync()

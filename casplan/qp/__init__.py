@@ -16,9 +16,19 @@ from collections.abc import Callable
 from typing import Any
 
 from casplan.errors import SolverNotFound, did_you_mean
+from casplan.qp.backend import FallbackBackend, QPBackend
 from casplan.qp.problem import QP, QPSolution
 
-__all__ = ["QP", "QPSolution", "available_backends", "make_backend"]
+__all__ = [
+    "BACKENDS",
+    "QP",
+    "FallbackBackend",
+    "QPBackend",
+    "QPSolution",
+    "available_backends",
+    "make_backend",
+    "make_with_fallback",
+]
 
 
 def _load_osqp() -> type:
@@ -33,6 +43,9 @@ def _load_clarabel() -> type:
 
 _LOADERS: dict[str, Callable[[], type]] = {"osqp": _load_osqp, "clarabel": _load_clarabel}
 """Backend name → loader returning the backend class (raises ImportError if not installed)."""
+
+BACKENDS: tuple[str, ...] = tuple(_LOADERS)
+"""The one list of QP backend names (the spec, the command line and the benchmarks use it)."""
 
 _PIP_PACKAGES = {"osqp": "osqp", "clarabel": "clarabel"}
 """Backend name → the pip package that installs its solver (also its import name)."""
@@ -53,7 +66,7 @@ def available_backends() -> list[str]:
     return [name for name in _LOADERS if _load(name) is not None]
 
 
-def make_backend(name: str, **settings: Any) -> Any:
+def make_backend(name: str, **settings: Any) -> QPBackend:
     """Create the QP backend ``name`` with solver ``settings``.
 
     Args:
@@ -78,4 +91,15 @@ def make_backend(name: str, **settings: Any) -> Any:
             f"{_PIP_PACKAGES[name]}); available: "
             f"{', '.join(available_backends()) or 'none'}"
         )
-    return cls(**settings)
+    backend: QPBackend = cls(**settings)
+    return backend
+
+
+def make_with_fallback(name: str, fallback: str | None = "clarabel",
+                       **settings: Any) -> QPBackend:
+    """Backend ``name`` (with ``settings``), wrapped in a :class:`FallbackBackend` when a
+    different ``fallback`` is given (the fallback gets its default settings)."""
+    primary = make_backend(name, **settings)
+    if fallback is None or fallback == name:
+        return primary
+    return FallbackBackend(primary, make_backend(fallback))

@@ -16,13 +16,13 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from casplan.errors import SpecError, did_you_mean
+from casplan.qp import BACKENDS as QP_BACKENDS
 from casplan.spec.errors import spec_error_from
 from casplan.spec.models import InitInfo, RawSpec, TermEntry
+from casplan.spec.terms import lookup_kind
 from casplan.sqp.params import SQPParams, sqp_param_names
-from casplan.terms import lookup
 
 INIT_TYPES = ("stationary", "straight_line", "given_traj", "ik")
-QP_BACKENDS = ("osqp", "clarabel")
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ def _read_source(source: Any) -> tuple[Any, Path, str]:
 
 
 def _validate_term(entry: TermEntry, role: str, path: str) -> TermSpec:
-    term_type = lookup(entry.type, role, path)  # type: ignore[arg-type]
+    term_type = lookup_kind(entry.type, role, path)  # type: ignore[arg-type]
     try:
         params = term_type.params.model_validate(entry.params)
     except ValidationError as err:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from casplan.spec.models import RawSpec
-from casplan.terms import registered_types
+from casplan.spec.terms import term_kinds as registered_types
 
 
 def _term_schema(name: str, role: str) -> dict[str, Any]:

@@ -3,21 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
 
 import numpy as np
 
+from casplan.status import Status
 
-class SQPStatus(str, Enum):
-    """Why a solve ended. Only ``converged`` means a local optimum with constraints satisfied."""
-
-    CONVERGED = "converged"
-    ITERATION_LIMIT = "iteration_limit"
-    PENALTY_ITERATION_LIMIT = "penalty_iteration_limit"
-    TIME_LIMIT = "time_limit"
-    QP_FAILED = "qp_failed"
-    STOPPED_BY_CALLBACK = "stopped_by_callback"
-    STALLED = "stalled"
+SQPStatus = Status
+"""The SQP's statuses are casplan's one vocabulary (:class:`casplan.status.Status`)."""
 
 
 @dataclass(frozen=True)
@@ -65,3 +57,5 @@ class SQPResult:
     evaluations: int
     log: list[IterationRecord] = field(default_factory=list)
     solve_time: float = 0.0
+    cnt_tolerance: float = 1e-4
+    """The constraint tolerance of the parameters this solve used [m or rad]."""

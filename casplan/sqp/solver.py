@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from casplan.qp import QP, make_backend
+from casplan.qp import QP, QPBackend, QPSolution, make_backend, make_with_fallback
 from casplan.sqp.convexify import ConvexModel
 from casplan.sqp.model import NLProblem, group_max, row_penalties, row_violations
 from casplan.sqp.params import SQPParams
@@ -57,35 +57,44 @@ class SQP:
         self.problem = problem
         self.params = params or SQPParams()
         self.model = ConvexModel(problem)
-        self.backend = make_backend(qp, **(qp_options or {}))
         self.qp_name = qp
-        self._qp_options = qp_options or {}
-        self.fallback = make_backend(qp_fallback) if qp_fallback and qp_fallback != qp else None
+        self._qp_options = dict(qp_options or {})
+        self.backend: QPBackend = make_with_fallback(qp, qp_fallback, **self._qp_options)
+        """The model QPs' backend: ``qp`` with its options, and — unless ``qp_fallback`` is None
+        or the same — a :class:`~casplan.qp.FallbackBackend` policy: when ``qp`` fails a QP
+        (e.g. OSQP's iteration cap on a badly scaled QP) the fallback solves it once."""
 
-    def solve_qp(self, qp: QP):
-        """Solve one model QP; when the backend fails (e.g. OSQP's iteration cap on a badly
-        scaled QP), the interior-point fallback gets the same QP once."""
+    def solve_qp(self, qp: QP) -> tuple[QPSolution, int]:
+        """Solve one model QP through the backend policy: (solution, backend solves used)."""
         sol = self.backend.solve(qp)
-        if sol.found or self.fallback is None:
-            return sol, 1
-        return self.fallback.solve(qp), 2
+        return sol, 2 if "fallback_from" in sol.extras else 1
 
     def merit(self, values: np.ndarray, mu: np.ndarray) -> float:
         """Exact (or, given model values, model) merit of residual values."""
         return float(row_penalties(values, self.problem.rows, mu).sum())
 
-    def solve(self, x_init: np.ndarray, callback: Callback | None = None) -> SQPResult:
-        """Run the SQP from x_init (projected first onto the bounds and linear constraints)."""
-        run = _Run(self, np.asarray(x_init, dtype=float), callback)
+    def solve(self, x_init: np.ndarray, callback: Callback | None = None,
+              time_limit: float | None = None) -> SQPResult:
+        """Run the SQP from x_init (projected first onto the bounds and linear constraints).
+
+        Args:
+            x_init: (n,) initial point.
+            callback: Called after each accepted step with (record, x); False stops the solve.
+            time_limit: Seconds for this solve (the smaller of it and ``params.max_time``).
+        """
+        max_time = self.params.max_time if time_limit is None else min(self.params.max_time,
+                                                                       time_limit)
+        run = _Run(self, np.asarray(x_init, dtype=float), callback, max_time)
         return run.execute()
 
 
 class _Run:
     """The state of one solve."""
 
-    def __init__(self, sqp: SQP, x_init: np.ndarray, callback: Callback | None) -> None:
+    def __init__(self, sqp: SQP, x_init: np.ndarray, callback: Callback | None,
+                 max_time: float) -> None:
         self.sqp, self.p, self.params = sqp, sqp.problem, sqp.params
-        self.callback = callback
+        self.callback, self.max_time = callback, max_time
         self.start = time.perf_counter()
         rows = self.p.rows
         self.mu = np.where(rows.group_is_constraint, self.params.merit_error_coeff, 1.0)
@@ -177,7 +186,8 @@ class _Run:
             sol, count = self.sqp.solve_qp(qp)
             self.n_qp += count
             if not sol.found:
-                raise _Stop(SQPStatus.QP_FAILED, f"QP backend {self.sqp.qp_name}: {sol.status}")
+                raise _Stop(SQPStatus.QP_FAILED, f"QP backend {self.sqp.backend.name}: "
+                                                 f"{sol.status}")
             x_new = sol.x[: self.p.n_vars]
             model_values = self._model_values(x_new)
             approx = merit - self.sqp.merit(model_values, self.mu)
@@ -207,8 +217,8 @@ class _Run:
 
     def _check_time(self) -> None:
         pr = self.params
-        if time.perf_counter() - self.start > pr.max_time:
-            raise _Stop(SQPStatus.TIME_LIMIT, f"max_time = {pr.max_time} s reached")
+        if time.perf_counter() - self.start > self.max_time:
+            raise _Stop(SQPStatus.TIME_LIMIT, f"time limit of {self.max_time:.3g} s reached")
         if self.n_qp >= pr.max_qp_solves:
             raise _Stop(SQPStatus.ITERATION_LIMIT, f"max_qp_solves = {pr.max_qp_solves} reached")
 
@@ -255,6 +265,7 @@ class _Run:
             evaluations=self.n_eval,
             log=self.log,
             solve_time=time.perf_counter() - self.start,
+            cnt_tolerance=self.params.cnt_tolerance,
         )
 
 

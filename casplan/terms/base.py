@@ -1,17 +1,28 @@
-"""What a term builder receives (:class:`BuildContext`) and returns (:class:`Residual`)."""
+"""What a term builder receives (:class:`BuildContext`) and returns (:data:`TermOutput`).
+
+A builder returns a list of :class:`Residual` (smooth rows, compiled into the problem's CasADi
+block) and :class:`ExternalTerm` (rows computed outside the graph, such as collision, whose block
+is made once the problem's fixed waypoints are known).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import casadi as ca
 import numpy as np
 
 from casplan.errors import RobotModelError, SpecError
+from casplan.parameters import ParameterRegistry
 
 if TYPE_CHECKING:
+    from casplan.blocks import RowBlock
+    from casplan.collision.context import CollisionContext
     from casplan.kinematics import Kinematics
+    from casplan.robot import Robot
+    from casplan.scene import Scene
+    from casplan.sqp.model import RowKind
 
 Sense = Literal["eq", "ineq"]
 
@@ -38,6 +49,20 @@ class Residual:
             raise ValueError(f"residual has {n} rows but {self.weights.shape} weights")
 
 
+class ExternalTerm(Protocol):
+    """Rows computed outside the CasADi graph (collision): a block made at the end of building,
+    when the problem's fixed waypoints are known."""
+
+    def make_block(self, group: int, kind: RowKind, fixed_steps: frozenset[int]) -> RowBlock:
+        """The term's row block (group id, RowKind of its rows, waypoints pinned by bounds or
+        linear equalities)."""
+        ...
+
+
+TermOutput = Residual | ExternalTerm
+"""What a term builder returns a list of."""
+
+
 @dataclass(frozen=True)
 class BuildContext:
     """The symbols and model a term builder works with.
@@ -50,11 +75,9 @@ class BuildContext:
         kinematics: Forward kinematics of the group.
         path: Spec path of the term being built (``costs[1]``), for error messages.
         robot: The robot.
-        scene: The obstacles (a :class:`casplan.scene.Scene`), or None.
-        shared: Objects shared by the terms of one problem (e.g. the collision world), so
-            FCL objects and compiled functions are built once.
-        fixed_steps: Waypoints whose every DOF is fixed (the start when start_fixed, steps pinned
-            by a joint target); collision terms skip or clip them.
+        scene: The obstacles.
+        collision: The problem's collision context (world and link Jacobians, built once).
+        parameters: Where term parameters are declared (see :meth:`parameter`).
     """
 
     x: ca.SX
@@ -63,10 +86,14 @@ class BuildContext:
     dofs: tuple[str, ...]
     kinematics: Kinematics
     path: str
-    robot: object = None
-    scene: object = None
-    shared: dict = field(default_factory=dict)
-    fixed_steps: frozenset[int] = frozenset()
+    robot: Robot
+    scene: Scene
+    collision: CollisionContext
+    parameters: ParameterRegistry = field(default_factory=ParameterRegistry)
+
+    def parameter(self, name: str, value: object) -> ca.SX:
+        """A term parameter (default ``value``) that a solve may change without rebuilding."""
+        return self.parameters.add(name, value)
 
     @property
     def n_dof(self) -> int:

@@ -3,50 +3,13 @@
 from __future__ import annotations
 
 from types import SimpleNamespace
-from typing import ClassVar
 
 import casadi as ca
 import numpy as np
-from pydantic import Field
 
 from casplan.sym import pose_error, pose_matrix
 from casplan.terms.base import BuildContext, Residual
-from casplan.terms.params import NonNegative, TermParams
-from casplan.terms.registry import TermType, register
-
-
-class PoseParams(TermParams):
-    """``pose``: E = T_target⁻¹·T_link(x[t]); residual [vec(quat(E)) ∘ rot, E.t ∘ pos].
-
-    As a cost the penalty is ℓ1 (Σ cᵢ |errᵢ|); as a constraint err = 0. A zero coefficient drops
-    its row, so ``rot_coeffs: [0, 0, 0]`` is a position-only target.
-    """
-
-    expand: ClassVar[dict[str, str]] = {"pos_coeffs": "xyz", "rot_coeffs": "xyz"}
-    xyz: list[float] = Field(min_length=3, max_length=3)
-    """Target position in the world frame [m]."""
-    wxyz: list[float] = Field(min_length=4, max_length=4)
-    """Target orientation, a unit quaternion (w first)."""
-    link: str
-    """The robot link whose frame must reach the target."""
-    timestep: int | None = None
-    """Waypoint index; default the last."""
-    pos_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
-    """Weights of the position error rows [per m]."""
-    rot_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
-    """Weights of the rotation error rows (quaternion vector part)."""
-
-
-class CartVelParams(TermParams):
-    """``cart_vel``: |p[i+1] − p[i]| ≤ max_displacement per axis, first_step ≤ i < last_step."""
-
-    max_displacement: NonNegative
-    """Largest displacement of the link origin per step and axis [m]."""
-    first_step: int
-    last_step: int
-    """Last waypoint (inclusive)."""
-    link: str
-    """The robot link whose origin is limited."""
+from casplan.terms.registry import register
 
 
 def _check_quaternion(wxyz: list[float], ctx: BuildContext) -> None:
@@ -92,23 +55,5 @@ def build_cart_vel(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]
     return [Residual(ca.vertcat(*rows), np.ones(len(labels)), "ineq", tuple(labels))]
 
 
-register(
-    TermType(
-        "pose",
-        PoseParams,
-        frozenset({"cost", "constraint"}),
-        "abs",
-        build_pose,
-        "pose of a link at one timestep, T_target⁻¹·T_link (ℓ1 cost or equality)",
-    )
-)
-register(
-    TermType(
-        "cart_vel",
-        CartVelParams,
-        frozenset({"constraint"}),
-        "hinge",
-        build_cart_vel,
-        "per-axis displacement of a link origin between consecutive steps ≤ d",
-    )
-)
+register("pose", build_pose)
+register("cart_vel", build_cart_vel)

@@ -8,14 +8,12 @@ x[t+1] - x[t] [rad or m per step].
 from __future__ import annotations
 
 from types import SimpleNamespace
-from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
 from casplan.terms.base import BuildContext, Residual
-from casplan.terms.params import NonNegative, TermParams
-from casplan.terms.registry import TermType, register
+from casplan.terms.registry import register
 
 # Finite-difference stencils over consecutive waypoints: velocity, acceleration, jerk.
 STENCILS: dict[str, tuple[float, ...]] = {
@@ -23,47 +21,6 @@ STENCILS: dict[str, tuple[float, ...]] = {
     "joint_acc": (1.0, -2.0, 1.0),
     "joint_jerk": (-1.0, 3.0, -3.0, 1.0),
 }
-
-
-class CoeffsParams(TermParams):
-    """``joint_vel`` / ``joint_acc`` / ``joint_jerk``: Σₜ Σⱼ cⱼ (Δᵏ x[t, j])²."""
-
-    expand: ClassVar[dict[str, str]] = {"coeffs": "dof"}
-    coeffs: list[NonNegative] = [1.0]
-    """Weight per DOF (1 value expands to every DOF) [cost per rad² per step]."""
-
-
-class JointPosParams(TermParams):
-    """``joint_pos``: Σⱼ cⱼ (x[t, j] − valsⱼ)² at one timestep."""
-
-    expand: ClassVar[dict[str, str]] = {"vals": "dof_exact", "coeffs": "dof"}
-    vals: list[float]
-    """Target DOF values [rad or m], one per DOF."""
-    coeffs: list[NonNegative]
-    """Weight per DOF (1 value expands to every DOF)."""
-    timestep: int | None = None
-    """Waypoint index; default the last."""
-
-
-class JointTargetParams(TermParams):
-    """``joint``: x[t, j] = valsⱼ, a hard linear equality."""
-
-    expand: ClassVar[dict[str, str]] = {"vals": "dof_exact"}
-    vals: list[float]
-    """Target DOF values [rad or m], one per DOF."""
-    timestep: int | None = None
-    """Waypoint index; default the last."""
-
-
-class JointVelLimitsParams(TermParams):
-    """``joint_vel_limits``: |x[i+1, j] − x[i, j]| ≤ valsⱼ for first_step ≤ i < last_step."""
-
-    expand: ClassVar[dict[str, str]] = {"vals": "dof"}
-    vals: list[NonNegative]
-    """Largest change per step of each DOF [rad or m]."""
-    first_step: int = 0
-    last_step: int | None = None
-    """Last waypoint (inclusive); default the last."""
 
 
 def _dof_labels(ctx: BuildContext, t: int) -> tuple[str, ...]:
@@ -139,49 +96,8 @@ def _difference_builder(type_name: str):
     return lambda params, ctx: _difference_residual(stencil, params, ctx)
 
 
-for _name, _summary in (
-    ("joint_vel", "joint velocity cost Σ c (x[t+1] − x[t])²"),
-    ("joint_acc", "joint acceleration cost Σ c (x[t+1] − 2x[t] + x[t−1])²"),
-    ("joint_jerk", "joint jerk cost Σ c (third difference)²"),
-):
-    register(
-        TermType(
-            _name,
-            CoeffsParams,
-            frozenset({"cost"}),
-            "squared",
-            _difference_builder(_name),
-            _summary,
-        )
-    )
-
-register(
-    TermType(
-        "joint_pos",
-        JointPosParams,
-        frozenset({"cost"}),
-        "squared",
-        build_joint_pos,
-        "joint position cost Σ c (x[t] − vals)² at one timestep",
-    )
-)
-register(
-    TermType(
-        "joint",
-        JointTargetParams,
-        frozenset({"constraint"}),
-        "squared",
-        build_joint_target,
-        "joint target x[t] = vals (hard linear equality)",
-    )
-)
-register(
-    TermType(
-        "joint_vel_limits",
-        JointVelLimitsParams,
-        frozenset({"constraint"}),
-        "squared",
-        build_joint_vel_limits,
-        "|x[i+1] − x[i]| ≤ vals per DOF (hard linear)",
-    )
-)
+for _name in STENCILS:
+    register(_name, _difference_builder(_name))
+register("joint_pos", build_joint_pos)
+register("joint", build_joint_target)
+register("joint_vel_limits", build_joint_vel_limits)

@@ -1,82 +1,77 @@
-"""The term registry: every spec ``type`` maps to one :class:`TermType`.
+"""The term registry: one builder for every term type declared in :mod:`casplan.spec.terms`.
 
-A term is a vector function of a few timesteps' variables. Whether it is a cost or a constraint is
-said by the spec list it appears in; the registry records which roles a type supports and the
-penalty it takes as a cost. Term modules register themselves at import (see
-:mod:`casplan.terms`).
+A term is a vector function of a few timesteps' variables. Its parameters, roles and cost
+penalty are declared with the spec (pure data); the builder that turns validated parameters
+into rows is registered here, by term modules at import (see :mod:`casplan.terms`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 from pydantic import BaseModel
 
-from casplan.errors import SpecError, did_you_mean
+from casplan.errors import CasplanError
+from casplan.spec.terms import Role, TermKind, lookup_kind, term_kinds
 
 if TYPE_CHECKING:
-    from casplan.terms.base import BuildContext, Residual
+    from casplan.terms.base import BuildContext, TermOutput
 
-Role = Literal["cost", "constraint"]
-Penalty = Literal["squared", "abs", "hinge"]
+Builder = Callable[[SimpleNamespace, "BuildContext"], "list[TermOutput]"]
+"""``build(params, ctx) -> list[Residual | ExternalTerm]``; params already expanded."""
 
 
 @dataclass(frozen=True)
 class TermType:
-    """How one spec ``type`` is validated and built.
+    """A declared term type with its builder."""
 
-    Attributes:
-        name: The spec ``type`` string.
-        params: Pydantic model of the term's ``params`` (unknown keys rejected).
-        roles: The lists the term may appear in.
-        cost_penalty: Penalty of its equality-sense residuals when used as a cost.
-        build: ``build(params, ctx) -> list[Residual]``; params already expanded.
-        summary: One line for ``casplan schema`` and error messages.
-    """
+    kind: TermKind
+    build: Builder
 
-    name: str
-    params: type[BaseModel]
-    roles: frozenset[str]
-    cost_penalty: Penalty
-    build: Callable[[Any, BuildContext], list[Residual]]
-    summary: str
+    @property
+    def name(self) -> str:
+        return self.kind.name
 
+    @property
+    def params(self) -> type[BaseModel]:
+        return self.kind.params
 
-_REGISTRY: dict[str, TermType] = {}
+    @property
+    def roles(self) -> frozenset[str]:
+        return self.kind.roles
 
 
-def register(term: TermType) -> TermType:
-    """Add a term type to the registry (a second registration of a name is an error)."""
-    if term.name in _REGISTRY:
-        raise ValueError(f"term type '{term.name}' is registered twice")
-    _REGISTRY[term.name] = term
-    return term
+_BUILDERS: dict[str, Builder] = {}
+
+
+def register(name: str, build: Builder) -> Builder:
+    """Register the builder of declared term type ``name`` (once)."""
+    if name not in term_kinds():
+        raise ValueError(f"term type '{name}' is not declared in casplan.spec.terms")
+    if name in _BUILDERS:
+        raise ValueError(f"term type '{name}' has two builders")
+    _BUILDERS[name] = build
+    return build
 
 
 def registered_types() -> dict[str, TermType]:
-    """All registered term types by name (a copy)."""
-    return dict(_REGISTRY)
+    """Every term type that has a builder, by name."""
+    kinds = term_kinds()
+    return {name: TermType(kinds[name], build) for name, build in _BUILDERS.items()}
 
 
 def lookup(type_name: str, role: Role, path: str) -> TermType:
-    """The term type for a spec entry, checked against the list it appears in.
+    """The term type of a spec entry, checked against the list it appears in.
 
     Raises:
-        SpecError: Unknown type (with the known ones and a did-you-mean), or a type used in a
-            role it does not support.
+        SpecError: Unknown type or wrong role (see :func:`casplan.spec.terms.lookup_kind`).
+        CasplanError: A declared type without a builder (a casplan bug).
     """
-    term = _REGISTRY.get(type_name)
-    if term is None:
-        known = ", ".join(sorted(_REGISTRY))
-        hint = did_you_mean(type_name, list(_REGISTRY))
-        raise SpecError(f"{path}.type", f"unknown term type '{type_name}'{hint}; known: {known}")
-    if role not in term.roles:
-        other = "constraints" if role == "cost" else "costs"
-        raise SpecError(
-            f"{path}.type",
-            f"'{type_name}' is only usable in {other}, but it is listed in "
-            f"{'costs' if role == 'cost' else 'constraints'}",
-        )
-    return term
+    kind = lookup_kind(type_name, role, path)
+    build = _BUILDERS.get(type_name)
+    if build is None:
+        raise CasplanError(f"{path}.type: term type '{type_name}' has no builder")
+    return TermType(kind, build)

@@ -3,7 +3,7 @@
 - :class:`Viewer`: a problem's robot (URDF visuals), obstacles and targets, and a trajectory
   with a timeline, ghosts, the end-effector path, contacts, per-term costs and the SQP progress.
 - :func:`view`: a viewer of a result, with the URL said on the terminal.
-- :func:`set_interactive` / :func:`interactive_callback`: pause after each SQP iteration.
+- :func:`solve_interactive` / :func:`interactive`: pause after each iteration of a solve.
 - :func:`render`: a PNG through headless Chromium.
 
 Importing this package does not import viser; the parts that need it import it when used.
@@ -16,10 +16,9 @@ from typing import TYPE_CHECKING
 from casplan.viewer.interactive import (
     InteractiveSession,
     close_shared,
+    interactive,
     interactive_callback,
-    is_interactive,
-    set_interactive,
-    wrap_callback,
+    solve_interactive,
 )
 
 if TYPE_CHECKING:
@@ -30,12 +29,11 @@ __all__ = [
     "InteractiveSession",
     "Viewer",
     "close_shared",
+    "interactive",
     "interactive_callback",
-    "is_interactive",
     "render",
-    "set_interactive",
+    "solve_interactive",
     "view",
-    "wrap_callback",
 ]
 
 

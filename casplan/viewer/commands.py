@@ -73,7 +73,7 @@ def check_match(result, problem, where: str) -> None:
 
 def load(result_path: str | Path, spec: str | None = None, out: Out = "stderr"):
     """(problem, result) of a result file and its spec, checked to belong together."""
-    from casplan.problem import compile as compile_problem
+    from casplan.compiler import compile as compile_problem
 
     result_path = Path(result_path)
     result, named = _read_result(result_path)

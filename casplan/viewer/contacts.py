@@ -93,15 +93,12 @@ def contacts_along(problem, trajectory: np.ndarray) -> list[list[ShownContact]]:
     scene without self pairs gives empty lists. Call it from the thread that solves (the
     collision world is not thread-safe).
     """
-    from casplan.check import collision_world
-
-    world = collision_world(problem)
-    dofs = list(problem.dofs)
+    context = problem.collision
     out = []
     for t, q in enumerate(np.asarray(trajectory, float)):
         margin, self_margin, self_pairs = margins(problem, t)
-        world.set_link_poses(world.poses_at(q, dofs))
-        found = world.contacts(max(margin, self_margin) + SHOW_BEYOND, self_collision=self_pairs)
+        found = context.contacts_at(q, max(margin, self_margin) + SHOW_BEYOND,
+                                    self_collision=self_pairs)
         shown = [ShownContact(c.link_a, c.name_b, float(c.distance),
                               self_margin if c.is_self else margin,
                               np.asarray(c.point_a, float), np.asarray(c.point_b, float),

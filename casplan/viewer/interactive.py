@@ -1,7 +1,8 @@
 """Interactive solving (the original's ``SetInteractive``): pause after each SQP iteration.
 
-``casplan.set_interactive(True)`` makes every later :func:`casplan.solve` show each accepted
-iterate in the browser (trajectory, contacts, costs, the progress plot) and wait for a button:
+``casplan.viewer.solve_interactive(problem)`` (or ``casplan.solve(problem,
+callback=casplan.viewer.interactive(problem))``) shows each accepted iterate in the browser
+(trajectory, contacts, costs, the progress plot) and waits for a button:
 
 - **Step**: run one more iteration and pause again;
 - **Continue**: run to the end, still showing each iterate;
@@ -9,39 +10,38 @@ iterate in the browser (trajectory, contacts, costs, the progress plot) and wait
 
 A pause ends by itself after ``timeout`` seconds (for scripts), and when the last browser tab
 that was watching closes: closing the browser never stops or hangs a solve. This module does not
-import viser until a session starts, so ``casplan.solve`` can consult the flag cheaply.
+import viser until a session starts. ``casplan.solve`` knows nothing of it: the interactive mode
+is a callback wrapped around the solve.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT, Out, say
+
+if TYPE_CHECKING:
+    from casplan.problem import Problem
+    from casplan.result import Result
 
 MODES = ("step", "continue", "hidden")
 
 
-@dataclass
-class _Settings:
-    enabled: bool = False
-    timeout: float | None = None
-    host: str = DEFAULT_HOST
-    port: int = DEFAULT_PORT
-
-
-_SETTINGS = _Settings()
 _SHARED: dict = {}
 """The server of the Python path (one per process) and the session drawing into it."""
 
 
-def set_interactive(enabled: bool = True, timeout: float | None = None,
-                    host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> None:
-    """Pause every later :func:`casplan.solve` after each SQP iteration, in the browser.
+def interactive(problem: Problem, timeout: float | None = None, host: str = DEFAULT_HOST,
+                port: int = DEFAULT_PORT) -> InteractiveSession:
+    """A solve callback that pauses after each iteration, drawing on the process's one viewer.
+
+    The server starts on the first call (``host``, ``port``) and is reused by later ones, so a
+    script that solves several problems keeps one browser tab; a new problem resets the scene.
 
     Args:
-        enabled: Turn interactive mode on or off.
+        problem: The problem about to be solved.
         timeout: A pause ends by itself after this many seconds (None: wait for a button).
         host: Address of the viewer (loopback by default).
         port: First port to try.
@@ -49,36 +49,40 @@ def set_interactive(enabled: bool = True, timeout: float | None = None,
     Raises:
         CasplanError: When viser is not installed (``pip install "casplan[viewer]"``).
     """
-    if enabled:
-        from casplan.viewer.server import import_viser
+    from casplan.viewer.server import import_viser, start_server
 
-        import_viser()
-    _SETTINGS.enabled, _SETTINGS.timeout = bool(enabled), timeout
-    _SETTINGS.host, _SETTINGS.port = host, port
+    import_viser()
+    if "server" not in _SHARED:
+        _SHARED["server"], _SHARED["url"] = start_server(host, port)
+    session = _SHARED.get("session")
+    if session is None or session.problem is not problem:
+        server = _SHARED["server"]
+        server.scene.reset()
+        server.gui.reset()
+        session = interactive_callback(problem, server=server, url=_SHARED["url"])
+        _SHARED["session"] = session
+    session.timeout = timeout
+    return session
 
 
-def is_interactive() -> bool:
-    """Whether :func:`set_interactive` turned interactive mode on."""
-    return _SETTINGS.enabled
+def solve_interactive(problem: Problem, timeout: float | None = None,
+                      host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+                      **solve_options: Any) -> Result:
+    """:func:`casplan.solve` with :func:`interactive` as its callback (the original's
+    ``SetInteractive(True)`` followed by ``OptimizeProblem``); works with the SQP and Ipopt.
 
+    Args:
+        problem: The problem.
+        timeout, host, port: As in :func:`interactive`.
+        **solve_options: Passed to :func:`casplan.solve` (``callback`` excepted).
+    """
+    from casplan.solve import solve
 
-def wrap_callback(problem, callback):
-    """``callback`` unchanged, or combined with an interactive session when the mode is on."""
-    if not _SETTINGS.enabled:
-        return callback
-    session = _shared_session(problem)
-    if callback is None:
-        return session
-
-    def both(record, x):
-        shown = session(record, x)
-        return callback(record, x) is not False and shown is not False
-
-    return both
+    return solve(problem, callback=interactive(problem, timeout, host, port), **solve_options)
 
 
 def close_shared() -> None:
-    """Stop the viewer that :func:`set_interactive` started (a later solve starts a new one)."""
+    """Stop the viewer that :func:`interactive` started (a later call starts a new one)."""
     session, server = _SHARED.pop("session", None), _SHARED.pop("server", None)
     _SHARED.pop("url", None)
     if session is not None:
@@ -89,23 +93,6 @@ def close_shared() -> None:
 
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
-
-
-def _shared_session(problem) -> InteractiveSession:
-    """The session of ``problem`` on the process's one server (a new problem resets it)."""
-    from casplan.viewer.server import start_server
-
-    if "server" not in _SHARED:
-        _SHARED["server"], _SHARED["url"] = start_server(_SETTINGS.host, _SETTINGS.port)
-    session = _SHARED.get("session")
-    if session is None or session.problem is not problem:
-        server = _SHARED["server"]
-        server.scene.reset()
-        server.gui.reset()
-        session = interactive_callback(problem, server=server, url=_SHARED["url"])
-        _SHARED["session"] = session
-    session.timeout = _SETTINGS.timeout
-    return session
 
 
 def interactive_callback(problem, server=None, url: str = "", timeout: float | None = None,

@@ -13,17 +13,35 @@ ordered by pair so a row keeps its pair while the set is unchanged), so the Jaco
 never changes; an unused slot has r = −1 m and a zero gradient.
 Discrete rows at fixed waypoints are skipped, and a swept segment next to a fixed endpoint has
 its margin clipped to that endpoint's own clearance (it cannot do better there).
+
+A segment swept in pieces (``max_sweep_step``, see :mod:`casplan.collision.segments`) has its
+piece count taken from a per-solve reference trajectory (:class:`~casplan.blocks.EvalOptions`),
+not from the point evaluated: the rows are then one function of x for the whole solve, without
+jumps where the count would change.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from casplan.blocks import DEFAULT_OPTIONS, BlockSource, EvalOptions
 from casplan.collision.kinematics import LinkJacobians, point_jacobian
-from casplan.collision.sweep import SegmentPoses, combine_gradient
+from casplan.collision.pairs import Contact
+from casplan.collision.segments import SegmentPoses, combine_gradient
+from casplan.collision.swept import SweptContact
+
+if TYPE_CHECKING:
+    from casplan.collision.context import CollisionContext
+    from casplan.collision.world import CollisionWorld
+    from casplan.sqp.model import RowKind
+
+DEFAULT_SELF_MARGIN = 0.01
+"""Self-collision margin cap [m]: fixed start/goal postures often have links ~2 cm apart."""
 
 UNUSED = -1.0
 """Residual of an unused slot [m]: far from active, so its hinge stays at zero."""
@@ -47,7 +65,7 @@ class Slots:
 class Piece:
     """A swept contact of sub-segment j (fractions f0 → f1) of a segment."""
 
-    contact: object
+    contact: SweptContact
     j: int
     f0: float
     f1: float
@@ -58,7 +76,11 @@ class Piece:
         return self.contact.distance
 
 
-def _margin(s: Slots, found) -> float:
+Found = Piece | Contact
+"""What fills a slot: a swept piece's contact or a discrete contact."""
+
+
+def _margin(s: Slots, found: Found) -> float:
     """The slot's margin, clipped next to a fixed endpoint to that endpoint's clearance."""
     margin = s.margin
     if isinstance(found, Piece):
@@ -69,7 +91,7 @@ def _margin(s: Slots, found) -> float:
     return margin
 
 
-def _pair_key(c) -> tuple:
+def _pair_key(c: Found) -> tuple:
     """A stable order of contacts by pair, so a row keeps its pair while the set is unchanged."""
     if isinstance(c, Piece):
         x = c.contact
@@ -77,7 +99,7 @@ def _pair_key(c) -> tuple:
     return (c.link_a, c.shape_a, c.name_b, c.shape_b)
 
 
-def _keep(found: list, count: int) -> list:
+def _keep(found: list, count: int) -> list:  # list[Piece] or list[Contact]
     """The ``count`` closest contacts, ordered by pair."""
     if len(found) > count:
         found = sorted(found, key=lambda c: c.distance)[:count]
@@ -95,13 +117,16 @@ class CollisionBlock:
         group: The term's group id; kind: its RowKind; weights: one per row.
         n_dof: DOFs per waypoint.
         query_distance: Contacts farther than this are not reported [m].
+        max_sweep_step: The term's largest joint step per swept piece [rad or m].
     """
 
-    def __init__(self, world, jacobians: LinkJacobians, p_value: np.ndarray, slots: list[Slots],
-                 group: int, kind: int, weights: np.ndarray, n_dof: int,
+    source = BlockSource.COLLISION
+
+    def __init__(self, world: CollisionWorld, jacobians: LinkJacobians, p_value: np.ndarray,
+                 slots: list[Slots], group: int, kind: int, weights: np.ndarray, n_dof: int,
                  query_distance: float, max_sweep_step: float = math.inf) -> None:
         self.world, self.jacobians, self.p_value = world, jacobians, np.asarray(p_value, float)
-        self.slots, self.n_dof, self.query = slots, n_dof, query_distance
+        self.slots, self.n_dof, self.query = tuple(slots), n_dof, query_distance
         self.max_sweep_step = max_sweep_step
         self.n_rows = sum(s.count for s in slots)
         self.kinds = np.full(self.n_rows, kind, dtype=np.int64)
@@ -112,6 +137,7 @@ class CollisionBlock:
             for s in slots for k in range(s.count))
         self.jac_rows, self.jac_cols = self._pattern()
         self.last_contacts: list[list] = [[] for _ in slots]
+        """The contacts of every slot run at the last evaluation (for reports and the viewer)."""
 
     def _pattern(self) -> tuple[np.ndarray, np.ndarray]:
         n, rows, cols = self.n_dof, [], []
@@ -125,14 +151,24 @@ class CollisionBlock:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         return np.concatenate(rows).astype(np.int64), np.concatenate(cols).astype(np.int64)
 
-    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def sweep_step(self, options: EvalOptions) -> float:
+        """The largest joint step per swept piece of an evaluation [rad or m]."""
+        if options.max_sweep_step is None:
+            return self.max_sweep_step
+        return min(self.max_sweep_step, options.max_sweep_step)
+
+    def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """Hinge residuals and their Jacobian entries at the trajectory x."""
         X = np.asarray(x, float).reshape(-1, self.n_dof)
         T, dT = self.jacobians.evaluate(X, self.p_value)
         runs = [i for i, s in enumerate(self.slots) if s.kind == "swept"]
+        reference = X if options.sweep_reference is None else np.asarray(
+            options.sweep_reference, float).reshape(X.shape)
         segments = SegmentPoses(self.jacobians, X, T, dT,
                                 [(self.slots[i].step, self.slots[i].step1) for i in runs],
-                                self.p_value, self.max_sweep_step) if runs else None
+                                self.p_value, self.sweep_step(options), reference
+                                ) if runs else None
         run_of = {i: k for k, i in enumerate(runs)}
         values = np.full(self.n_rows, UNUSED)
         jac = np.zeros(self.jac_rows.size)
@@ -167,15 +203,11 @@ class CollisionBlock:
     def _poses(self, T: np.ndarray, step: int) -> dict[str, np.ndarray]:
         return {link: T[step, i] for i, link in enumerate(self.jacobians.links)}
 
-    def _contacts(self, s: Slots, T: np.ndarray) -> list:
-        links = self.jacobians.links
-        if s.kind == "swept":
-            found = self.world.swept_contacts(self._poses(T, s.step), self._poses(T, s.step1),
-                                              self.query, links)
-        else:
-            self.world.set_link_poses(self._poses(T, s.step))
-            found = self.world.contacts(self.query, self_collision=s.kind == "self",
-                                        obstacles=s.kind == "obstacle", links=links)
+    def _contacts(self, s: Slots, T: np.ndarray) -> list[Contact]:
+        """Discrete contacts of a waypoint: obstacle pairs or self pairs, as the slot says."""
+        self.world.set_link_poses(self._poses(T, s.step))
+        found = self.world.contacts(self.query, self_collision=s.kind == "self",
+                                    obstacles=s.kind == "obstacle", links=self.jacobians.links)
         return _keep(found, s.count)
 
     def _link_jacobian(self, dT: np.ndarray, step: int, link: str, point_local) -> np.ndarray:
@@ -184,8 +216,10 @@ class CollisionBlock:
             return np.zeros((3, self.n_dof))
         return point_jacobian(dT[step, index], point_local)
 
-    def _gradient(self, s: Slots, c, dT: np.ndarray, segments, run) -> np.ndarray:
-        if s.kind == "swept":
+    def _gradient(self, s: Slots, c: Found, dT: np.ndarray, segments: SegmentPoses | None,
+                  run: int | None) -> np.ndarray:
+        if isinstance(c, Piece):
+            assert segments is not None and run is not None
             x = c.contact
             dT0 = segments.at(run, c.j)[1]
             dT1 = segments.at(run, c.j + 1)[1]
@@ -196,3 +230,56 @@ class CollisionBlock:
         if c.is_self:
             grad = grad - c.normal @ self._link_jacobian(dT, s.step, c.name_b, c.point_b_local)
         return grad
+
+
+def _slots(params: SimpleNamespace, fixed: frozenset[int]) -> list[Slots]:
+    """The slot runs of a collision term: swept segments or discrete waypoints, then self pairs
+    at the free waypoints."""
+    first, last, K = params.first_step, params.last_step, params.max_contacts
+    margins = np.asarray(params.dist_pen, float)
+    self_margin = (min(DEFAULT_SELF_MARGIN, float(margins.min()))
+                   if params.self_collision and params.self_dist_pen is None
+                   else params.self_dist_pen)
+    slots: list[Slots] = []
+
+    def add(kind: str, t: int, t1: int, margin: float, **flags: bool) -> None:
+        first_row = sum(s.count for s in slots)
+        slots.append(Slots(kind, t, t1, float(margin), K, first_row, **flags))
+
+    steps = [t for t in range(first, last + 1) if t not in fixed]
+    if params.continuous:
+        for t in range(first, last - params.gap + 1):
+            t1 = t + params.gap
+            if t in fixed and t1 in fixed:
+                continue
+            add("swept", t, t1, margins[t - first], fixed0=t in fixed, fixed1=t1 in fixed)
+    else:
+        for t in steps:
+            add("obstacle", t, t, margins[t - first])
+    if params.self_collision:
+        for t in steps:
+            add("self", t, t, self_margin)
+    return slots
+
+
+def _weights(slots: list[Slots], coeffs: np.ndarray, first: int) -> np.ndarray:
+    return np.concatenate([np.full(s.count, coeffs[s.step - first]) for s in slots] or [[]])
+
+
+def build_collision_block(params: SimpleNamespace, context: CollisionContext, group: int,
+                          kind: RowKind, fixed_steps: frozenset[int]) -> CollisionBlock:
+    """The rows of one collision term (see the module docstring).
+
+    Args:
+        params: The term's expanded parameters (``coeffs``, ``dist_pen`` per timestep …).
+        context: The problem's collision context (world and link Jacobians, built once).
+        group: The term's group id; kind: the RowKind of its rows.
+        fixed_steps: Waypoints pinned by bounds or linear equalities (skipped or clipped).
+    """
+    slots = _slots(params, fixed_steps)
+    weights = _weights(slots, np.asarray(params.coeffs, float), params.first_step)
+    margins = [s.margin for s in slots] or [0.0]
+    query = params.query_distance or max(float(np.max(params.dist_pen)) + 0.04, max(margins))
+    return CollisionBlock(context.world, context.jacobians, context.params, slots, group,
+                          int(kind), weights, context.kinematics.n_dof, query,
+                          params.max_sweep_step)

@@ -11,6 +11,10 @@ and gradient rows g(f) = nᵀ J(q(f)) at its support points, the row's gradient 
 
 (with no split, f_j = 0 and f_{j+1} = 1: the original's two-pose gradient). The rows of a segment
 share its slots, so the pattern does not change with the number of pieces.
+
+The number of pieces of a segment is counted on a *reference* trajectory fixed for a solve (its
+initial trajectory), not on the point evaluated: counted on x itself it would jump by one
+inside a small perturbation and the rows with it.
 """
 
 from __future__ import annotations
@@ -37,10 +41,13 @@ class SegmentPoses:
         segments: (t, t1) of every swept slot run.
         p: Kinematic parameters.
         max_step: Largest joint step per sub-segment [rad or m].
+        reference: (n_steps, n_dof) trajectory on which the pieces are counted.
     """
 
-    def __init__(self, jacobians, X, T, dT, segments, p, max_step: float) -> None:
-        self.fractions = [fractions(X[t], X[t1], max_step) for t, t1 in segments]
+    def __init__(self, jacobians, X, T, dT, segments, p, max_step: float,
+                 reference: np.ndarray) -> None:
+        self.fractions = [fractions(reference[t], reference[t1], max_step)
+                          for t, t1 in segments]
         inner = [(i, f) for i, fs in enumerate(self.fractions) for f in fs[1:-1]]
         Q = np.array([(1 - f) * X[segments[i][0]] + f * X[segments[i][1]] for i, f in inner])
         Ti, dTi = jacobians.evaluate_many(Q.reshape(-1, X.shape[1]), p)

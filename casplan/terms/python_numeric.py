@@ -13,7 +13,7 @@ pairs; f receives their values as a 1-D array in that order (the original's ``va
   rows (see :mod:`casplan.sqp.model`).
 
 The Jacobian pattern is dense over the chosen variables and fixed for the problem's life. Symbolic
-user terms (CasADi) join the compiled CasADi block instead (:mod:`casplan.terms.user`).
+user terms (CasADi) join the compiled CasADi block instead (:mod:`casplan.terms.python_symbolic`).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from casplan.blocks import DEFAULT_OPTIONS, BlockSource, EvalOptions
 from casplan.errors import CasplanError
 from casplan.sqp.model import RowKind
 
@@ -193,6 +194,8 @@ class NumericBlock:
         jac: The user's Jacobian function v → (m, k), or None for central differences.
     """
 
+    source = BlockSource.PYTHON
+
     def __init__(self, fn: UserFunction, cols: np.ndarray, n_rows: int, kind: RowKind,
                  weights: np.ndarray, group: int, jac: Callable | None = None) -> None:
         self.fn, self.cols = fn, cols
@@ -215,7 +218,8 @@ class NumericBlock:
             return central_jacobian(self._f, v)
         return self.jac.matrix(v, (self.n_rows, v.size), "jac")
 
-    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """Values (m,) and Jacobian entries (row-major over (row, var)) at the trajectory x."""
         v = np.asarray(x, float)[self.cols]
         return self._f(v), self.jacobian(v).reshape(-1)
@@ -235,6 +239,8 @@ class ScalarCostBlock:
         grad: The user's gradient v → (k,), or None for central differences. With a gradient,
             the Hessian diagonal is the central difference of it (step :data:`FD_STEP`).
     """
+
+    source = BlockSource.PYTHON
 
     def __init__(self, fn: UserFunction, cols: np.ndarray, group: int,
                  grad: Callable | None = None) -> None:
@@ -270,7 +276,9 @@ class ScalarCostBlock:
             diag[k] = (self._g(v + e)[k] - self._g(v - e)[k]) / (2 * h[k])
         return c0, grad, diag
 
-    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Row 0: c and ∇c; rows 1..k: 0 and the clipped curvature (see the class docstring)."""
         v = np.asarray(x, float)[self.cols]
         c0, grad, diag = self.derivatives(v)
         values = np.zeros(self.n_rows)

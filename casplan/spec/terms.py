@@ -1,0 +1,218 @@
+"""The term types a spec may name: their parameter models, roles and cost penalties.
+
+This is pure data (pydantic models, no CasADi): :func:`casplan.spec.load_spec` validates every
+term's ``params`` against the model declared here, and :mod:`casplan.terms` registers one builder
+per declared type (a test checks the two lists agree). Adding a term type: declare its
+parameters here, write its builder in a :mod:`casplan.terms` module.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Annotated, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from casplan.errors import SpecError, did_you_mean
+
+Role = Literal["cost", "constraint"]
+Penalty = Literal["squared", "abs", "hinge"]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class TermParams(BaseModel):
+    """Base of every term's ``params`` model: unknown keys and NaN/inf are errors."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+@dataclass(frozen=True)
+class TermKind:
+    """How one spec ``type`` is validated.
+
+    Attributes:
+        name: The spec ``type`` string.
+        params: Pydantic model of the term's ``params`` (unknown keys rejected).
+        roles: The lists the term may appear in.
+        cost_penalty: Penalty of its equality-sense residuals when used as a cost.
+        summary: One line for ``casplan schema`` and error messages.
+    """
+
+    name: str
+    params: type[BaseModel]
+    roles: frozenset[str]
+    cost_penalty: Penalty
+    summary: str
+
+
+_KINDS: dict[str, TermKind] = {}
+
+
+def declare(kind: TermKind) -> TermKind:
+    """Add a term type (a second declaration of a name is an error)."""
+    if kind.name in _KINDS:
+        raise ValueError(f"term type '{kind.name}' is declared twice")
+    _KINDS[kind.name] = kind
+    return kind
+
+
+def term_kinds() -> dict[str, TermKind]:
+    """Every declared term type by name (a copy)."""
+    return dict(_KINDS)
+
+
+def lookup_kind(type_name: str, role: Role, path: str) -> TermKind:
+    """The term type of a spec entry, checked against the list it appears in.
+
+    Raises:
+        SpecError: Unknown type (with the known ones and a did-you-mean), or a type used in a
+            role it does not support.
+    """
+    kind = _KINDS.get(type_name)
+    if kind is None:
+        known = ", ".join(sorted(_KINDS))
+        hint = did_you_mean(type_name, list(_KINDS))
+        raise SpecError(f"{path}.type", f"unknown term type '{type_name}'{hint}; known: {known}")
+    if role not in kind.roles:
+        other = "constraints" if role == "cost" else "costs"
+        raise SpecError(
+            f"{path}.type",
+            f"'{type_name}' is only usable in {other}, but it is listed in "
+            f"{'costs' if role == 'cost' else 'constraints'}",
+        )
+    return kind
+
+
+# --------------------------------------------------------------------------- joint space
+
+class CoeffsParams(TermParams):
+    """``joint_vel`` / ``joint_acc`` / ``joint_jerk``: Σₜ Σⱼ cⱼ (Δᵏ x[t, j])²."""
+
+    expand: ClassVar[dict[str, str]] = {"coeffs": "dof"}
+    coeffs: list[NonNegative] = [1.0]
+    """Weight per DOF (1 value expands to every DOF) [cost per rad² per step]."""
+
+
+class JointPosParams(TermParams):
+    """``joint_pos``: Σⱼ cⱼ (x[t, j] − valsⱼ)² at one timestep."""
+
+    expand: ClassVar[dict[str, str]] = {"vals": "dof_exact", "coeffs": "dof"}
+    vals: list[float]
+    """Target DOF values [rad or m], one per DOF."""
+    coeffs: list[NonNegative]
+    """Weight per DOF (1 value expands to every DOF)."""
+    timestep: int | None = None
+    """Waypoint index; default the last."""
+
+
+class JointTargetParams(TermParams):
+    """``joint``: x[t, j] = valsⱼ, a hard linear equality."""
+
+    expand: ClassVar[dict[str, str]] = {"vals": "dof_exact"}
+    vals: list[float]
+    """Target DOF values [rad or m], one per DOF."""
+    timestep: int | None = None
+    """Waypoint index; default the last."""
+
+
+class JointVelLimitsParams(TermParams):
+    """``joint_vel_limits``: |x[i+1, j] − x[i, j]| ≤ valsⱼ for first_step ≤ i < last_step."""
+
+    expand: ClassVar[dict[str, str]] = {"vals": "dof"}
+    vals: list[NonNegative]
+    """Largest change per step of each DOF [rad or m]."""
+    first_step: int = 0
+    last_step: int | None = None
+    """Last waypoint (inclusive); default the last."""
+
+
+for _name, _summary in (
+    ("joint_vel", "joint velocity cost Σ c (x[t+1] − x[t])²"),
+    ("joint_acc", "joint acceleration cost Σ c (x[t+1] − 2x[t] + x[t−1])²"),
+    ("joint_jerk", "joint jerk cost Σ c (third difference)²"),
+):
+    declare(TermKind(_name, CoeffsParams, frozenset({"cost"}), "squared", _summary))
+declare(TermKind("joint_pos", JointPosParams, frozenset({"cost"}), "squared",
+                 "joint position cost Σ c (x[t] − vals)² at one timestep"))
+declare(TermKind("joint", JointTargetParams, frozenset({"constraint"}), "squared",
+                 "joint target x[t] = vals (hard linear equality)"))
+declare(TermKind("joint_vel_limits", JointVelLimitsParams, frozenset({"constraint"}), "squared",
+                 "|x[i+1] − x[i]| ≤ vals per DOF (hard linear)"))
+
+
+# --------------------------------------------------------------------------- cartesian
+
+class PoseParams(TermParams):
+    """``pose``: E = T_target⁻¹·T_link(x[t]); residual [vec(quat(E)) ∘ rot, E.t ∘ pos].
+
+    As a cost the penalty is ℓ1 (Σ cᵢ |errᵢ|); as a constraint err = 0. A zero coefficient drops
+    its row, so ``rot_coeffs: [0, 0, 0]`` is a position-only target.
+    """
+
+    expand: ClassVar[dict[str, str]] = {"pos_coeffs": "xyz", "rot_coeffs": "xyz"}
+    xyz: list[float] = Field(min_length=3, max_length=3)
+    """Target position in the world frame [m]."""
+    wxyz: list[float] = Field(min_length=4, max_length=4)
+    """Target orientation, a unit quaternion (w first)."""
+    link: str
+    """The robot link whose frame must reach the target."""
+    timestep: int | None = None
+    """Waypoint index; default the last."""
+    pos_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
+    """Weights of the position error rows [per m]."""
+    rot_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
+    """Weights of the rotation error rows (quaternion vector part)."""
+
+
+class CartVelParams(TermParams):
+    """``cart_vel``: |p[i+1] − p[i]| ≤ max_displacement per axis, first_step ≤ i < last_step."""
+
+    max_displacement: NonNegative
+    """Largest displacement of the link origin per step and axis [m]."""
+    first_step: int
+    last_step: int
+    """Last waypoint (inclusive)."""
+    link: str
+    """The robot link whose origin is limited."""
+
+
+declare(TermKind("pose", PoseParams, frozenset({"cost", "constraint"}), "abs",
+                 "pose of a link at one timestep, T_target⁻¹·T_link (ℓ1 cost or equality)"))
+declare(TermKind("cart_vel", CartVelParams, frozenset({"constraint"}), "hinge",
+                 "per-axis displacement of a link origin between consecutive steps ≤ d"))
+
+
+# --------------------------------------------------------------------------- collision
+
+class CollisionParams(TermParams):
+    """``collision``: hinge max(0, dist_pen − d) on every pair within the query distance."""
+
+    expand: ClassVar[dict[str, str]] = {"coeffs": "steps", "dist_pen": "steps"}
+    coeffs: list[NonNegative]
+    """Penalty coefficient per timestep (1 value expands) [cost per m]."""
+    dist_pen: list[float]
+    """Safety margin d_safe per timestep (1 value expands) [m]."""
+    continuous: bool = True
+    """Sweep links between waypoints (swept hulls) instead of checking waypoints only."""
+    first_step: int = 0
+    last_step: int | None = None
+    """Last waypoint (inclusive); default the last."""
+    gap: int = Field(default=1, ge=1)
+    """Continuous: sweep from waypoint t to t + gap."""
+    self_collision: bool = True
+    """Check link–link pairs (not allowed by the ACM) at the waypoints."""
+    self_dist_pen: float | None = None
+    """Margin of self pairs [m]; default min(0.01, dist_pen) (fixed endpoints sit close)."""
+    max_contacts: int = Field(default=8, ge=1, le=1000)
+    """Rows (slots) per waypoint or segment; the closest contacts fill them."""
+    max_sweep_step: float = Field(default=math.inf, gt=0)
+    """Continuous: a segment whose largest joint step exceeds this is swept in pieces [rad or
+    m], since the arc a link draws leaves the hull of its end poses (see
+    casplan.collision.segments). Off by default (the original's two-pose hull); a collision escalation turns it on."""
+    query_distance: float | None = Field(default=None, gt=0)
+    """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04."""
+
+
+declare(TermKind("collision", CollisionParams, frozenset({"cost", "constraint"}), "hinge",
+                 "signed-distance hinge vs obstacles and self (FCL)"))
