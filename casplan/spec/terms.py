@@ -209,7 +209,8 @@ class CollisionParams(TermParams):
     max_sweep_step: float = Field(default=math.inf, gt=0)
     """Continuous: a segment whose largest joint step exceeds this is swept in pieces [rad or
     m], since the arc a link draws leaves the hull of its end poses (see
-    casplan.collision.segments). Off by default (the original's two-pose hull); a collision escalation turns it on."""
+    casplan.collision.segments). Off by default (the original's two-pose hull); a collision
+    escalation turns it on."""
     query_distance: float | None = Field(default=None, gt=0)
     """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04."""
 
