@@ -9,7 +9,8 @@ Chain math, for the path root → … → link:
 
     T_{world,link} = B(b) \\prod_k T^{origin}_k M_k(q_k),
 
-where :math:`B` is the virtual base (planar: :math:`\\mathrm{Trans}(x, y, 0) R_z(\\psi)`) and
+where :math:`B` is the virtual base (planar: :math:`\\mathrm{Trans}(x, y, 0) R_z(\\psi)`; floating:
+:math:`\\mathrm{Trans}(x, y, z) R_z(\\psi) R_y(\\theta) R_x(\\phi)`) and
 :math:`M_k` is a rotation by :math:`q_k` about the joint axis (revolute, continuous), a translation
 :math:`q_k a` (prismatic) or the identity (fixed). A mimic joint uses
 :math:`q = m\\, q_{master} + o`.
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -35,22 +36,6 @@ if TYPE_CHECKING:
 
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 _SNAP = 1e-14  # |entries| of joint origins below this are exact zeros (cos(pi/2) noise)
-
-
-class PlanarBase:
-    """Virtual planar base between the world and the URDF root: DOFs x [m], y [m], yaw [rad].
-
-    ``T_world_root = Trans(x, y, 0) · Rz(yaw)``. A floating base (x, y, z, quaternion) would be
-    another class with the same two members, ``dofs`` and :meth:`transform`.
-    """
-
-    dofs: tuple[str, ...] = ("base_x", "base_y", "base_yaw")
-
-    def transform(self, sym: Mapping[str, ca.SX]) -> ca.SX:
-        """World pose of the root link (4x4 SX) from the base DOF symbols in ``sym``."""
-        x, y, yaw = (sym[d] for d in self.dofs)
-        c, s = ca.cos(yaw), ca.sin(yaw)
-        return _rows([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True)
@@ -262,6 +247,8 @@ class Kinematics:
         self._sym.update({d: self.p[i] for i, d in enumerate(self.parameter_names)})
         self._poses: dict[str, ca.SX] = {}
         self._functions: dict[str, ca.Function] = {}
+        self._com: ca.SX | None = None
+        self._com_functions: dict[bool, ca.Function] = {}
 
     def parameter_values(self) -> np.ndarray:
         """The robot's current values of :attr:`parameter_names` (read at call time)."""
@@ -326,6 +313,30 @@ class Kinematics:
                 f"got {q_val.size} and {p_val.size}"
             )
         return np.asarray(self.link_transform(link)(q_val, p_val), dtype=float)
+
+    def com(self) -> ca.SX:
+        """The (3, 1) world centre of mass [m] of the whole robot, an SX of :attr:`q` and
+        :attr:`p` (memoized; see :mod:`casplan.mass`).
+
+        Raises:
+            RobotModelError: If no link of the robot has a mass.
+        """
+        if self._com is None:
+            from casplan.mass import com_expression
+
+            self._com = com_expression(self, self._robot.masses, self._robot.name)
+        return self._com
+
+    def com_function(self, jacobian: bool = False) -> ca.Function:
+        """``Function("com", [q, p], [c])``: the centre of mass (3,) [m]; with ``jacobian``,
+        ``[c, J]`` with its exact Jacobian J = ∂c/∂q (3, n_dof) [m per rad or m]; cached."""
+        if jacobian not in self._com_functions:
+            c = self.com()
+            outputs, names = ([c, ca.jacobian(c, self.q)], ["c", "J"]) if jacobian else ([c], ["c"])
+            self._com_functions[jacobian] = ca.Function(
+                "com", [self.q, self.p], outputs, ["q", "p"], names
+            )
+        return self._com_functions[jacobian]
 
     def moving_links(self) -> list[str]:
         """Links whose world pose depends on :attr:`dofs` (URDF order)."""

@@ -1,17 +1,16 @@
-"""Robot models: URDF/SRDF loading, DOF groups, limits and the current joint state.
+"""Robot models: URDF/SRDF loading, DOF groups, limits, mass and the current joint state.
 
-A robot's DOFs are its movable, non-mimic URDF joints plus the three DOFs of a virtual planar base
-(``base_x`` [m], ``base_y`` [m], ``base_yaw`` [rad]) that places the URDF root in the world.
-Symbolic forward kinematics lives in :mod:`casplan.kinematics`.
+A robot's DOFs are its movable, non-mimic URDF joints plus the DOFs of a virtual base that places
+the URDF root in the world (:mod:`casplan.virtual_base`): planar (``base_x`` [m], ``base_y`` [m],
+``base_yaw`` [rad]) by default, or floating (x, y, z, yaw, pitch, roll) for a legged robot whose
+SRDF declares a floating root. Symbolic forward kinematics lives in :mod:`casplan.kinematics`,
+mass properties in :mod:`casplan.mass`, SRDF parsing in :mod:`casplan.srdf`.
 """
 
 from __future__ import annotations
 
-import contextlib
-import importlib.util
 import math
 import os
-import sysconfig
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -20,15 +19,20 @@ import numpy as np
 import yourdfpy
 
 from casplan.errors import RobotModelError, did_you_mean
-from casplan.kinematics import Kinematics, KinematicTree, PlanarBase
-
-KNOWN_ROBOTS: dict[str, tuple[str, str]] = {
-    "pr2": ("pr2_description/urdf/pr2.urdf", "pr2_description/srdf/pr2.srdf"),
-    "panda": ("panda_description/urdf/panda.urdf", "panda_description/srdf/panda.srdf"),
-    "talos": ("talos_data/robots/talos_reduced.urdf", "talos_data/srdf/talos.srdf"),
-    "ur5": ("ur_description/urdf/ur5_robot.urdf", "ur_description/srdf/ur5.srdf"),
-}
-"""Short names → (URDF, SRDF) paths relative to example-robot-data's ``robots`` folder."""
+from casplan.kinematics import Kinematics, KinematicTree
+from casplan.mass import LinkMass, link_masses, total_mass
+from casplan.model_files import KNOWN_ROBOTS as KNOWN_ROBOTS
+from casplan.model_files import PackageResolver, load_urdf_model, locate_model, mesh_uris
+from casplan.model_files import erd_robots_dir as erd_robots_dir
+from casplan.srdf import (
+    SrdfGroups,
+    base_kind,
+    disabled_pairs,
+    named_states,
+    order_dofs,
+    read_srdf,
+)
+from casplan.virtual_base import PLANAR_DOFS, FloatingBase, make_base
 
 _ARM = (
     "shoulder_pan",
@@ -48,187 +52,6 @@ BUILTIN_GROUPS: dict[str, list[str]] = {
 """TrajOpt's group names; each is added when all its joints exist and the SRDF lacks the name."""
 
 
-def erd_robots_dir() -> Path:
-    """example-robot-data's ``robots`` folder: ``<site-packages>/cmeel.prefix/share/...``."""
-    candidates = []
-    spec = importlib.util.find_spec("cmeel")
-    if spec is not None and spec.origin is not None:
-        candidates.append(Path(spec.origin).resolve().parent.parent)
-    candidates.append(Path(sysconfig.get_paths()["purelib"]))
-    for site in candidates:
-        folder = site / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-        if folder.is_dir():
-            return folder
-    raise RobotModelError("example-robot-data is not installed (pip install example-robot-data)")
-
-
-class PackageResolver:
-    """yourdfpy filename handler: maps ``package://`` and relative URIs to files.
-
-    ``package://example-robot-data/robots/<rest>`` → ERD's robots folder; ``package://<pkg>/<rest>``
-    → a folder named ``<pkg>`` found upward from the URDF's folder (itself or a child of an
-    ancestor), or in ERD's robots folder. Unresolvable URIs are returned unchanged and recorded
-    in :attr:`unresolved`.
-    """
-
-    def __init__(self, urdf_dir: Path) -> None:
-        self.urdf_dir = urdf_dir
-        self.unresolved: list[str] = []
-
-    def _package_roots(self, pkg: str) -> list[Path]:
-        roots = []
-        for folder in (self.urdf_dir, *self.urdf_dir.parents):
-            roots += [folder] if folder.name == pkg else []
-            roots += [folder / pkg] if (folder / pkg).is_dir() else []
-        with contextlib.suppress(RobotModelError):
-            roots.append(erd_robots_dir() / pkg)
-        return roots
-
-    def resolve(self, fname: str) -> str | None:
-        """The existing file a URI names, or None."""
-        if fname.startswith("package://"):
-            pkg, _, rest = fname[len("package://") :].partition("/")
-            if pkg == "example-robot-data" and rest.startswith("robots/"):
-                candidates = [erd_robots_dir() / rest[len("robots/") :]]
-            else:
-                candidates = [root / rest for root in self._package_roots(pkg)]
-        else:
-            path = Path(fname.removeprefix("file://"))
-            candidates = [path if path.is_absolute() else self.urdf_dir / path]
-        return next((str(c) for c in candidates if c.is_file()), None)
-
-    def __call__(self, fname: str) -> str:
-        found = self.resolve(fname)
-        if found is None:
-            if fname not in self.unresolved:
-                self.unresolved.append(fname)
-            return fname
-        return found
-
-
-def _mesh_uris(urdf: yourdfpy.URDF) -> list[str]:
-    """Every mesh filename of the URDF's visuals and collisions."""
-    geoms = [g.geometry for link in urdf.robot.links for g in [*link.visuals, *link.collisions]]
-    return [g.mesh.filename for g in geoms if g is not None and g.mesh and g.mesh.filename]
-
-
-def _locate(
-    name_or_path: str | os.PathLike, srdf: str | os.PathLike | None
-) -> tuple[str | None, Path, Path | None]:
-    """(name or None, URDF path, SRDF path or None) for a short name or a URDF path."""
-    key = os.fspath(name_or_path)
-    if key in KNOWN_ROBOTS:
-        urdf_rel, srdf_rel = KNOWN_ROBOTS[key]
-        robots = erd_robots_dir()
-        srdf_path = Path(srdf) if srdf is not None else robots / srdf_rel
-        return key, robots / urdf_rel, srdf_path
-    path = Path(key).expanduser()
-    if not path.is_file() and not path.is_absolute() and (erd_robots_dir() / path).is_file():
-        path = erd_robots_dir() / path
-    if not path.is_file():
-        known = ", ".join(KNOWN_ROBOTS)
-        raise RobotModelError(
-            f"unknown robot '{key}'{did_you_mean(key, list(KNOWN_ROBOTS))}: not a known name "
-            f"({known}) and no URDF file at {path}"
-        )
-    if srdf is not None:
-        return None, path, Path(srdf)
-    beside = [path.with_suffix(".srdf"), path.parent.parent / "srdf" / f"{path.stem}.srdf"]
-    return None, path, next((p for p in beside if p.is_file()), None)
-
-
-def order_dofs(dofs: Sequence[str], base_dofs: Sequence[str]) -> list[str]:
-    """Joint DOFs in the given order, then the base DOFs present (canonical order), no repeats."""
-    joints = list(dict.fromkeys(d for d in dofs if d not in base_dofs))
-    return joints + [d for d in base_dofs if d in dofs]
-
-
-class _SrdfGroups:
-    """Expands SRDF ``<group>`` elements into DOF lists (``<link>`` entries are ignored)."""
-
-    def __init__(self, root: ET.Element, tree: KinematicTree, base: PlanarBase) -> None:
-        self.tree = tree
-        self.base = base
-        self.elements = {g.get("name", ""): g for g in root.findall("group")}
-        self.planar = {
-            v.get("name") for v in root.findall("virtual_joint") if v.get("type") == "planar"
-        }
-        self.groups: dict[str, list[str]] = {}
-
-    def _joint(self, name: str) -> list[str]:
-        if name in self.planar:
-            return list(self.base.dofs)
-        joint = self.tree.joints.get(name)
-        return [name] if joint is not None and joint.movable and joint.mimic is None else []
-
-    def _chain(self, group: str, base: str, tip: str) -> list[str]:
-        try:
-            path = self.tree.path(tip, base)
-        except RobotModelError as err:
-            raise RobotModelError(f"SRDF group '{group}': chain {base} → {tip}: {err}") from err
-        return [j.name for j in path if j.movable and j.mimic is None]
-
-    def expand(self, name: str, stack: tuple[str, ...] = ()) -> list[str]:
-        """DOFs of group ``name`` (joint DOFs in listed order, base DOFs last)."""
-        if name in self.groups:
-            return self.groups[name]
-        if name in stack or name not in self.elements:
-            why = "cyclic reference" if name in stack else "undefined group"
-            raise RobotModelError(f"SRDF group '{name}': {why} (via {' → '.join(stack)})")
-        dofs: list[str] = []
-        for entry in self.elements[name]:
-            ref = entry.get("name", "")
-            if entry.tag == "joint":
-                dofs += self._joint(ref)
-            elif entry.tag == "chain":
-                dofs += self._chain(name, entry.get("base_link", ""), entry.get("tip_link", ""))
-            elif entry.tag == "group":
-                dofs += self.expand(ref, (*stack, name))
-        self.groups[name] = order_dofs(dofs, self.base.dofs)
-        return self.groups[name]
-
-
-def _named_states(root: ET.Element) -> dict[str, dict[str, float]]:
-    """SRDF ``<group_state>`` postures; multi-valued (floating) joints are skipped."""
-    states: dict[str, dict[str, float]] = {}
-    for state in root.findall("group_state"):
-        values = states.setdefault(state.get("name", ""), {})
-        for joint in state.findall("joint"):
-            parts = joint.get("value", "").split()
-            if len(parts) == 1:
-                values[joint.get("name", "")] = float(parts[0])
-    return states
-
-
-def _disabled_pairs(root: ET.Element) -> set[frozenset[str]]:
-    """SRDF ``<disable_collisions link1 link2>`` pairs."""
-    return {
-        frozenset((d.get("link1", ""), d.get("link2", "")))
-        for d in root.findall("disable_collisions")
-    }
-
-
-def load_urdf_model(path: Path, what: str = "URDF") -> tuple[yourdfpy.URDF, PackageResolver]:
-    """The yourdfpy model of a URDF (no meshes loaded) and its ``package://`` resolver.
-
-    Raises:
-        RobotModelError: A file yourdfpy cannot read (named with ``what``).
-    """
-    resolver = PackageResolver(Path(path).parent)
-    try:
-        model = yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            load_meshes=False,
-            build_collision_scene_graph=False,
-            load_collision_meshes=False,
-            filename_handler=resolver,
-        )
-    except Exception as err:  # yourdfpy raises many types on malformed XML
-        raise RobotModelError(f"cannot load {what} {path}: {err}") from err
-    return model, resolver
-
-
 class Robot:
     """A robot model with groups, limits and a current state (joint values and base pose).
 
@@ -241,15 +64,20 @@ class Robot:
         filename_handler: That handler (:class:`PackageResolver`).
         unresolved_uris: Mesh URIs of the URDF that resolve to no file.
         tree: The kinematic tree.
-        base: The virtual base (planar: base_x [m], base_y [m], base_yaw [rad]).
+        base: The virtual base (:mod:`casplan.virtual_base`): planar (base_x [m], base_y [m],
+            base_yaw [rad]) or floating (base_x, base_y, base_z [m], base_yaw, base_pitch,
+            base_roll [rad], ZYX Euler angles).
         root_link: The URDF root link.
         link_names: All links, URDF order.
         joint_names: The movable, non-mimic joints (revolute, continuous, prismatic), URDF order.
         mimic_joints: Mimic joint → its master joint.
         dof_names: ``joint_names`` followed by the base DOFs.
-        groups: Named DOF groups: SRDF groups, TrajOpt's built-ins and ``base``.
+        groups: Named DOF groups: SRDF groups, TrajOpt's built-ins, ``base`` (x, y, yaw) and,
+            with a floating base, ``floating_base`` (its six DOFs).
         disabled_collision_pairs: SRDF ``disable_collisions`` link pairs.
         named_states: SRDF ``group_state`` postures: name → {joint: value}.
+        named_root_poses: Postures' floating root poses: name → (7,) ``x y z qx qy qz qw``.
+        masses: Links with a positive mass and their centres of mass (:mod:`casplan.mass`).
     """
 
     def __init__(
@@ -259,15 +87,18 @@ class Robot:
         srdf_path: Path | None = None,
         name: str | None = None,
         resolver: PackageResolver | None = None,
+        base: str | None = None,
     ) -> None:
         self.urdf, self.urdf_path, self.srdf_path = urdf, Path(urdf_path), srdf_path
         self.name = name or urdf.robot.name
         self.filename_handler = resolver or PackageResolver(self.urdf_path.parent)
-        for uri in _mesh_uris(urdf):
+        for uri in mesh_uris(urdf):
             self.filename_handler(uri)
         self.unresolved_uris = self.filename_handler.unresolved
         self.tree = KinematicTree.from_urdf(urdf)
-        self.base = PlanarBase()
+        srdf_root = read_srdf(None if srdf_path is None else str(srdf_path))
+        self.base = make_base(base or base_kind(srdf_root, self.tree))
+        self.masses: list[LinkMass] = link_masses(urdf)
         self.root_link, self.link_names = self.tree.root, list(self.tree.links)
         joints = self.tree.joints.values()
         self.joint_names = [j.name for j in joints if j.movable and j.mimic is None]
@@ -277,47 +108,54 @@ class Robot:
         for j in joints:
             if j.name in self._values:
                 self._values[j.name] = float(np.clip(0.0, j.lower, j.upper))
-        self._load_srdf()
+        self._load_srdf(srdf_root)
         self.active_dofs = list(self.joint_names)
         self._kinematics: dict[tuple[str, ...], Kinematics] = {}
 
     @classmethod
-    def load(cls, name_or_path: str | os.PathLike, srdf: str | os.PathLike | None = None) -> Robot:
+    def load(
+        cls,
+        name_or_path: str | os.PathLike,
+        srdf: str | os.PathLike | None = None,
+        base: str | None = None,
+    ) -> Robot:
         """Load a robot by short name (see :data:`KNOWN_ROBOTS`) or URDF path.
 
         For a path, the SRDF is ``srdf`` or, when present, ``<stem>.srdf`` beside the URDF (or in
-        ``../srdf/``, example-robot-data's layout).
+        ``../srdf/``, example-robot-data's layout). ``base`` (``planar`` or ``floating``) overrides
+        the virtual base the SRDF implies (floating for a floating virtual joint or root pose,
+        e.g. Talos; planar otherwise).
 
         Raises:
             RobotModelError: Unknown name, missing file or malformed model.
         """
-        name, urdf_path, srdf_path = _locate(name_or_path, srdf)
+        name, urdf_path, srdf_path = locate_model(name_or_path, srdf)
         if srdf_path is not None and not srdf_path.is_file():
             raise RobotModelError(f"SRDF file not found: {srdf_path}")
         urdf, resolver = load_urdf_model(urdf_path, "URDF")
-        return cls(urdf, urdf_path, srdf_path, name=name, resolver=resolver)
+        return cls(urdf, urdf_path, srdf_path, name=name, resolver=resolver, base=base)
 
-    def _load_srdf(self) -> None:
+    def _load_srdf(self, root: ET.Element | None) -> None:
         """Groups, disabled collision pairs and named states (SRDF, built-ins, ``base``)."""
         self.groups: dict[str, list[str]] = {}
         self.disabled_collision_pairs: set[frozenset[str]] = set()
         self.named_states: dict[str, dict[str, float]] = {}
-        if self.srdf_path is not None:
-            try:
-                root = ET.parse(self.srdf_path).getroot()
-            except (OSError, ET.ParseError) as err:
-                raise RobotModelError(f"cannot read SRDF {self.srdf_path}: {err}") from err
-            expander = _SrdfGroups(root, self.tree, self.base)
+        self.named_root_poses: dict[str, np.ndarray] = {}
+        if root is not None:
+            expander = SrdfGroups(root, self.tree, self.base)
             for group in expander.elements:
                 if expander.expand(group):
                     self.groups[group] = expander.groups[group]
-            self.disabled_collision_pairs = _disabled_pairs(root)
-            self.named_states = _named_states(root)
+            self.disabled_collision_pairs = disabled_pairs(root)
+            states = named_states(root, self.tree)
+            self.named_states, self.named_root_poses = states.joints, states.root_poses
         movable = set(self.joint_names)
         for group, joints in BUILTIN_GROUPS.items():
             if group not in self.groups and movable.issuperset(joints):
                 self.groups[group] = list(joints)
-        self.groups["base"] = list(self.base.dofs)
+        self.groups["base"] = list(PLANAR_DOFS)
+        if self.base.kind == "floating":
+            self.groups["floating_base"] = list(self.base.dofs)
 
     def __repr__(self) -> str:
         return (
@@ -467,7 +305,8 @@ class Robot:
 
     @property
     def base_pose(self) -> np.ndarray:
-        """The planar base pose (x [m], y [m], yaw [rad]): the ``base_*`` DOFs."""
+        """The base DOF values in :attr:`base` order: planar (x [m], y [m], yaw [rad]) or floating
+        (x, y, z [m], yaw, pitch, roll [rad])."""
         return self.joint_values(self.base.dofs)
 
     @base_pose.setter
@@ -480,3 +319,46 @@ class Robot:
         if names not in self._kinematics:
             self._kinematics[names] = Kinematics(self, names)
         return self._kinematics[names]
+
+    @property
+    def total_mass(self) -> float:
+        """Σ of the URDF link masses [kg]."""
+        return total_mass(self.masses)
+
+    def set_named_state(self, name: str) -> None:
+        """Apply an SRDF ``group_state`` posture: its joints and, with a floating base, its root
+        pose (the base DOFs from ``x y z qx qy qz qw``).
+
+        Raises:
+            RobotModelError: For an unknown posture name.
+        """
+        if name not in self.named_states:
+            raise RobotModelError(
+                f"unknown named state '{name}' of {self.name}"
+                f"{did_you_mean(name, list(self.named_states))}; SRDF postures: "
+                f"{', '.join(sorted(self.named_states)) or 'none'}"
+            )
+        state = self.named_states[name]
+        self.set_joint_values({k: v for k, v in state.items() if k in self._values})
+        root = self.named_root_poses.get(name)
+        if root is not None and self.base.kind == "floating":
+            self.base_pose = FloatingBase.values(root[:3], root[3:])
+
+    def place_on_ground(self, frames: Sequence[str], height: float = 0.0) -> np.ndarray:
+        """Shift the floating base vertically so the lowest of ``frames`` is at ``height`` [m].
+
+        Returns:
+            (len(frames),) the frames' world z after the shift [m].
+
+        Raises:
+            RobotModelError: Without a floating base, or for an unknown link.
+        """
+        if self.base.kind != "floating":
+            raise RobotModelError(
+                f"place_on_ground needs a floating base (base_z); {self.name} has a "
+                f"{self.base.kind} base (Robot.load(..., base='floating'))"
+            )
+        kin = self.kinematics(list(self.base.dofs))
+        z = np.array([kin.link_transform_numeric(f, self.base_pose)[2, 3] for f in frames])
+        self.set_joint_values([self._values["base_z"] + height - z.min()], ["base_z"])
+        return z + height - z.min()

@@ -45,3 +45,22 @@ def pr2(pr2_model: casplan.Robot) -> casplan.Robot:
 def request_dict() -> dict:
     """A fresh copy of the tutorial request."""
     return copy.deepcopy(TUTORIAL_REQUEST)
+
+
+FEET = ("left_sole_link", "right_sole_link")
+
+
+@pytest.fixture(scope="session")
+def talos_model() -> casplan.Robot:
+    robot = casplan.Robot.load("talos")
+    robot.initial_values = robot.joint_values(robot.dof_names)  # type: ignore[attr-defined]
+    return robot
+
+
+@pytest.fixture
+def talos(talos_model: casplan.Robot) -> casplan.Robot:
+    """Talos (floating base) at the SRDF's half-sitting posture, both soles on the ground."""
+    talos_model.set_joint_values(talos_model.initial_values, talos_model.dof_names)
+    talos_model.set_named_state("half_sitting")
+    talos_model.place_on_ground(FEET)
+    return talos_model

@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import yourdfpy
+from scipy.spatial.transform import Rotation
 
 from casplan.errors import RobotModelError
 from casplan.kinematics import Kinematics
@@ -26,6 +27,7 @@ RIGHTARM = [
     "r_wrist_roll_joint",
 ]
 BASE = ["base_x", "base_y", "base_yaw"]
+FLOATING = ["base_x", "base_y", "base_z", "base_yaw", "base_pitch", "base_roll"]
 
 
 @pytest.fixture(scope="module")
@@ -70,11 +72,22 @@ def _planar(x: float, y: float, yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1.0]])
 
 
+def _base_matrix(robot: Robot) -> np.ndarray:
+    """World pose of the URDF root from the base DOFs, computed independently (scipy)."""
+    if robot.base.kind == "planar":
+        return _planar(*robot.base_pose)
+    x, y, z, yaw, pitch, roll = robot.base_pose
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
+    T[:3, 3] = [x, y, z]
+    return T
+
+
 def _check_all_links(robot: Robot, ref: yourdfpy.URDF, kin: Kinematics) -> None:
     """Every link's casplan world pose equals yourdfpy's, premultiplied by the planar base."""
     ref.update_cfg({n: v for n, v in zip(robot.joint_names, robot.joint_values(), strict=True)})
     q, p = robot.joint_values(kin.dofs), kin.parameter_values()
-    base = _planar(*robot.base_pose)
+    base = _base_matrix(robot)
     for link in robot.link_names:
         got = np.asarray(kin.link_transform(link)(q, p))
         want = base @ ref.get_transform(link, robot.root_link)
@@ -92,7 +105,10 @@ def test_load_by_name(robots: dict[str, Robot], name: str) -> None:
     assert robot.unresolved_uris == []
     assert robot.root_link in robot.link_names
     assert robot.active_dofs == robot.joint_names
-    assert robot.dof_names == [*robot.joint_names, *BASE]
+    base = FLOATING if name == "talos" else BASE
+    assert robot.dof_names == [*robot.joint_names, *base]
+    assert robot.base.kind == ("floating" if name == "talos" else "planar")
+    assert robot.groups["base"] == BASE
 
 
 def test_model_sizes(robots: dict[str, Robot]) -> None:
@@ -224,7 +240,7 @@ def test_initial_values_are_zero_clipped(robots: dict[str, Robot]) -> None:
     for robot in robots.values():
         lower, upper = robot.dof_limits(robot.joint_names)
         np.testing.assert_array_equal(robot.joint_values(), np.clip(0.0, lower, upper))
-        np.testing.assert_array_equal(robot.base_pose, np.zeros(3))
+        np.testing.assert_array_equal(robot.base_pose, np.zeros(len(robot.base.dofs)))
 
 
 def test_set_joint_values(pr2: Robot) -> None:
@@ -271,7 +287,10 @@ def test_fk_matches_yourdfpy(robots, references, name: str) -> None:
         robot.set_joint_values(saved)
 
 
-@pytest.mark.parametrize(("name", "group"), [("pr2", "rightarm"), ("talos", "l_arm+base")])
+@pytest.mark.parametrize(
+    ("name", "group"),
+    [("pr2", "rightarm"), ("talos", "l_arm+base"), ("talos", "floating_base+all_legs")],
+)
 def test_fk_group_with_parameters_and_base(robots, references, name: str, group: str) -> None:
     robot, ref = robots[name], references[name]
     saved = robot.joint_values(robot.dof_names)
@@ -280,7 +299,9 @@ def test_fk_group_with_parameters_and_base(robots, references, name: str, group:
     try:
         for yaw in (0.0, 0.9):
             robot.set_joint_values(_random_config(robot, rng))
-            robot.base_pose = [0.7, -1.2, yaw]
+            robot.set_joint_values([0.7, -1.2, yaw], BASE)
+            if robot.base.kind == "floating":
+                robot.set_joint_values([0.9, 0.3, -0.2], ["base_z", "base_pitch", "base_roll"])
             if name == "pr2":
                 robot.set_joint_values([0.25], ["torso_lift_joint"])
                 assert "torso_lift_joint" in kin.parameter_names
