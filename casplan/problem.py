@@ -186,9 +186,11 @@ def _apply_robot_state(spec: ProblemSpec, robot: Robot, dofs: list[str]) -> None
         except RobotModelError as err:
             raise SpecError(f"robot.joint_values.{name}", str(err)) from err
     if section.base_pose is not None:
-        if len(section.base_pose) != 3:
+        if len(section.base_pose) != len(robot.base.dofs):
             raise SpecError(
-                "robot.base_pose", f"expected 3 values (x, y, yaw), got {len(section.base_pose)}"
+                "robot.base_pose",
+                f"expected {len(robot.base.dofs)} values ({', '.join(robot.base.dofs)}), "
+                f"got {len(section.base_pose)}",
             )
         robot.base_pose = section.base_pose
     if section.start is not None:

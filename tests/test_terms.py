@@ -39,12 +39,22 @@ EXAMPLES: dict[str, dict] = {
     "cart_vel": {"max_displacement": 0.05, "first_step": 0, "last_step": 4, "link": TOOL},
     "collision": {"coeffs": [10], "dist_pen": [0.05], "continuous": False, "query_distance": 0.3,
                   "self_collision": False},
+    "zmp": {"planted_links": ["left_sole_link", "right_sole_link"], "timestep": [1, 3],
+            "margin": 0.01, "coeff": 2},
+    "foot_height": {"link": "right_sole_link", "clearance": 0.05, "timestep": [0, 2, 4]},
 }
-"""Parameters of each term type for the PR2 right arm (collision: with the SCENE below).
+"""Parameters of each term type for the PR2 right arm (collision: with the SCENE below), or for
+the robot and manip of ROBOTS.
 
 The collision example uses a sphere obstacle: the distance from a sphere to a convex hull is
 continuously differentiable outside contact, so finite differences are meaningful everywhere
 (face-face contacts between polyhedra have kinks); test_collision.py covers the other pairs."""
+
+ROBOTS: dict[str, tuple[str, str]] = {
+    "zmp": ("talos", "floating_base+all_legs"),
+    "foot_height": ("talos", "floating_base+all_legs"),
+}
+"""Term types that need another robot: type → (fixture name, manip); default (pr2, rightarm)."""
 
 SCENE = {"obstacles": [{"name": "ball", "type": "sphere", "radius": 0.15,
                         "pose": {"xyz": [0.55, -0.45, 0.75]}}]}
@@ -55,12 +65,13 @@ fit: FCL (libccd GJK) distances carry ~1e-6 m of noise, so their differences nee
 
 
 def _spec(term_type: str, role: str) -> dict:
-    """A 5-step PR2 right-arm problem with the single term; the start is free."""
+    """A 5-step problem (PR2 right arm, or per ROBOTS) with the single term; the start is free."""
     entry = {"type": term_type, "params": EXAMPLES[term_type]}
     scene = SCENE if term_type == "collision" else None
+    manip = ROBOTS.get(term_type, ("pr2", "rightarm"))[1]
     return {
         "scene": scene,
-        "basic_info": {"n_steps": N_STEPS, "manip": "rightarm", "start_fixed": False},
+        "basic_info": {"n_steps": N_STEPS, "manip": manip, "start_fixed": False},
         "costs": [entry] if role == "cost" else [],
         "constraints": [entry] if role == "constraint" else [],
         "init_info": {"type": "stationary"},
@@ -101,16 +112,18 @@ def _term_residual(problem, x) -> np.ndarray:
     term = problem.spec.terms[0]
     kin = problem.robot.kinematics(list(problem.dofs))
     xs = ca.SX.sym("x", problem.n_vars)
-    ctx = BuildContext(xs, kin.p, problem.n_steps, problem.dofs, kin, term.path)
-    params = SimpleNamespace(**expand_params(term.params, "p", problem.n_dof, "rightarm"))
+    ctx = BuildContext(xs, kin.p, problem.n_steps, problem.dofs, kin, term.path, problem.robot)
+    manip = problem.spec.raw.basic_info.manip
+    params = SimpleNamespace(**expand_params(term.params, "p", problem.n_dof, manip))
     exprs = [r.expr for r in registered_types()[term.type].build(params, ctx)]
     f = ca.Function("f", [xs, kin.p], [ca.vertcat(*exprs)])
     return np.asarray(f(x, kin.parameter_values())).ravel()
 
 
 @pytest.mark.parametrize(("term_type", "role"), CASES)
-def test_jacobian_matches_finite_differences(pr2, term_type, role):
-    problem = casplan.compile(_spec(term_type, role), pr2)
+def test_jacobian_matches_finite_differences(request, term_type, role):
+    robot = request.getfixturevalue(ROBOTS.get(term_type, ("pr2", ""))[0])
+    problem = casplan.compile(_spec(term_type, role), robot)
     rng = np.random.default_rng(7)
     n_checked = problem.rows.n_rows + problem.linear_A.shape[0]
     assert n_checked > 0, "the term produced no rows"

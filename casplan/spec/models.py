@@ -88,7 +88,8 @@ class RobotSpec(StrictModel):
     start: list[float] | None = None
     """Start values of the manip DOFs, in the order of ``basic_info.manip``."""
     base_pose: list[float] | None = None
-    """Planar base pose (x [m], y [m], yaw [rad])."""
+    """Base pose: planar (x [m], y [m], yaw [rad]) or, for a floating base, (x, y, z [m], yaw,
+    pitch, roll [rad])."""
     collision_mode: Literal["hull", "pieces"] = "hull"
     """Collision geometry of mesh links: one convex hull, or convex pieces (a decomposition)."""
     collision_per_link: dict[str, Literal["hull", "pieces"]] = Field(default_factory=dict)

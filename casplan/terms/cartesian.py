@@ -11,7 +11,7 @@ from pydantic import Field
 
 from casplan.sym import pose_error, pose_matrix
 from casplan.terms.base import BuildContext, Residual
-from casplan.terms.params import NonNegative, TermParams
+from casplan.terms.params import NonNegative, TermParams, resolve_timesteps
 from casplan.terms.registry import TermType, register
 
 
@@ -29,8 +29,9 @@ class PoseParams(TermParams):
     """Target orientation, a unit quaternion (w first)."""
     link: str
     """The robot link whose frame must reach the target."""
-    timestep: int | None = None
-    """Waypoint index; default the last."""
+    timestep: int | list[int] | None = None
+    """Waypoint index, or a list of them (e.g. a planted foot held at every step); default the
+    last."""
     pos_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
     """Weights of the position error rows [per m]."""
     rot_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
@@ -60,16 +61,19 @@ def _check_quaternion(wxyz: list[float], ctx: BuildContext) -> None:
 
 
 def build_pose(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
-    t = ctx.check_step(ctx.n_steps - 1 if params.timestep is None else params.timestep, "timestep")
+    steps = resolve_timesteps(params.timestep, ctx, "last")
     _check_quaternion(params.wxyz, ctx)
-    err = pose_error(ctx.link_pose(params.link, t), pose_matrix(params.xyz, params.wxyz))
+    target = pose_matrix(params.xyz, params.wxyz)
     weights = np.concatenate([params.rot_coeffs, params.pos_coeffs])
-    labels = tuple(f"t={t} {k}" for k in ("rx", "ry", "rz", "x", "y", "z"))
     keep = np.flatnonzero(weights > 0)
     if keep.size == 0:
         return []
-    rows = ca.vertcat(*[err[int(i)] for i in keep])
-    return [Residual(rows, weights[keep], "eq", tuple(labels[i] for i in keep))]
+    rows, labels = [], []
+    for t in steps:
+        err = pose_error(ctx.link_pose(params.link, t), target)
+        rows += [err[int(i)] for i in keep]
+        labels += [f"t={t} {('rx', 'ry', 'rz', 'x', 'y', 'z')[i]}" for i in keep]
+    return [Residual(ca.vertcat(*rows), np.tile(weights[keep], len(steps)), "eq", tuple(labels))]
 
 
 def build_cart_vel(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:

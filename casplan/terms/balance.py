@@ -1,0 +1,217 @@
+"""Balance terms for legged robots: ``zmp`` (static stability) and ``foot_height`` (clearance).
+
+``zmp`` keeps the ground projection of the whole-body centre of mass c (:mod:`casplan.mass`)
+inside the support polygon, the convex hull of the planted feet's sole rectangles. Each edge i of
+the polygon is a half-plane with outward unit normal aᵢ and offset cᵢ, and the rows are
+
+.. math::
+
+    a_i \\cdot (c_x, c_y) + c_i + \\mathrm{margin} \\le 0,
+
+zero on the edge (margin 0), negative inside; ``margin`` [m] moves every edge inward. The feet's
+rectangles are placed by their full world poses (rotated by their yaw, unlike the original, which
+only translated them). The polygon is computed from the robot's state when the term is built;
+:func:`zmp_rows` takes (A, c) as values or symbols, the seam for a per-solve polygon parameter.
+
+``foot_height`` keeps the four corners of a sole rectangle at or above a clearance:
+``clearance − z_k ≤ 0`` for each corner k (constraining the corners, not the sole centre, keeps
+a tilted foot out of the ground).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+from pydantic import Field
+from scipy.spatial import ConvexHull, QhullError
+
+from casplan.errors import RobotModelError, SpecError
+from casplan.robot import Robot
+from casplan.terms.base import BuildContext, Residual
+from casplan.terms.params import NonNegative, TermParams, resolve_timesteps
+from casplan.terms.registry import TermType, register
+
+TALOS_SOLE = (-0.108, 0.097, -0.062, 0.062)
+"""Talos's sole rectangle (x_min, x_max, y_min, y_max) [m] in ``left_sole_link`` /
+``right_sole_link``: the bounding box, rounded to the millimetre, of the vertices of the ankle's
+collision mesh (``talos_data/meshes/v2/ankle_X_collision.stl`` on ``leg_*_6_link``, the sole
+frame 0.107 m below it) that lie within 2 mm of the sole plane. The contact face's convex hull
+covers 97.5 % of this rectangle (its corners are bevelled); a ``margin`` covers the rest."""
+
+SOLE_RECTANGLES: dict[str, dict[str, tuple[float, float, float, float]]] = {
+    "talos": {"left_sole_link": TALOS_SOLE, "right_sole_link": TALOS_SOLE},
+}
+"""Robot name → sole link → rectangle (x_min, x_max, y_min, y_max) [m] in the sole frame, whose
+z = 0 plane is the ground contact. A spec's ``sole`` field overrides it (or gives one for other
+robots)."""
+
+
+class ZmpParams(TermParams):
+    """``zmp``: aᵢ·(c_x, c_y) + cᵢ + margin ≤ 0 over the support polygon's edges, per timestep."""
+
+    planted_links: list[str] = Field(min_length=1)
+    """The sole links of the feet on the ground; their poses now place the polygon."""
+    timestep: int | list[int] | None = None
+    """Waypoint index or indices; default every waypoint."""
+    margin: NonNegative = 0.0
+    """Inward offset of every edge [m]."""
+    sole: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    """Sole rectangle (x_min, x_max, y_min, y_max) [m] in the sole frame; default the robot's
+    (:data:`SOLE_RECTANGLES`)."""
+    coeff: NonNegative = 1.0
+    """Weight of every row (as a cost: of the hinge, per m)."""
+
+
+class FootHeightParams(TermParams):
+    """``foot_height``: clearance − z_k ≤ 0 for the four sole corners k, per timestep."""
+
+    link: str
+    """The sole link."""
+    clearance: float = 0.0
+    """Lowest world z of the corners [m]; 0 keeps the sole above the ground."""
+    timestep: int | list[int] | None = None
+    """Waypoint index or indices; default every waypoint."""
+    sole: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    """Sole rectangle (x_min, x_max, y_min, y_max) [m]; default the robot's."""
+    coeff: NonNegative = 1.0
+    """Weight of every row."""
+
+
+def sole_rectangle(
+    robot_name: str, link: str, given: Sequence[float] | None, path: str
+) -> np.ndarray:
+    """The (4,) rectangle (x_min, x_max, y_min, y_max) [m] of a sole link: given or tabled.
+
+    Raises:
+        SpecError: No rectangle known for the link, or an empty rectangle.
+    """
+    if given is None:
+        table = SOLE_RECTANGLES.get(robot_name, {})
+        if link not in table:
+            known = ", ".join(f"{r}: {', '.join(t)}" for r, t in SOLE_RECTANGLES.items())
+            raise SpecError(
+                f"{path}.sole",
+                f"no sole rectangle for link '{link}' of robot '{robot_name}'; give "
+                f"sole: [x_min, x_max, y_min, y_max] in the link frame [m] (known: {known})",
+            )
+        given = table[link]
+    rect = np.asarray(given, dtype=float)
+    if not (rect[0] < rect[1] and rect[2] < rect[3]):
+        raise SpecError(
+            f"{path}.sole", f"expected x_min < x_max and y_min < y_max, got {rect.tolist()}"
+        )
+    return rect
+
+
+def sole_corners(rect: np.ndarray) -> np.ndarray:
+    """(4, 4) homogeneous corners (columns) of a rectangle in the sole plane z = 0."""
+    x0, x1, y0, y1 = rect
+    return np.array([[x0, x1, x1, x0], [y0, y0, y1, y1], [0.0] * 4, [1.0] * 4])
+
+
+def support_polygon(points: np.ndarray, path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Half-planes (A, c) of the convex hull of 2-D points: A·p + c ≤ 0 inside, A's rows unit
+    outward normals (scipy's Qhull).
+
+    Raises:
+        SpecError: Fewer than 3 distinct points, or all on one line.
+    """
+    distinct = np.unique(np.round(np.asarray(points, float), 9), axis=0)
+    if distinct.shape[0] < 3:
+        raise SpecError(
+            path, f"support polygon has {distinct.shape[0]} distinct points; needs at least 3"
+        )
+    try:
+        hull = ConvexHull(distinct)
+    except QhullError as err:
+        raise SpecError(path, "support polygon points are collinear (no area)") from err
+    return hull.equations[:, :2].copy(), hull.equations[:, 2].copy()
+
+
+def zmp_rows(com_xy: ca.SX, A: np.ndarray | ca.SX, c: np.ndarray | ca.SX, margin: float) -> ca.SX:
+    """A·com_xy + c + margin: one row per polygon edge (A, c numeric now, symbols later)."""
+    A_, c_ = (ca.DM(A), ca.DM(c)) if isinstance(A, np.ndarray) else (A, c)
+    return ca.mtimes(A_, com_xy) + c_ + margin
+
+
+def _robot(ctx: BuildContext) -> Robot:
+    if not isinstance(ctx.robot, Robot):
+        raise SpecError(ctx.path, "balance terms need the robot in the build context")
+    return ctx.robot
+
+
+def _check_link(ctx: BuildContext, link: str, path: str) -> None:
+    try:
+        ctx.kinematics.link_transform(link)
+    except RobotModelError as err:
+        raise SpecError(path, f"no sole frame: {err}") from err
+
+
+def planted_polygon(
+    ctx: BuildContext, links: list[str], sole: list[float] | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(A, c) of the support polygon of ``links`` at the robot's current state.
+
+    Each sole rectangle's corners are placed by the link's world pose and projected on the
+    ground plane; the polygon is their convex hull.
+    """
+    robot = _robot(ctx)
+    q_now = robot.joint_values(ctx.dofs)
+    points = []
+    for i, link in enumerate(links):
+        _check_link(ctx, link, f"{ctx.path}.params.planted_links[{i}]")
+        rect = sole_rectangle(robot.name, link, sole, f"{ctx.path}.params")
+        T = ctx.kinematics.link_transform_numeric(link, q_now)
+        points.append((T @ sole_corners(rect))[:2].T)
+    return support_polygon(np.vstack(points), f"{ctx.path}.params.planted_links")
+
+
+def build_zmp(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+    steps = resolve_timesteps(params.timestep, ctx, "all")
+    A, c = planted_polygon(ctx, list(params.planted_links), params.sole)
+    try:
+        com = ctx.kinematics.com_function()
+    except RobotModelError as err:
+        raise SpecError(ctx.path, str(err)) from err
+    rows = [zmp_rows(com(ctx.q(t), ctx.p)[:2], A, c, params.margin) for t in steps]
+    labels = tuple(f"t={t} edge{i}" for t in steps for i in range(A.shape[0]))
+    return [Residual(ca.vertcat(*rows), np.full(len(labels), params.coeff), "ineq", labels)]
+
+
+def build_foot_height(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+    steps = resolve_timesteps(params.timestep, ctx, "all")
+    _check_link(ctx, params.link, f"{ctx.path}.params.link")
+    rect = sole_rectangle(_robot(ctx).name, params.link, params.sole, f"{ctx.path}.params")
+    corners = ca.DM(sole_corners(rect)[:3])
+    rows = []
+    for t in steps:
+        T = ctx.link_pose(params.link, t)
+        z = ca.mtimes(T[2, :3], corners) + T[2, 3]
+        rows.append(params.clearance - z.T)
+    labels = tuple(f"t={t} corner{k}" for t in steps for k in range(4))
+    return [Residual(ca.vertcat(*rows), np.full(len(labels), params.coeff), "ineq", labels)]
+
+
+register(
+    TermType(
+        "zmp",
+        ZmpParams,
+        frozenset({"cost", "constraint"}),
+        "hinge",
+        build_zmp,
+        "centre of mass over the planted feet's support polygon, A·c_xy + c + margin ≤ 0",
+    )
+)
+register(
+    TermType(
+        "foot_height",
+        FootHeightParams,
+        frozenset({"cost", "constraint"}),
+        "hinge",
+        build_foot_height,
+        "the four corners of a sole at or above a clearance, clearance − z ≤ 0",
+    )
+)
