@@ -103,6 +103,21 @@ def test_com_jacobian_matches_finite_differences(talos) -> None:
         np.testing.assert_allclose(J, fd, atol=1e-8)
 
 
+def test_the_talos_sole_rectangle_is_the_collision_mesh_footprint(talos) -> None:
+    """TALOS_SOLE is the box of the ankle collision mesh's vertices within 2 mm of the sole."""
+    import trimesh
+
+    for foot in FEET:
+        joint = talos.tree.parent_joint[foot]
+        geometry = talos.urdf.link_map[joint.parent].collisions[0].geometry
+        mesh = trimesh.load(talos.filename_handler(geometry.mesh.filename), force="mesh")
+        local = (np.c_[mesh.vertices, np.ones(len(mesh.vertices))] @ np.linalg.inv(joint.origin).T)
+        bottom = local[local[:, 2] < local[:, 2].min() + 0.002]
+        box = [bottom[:, 0].min(), bottom[:, 0].max(), bottom[:, 1].min(), bottom[:, 1].max()]
+        np.testing.assert_allclose(TALOS_SOLE, box, atol=6e-4)
+        assert abs(local[:, 2].min()) < 1e-3  # the sole frame's z = 0 is the contact plane
+
+
 # ---------------------------------------------------------------- support polygon
 
 
