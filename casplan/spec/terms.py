@@ -157,8 +157,9 @@ class PoseParams(TermParams):
     """Target orientation, a unit quaternion (w first)."""
     link: str
     """The robot link whose frame must reach the target."""
-    timestep: int | None = None
-    """Waypoint index; default the last."""
+    timestep: int | list[int] | None = None
+    """Waypoint index, or a list of them (e.g. a planted foot held at every step); default the
+    last."""
     pos_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
     """Weights of the position error rows [per m]."""
     rot_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
@@ -217,3 +218,42 @@ class CollisionParams(TermParams):
 
 declare(TermKind("collision", CollisionParams, frozenset({"cost", "constraint"}), "hinge",
                  "signed-distance hinge vs obstacles and self (FCL)"))
+
+
+# --------------------------------------------------------------------------- balance
+
+class ZmpParams(TermParams):
+    """``zmp``: aᵢ·(c_x, c_y) + cᵢ + margin ≤ 0 over the support polygon's edges, per timestep."""
+
+    planted_links: list[str] = Field(min_length=1)
+    """The sole links of the feet on the ground; their poses now place the polygon."""
+    timestep: int | list[int] | None = None
+    """Waypoint index or indices; default every waypoint."""
+    margin: NonNegative = 0.0
+    """Inward offset of every edge [m]."""
+    sole: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    """Sole rectangle (x_min, x_max, y_min, y_max) [m] in the sole frame; default the robot's
+    (``casplan.terms.balance.SOLE_RECTANGLES``)."""
+    coeff: NonNegative = 1.0
+    """Weight of every row (as a cost: of the hinge, per m)."""
+
+
+class FootHeightParams(TermParams):
+    """``foot_height``: clearance − z_k ≤ 0 for the four sole corners k, per timestep."""
+
+    link: str
+    """The sole link."""
+    clearance: float = 0.0
+    """Lowest world z of the corners [m]; 0 keeps the sole above the ground."""
+    timestep: int | list[int] | None = None
+    """Waypoint index or indices; default every waypoint."""
+    sole: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    """Sole rectangle (x_min, x_max, y_min, y_max) [m]; default the robot's."""
+    coeff: NonNegative = 1.0
+    """Weight of every row."""
+
+
+declare(TermKind("zmp", ZmpParams, frozenset({"cost", "constraint"}), "hinge",
+                 "centre of mass over the planted feet's support polygon, A·c_xy + c + margin ≤ 0"))
+declare(TermKind("foot_height", FootHeightParams, frozenset({"cost", "constraint"}), "hinge",
+                 "the four corners of a sole at or above a clearance, clearance − z ≤ 0"))
