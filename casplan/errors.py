@@ -9,7 +9,20 @@ from __future__ import annotations
 
 
 class CasplanError(Exception):
-    """Base class of every error raised by casplan on purpose."""
+    """Base class of every error raised by casplan on purpose.
+
+    Every subclass pickles (a worker process or a Ray task hands its errors back by pickling):
+    the instance is rebuilt from its ``args`` and attributes without calling ``__init__``, so a
+    subclass may take any constructor arguments (``SpecError(path, message)``).
+    """
+
+    def __reduce__(self) -> tuple:
+        return _rebuild, (type(self), self.args), dict(self.__dict__)
+
+
+def _rebuild(cls: type[CasplanError], args: tuple) -> CasplanError:
+    """An instance of ``cls`` with these ``args``, its ``__init__`` not called (for pickle)."""
+    return cls.__new__(cls, *args)
 
 
 class SpecError(CasplanError, ValueError):
