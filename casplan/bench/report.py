@@ -1,9 +1,20 @@
-"""Summaries of benchmark results: per scene and overall, as a table, JSON and a PNG figure."""
+"""Summaries of benchmark results: per scene and overall, as a table, JSON and a PNG figure.
+
+A scene's statistics (:func:`summarize`; the keys of ``--json`` and of results.json's summary):
+``problems`` (finished), ``valid``, ``invalid``, ``success_first`` and ``success`` (solved from
+the first start, from any start), ``first_rate`` and ``success_rate`` (over valid problems),
+``median_time`` and ``p95_time`` [s] (over valid problems, failed ones included),
+``median_path_length`` [rad] (solved ones), ``timed_out``, ``crashed`` and ``errors`` (valid
+problems that did not return: cut at the deadline, their worker died, a Python error). A
+statistic without problems is ``null`` in JSON.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -12,9 +23,14 @@ def _stats(rows: list[dict]) -> dict:
     valid = [r for r in rows if r.get("valid")]
     times = [r["time"] for r in valid]
     solved = [r for r in valid if r["success"]]
+    statuses = [r.get("status") for r in valid]
     return {
         "problems": len(rows),
         "valid": len(valid),
+        "invalid": len(rows) - len(valid),
+        "timed_out": statuses.count("timeout"),
+        "crashed": statuses.count("crashed"),
+        "errors": statuses.count("error"),
         "success_first": sum(r["first_init_success"] for r in valid),
         "success": len(solved),
         "success_rate": len(solved) / len(valid) if valid else float("nan"),
@@ -36,9 +52,10 @@ def summarize(rows: list[dict]) -> dict:
 
 
 def format_table(summary: dict) -> str:
-    """The summary as a fixed-width table."""
+    """The summary as a fixed-width table (``lost``: timed out, crashed or failed by an
+    error)."""
     head = (f"{'scene':<18} {'valid':>9} {'first':>7} {'multi':>7} {'median s':>9} "
-            f"{'p95 s':>7} {'path':>6}")
+            f"{'p95 s':>7} {'path':>6} {'lost':>5}")
     lines = [head, "-" * len(head)]
     items = [*summary["scenes"].items(), ("overall", summary["overall"])]
     for name, s in items:
@@ -47,18 +64,47 @@ def format_table(summary: dict) -> str:
         lines.append(
             f"{name:<18} {s['valid']:>4}/{s['problems']:<4} {100 * s['first_rate']:>6.1f}% "
             f"{100 * s['success_rate']:>6.1f}% {s['median_time']:>9.3f} {s['p95_time']:>7.2f} "
-            f"{s['median_path_length']:>6.2f}")
+            f"{s['median_path_length']:>6.2f} {s['timed_out'] + s['crashed'] + s['errors']:>5}")
     return "\n".join(lines)
 
 
-def write_outputs(rows: list[dict], summary: dict, out_dir: Path, title: str) -> list[Path]:
-    """results.json (every problem + the summary) and summary.png; returns the paths."""
+def json_safe(value: Any) -> Any:
+    """``value`` with NaN and infinities as None and numpy scalars and arrays as Python ones,
+    so that it is strict JSON."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """``data`` as strict JSON (see :func:`json_safe`) to ``path``; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(json_safe(data), indent=1, allow_nan=False))
+    return path
+
+
+def write_outputs(rows: list[dict], summary: dict, out_dir: Path, title: str,
+                  partial: bool = False, missing: list[str] | None = None) -> list[Path]:
+    """results.json (every problem + the summary) and summary.png; returns the paths.
+
+    Args:
+        partial: The run was interrupted: results.json says so (``"partial": true``) and lists
+            the problems not finished (``missing``).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
-    results = out_dir / "results.json"
-    results.write_text(json.dumps({"title": title, "summary": summary, "problems": rows},
-                                  indent=1))
-    written = [results]
-    figure = plot_summary(summary, out_dir / "summary.png", title)
+    written = [write_json(out_dir / "results.json",
+                          {"title": title, "partial": partial, "missing": missing or [],
+                           "summary": summary, "problems": rows})]
+    figure = plot_summary(summary, out_dir / "summary.png", title) if rows else None
     if figure is not None:
         written.append(figure)
     return written

@@ -1,25 +1,36 @@
 """Running benchmark problems in worker processes (or on a Ray cluster), with partial results.
 
-Each worker keeps its robots loaded between problems. Every finished problem is appended to a
-JSON-lines file at once, so an interrupted run keeps what it did; the returned list is in the
-problems' order whatever executed them.
+Each worker loads the robots once, before its first problem, and keeps them. Every finished
+problem is appended to a JSON-lines file at once (:mod:`casplan.bench.journal`), so an
+interrupted run keeps what it did; the returned list is in the problems' order whatever executed
+them. Faults cost one problem each (:mod:`casplan.bench.pool`): a worker that dies records its
+problem as ``crashed``, one that runs past ``time_limit + kill_after`` is killed and its problem
+recorded as ``timeout``, a Python error in a problem as ``error`` — all three count as valid,
+unsolved problems — and the run goes on with a new worker. A problem whose start or goal lies
+outside the joint limits or in collision, or that casplan rejects (a
+:class:`~casplan.errors.CasplanError`, e.g. from its spec), is invalid, with the reason. Ctrl-C
+kills the workers and raises :class:`BenchInterrupted` with the rows finished so far.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
 import warnings
 import zlib
-from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
+from casplan.bench.journal import append, read_partial
+from casplan.bench.pool import ProcessBackend, Task, run_tasks
 from casplan.bench.problems import BenchProblem, problem_spec
 from casplan.bench.settings import BenchSettings
+from casplan.errors import CasplanError
+
+__all__ = ["BenchInterrupted", "read_partial", "run_all", "run_problem"]
 
 _ROBOTS: dict[str, tuple] = {}
 
@@ -37,10 +48,33 @@ def _robot(source: dict):
     return robot
 
 
+LIMIT_TOLERANCE = 1e-6
+"""How far [rad or m] a start or goal may lie outside a joint's limits and still be valid."""
+
+
+def _outside_limits(problem, spec_problem) -> str | None:
+    """Why the start or goal lies outside the joint limits, or None."""
+    dofs = list(problem.dofs)
+    lower, upper = problem.robot.dof_limits(dofs)
+    for name, values in (("start", spec_problem.start), ("goal", spec_problem.goal)):
+        q = np.asarray(values, dtype=float)
+        bad = np.flatnonzero(~((q >= lower - LIMIT_TOLERANCE) & (q <= upper + LIMIT_TOLERANCE)))
+        if bad.size:
+            j = int(bad[0])
+            more = f" (and {bad.size - 1} more joints)" if bad.size > 1 else ""
+            return (f"{name} outside the joint limits: {dofs[j]} = {q[j]:.6g}, limits "
+                    f"[{lower[j]:.6g}, {upper[j]:.6g}]{more}")
+    return None
+
+
 def _validity(problem, spec_problem) -> str | None:
-    """Why a problem is invalid in our model (start or goal in collision), or None."""
+    """Why a problem is invalid in our model (start or goal outside the joint limits or in
+    collision), or None."""
     from casplan.check import collision_world
 
+    outside = _outside_limits(problem, spec_problem)
+    if outside is not None:
+        return outside
     world = collision_world(problem)
     for name, q in (("start", spec_problem.start), ("goal", spec_problem.goal)):
         contact = world.first_collision(world.poses_at(q, list(problem.dofs)))
@@ -91,7 +125,7 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
     compiled = compile_problem(problem_spec(problem, settings), _robot(problem.robot))
     reason = _validity(compiled, problem)
     if reason is not None:
-        return {**out, "valid": False, "invalid_reason": reason}
+        return {**out, "valid": False, "status": "invalid", "invalid_reason": reason}
     waypoints = list(compiled.spec.raw.init_info.waypoints)
     if settings.multi_init:
         waypoints += random_waypoints(compiled, problem.key, settings.random_waypoints)
@@ -108,10 +142,43 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
             **_path_metrics(result.trajectory)}
 
 
-def _write(out_file: Path | None, row: dict) -> None:
-    if out_file is not None:
-        with out_file.open("a") as f:
-            f.write(json.dumps(row) + "\n")
+def _identity(problem_data: dict) -> dict:
+    problem = BenchProblem(**problem_data)
+    return {"key": problem.key, "set": problem.set, "scene": problem.scene,
+            "index": problem.index}
+
+
+def guarded(task: Task, problem_data: dict, settings_data: dict) -> dict:
+    """``task(problem_data, settings_data)``; a CasplanError makes the problem invalid."""
+    try:
+        return task(problem_data, settings_data)
+    except CasplanError as err:
+        return {**_identity(problem_data), "valid": False, "status": "invalid",
+                "invalid_reason": str(err)}
+
+
+def lost_row(problem: BenchProblem, status: str, reason: str, seconds: float) -> dict:
+    """The row of a problem that did not return (``crashed``, ``timeout`` or ``error``): valid,
+    not solved, its time the seconds it held its worker."""
+    return {"key": problem.key, "set": problem.set, "scene": problem.scene,
+            "index": problem.index, "valid": True, "success": False,
+            "first_init_success": False, "status": status, "reason": reason, "time": seconds,
+            "wall_time": seconds}
+
+
+def preload(sources: list[dict]) -> None:
+    """Load these robots into the worker's cache (run in each new worker)."""
+    warnings.simplefilter("ignore")
+    for source in sources:
+        _robot(source)
+
+
+class BenchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_all`; ``rows`` are the problems finished before, in order."""
+
+    def __init__(self, rows: list[dict]) -> None:
+        super().__init__(f"interrupted after {len(rows)} problems")
+        self.rows = rows
 
 
 def _progress(total: int):
@@ -125,52 +192,70 @@ def _progress(total: int):
 
 def run_all(problems: list[BenchProblem], settings: BenchSettings, workers: int | None = None,
             out_file: str | Path | None = None, ray_address: str | None = None,
-            progress: bool = True) -> list[dict]:
-    """Run every problem; results in the problems' order.
+            progress: bool = True, done: dict[str, dict] | None = None,
+            task: Task = run_problem) -> list[dict]:
+    """Run every problem in worker processes; results in the problems' order.
 
     Args:
         problems: The problems.
-        settings: How they are posed and solved.
-        workers: Worker processes (default the core count); 1 runs in this process.
+        settings: How they are posed and solved; ``time_limit + kill_after`` [s] is the
+            deadline of each problem.
+        workers: Workers at the same time (default: the core count, or the Ray cluster's CPUs).
         out_file: JSON-lines file that receives each result as it finishes (appended).
         ray_address: Run on this Ray cluster instead ("local" starts one here).
         progress: Show a progress bar.
+        done: Rows already finished, by key (a resumed run): those problems are not run.
+        task: What a worker runs per problem (``task(problem dict, settings dict) -> row``; a
+            module-level function).
+
+    Raises:
+        BenchInterrupted: Ctrl-C (the workers are killed; the rows finished so far attached).
     """
     out_path = Path(out_file) if out_file is not None else None
-    payload = [(p.to_dict(), settings.model_dump()) for p in problems]
-    bar = _progress(len(payload)) if progress else None
-    results: dict[int, dict] = {}
+    results: dict[str, dict] = dict(done or {})
+    todo = [p for p in problems if p.key not in results]
+    bar = _progress(len(todo)) if progress and todo else None
 
     def finished(i: int, row: dict) -> None:
-        results[i] = row
-        _write(out_path, row)
+        results[todo[i].key] = row
+        append(out_path, row)
         if bar is not None:
             bar.update(1)
 
-    if ray_address is not None:
-        from casplan.bench.ray_backend import run_on_ray
+    def lost(i: int, status: str, reason: str, seconds: float) -> None:
+        finished(i, lost_row(todo[i], status, reason, seconds))
 
-        run_on_ray(payload, ray_address, finished)
-    else:
-        _run_local(payload, workers or os.cpu_count() or 1, finished)
-    if bar is not None:
-        bar.close()
-    return [results[i] for i in range(len(payload))]
+    try:
+        if todo:
+            _run(todo, settings, workers, ray_address, task, finished, lost)
+    except KeyboardInterrupt:
+        raise BenchInterrupted([results[p.key] for p in problems if p.key in results]) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    return [results[p.key] for p in problems]
 
 
-def _run_local(payload: list, workers: int, finished: Callable[[int, dict], None]) -> None:
-    if workers <= 1:
-        for i, args in enumerate(payload):
-            finished(i, run_problem(*args))
+def _run(todo: list[BenchProblem], settings: BenchSettings, workers: int | None,
+         ray_address: str | None, task: Task, finished, lost) -> None:
+    """The problems on local worker processes or on Ray actors."""
+    tasks = [(p.to_dict(), settings.model_dump()) for p in todo]
+    sources = list({json.dumps(p.robot, sort_keys=True): p.robot for p in todo}.values())
+    work = functools.partial(guarded, task)
+    init = functools.partial(preload, sources)
+    deadline = settings.time_limit + settings.kill_after
+    if ray_address is None:
+        run_tasks(ProcessBackend(work, init), tasks, workers or os.cpu_count() or 1, deadline,
+                  finished, lost)
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(run_problem, *args): i for i, args in enumerate(payload)}
-        for future in as_completed(futures):
-            finished(futures[future], future.result())
+    from casplan.bench.ray_backend import RayBackend, cluster_cpus, connect
 
+    started = connect(ray_address)
+    try:
+        run_tasks(RayBackend(work, init), tasks, workers or cluster_cpus(), deadline,
+                  finished, lost)
+    finally:
+        if started:
+            import ray
 
-def read_partial(path: str | Path) -> Iterable[dict]:
-    """The rows of a JSON-lines results file (e.g. of an interrupted run)."""
-    for line in Path(path).read_text().splitlines():
-        if line.strip():
-            yield json.loads(line)
+            ray.shutdown()

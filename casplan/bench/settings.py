@@ -20,6 +20,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from casplan.errors import SpecError
 from casplan.spec.errors import spec_error_from
 
+FirstJoint = Literal["keep", "mean", "goal", "start"]
+"""How a waypoint's first joint is set: kept, or the mean of start and goal, the goal's, the
+start's."""
+
 
 class BenchSettings(BaseModel):
     """How every problem of a benchmark run is posed and solved."""
@@ -44,8 +48,8 @@ class BenchSettings(BaseModel):
     """Collision rows per waypoint or segment."""
     waypoints: list[list[float]] | None = None
     """Waypoint postures of the multi-start (default: the problem set's own)."""
-    waypoint_first_joint: list[Literal["keep", "mean", "goal", "start"]] = Field(
-        default_factory=lambda: ["mean", "goal", "start"])
+    waypoint_first_joint: list[FirstJoint] = Field(
+        default_factory=lambda: list[FirstJoint](["mean", "goal", "start"]))
     """Variants of each waypoint with its first joint replaced (mean of start and goal …)."""
     multi_init: bool = True
     """Try waypoint starts after the straight line (else the straight line only)."""
@@ -58,7 +62,12 @@ class BenchSettings(BaseModel):
         default_factory=lambda: {"stall_iterations": 6, "min_approx_improve_frac": 0.01})
     """SQP parameters (casplan.SQPParams fields)."""
     time_limit: float = Field(default=10.0, gt=0)
-    """Seconds per problem, all starts together."""
+    """Seconds per problem, all starts together (the solver stops itself)."""
+    kill_after: float = Field(default=30.0, gt=0)
+    """Seconds past ``time_limit`` after which a problem that has not returned (a hang, e.g. in
+    a native library) is cut: its worker is killed and replaced, the problem recorded as timed
+    out. The margin covers what runs outside the solver's own limit: compiling the problem, the
+    validity check and the dense check of the result."""
 
 
 def load_settings(path: str | Path | None) -> BenchSettings:
