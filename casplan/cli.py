@@ -1,7 +1,7 @@
 """The ``casplan`` command: ``solve``, ``check``, ``schema``, ``bench``, ``view`` and ``render``.
 
 Exit status: 0 success, 1 bad input (a one-line message, no traceback), 3 a solve that did not
-converge (its result is still printed and written).
+converge (its result is still printed and written), 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -31,8 +31,12 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("spec")
     check.add_argument("--traj", help="also check a result's trajectory densely for collisions")
     sub.add_parser("schema", help="print the JSON Schema of a spec")
-    bench = sub.add_parser("bench", help="run a benchmark (casplan/bench/)")
-    bench.add_argument("name", help="benchmark name, e.g. 'core'")
+    from casplan.bench import BENCHMARKS, benchmark_list
+
+    bench = sub.add_parser("bench", help=f"run a benchmark: {', '.join(BENCHMARKS)}",
+                           description="Run a benchmark (casplan/bench/).", epilog=benchmark_list(),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    bench.add_argument("name", nargs="?", help="the benchmark (none: list them)")
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="the benchmark's own options")
     from casplan.viewer.cli import add_parsers
 
@@ -99,8 +103,11 @@ def _check_trajectory(problem, path: str) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from casplan.bench import run_benchmark
+    from casplan.bench import benchmark_list, run_benchmark
 
+    if args.name is None:
+        print(benchmark_list())
+        return 0
     return run_benchmark(args.name, args.rest)
 
 

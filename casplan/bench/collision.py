@@ -6,11 +6,14 @@
 3. A 20-step Panda trajectory in a MotionBenchMaker scene: swept (continuous) + self collision
    evaluation and linearization of the whole trajectory.
 4. MotionBenchMaker Panda ``bookshelf_small`` problem 1: the whole multi-start solve with its check.
+
+``--json FILE``: ``{"benchmark": "collision", "runs": N, "rows": [...]}``, one row per figure
+with ``case``, ``median_ms`` [ms], ``target_ms`` [ms], ``ok`` (the results were safe and
+converged) and, for the tutorial, ``check_ms`` (the dense check [ms]).
 """
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 import warnings
@@ -18,7 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from casplan.bench import bench_parser, positive_int
 from casplan.bench.mbm import load_mbm, problem_spec
+from casplan.bench.report import write_json
 from casplan.problem import compile as compile_problem
 from casplan.robot import Robot
 from casplan.solve import solve
@@ -101,8 +106,9 @@ def panda_mbm_solve(runs: int, robot: Robot) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="casplan bench collision", description=__doc__)
-    parser.add_argument("--runs", type=int, default=10, help="repetitions per figure")
+    parser = bench_parser("casplan bench collision", __doc__)
+    parser.add_argument("--runs", type=positive_int, default=10, metavar="N",
+                        help="repetitions per figure: a positive integer (default 10)")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     panda = Robot.load(PANDA_URDF)
@@ -113,4 +119,7 @@ def main(argv: list[str]) -> int:
     for r in rows:
         extra = f"  (dense check {r['check_ms']:.1f} ms)" if "check_ms" in r else ""
         print(f"{r['case']:<68} {r['median_ms']:>10.2f} {r['target_ms']:>10}  {r['ok']}{extra}")
+    if args.json:
+        data = {"benchmark": "collision", "runs": args.runs, "rows": rows}
+        print(f"wrote {write_json(args.json, data)}")
     return 0

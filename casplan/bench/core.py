@@ -3,18 +3,25 @@
 Compile time is measured with the robot already loaded (the spec's robot section is replaced by
 the loaded model); solve time is the SQP alone. Medians over ``--runs`` repetitions, and the
 largest difference between the two backends' trajectories.
+
+``--json FILE``: ``{"benchmark": "core", "runs": N, "rows": [...]}``, one row per (spec, QP
+backend) with ``spec``, ``qp``, ``compile_ms`` and ``solve_ms`` (medians [ms]), ``status`` (of
+the last solve), ``qp_solves`` and ``backend_gap`` (largest joint difference between the two
+backends' trajectories [rad]).
 """
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from casplan.bench import bench_parser, positive_int
+from casplan.bench.report import write_json
 from casplan.problem import compile as compile_problem
 from casplan.robot import Robot
 from casplan.solve import solve
@@ -28,7 +35,7 @@ def _specs_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "specs"
 
 
-def _time_compile(spec, robot: Robot, runs: int) -> tuple[float, object]:
+def _time_compile(spec, robot: Robot, runs: int) -> tuple[float, Any]:
     times, problem = [], None
     for _ in range(runs):
         t0 = time.perf_counter()
@@ -37,7 +44,7 @@ def _time_compile(spec, robot: Robot, runs: int) -> tuple[float, object]:
     return statistics.median(times), problem
 
 
-def _time_solve(problem, qp: str, runs: int) -> tuple[float, object]:
+def _time_solve(problem, qp: str, runs: int) -> tuple[float, Any]:
     times, result = [], None
     for _ in range(runs):
         result = solve(problem, qp=qp)
@@ -86,13 +93,18 @@ def format_table(rows: list[dict]) -> str:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="casplan bench core", description=__doc__)
-    parser.add_argument("--runs", type=int, default=15, help="repetitions per figure (≥ 10)")
+    parser = bench_parser("casplan bench core", __doc__)
+    parser.add_argument("--runs", type=positive_int, default=15, metavar="N",
+                        help="repetitions per figure: a positive integer, 10 or more for "
+                             "steady medians (default 15)")
     parser.add_argument("--specs", type=Path, default=_specs_dir(), help="folder of the specs")
     args = parser.parse_args(argv)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rows = run(max(args.runs, 1), args.specs)
+        rows = run(args.runs, args.specs)
     print(f"casplan bench core: medians over {args.runs} runs (compile with the robot loaded)")
     print(format_table(rows))
+    if args.json:
+        data = {"benchmark": "core", "runs": args.runs, "rows": rows}
+        print(f"wrote {write_json(args.json, data)}")
     return 0

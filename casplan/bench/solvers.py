@@ -7,19 +7,30 @@ summed over rounds with ``linearize``), the final cost, the largest constraint v
 status and whether the dense check passed. ``ipopt/linearize`` is the outer-loop way of handling
 the rows outside the graph (see :mod:`casplan.nlp`); ``--python-terms`` adds the tutorial's
 this_side_up problem with its 'up' constraints written in Python (numerical and symbolic).
+
+``--json FILE``: ``{"benchmark": "solvers", "runs": N, "rows": [...]}``, one row per (spec,
+solver) with ``spec``, ``solver``, ``time_ms`` (median [ms]), ``iterations``, ``cost``,
+``cost_gap`` (over the best solver's cost on the spec), ``traj_gap`` (largest joint difference
+from the first solver's trajectory [rad]), ``max_violation``, ``status`` and ``safe`` (the dense
+check; null without a collision term).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
+import functools
 import statistics
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from casplan.bench import bench_parser, positive_int
+from casplan.bench.report import write_json
+from casplan.errors import CasplanError
 from casplan.problem import compile as compile_problem
 from casplan.robot import Robot
 from casplan.solve import solve
@@ -60,29 +71,36 @@ def measure(make_problem, settings: dict, runs: int) -> dict:
         t0 = time.perf_counter()
         result = solve(problem, solver=settings["solver"], qp=settings.get("qp"))
         times.append(time.perf_counter() - t0)
+    assert result is not None, "runs must be at least 1"
     return {"time_ms": statistics.median(times) * 1e3, "iterations": result.iterations,
             "cost": result.total_cost, "max_violation": result.max_violation,
             "status": result.status, "safe": result.safe, "trajectory": result.trajectory}
 
 
-def _spec_cases(specs_dir: Path) -> list[tuple[str, object]]:
+MakeProblem = Callable[[str | None], Any]
+"""external mode (None: the spec's own) → a compiled problem."""
+
+
+def _spec_cases(specs_dir: Path) -> list[tuple[str, MakeProblem]]:
     paths = sorted(p for p in specs_dir.iterdir() if p.suffix in (".yaml", ".yml", ".json"))
-    return [(p.name, lambda external, p=p: _problem(p, external)) for p in paths]
+    return [(p.name, functools.partial(_problem, p)) for p in paths]
 
 
-def _python_cases() -> list[tuple[str, object]]:
+def _python_cases() -> list[tuple[str, MakeProblem]]:
     """The this_side_up problem of examples/03 (numerical and symbolic 'up' constraints)."""
     import importlib.util
 
     path = Path(__file__).resolve().parents[2] / "examples" / "03_this_side_up.py"
     module_spec = importlib.util.spec_from_file_location("this_side_up", path)
+    if module_spec is None or module_spec.loader is None:
+        raise CasplanError(f"{path}: cannot load the example")
     ex = importlib.util.module_from_spec(module_spec)
     module_spec.loader.exec_module(ex)
     from casplan.ik import solve_ik
 
     robot = Robot.load("pr2")
     endpoint = solve_ik(robot, "rightarm", ex.LINK, ex.XYZ_TARGET, [1, 0, 0, 0])
-    cases = []
+    cases: list[tuple[str, MakeProblem]] = []
     for diff in ("numerical", "symbolic"):
         def make(external, diff=diff):
             request = ex.make_request(endpoint)
@@ -126,8 +144,9 @@ def format_table(rows: list[dict]) -> str:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="casplan bench solvers", description=__doc__)
-    parser.add_argument("--runs", type=int, default=5, help="repetitions per figure")
+    parser = bench_parser("casplan bench solvers", __doc__)
+    parser.add_argument("--runs", type=positive_int, default=5, metavar="N",
+                        help="repetitions per figure: a positive integer (default 5)")
     parser.add_argument("--specs", type=Path, default=_specs_dir(), help="folder of the specs")
     parser.add_argument("--solvers", default="sqp/osqp,sqp/clarabel,ipopt",
                         help=f"comma-separated, from {', '.join(SOLVERS)}")
@@ -140,8 +159,12 @@ def main(argv: list[str]) -> int:
         parser.error(f"unknown solver(s) {unknown}; known: {', '.join(SOLVERS)}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rows = run(max(args.runs, 1), args.specs, solvers, args.python_terms)
+        rows = run(args.runs, args.specs, solvers, args.python_terms)
     print(f"casplan bench solvers: medians over {args.runs} runs (solve + dense check; "
           "Δcost against the best solver on the spec)")
     print(format_table(rows))
+    if args.json:
+        table = [{k: v for k, v in row.items() if k != "trajectory"} for row in rows]
+        data = {"benchmark": "solvers", "runs": args.runs, "rows": table}
+        print(f"wrote {write_json(args.json, data)}")
     return 0
