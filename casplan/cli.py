@@ -18,7 +18,10 @@ EXIT_INPUT, EXIT_NOT_CONVERGED = 1, 3
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="casplan", description=__doc__.splitlines()[0])
+    from casplan.bench import BENCHMARKS, benchmark_list, describe
+
+    parser = argparse.ArgumentParser(prog="casplan",
+                                     description=describe(__doc__.splitlines()[0]))
     sub = parser.add_subparsers(dest="command", required=True)
     solve = sub.add_parser("solve", help="solve a spec and print a summary")
     solve.add_argument("spec", help="a .yaml or .json spec file")
@@ -31,8 +34,6 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("spec")
     check.add_argument("--traj", help="also check a result's trajectory densely for collisions")
     sub.add_parser("schema", help="print the JSON Schema of a spec")
-    from casplan.bench import BENCHMARKS, benchmark_list
-
     bench = sub.add_parser("bench", help=f"run a benchmark: {', '.join(BENCHMARKS)}",
                            description="Run a benchmark (casplan/bench/).", epilog=benchmark_list(),
                            formatter_class=argparse.RawDescriptionHelpFormatter)

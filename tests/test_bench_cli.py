@@ -184,3 +184,10 @@ def test_resume_decisions(tmp_path):
     assert len(start(path, other, keys, "t", "resume").rows) == 3
     assert start(path, other, keys, "t").rows == {}
     assert PANDA and FIXED  # the set's robot (shared with the faults tests)
+
+
+def test_top_level_help_is_plain_text(capsys):
+    with pytest.raises(SystemExit):
+        cli_main(["--help"])
+    text = capsys.readouterr().out
+    assert "`" not in text and "bench" in text and "core, collision" in text
