@@ -22,9 +22,11 @@ and written); 130 interrupted."""
 
 
 def _parser() -> argparse.ArgumentParser:
+    from casplan.bench import BENCHMARKS, benchmark_list, describe
     from casplan.qp import BACKENDS
 
-    parser = argparse.ArgumentParser(prog="casplan", description=__doc__.splitlines()[0],
+    parser = argparse.ArgumentParser(prog="casplan",
+                                     description=describe(__doc__.splitlines()[0]),
                                      epilog=EPILOG)
     sub = parser.add_subparsers(dest="command", required=True)
     solve = sub.add_parser("solve", help="solve a spec and print a summary", epilog=EPILOG)
@@ -38,8 +40,10 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("spec")
     check.add_argument("--traj", help="also check a result's trajectory densely for collisions")
     sub.add_parser("schema", help="print the JSON Schema of a spec")
-    bench = sub.add_parser("bench", help="run a benchmark (casplan/bench/)")
-    bench.add_argument("name", help="benchmark name, e.g. 'core'")
+    bench = sub.add_parser("bench", help=f"run a benchmark: {', '.join(BENCHMARKS)}",
+                           description="Run a benchmark (casplan/bench/).", epilog=benchmark_list(),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    bench.add_argument("name", nargs="?", help="the benchmark (none: list them)")
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="the benchmark's own options")
     from casplan.viewer.cli import add_parsers
 
@@ -109,8 +113,11 @@ def _check_trajectory(problem, path: str) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from casplan.bench import run_benchmark
+    from casplan.bench import benchmark_list, run_benchmark
 
+    if args.name is None:
+        print(benchmark_list())
+        return 0
     return run_benchmark(args.name, args.rest)
 
 

@@ -29,8 +29,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from casplan.errors import RobotModelError, SpecError
 from casplan.robot import Robot
-from casplan.terms.base import BuildContext, Residual
-from casplan.terms.base import resolve_timesteps
+from casplan.terms.base import BuildContext, Residual, resolve_timesteps
 from casplan.terms.registry import register
 
 TALOS_SOLE = (-0.108, 0.097, -0.062, 0.062)
