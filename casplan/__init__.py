@@ -11,23 +11,40 @@ Python terms go on a builder before the problem is built::
     builder = casplan.builder("specs/pr2_arm_to_cart_target.yaml", robot)
     builder.add_constraint(f, [(t, j) for j in range(7)], kind="eq")
     result = casplan.solve(builder.build())
+
+Names are imported on first use, so ``import casplan`` (and the command line's ``--help``) stays
+fast and ``import casplan.spec`` loads no CasADi.
 """
 
-from casplan.builder import ProblemBuilder
-from casplan.compiler import builder, compile
-from casplan.errors import CasplanError, RobotModelError, SolverNotFound, SpecError
-from casplan.problem import (
-    NoCollisionTermWarning,
-    Problem,
-    StartInCollisionWarning,
-    StartOutsideLimitsWarning,
-)
-from casplan.result import Result
-from casplan.robot import Robot
-from casplan.solve import solve
-from casplan.spec import ProblemSpec, load_spec
-from casplan.sqp import SQPParams, SQPStatus
-from casplan.status import Status
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "CasplanError": "casplan.errors",
+    "RobotModelError": "casplan.errors",
+    "SolverNotFound": "casplan.errors",
+    "SpecError": "casplan.errors",
+    "NoCollisionTermWarning": "casplan.problem",
+    "Problem": "casplan.problem",
+    "StartInCollisionWarning": "casplan.problem",
+    "StartOutsideLimitsWarning": "casplan.problem",
+    "ProblemBuilder": "casplan.building",
+    "builder": "casplan.compiler",
+    "compile": "casplan.compiler",
+    "Result": "casplan.result",
+    "Robot": "casplan.robot",
+    "solve": "casplan.solving",
+    "ProblemSpec": "casplan.spec",
+    "load_spec": "casplan.spec",
+    "SQPParams": "casplan.sqp",
+    "SQPStatus": "casplan.sqp",
+    "Status": "casplan.status",
+}
+"""Public name → the module that defines it."""
 
 __all__ = [
     "CasplanError",
@@ -50,4 +67,33 @@ __all__ = [
     "load_spec",
     "solve",
 ]
-__version__ = "0.1.0"
+
+if TYPE_CHECKING:
+    from casplan.building import ProblemBuilder
+    from casplan.compiler import builder, compile
+    from casplan.errors import CasplanError, RobotModelError, SolverNotFound, SpecError
+    from casplan.problem import (
+        NoCollisionTermWarning,
+        Problem,
+        StartInCollisionWarning,
+        StartOutsideLimitsWarning,
+    )
+    from casplan.result import Result
+    from casplan.robot import Robot
+    from casplan.solving import solve
+    from casplan.spec import ProblemSpec, load_spec
+    from casplan.sqp import SQPParams, SQPStatus
+    from casplan.status import Status
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'casplan' has no attribute '{name}'")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])

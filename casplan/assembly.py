@@ -2,7 +2,7 @@
 hard linear rows, blocks computed outside the graph, bounds and fixed waypoints.
 
 :class:`RowsBuilder` is the one place rows are appended — spec terms and Python terms alike
-(through :class:`casplan.builder.ProblemBuilder`).
+(through :class:`casplan.building.ProblemBuilder`).
 """
 
 from __future__ import annotations

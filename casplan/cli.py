@@ -58,7 +58,7 @@ def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
 
 def _cmd_solve(args: argparse.Namespace) -> int:
     from casplan.compiler import compile as compile_problem
-    from casplan.solve import solve
+    from casplan.solving import solve
     from casplan.viewer.cli import after_solve, solve_callback
 
     if args.qp is not None and args.solver == "ipopt":

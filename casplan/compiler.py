@@ -1,7 +1,7 @@
 """``casplan.builder`` and ``casplan.compile``: a ProblemBuilder with casplan's IK, and its
 problem.
 
-The :class:`~casplan.builder.ProblemBuilder` resolves an ``ik`` init through the solver it is
+The :class:`~casplan.building.ProblemBuilder` resolves an ``ik`` init through the solver it is
 given; these entry points give it casplan's own (:func:`casplan.ik.init_endpoint`), so that the
 builder itself never imports the solver.
 """
@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from casplan.builder import ProblemBuilder
+from casplan.building import ProblemBuilder
 from casplan.ik import init_endpoint
 from casplan.problem import Problem
 from casplan.robot import Robot
@@ -21,8 +21,8 @@ from casplan.scene import Scene
 
 def builder(spec: Any, robot: Robot | None = None, scene: Scene | None = None, *,
             x_init: np.ndarray | None = None) -> ProblemBuilder:
-    """A :class:`~casplan.builder.ProblemBuilder` for ``spec`` (Python terms are added to it,
-    then :meth:`~casplan.builder.ProblemBuilder.build` gives the frozen problem).
+    """A :class:`~casplan.building.ProblemBuilder` for ``spec`` (Python terms are added to it,
+    then :meth:`~casplan.building.ProblemBuilder.build` gives the frozen problem).
 
     Args:
         spec: A :class:`~casplan.spec.ProblemSpec`, a path to a JSON/YAML spec, JSON/YAML text

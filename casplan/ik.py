@@ -12,9 +12,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from casplan.builder import ProblemBuilder
+from casplan.building import ProblemBuilder
 from casplan.errors import CasplanError, SpecError
-from casplan.solve import solve
+from casplan.solving import solve
 from casplan.status import Status
 
 if TYPE_CHECKING:

@@ -1,4 +1,4 @@
-"""A compiled trajectory optimization problem: built once (:mod:`casplan.builder`), then frozen.
+"""A compiled trajectory optimization problem: built once (:mod:`casplan.building`), then frozen.
 
 The trajectory is one vector x of n_steps × n_dof values, row-major (x[t * n_dof + j]). Smooth
 terms are rows of one CasADi Function over the whole trajectory; collision and Python-function
@@ -180,15 +180,15 @@ class Problem:
         return np.array([factor if t.type == term_type else 1.0 for t in self.terms])
 
     def add_constraint(self, *args: object, **kwargs: object) -> None:
-        """Not on a built problem: see :meth:`casplan.builder.ProblemBuilder.add_constraint`."""
+        """Not on a built problem: see :meth:`casplan.building.ProblemBuilder.add_constraint`."""
         raise CasplanError(FROZEN.format("add_constraint"))
 
     def add_err_cost(self, *args: object, **kwargs: object) -> None:
-        """Not on a built problem: see :meth:`casplan.builder.ProblemBuilder.add_err_cost`."""
+        """Not on a built problem: see :meth:`casplan.building.ProblemBuilder.add_err_cost`."""
         raise CasplanError(FROZEN.format("add_err_cost"))
 
     def add_cost(self, *args: object, **kwargs: object) -> None:
-        """Not on a built problem: see :meth:`casplan.builder.ProblemBuilder.add_cost`."""
+        """Not on a built problem: see :meth:`casplan.building.ProblemBuilder.add_cost`."""
         raise CasplanError(FROZEN.format("add_cost"))
 
 

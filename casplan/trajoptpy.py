@@ -29,13 +29,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from casplan.builder import ProblemBuilder
+from casplan.building import ProblemBuilder
 from casplan.compiler import builder
 from casplan.errors import CasplanError
 from casplan.problem import Problem
 from casplan.result import Result
 from casplan.robot import Robot
-from casplan.solve import solve
+from casplan.solving import solve
 
 _state = {"interactive": False}
 

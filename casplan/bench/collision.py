@@ -26,7 +26,7 @@ from casplan.bench.mbm import load_mbm, problem_spec
 from casplan.bench.report import write_json
 from casplan.compiler import compile as compile_problem
 from casplan.robot import Robot
-from casplan.solve import solve
+from casplan.solving import solve
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED = ROOT.parent / "shared"

@@ -24,7 +24,7 @@ from casplan.bench import bench_parser, positive_int
 from casplan.bench.report import write_json
 from casplan.compiler import compile as compile_problem
 from casplan.robot import Robot
-from casplan.solve import solve
+from casplan.solving import solve
 from casplan.spec import load_spec
 
 SPECS = ("pr2_arm_to_joint_target.yaml", "pr2_arm_to_cart_target.yaml")

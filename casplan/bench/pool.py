@@ -41,7 +41,7 @@ Task = Callable[..., dict]
 LostCallback = Callable[[int, str, str, float], None]
 """``on_lost(index, status, reason, seconds)`` with status ``crashed``, ``timeout`` or ``error``."""
 
-PRELOAD = ["casplan.bench.runner", "casplan.problem", "casplan.solve", "casplan.check"]
+PRELOAD = ["casplan.bench.runner", "casplan.problem", "casplan.solving", "casplan.check"]
 """Modules the fork server imports once, so that a new worker starts in milliseconds."""
 
 STARTUP_DEATHS = 3

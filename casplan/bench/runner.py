@@ -114,7 +114,7 @@ def _path_metrics(traj: np.ndarray) -> dict:
 def run_problem(problem_data: dict, settings_data: dict) -> dict:
     """Solve one problem; returns its metrics (plain data, picklable)."""
     from casplan.compiler import compile as compile_problem
-    from casplan.solve import solve
+    from casplan.solving import solve
 
     warnings.simplefilter("ignore")
     problem = BenchProblem(**problem_data)

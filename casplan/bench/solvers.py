@@ -33,7 +33,7 @@ from casplan.bench.report import write_json
 from casplan.compiler import compile as compile_problem
 from casplan.errors import CasplanError
 from casplan.robot import Robot
-from casplan.solve import solve
+from casplan.solving import solve
 from casplan.spec import load_spec
 
 SOLVERS: dict[str, dict] = {

@@ -13,11 +13,24 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from casplan.errors import SolverNotFound, did_you_mean
-from casplan.qp.backend import FallbackBackend, QPBackend
-from casplan.qp.problem import QP, QPSolution
+
+if TYPE_CHECKING:
+    from casplan.qp.backend import FallbackBackend, QPBackend
+    from casplan.qp.problem import QP, QPSolution
+
+_LAZY = {"QP": "casplan.qp.problem", "QPSolution": "casplan.qp.problem",
+         "QPBackend": "casplan.qp.backend", "FallbackBackend": "casplan.qp.backend"}
+"""Names imported on first use (they need scipy; the backend names do not)."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'casplan.qp' has no attribute '{name}'")
+    return getattr(importlib.import_module(module), name)
 
 __all__ = [
     "BACKENDS",
@@ -102,4 +115,6 @@ def make_with_fallback(name: str, fallback: str | None = "clarabel",
     primary = make_backend(name, **settings)
     if fallback is None or fallback == name:
         return primary
+    from casplan.qp.backend import FallbackBackend
+
     return FallbackBackend(primary, make_backend(fallback))

@@ -76,7 +76,7 @@ def solve_interactive(problem: Problem, timeout: float | None = None,
         timeout, host, port: As in :func:`interactive`.
         **solve_options: Passed to :func:`casplan.solve` (``callback`` excepted).
     """
-    from casplan.solve import solve
+    from casplan.solving import solve
 
     return solve(problem, callback=interactive(problem, timeout, host, port), **solve_options)
 
