@@ -30,6 +30,10 @@ class RobotModelError(CasplanError, ValueError):
     """A robot model, link, joint or group cannot be found or is malformed."""
 
 
+class DataNotFoundError(CasplanError, FileNotFoundError):
+    """A file of casplan's packaged data (``casplan/data``) is missing."""
+
+
 class QPSolverError(CasplanError, RuntimeError):
     """A QP backend failed in a way that is not a plain status (it raised)."""
 
