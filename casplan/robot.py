@@ -59,7 +59,10 @@ def erd_robots_dir() -> Path:
         folder = site / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
         if folder.is_dir():
             return folder
-    raise RobotModelError("example-robot-data is not installed (pip install example-robot-data)")
+    raise RobotModelError(
+        f"example-robot-data, the source of the models {', '.join(KNOWN_ROBOTS)}, is not "
+        'installed: pip install "casplan[models]"'
+    )
 
 
 class PackageResolver:
@@ -123,8 +126,9 @@ def _locate(
         srdf_path = Path(srdf) if srdf is not None else robots / srdf_rel
         return key, robots / urdf_rel, srdf_path
     path = Path(key).expanduser()
-    if not path.is_file() and not path.is_absolute() and (erd_robots_dir() / path).is_file():
-        path = erd_robots_dir() / path
+    if not path.is_file() and not path.is_absolute():
+        with contextlib.suppress(RobotModelError):  # an ERD-relative path needs ERD
+            path = erd_robots_dir() / path if (erd_robots_dir() / path).is_file() else path
     if not path.is_file():
         known = ", ".join(KNOWN_ROBOTS)
         raise RobotModelError(

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from casplan.bench.problems import BenchProblem, problem_spec
+from casplan.bench.progress import progress_bar
 from casplan.bench.settings import BenchSettings
 
 _ROBOTS: dict[str, tuple] = {}
@@ -114,15 +115,6 @@ def _write(out_file: Path | None, row: dict) -> None:
             f.write(json.dumps(row) + "\n")
 
 
-def _progress(total: int):
-    try:
-        from tqdm import tqdm
-
-        return tqdm(total=total, unit="problem", dynamic_ncols=True)
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return None
-
-
 def run_all(problems: list[BenchProblem], settings: BenchSettings, workers: int | None = None,
             out_file: str | Path | None = None, ray_address: str | None = None,
             progress: bool = True) -> list[dict]:
@@ -134,11 +126,11 @@ def run_all(problems: list[BenchProblem], settings: BenchSettings, workers: int 
         workers: Worker processes (default the core count); 1 runs in this process.
         out_file: JSON-lines file that receives each result as it finishes (appended).
         ray_address: Run on this Ray cluster instead ("local" starts one here).
-        progress: Show a progress bar.
+        progress: Show progress (tqdm's bar when installed, else a line per tenth).
     """
     out_path = Path(out_file) if out_file is not None else None
     payload = [(p.to_dict(), settings.model_dump()) for p in problems]
-    bar = _progress(len(payload)) if progress else None
+    bar = progress_bar(len(payload), "solving") if progress else None
     results: dict[int, dict] = {}
 
     def finished(i: int, row: dict) -> None:
