@@ -1,6 +1,6 @@
 """Scenes: named obstacles with world poses, read from ``casplan-scene-v1`` files or a spec.
 
-A scene file (see ``shared/scenes/trajopt/README.md``)::
+A scene file (see ``casplan/data/scenes/trajopt/README.md``)::
 
     format: casplan-scene-v1
     name: table                       # ignored
@@ -311,7 +311,8 @@ class Scene:
 
         Args:
             section: The validated section, or None for an empty scene.
-            base_dir: The spec file's folder; ``file`` and mesh paths are relative to it.
+            base_dir: The spec file's folder; ``file`` and mesh paths are relative to it
+                (``file`` may also name a packaged scene, see :func:`scene_file_path`).
 
         Raises:
             SpecError: ``scene.file`` (missing file), ``scene.obstacles[2].name`` (duplicate),
@@ -322,15 +323,33 @@ class Scene:
             return cls()
         scene = cls()
         if section.file is not None:
-            file = Path(os.path.expanduser(section.file))
-            file = file if file.is_absolute() else base / file
-            if not file.is_file():
-                raise SpecError("scene.file", f"scene file not found: {file}")
-            scene = cls.load(file)
+            scene = cls.load(scene_file_path(section.file, base))
         for i, model in enumerate(section.obstacles):
             path = f"scene.obstacles[{i}]"
             scene.add(Obstacle.from_model(model, base, path), path=f"{path}.name")
         return scene
+
+
+def scene_file_path(value: str, base_dir: str | os.PathLike) -> Path:
+    """The file a spec's ``scene.file`` names: a path relative to ``base_dir`` (the spec's
+    folder) or absolute; or, for a bare name without suffix or folder (``table``), the scene of
+    that name casplan ships (:func:`casplan.data.scene_file`), when no such file exists.
+
+    Raises:
+        SpecError: ``scene.file``: neither a file nor a packaged scene (the message lists those).
+    """
+    from casplan import data
+
+    file = Path(os.path.expanduser(value))
+    file = file if file.is_absolute() else Path(base_dir) / file
+    if file.is_file():
+        return file
+    if Path(value).name == value and not Path(value).suffix:
+        try:
+            return data.scene_file(value)
+        except CasplanError as err:
+            raise SpecError("scene.file", f"no scene file {file}, and {err}") from None
+    raise SpecError("scene.file", f"scene file not found: {file}")
 
 
 def _robot_base_pose(robot: Any, where: str) -> np.ndarray | None:

@@ -1,27 +1,26 @@
 """One MotionBenchMaker Panda problem: bookshelf_small #1, solved with multi-start and checked.
 
-The problem set and the Panda model it was made with live in the shared data folder beside the
-project (``../shared/bench``). The spec is built by :func:`casplan.bench.mbm.problem_spec`: 20
-waypoints, joint-velocity cost, swept + self collision (coeff 20, margin 3 cm), the joint goal,
-a straight-line start, then start → "ready" → goal if that fails.
+The problem set and the Panda model it was made with ship with casplan (:mod:`casplan.data`:
+``casplan/data/mbm``, ``casplan/data/robots/panda``). The spec is built by
+:func:`casplan.bench.mbm.problem_spec`: 20 waypoints, joint-velocity cost, swept + self collision
+(coeff 20, margin 3 cm), the joint goal, a straight-line start, then start → "ready" → goal if
+that fails.
 Run: ``python examples/06_mbm_panda_problem.py [scene] [index]``.
 """
 
 import sys
-from pathlib import Path
 
 import casplan
+from casplan import data
 from casplan.bench.mbm import load_mbm, problem_spec
-
-SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "bench"
-URDF = SHARED / "robots" / "panda" / "panda.urdf"
 
 
 def main(scene: str = "bookshelf_small", index: int = 1) -> casplan.Result:
-    mbm = load_mbm(SHARED / "mbm" / "mbm_panda_dev.json")
+    mbm = load_mbm(data.mbm_file("panda"))
     problem_data = next(p for p in mbm.problems[scene] if p.index == index)
-    robot = casplan.Robot.load(URDF)
-    problem = casplan.compile(problem_spec(problem_data, mbm, URDF, robot), robot)
+    urdf = data.robot_urdf("panda")
+    robot = casplan.Robot.load(urdf)
+    problem = casplan.compile(problem_spec(problem_data, mbm, urdf, robot), robot)
     result = casplan.solve(problem)
     print(result.summary())
     for attempt in result.attempts:

@@ -12,7 +12,6 @@ import casplan
 ROOT = Path(__file__).resolve().parent.parent
 SPECS = ROOT / "specs"
 EXAMPLES = ROOT / "examples"
-SHARED = ROOT.parent / "shared"
 
 JOINT_START = [-1.832, -0.332, -1.011, -1.437, -1.1, -2.106, 3.074]
 JOINT_TARGET = [0.062, 1.287, 0.1, -1.554, -3.011, -0.268, 2.988]

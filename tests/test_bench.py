@@ -4,20 +4,19 @@ from __future__ import annotations
 
 import copy
 import json
+import sys
 
 import pytest
 
 import casplan
-from casplan import SpecError
-from casplan.bench.mbm import check_robot, load_mbm, mbm_problems, resolve_robot
+from casplan import SpecError, data
+from casplan.bench.mbm import fit_to_robot, load_mbm, mbm_problems, resolve_robot
 from casplan.bench.pr2 import postures, pr2_problems, target_grid
 from casplan.bench.report import format_table, summarize, write_outputs
 from casplan.bench.runner import read_partial, run_all
 from casplan.bench.settings import BenchSettings, load_settings
 
-from .conftest import SHARED
-
-MBM_FILE = SHARED / "bench" / "mbm" / "mbm_panda_dev.json"
+MBM_FILE = data.mbm_file("panda")
 
 
 @pytest.fixture(scope="module")
@@ -65,11 +64,13 @@ def test_robot_inferred_from_the_file_and_checked(tmp_path, mbm_data):
     source = resolve_robot(MBM_FILE, mbm, None)
     assert source["urdf"].endswith("robots/panda/panda.urdf")
     robot = casplan.Robot.load(source["urdf"])
-    assert check_robot(mbm, robot, "f") == {}  # the fingers are fixed joints of this URDF
+    fitted = fit_to_robot(mbm, robot, "f")
+    # the fingers are fixed joints of this URDF: no problem sets them
+    assert all(p.fixed_joints == {} for ps in fitted.problems.values() for p in ps)
     with pytest.raises(SpecError, match="not a joint of pr2"):
-        check_robot(mbm, casplan.Robot.load("pr2"), "f")
+        fit_to_robot(mbm, casplan.Robot.load("pr2"), "f")
     with pytest.raises(SpecError, match="unknown scene"):
-        mbm_problems(mbm, source, {}, ["boxx"])
+        mbm_problems(fitted, source, ["boxx"])
 
 
 def test_settings_file_errors_name_the_key(tmp_path):
@@ -84,7 +85,8 @@ def test_settings_file_errors_name_the_key(tmp_path):
 def _tiny_mbm():
     mbm = load_mbm(MBM_FILE)
     source = resolve_robot(MBM_FILE, mbm, None)
-    return mbm_problems(mbm, source, {}, ["box", "table_pick"], limit=1)
+    fitted = fit_to_robot(mbm, casplan.Robot.load(source["urdf"]), "f")
+    return mbm_problems(fitted, source, ["box", "table_pick"], limit=1)
 
 
 def _comparable(rows):
@@ -92,7 +94,7 @@ def _comparable(rows):
     return [{k: r.get(k) for k in keep} for r in rows]
 
 
-def test_mbm_subset_runs_in_workers_with_partial_results(tmp_path):
+def test_mbm_subset_runs_in_workers_with_partial_results(tmp_path, monkeypatch, capsys):
     problems = _tiny_mbm()
     settings = BenchSettings(n_steps=12, time_limit=20)
     rows = run_all(problems, settings, workers=2, out_file=tmp_path / "p.jsonl", progress=False)
@@ -104,8 +106,10 @@ def test_mbm_subset_runs_in_workers_with_partial_results(tmp_path):
     assert "box" in format_table(summary)
     written = write_outputs(rows, summary, tmp_path / "out", "tiny")
     assert {p.name for p in written} == {"results.json", "summary.png"}
-    serial = run_all(problems, settings, workers=1, progress=False)
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # tqdm (the bench extra) not installed
+    serial = run_all(problems, settings, workers=1, progress=True)
     assert _comparable(serial) == _comparable(rows)
+    assert "solving: 2/2" in capsys.readouterr().err  # a plain line instead of the bar
 
 
 def test_ray_gives_the_same_results():
@@ -121,17 +125,20 @@ def test_ray_gives_the_same_results():
     assert _comparable(remote) == _comparable(local)
 
 
-def test_pr2_problems_follow_the_original_recipe(tmp_path, monkeypatch):
+def test_pr2_problems_follow_the_original_recipe(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("CASPLAN_CACHE_DIR", str(tmp_path))
     grid = target_grid()
     assert len(grid) == 100 and grid[0] == [0.35, 0.0, 0.8] and grid[1] == [0.35, 0.05, 0.8]
     assert postures("rightarm")[0][0] == pytest.approx(0.243379)
-    scenes = SHARED / "scenes" / "trajopt"
-    problems = pr2_problems(scenes, ["tabletop"], seed=0, targets=[0, 55, 77])
+    problems = pr2_problems(scenes=["tabletop"], seed=0, targets=[0, 55, 77], announce=True)
     assert [p.index for p in problems] == [55, 77]  # (0.35, 0, 0.8) has no IK solution
     assert all(p.manip == "leftarm" for p in problems)
-    again = pr2_problems(scenes, ["tabletop"], seed=0, targets=[0, 55, 77])
+    said = capsys.readouterr().out
+    assert "building the PR2 problems of tabletop" in said and str(tmp_path) in said
+    scenes = data.data_path("scenes/trajopt")
+    again = pr2_problems(scenes, ["tabletop"], seed=0, targets=[0, 55, 77], announce=True)
     assert [p.goal for p in again] == [p.goal for p in problems]
+    assert capsys.readouterr().out == ""  # read from the cache
     rows = run_all(problems[:1], BenchSettings(n_steps=11, coeff=10, dist_pen=0.05,
                                                waypoint_first_joint=["keep"]), workers=1,
                    progress=False)
@@ -144,7 +151,7 @@ def test_a_missing_mesh_stops_the_run_before_any_worker(tmp_path):
     from casplan.bench.mbm import main
     from casplan.errors import CasplanError
 
-    urdf = SHARED / "bench" / "robots" / "panda" / "panda.urdf"
+    urdf = data.robot_urdf("panda")
     copy_ = tmp_path / "panda.urdf"
     copy_.write_text(urdf.read_text())  # its meshes/ folder is not beside the copy
     with pytest.raises(CasplanError, match=r"mesh|\.obj"):

@@ -176,15 +176,14 @@ def test_collision_coeff_lengths_follow_the_steps_rule():
 
 def test_sphere_model_and_convex_pieces_work_in_problems(tmp_path, monkeypatch):
     """The three geometry models: hulls (the other tests), spheres, convex pieces per link."""
+    from casplan import data
     from casplan.bench.mbm import load_mbm, problem_spec
 
-    from .conftest import SHARED
-
-    urdf = SHARED / "bench" / "robots" / "panda" / "panda.urdf"
-    mbm = load_mbm(SHARED / "bench" / "mbm" / "mbm_panda_dev.json")
+    urdf = data.robot_urdf("panda")
+    mbm = load_mbm(data.mbm_file("panda"))
     robot = casplan.Robot.load(urdf)
     spec = problem_spec(mbm.problems["bookshelf_small"][0], mbm, urdf, robot)
-    spec["robot"]["collision_urdf"] = str(urdf.parent / "panda_spherized.urdf")
+    spec["robot"]["collision_urdf"] = str(data.robot_urdf("panda", "_spherized"))
     problem = casplan.compile(spec, robot)
     kinds = {s.kind for shapes in problem.shared["collision_world"].shapes.values()
              for s in shapes}

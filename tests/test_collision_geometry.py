@@ -12,7 +12,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from casplan import Robot
+from casplan import Robot, data
 from casplan.collision import (
     AllowedCollisionMatrix,
     CollisionWorld,
@@ -32,11 +32,8 @@ from casplan.errors import CasplanError, RobotModelError, SpecError
 from casplan.scene import Obstacle, Scene
 from casplan.spec.models import SceneSpec
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-if not SHARED.is_dir():
-    SHARED = Path("/work/shared")
-PANDA = SHARED / "bench" / "robots" / "panda"
-SCENES = SHARED / "scenes" / "trajopt"
+PANDA = data.robot_dir("panda")
+SCENES = data.data_path("scenes/trajopt")
 PR2_START = [-1.832, -0.332, -1.011, -1.437, -1.1, -2.106, 3.074]
 PR2_TARGET = [0.062, 1.287, 0.1, -1.554, -3.011, -0.268, 2.988]
 ARM = [f"panda_joint{i}" for i in range(1, 8)]
@@ -758,6 +755,7 @@ def test_scene_from_spec_and_mesh_obstacles(tmp_path: Path, panda: Robot) -> Non
 
 BAD_SECTIONS = [
     ({"file": "missing.yaml"}, "scene.file", "not found"),
+    ({"file": "tabel"}, "scene.file", r"no scene file .*tabel.*did you mean 'table'"),
     (
         {"obstacles": [{"name": "x", "type": "mesh", "file": "nope.obj"}]},
         "scene.obstacles[0].file",

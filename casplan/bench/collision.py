@@ -18,15 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from casplan import data
 from casplan.bench.mbm import load_mbm, problem_spec
 from casplan.problem import compile as compile_problem
 from casplan.robot import Robot
 from casplan.solve import solve
 
 ROOT = Path(__file__).resolve().parents[2]
-SHARED = ROOT.parent / "shared"
-PANDA_URDF = SHARED / "bench" / "robots" / "panda" / "panda.urdf"
-MBM_FILE = SHARED / "bench" / "mbm" / "mbm_panda_dev.json"
 
 
 def _median_ms(fn, runs: int) -> float:
@@ -62,9 +60,9 @@ def _random_boxes(n: int, rng) -> list[dict]:
 
 def panda_waypoint(runs: int, robot: Robot) -> dict:
     rng = np.random.default_rng(0)
-    mbm = load_mbm(MBM_FILE)
+    mbm = load_mbm(data.mbm_file("panda"))
     q = np.asarray(mbm.problems["bookshelf_small"][0].start)
-    spec = {"robot": {"urdf": str(PANDA_URDF), "start": q.tolist()},
+    spec = {"robot": {"urdf": str(data.robot_urdf("panda")), "start": q.tolist()},
             "scene": {"obstacles": _random_boxes(20, rng)},
             "basic_info": {"n_steps": 1, "manip": "+".join(mbm.joints), "start_fixed": False},
             "costs": [{"type": "collision", "params": {"coeffs": [20], "dist_pen": [0.03],
@@ -78,8 +76,8 @@ def panda_waypoint(runs: int, robot: Robot) -> dict:
 
 
 def _mbm_problem(robot: Robot, scene: str, index: int):
-    mbm = load_mbm(MBM_FILE)
-    return compile_problem(problem_spec(mbm.problems[scene][index], mbm, PANDA_URDF, robot),
+    mbm = load_mbm(data.mbm_file("panda"))
+    return compile_problem(problem_spec(mbm.problems[scene][index], mbm, robot.urdf_path, robot),
                            robot)
 
 
@@ -105,7 +103,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--runs", type=int, default=10, help="repetitions per figure")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
-    panda = Robot.load(PANDA_URDF)
+    panda = Robot.load(data.robot_urdf("panda"))
     rows = [tutorial_table(args.runs), panda_waypoint(args.runs, panda),
             panda_swept(args.runs, panda), panda_mbm_solve(max(args.runs // 2, 3), panda)]
     print(f"casplan bench collision: medians over {args.runs} runs")

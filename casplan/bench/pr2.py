@@ -1,8 +1,8 @@
 """TrajOpt's own PR2 benchmark: tabletop, bookshelves, kitchen_counter (``casplan bench pr2``).
 
 Problems are made as the original ``benchmark.py`` made them (the recipe in
-``shared/scenes/trajopt/README.md``): the robot at a fixed posture per scene, a 10 × 10 grid of
-gripper positions at z = 0.8 m with the tool frame aligned with the world, kept where a
+``casplan/data/scenes/trajopt/README.md``): the robot at a fixed posture per scene, a 10 × 10
+grid of gripper positions at z = 0.8 m with the tool frame aligned with the world, kept where a
 collision-free IK solution exists (casplan's own IK, collision-aware, seeded restarts: the result
 is deterministic). The multi-start is the original's: straight line, then start → posture → goal
 through four postures (mirrored for the right arm). Generated problems are cached on disk.
@@ -77,7 +77,10 @@ def _state(scene: str) -> dict[str, float]:
             **dict(zip(RIGHT, right, strict=True))}
 
 
-def _solve_goals(scene: str, obstacles: list[dict], seed: int, targets: list[int]) -> list:
+def _solve_goals(scene: str, obstacles: list[dict], seed: int, targets: list[int],
+                 progress: bool = False) -> list:
+    """(grid index, IK goal) for every target with a collision-free IK solution."""
+    from casplan.bench.progress import progress_bar
     from casplan.ik import IKFailed, solve_ik
     from casplan.robot import Robot
     from casplan.scene import Scene
@@ -91,29 +94,54 @@ def _solve_goals(scene: str, obstacles: list[dict], seed: int, targets: list[int
     world = Scene.from_spec(SceneSpec(obstacles=obstacles), Path.cwd())
     goals = []
     grid = target_grid()
+    bar = progress_bar(len(targets), f"IK {scene}", unit="target") if progress else None
     for i in targets:
-        xyz = grid[i]
         try:
-            q = solve_ik(robot, arm, link, xyz, [1, 0, 0, 0], scene=world, restarts=8,
+            q = solve_ik(robot, arm, link, grid[i], [1, 0, 0, 0], scene=world, restarts=8,
                          rng_seed=seed + i)
+            goals.append((i, [float(v) for v in q]))
         except IKFailed:
-            continue
-        goals.append((i, [float(v) for v in q]))
+            pass
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
     return goals
 
 
-def pr2_problems(scenes_dir: str | Path, scenes: list[str] | None = None, seed: int = 0,
-                 limit: int | None = None, targets: list[int] | None = None
-                 ) -> list[BenchProblem]:
+def _cached_goals(scene_file: Path, scene: str, obstacles: list[dict], seed: int,
+                  targets: list[int], announce: bool, progress: bool) -> list:
+    """The scene's IK goals from the cache, or generated (and cached)."""
+    cache = _cache_file(scene_file, scene, seed, targets)
+    if cache.is_file():
+        return json.loads(cache.read_text())
+    if announce:
+        print(f"building the PR2 problems of {scene}: collision-aware IK for {len(targets)} "
+              f"targets (once; cached in {cache})", flush=True)
+    goals = _solve_goals(scene, obstacles, seed, targets, progress)
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps(goals))
+    return goals
+
+
+def pr2_problems(scenes_dir: str | Path | None = None, scenes: list[str] | None = None,
+                 seed: int = 0, limit: int | None = None, targets: list[int] | None = None,
+                 announce: bool = False, progress: bool = False) -> list[BenchProblem]:
     """The benchmark's problems per scene (generated once, then read from the cache).
 
     Args:
-        scenes_dir: Folder of the scene files.
+        scenes_dir: Folder of the scene files (default: the TrajOpt scenes casplan ships).
         scenes: Scene names (default all three).
         seed: Seed of the IK restarts.
         limit: At most this many problems per scene (the first valid grid points).
         targets: Grid indices to try (default all 100, x outer, y inner).
+        announce: Print a line when a scene's problems are generated (and where they are
+            cached).
+        progress: Show the progress of that generation.
     """
+    from casplan import data
+
+    scenes_dir = data.data_path("scenes/trajopt") if scenes_dir is None else scenes_dir
     scenes = scenes or list(ARM)
     targets = list(range(100)) if targets is None else list(targets)
     out = []
@@ -124,13 +152,7 @@ def pr2_problems(scenes_dir: str | Path, scenes: list[str] | None = None, seed: 
         if not scene_file.is_file():
             raise SpecError(str(scene_file), "scene file not found")
         obstacles = _scene_obstacles(scene_file)
-        cache = _cache_file(scene_file, scene, seed, targets)
-        if cache.is_file():
-            goals = json.loads(cache.read_text())
-        else:
-            goals = _solve_goals(scene, obstacles, seed, targets)
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            cache.write_text(json.dumps(goals))
+        goals = _cached_goals(scene_file, scene, obstacles, seed, targets, announce, progress)
         arm, state = ARM[scene], _state(scene)
         joints = LEFT if arm == "leftarm" else RIGHT
         start = [state[j] for j in joints]
@@ -151,14 +173,16 @@ def main(argv: list[str]) -> int:
     """``casplan bench pr2``: TrajOpt's PR2 scenes, problems made by casplan's IK."""
     import argparse
 
-    from casplan.bench.run import SHARED, common_arguments, execute, settings_for
+    from casplan.bench.run import common_arguments, execute, settings_for
 
     parser = argparse.ArgumentParser(prog="casplan bench pr2", description=main.__doc__)
-    parser.add_argument("--scenes-dir", default=str(SHARED / "scenes" / "trajopt"))
+    parser.add_argument("--scenes-dir", help="folder of the scene files (default: the TrajOpt "
+                                             "scenes casplan ships)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the IK restarts")
     parser.add_argument("--targets", type=int, nargs="+", help="grid indices (default all 100)")
     common_arguments(parser)
     args = parser.parse_args(argv)
-    problems = pr2_problems(args.scenes_dir, args.scenes, args.seed, args.limit, args.targets)
+    problems = pr2_problems(args.scenes_dir, args.scenes, args.seed, args.limit, args.targets,
+                            announce=True, progress=not args.no_progress)
     settings = settings_for(args, PR2_DEFAULTS)
     return execute(problems, settings, args, "TrajOpt PR2 scenes")

@@ -11,9 +11,6 @@ from casplan.bench.report import format_table, summarize, write_outputs
 from casplan.bench.runner import run_all
 from casplan.bench.settings import BenchSettings, load_settings
 
-ROOT = Path(__file__).resolve().parents[2]
-SHARED = ROOT.parent / "shared"
-
 
 def common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenes", nargs="+", help="only these scenes")

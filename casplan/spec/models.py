@@ -154,7 +154,8 @@ class SceneSpec(StrictModel):
     """The ``scene`` section: obstacles inline and/or a ``casplan-scene-v1`` file."""
 
     file: str | None = None
-    """Path of a scene file (relative to the spec file)."""
+    """Path of a scene file (relative to the spec file), or the name of a scene casplan ships
+    (``table``, ``tabletop``, ``bookshelves``, ``kitchen_counter``, ``kitchen``)."""
     obstacles: list[Obstacle] = Field(default_factory=list)
 
 
