@@ -16,7 +16,7 @@ from casplan.bench.journal import run_digest, start
 from casplan.cli import main as cli_main
 from casplan.errors import CasplanError, SpecError
 
-from .conftest import SHARED, SPECS
+from .conftest import SPECS
 from .test_bench_faults import FIXED, PANDA, QUICK, mbm_set, problems_of
 
 CONSTRUCTED = {SpecError: ("costs[1].params.coeffs", "expected 7 values, got 3")}
@@ -137,7 +137,6 @@ def test_solvers_json_rows(tmp_path, capsys):
     assert "trajectory" not in row and row["cost_gap"] == 0
 
 
-@pytest.mark.skipif(not (SHARED / "bench").is_dir(), reason="needs the shared bench data")
 def test_collision_json_rows(tmp_path, capsys):
     code = cli_main(["bench", "collision", "--runs", "1", "--json", str(tmp_path / "x.json")])
     assert code == 0
@@ -146,7 +145,6 @@ def test_collision_json_rows(tmp_path, capsys):
     assert "check_ms" in rows[0]
 
 
-@pytest.mark.skipif(not (SHARED / "scenes").is_dir(), reason="needs the shared scenes")
 def test_pr2_json_summary(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("CASPLAN_CACHE_DIR", str(tmp_path / "cache"))
     code = cli_main(["bench", "pr2", "--scenes", "tabletop", "--targets", "55", "--workers",

@@ -49,7 +49,7 @@ def mbm_set(scenes: dict[str, int], start: list[float] | None = None) -> dict:
 def problems_of(tmp_path, scenes: dict[str, int], start=None) -> list:
     path = tmp_path / "set.json"
     path.write_text(json.dumps(mbm_set(scenes, start)))
-    return mbm_problems(load_mbm(path), PANDA, FIXED)
+    return mbm_problems(load_mbm(path), PANDA)
 
 
 def faulty_task(problem_data: dict, settings_data: dict) -> dict:
@@ -136,7 +136,7 @@ def test_start_or_goal_outside_the_joint_limits_is_invalid(tmp_path):
     data = mbm_set({"a": 1})
     data["problems"]["a"][0]["goal"][0] = 3.5
     (path := tmp_path / "goal.json").write_text(json.dumps(data))
-    (far_goal,) = mbm_problems(load_mbm(path), PANDA, FIXED)
+    (far_goal,) = mbm_problems(load_mbm(path), PANDA)
     goal_row = guarded(run_problem, far_goal.to_dict(), QUICK.model_dump())
     assert goal_row["valid"] is False and "panda_joint1" in goal_row["invalid_reason"]
     summary = summarize([row, goal_row])["overall"]

@@ -21,10 +21,6 @@ from casplan.bench.report import format_table, summarize, write_json, write_outp
 from casplan.bench.runner import BenchInterrupted, run_all
 from casplan.bench.settings import BenchSettings, load_settings
 
-ROOT = Path(__file__).resolve().parents[2]
-SHARED = ROOT.parent / "shared"
-
-
 EXIT_INTERRUPTED = 130
 LOST = ("timeout", "crashed", "error")
 """Statuses of problems that did not return (see :mod:`casplan.bench.runner`)."""

@@ -27,6 +27,7 @@ import numpy as np
 from casplan.bench.journal import append, read_partial
 from casplan.bench.pool import ProcessBackend, Task, run_tasks
 from casplan.bench.problems import BenchProblem, problem_spec
+from casplan.bench.progress import progress_bar
 from casplan.bench.settings import BenchSettings
 from casplan.errors import CasplanError
 
@@ -181,15 +182,6 @@ class BenchInterrupted(KeyboardInterrupt):
         self.rows = rows
 
 
-def _progress(total: int):
-    try:
-        from tqdm import tqdm
-
-        return tqdm(total=total, unit="problem", dynamic_ncols=True)
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return None
-
-
 def run_all(problems: list[BenchProblem], settings: BenchSettings, workers: int | None = None,
             out_file: str | Path | None = None, ray_address: str | None = None,
             progress: bool = True, done: dict[str, dict] | None = None,
@@ -203,7 +195,7 @@ def run_all(problems: list[BenchProblem], settings: BenchSettings, workers: int 
         workers: Workers at the same time (default: the core count, or the Ray cluster's CPUs).
         out_file: JSON-lines file that receives each result as it finishes (appended).
         ray_address: Run on this Ray cluster instead ("local" starts one here).
-        progress: Show a progress bar.
+        progress: Show progress (tqdm's bar when installed, else a line per tenth).
         done: Rows already finished, by key (a resumed run): those problems are not run.
         task: What a worker runs per problem (``task(problem dict, settings dict) -> row``; a
             module-level function).
@@ -214,7 +206,7 @@ def run_all(problems: list[BenchProblem], settings: BenchSettings, workers: int 
     out_path = Path(out_file) if out_file is not None else None
     results: dict[str, dict] = dict(done or {})
     todo = [p for p in problems if p.key not in results]
-    bar = _progress(len(todo)) if progress and todo else None
+    bar = progress_bar(len(todo), "solving") if progress and todo else None
 
     def finished(i: int, row: dict) -> None:
         results[todo[i].key] = row
