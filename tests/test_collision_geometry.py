@@ -26,7 +26,6 @@ from casplan.collision import (
     swept_object,
 )
 from casplan.collision import shapes as shapes_module
-from casplan.collision import swept as swept_module
 from casplan.collision.shapes import box_shape, capsule_shape, cylinder_shape, sphere_shape
 from casplan.errors import CasplanError, RobotModelError, SpecError
 from casplan.scene import Obstacle, Scene
@@ -407,7 +406,7 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str) -> None:
         start = Obstacle("o", "cylinder", radius=0.04, length=0.25, T_world=pose(t=(9.0, 0, 0)))
     scene = Scene([start])
     world = CollisionWorld(panda, scene)
-    before = dict(swept_module.STATS)
+    before = dict(world.swept.stats)
     checked = certified = truths = 0
     for trial in range(40):
         q0 = rng.uniform(lower, upper)
@@ -436,7 +435,7 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str) -> None:
             checked += 1
     assert checked > 20 and certified > (0.9 if kind == "box" else 0.5) * checked
     assert truths > 5 or kind != "box"
-    used = {k: swept_module.STATS[k] - before[k] for k in before}
+    used = {k: world.swept.stats[k] - before[k] for k in before}
     assert used["discrete"] > 0 and used["reduced"] > 0  # both shortcuts were exercised
 
 
@@ -474,7 +473,7 @@ def test_obstacle_frames_bound_every_piece(panda: Robot) -> None:
         ]
     )
     world = CollisionWorld(panda, scene)
-    axes, index, lo, hi = world._obstacles.frames()
+    axes, index, lo, hi = world.obstacles.frames()
     assert len(axes) == 3 + 2 + 3  # the world axes, the shared yaw's x and y, the cylinder's
     np.testing.assert_allclose(axes @ axes.T * np.eye(len(axes)), np.eye(len(axes)), atol=1e-12)
     for j, entry in enumerate(world.obstacle_entries):

@@ -51,9 +51,9 @@ on the hull. The linearization is then
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import fcl
 import numpy as np
@@ -64,9 +64,9 @@ from casplan.collision.shapes import convex_geometry
 from casplan.errors import CasplanError
 
 if TYPE_CHECKING:
+    from casplan.collision.obstacles import ObstacleSet
     from casplan.collision.pairs import LinkEntry, ObstacleEntry
     from casplan.collision.robot_geometry import LinkShape
-    from casplan.collision.world import CollisionWorld
 
 SUPPORT_TOL = 1e-3
 """Core points within this of the maximum support [m] are averaged into a support point."""
@@ -82,10 +82,46 @@ REDUCE_ROUNDS = 4
 """Reduced queries before the whole cloud is used."""
 CERTIFY_TOL = 1e-6
 """A reduced result stands when it is within this [m] of the plane bound along its normal."""
-STATS = {"discrete": 0, "reduced": 0, "retry": 0, "uncertified": 0, "full": 0}
-"""Counts: swept pairs answered by a pose's discrete result, by a reduced cloud, extra rounds,
-reduced results that FCL left short of the plane bound (the whole cloud is asked too), queries
-of the whole cloud."""
+
+
+class SweptState:
+    """What swept queries keep between calls, owned by one collision world.
+
+    Attributes:
+        cores: Padded link-frame core points (and entries) per tuple of link names.
+        last: The last call's second pose stack (its points, projections and discrete
+            results), reused when the next call's first poses are the same.
+        stats: Counts: swept pairs answered by a pose's discrete result (``discrete``), by a
+            reduced cloud (``reduced``), extra rounds (``retry``), reduced results FCL left
+            short of the plane bound (``uncertified``: the whole cloud is asked too), queries of
+            the whole cloud (``full``).
+    """
+
+    def __init__(self) -> None:
+        self.cores: dict[tuple[str, ...], tuple] = {}
+        self.last: _PoseCache | None = None
+        self.stats = {"discrete": 0, "reduced": 0, "retry": 0, "uncertified": 0, "full": 0}
+
+
+class SweptWorld(Protocol):
+    """What the swept queries need of a collision world."""
+
+    links: list[str]
+    obstacles: ObstacleSet
+    swept: SweptState
+
+    @property
+    def obstacle_entries(self) -> list[ObstacleEntry]: ...
+
+    @property
+    def obstacle_lo(self) -> np.ndarray: ...
+
+    @property
+    def obstacle_hi(self) -> np.ndarray: ...
+
+    def link_entries(self, link: str) -> list[LinkEntry]: ...
+
+    def selected(self, links: Iterable[str]) -> list[str]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,16 +218,16 @@ class _Cores:
     reach: np.ndarray  # (E, 1): inflation radius + core excess
 
 
-def _selection(world: CollisionWorld, links: list[str]) -> tuple:
+def _selection(world: SweptWorld, links: list[str]) -> tuple:
     """(entries, their links, the entry slots' bytes, padded cores) of ``links`` (cached)."""
     key = tuple(links)
-    found = world._swept_cores.get(key)
+    found = world.swept.cores.get(key)
     if found is None:
-        entries = [e for k in links for e in world._by_link[k]]
+        entries = [e for k in links for e in world.link_entries(k)]
         names = [e.shape.link for e in entries]
         tag = bytes(np.array([e.slot for e in entries], dtype=np.int64))
         found = (entries, names, tag, _cores(entries) if entries else None)
-        world._swept_cores[key] = found
+        world.swept.cores[key] = found
     return found
 
 
@@ -229,7 +265,7 @@ class _PoseCache:
 
 
 def _probes(
-    entry: LinkEntry, T: np.ndarray, rows: list[int], world: CollisionWorld, cache: _PoseCache
+    entry: LinkEntry, T: np.ndarray, rows: list[int], world: SweptWorld, cache: _PoseCache
 ) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """Discrete (d, point on link, point on obstacle) of a link shape at link pose ``T``."""
     out, posed = [], False
@@ -263,9 +299,9 @@ def _unit(d: float, p_a: np.ndarray, p_b: np.ndarray) -> np.ndarray | None:
     return n / math.sqrt(nn) if nn > 0.25 else None
 
 
-def _lowest(world: CollisionWorld, row: int, n: np.ndarray) -> float:
+def _lowest(world: SweptWorld, row: int, n: np.ndarray) -> float:
     """``min n·z`` over obstacle piece ``row`` (exact)."""
-    box = world._obstacles.boxes[row]
+    box = world.obstacles.boxes[row]
     if box is not None:
         a, b, c, offset = (n @ box[0]).tolist()
         return offset - (abs(a) * box[1] + abs(b) * box[2] + abs(c) * box[3])
@@ -315,7 +351,7 @@ class _Cloud:
         return d, pl, po, n, None
 
     def distance(
-        self, world: CollisionWorld, row: int, dirs: list[np.ndarray]
+        self, world: SweptWorld, row: int, dirs: list[np.ndarray]
     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """(d, point on the swept core, point on piece ``row``, normal, ``n·A`` or None)."""
         target = world.obstacle_entries[row]
@@ -323,10 +359,10 @@ class _Cloud:
             found = self._reduced(world, row, dirs)
             if found is not None:
                 return found
-        STATS["full"] += 1
+        world.swept.stats["full"] += 1
         return self._whole(target)
 
-    def _reduced(self, world: CollisionWorld, row: int, dirs: list[np.ndarray]) -> tuple | None:
+    def _reduced(self, world: SweptWorld, row: int, dirs: list[np.ndarray]) -> tuple | None:
         """The query through a reduced cloud (see the module docstring); None to use all."""
         target = world.obstacle_entries[row]
         A = self.A
@@ -347,13 +383,13 @@ class _Cloud:
             s = n @ A
             top = float(s.max())
             if top > float(s[idx].max()) + SUPPORT_EXACT:  # a point beyond: add the new support
-                STATS["retry"] += 1
+                world.swept.stats["retry"] += 1
                 idx = np.union1d(idx, np.flatnonzero(s >= top - SUPPORT_BAND))
                 continue
             if d - (_lowest(world, row, n) - top) <= CERTIFY_TOL:
-                STATS["reduced"] += 1
+                world.swept.stats["reduced"] += 1
                 return d, pl, po, n, s
-            STATS["uncertified"] += 1  # FCL stopped short: also ask the whole cloud
+            world.swept.stats["uncertified"] += 1  # FCL stopped short: also ask the whole cloud
             whole = self._whole(target)
             return whole if whole[0] < d else (d, pl, po, n, s)
         return None
@@ -401,7 +437,7 @@ def _swept_contact(
 
 
 def _pair_result(
-    world: CollisionWorld,
+    world: SweptWorld,
     row: int,
     shape: LinkShape,
     cloud: _Cloud,
@@ -432,7 +468,7 @@ def _pair_result(
         if (top0 if k == 0 else top1) + SUPPORT_EXACT >= top and (
             near[0] - (low - shape.inflate) <= CERTIFY_TOL
         ):
-            STATS["discrete"] += 1
+            world.swept.stats["discrete"] += 1
             return discrete
     if max(d0, d1) - cloud.delta() >= max_distance:
         return None
@@ -457,7 +493,7 @@ def _pair_result(
 
 
 def _entry_contacts(
-    world: CollisionWorld,
+    world: SweptWorld,
     entry: LinkEntry,
     T: tuple[np.ndarray, np.ndarray],
     P: tuple[np.ndarray, np.ndarray],
@@ -480,23 +516,23 @@ def _entry_contacts(
 
 
 def _pose_caches(
-    world: CollisionWorld, T0: np.ndarray, T1: np.ndarray, tag: bytes
+    world: SweptWorld, T0: np.ndarray, T1: np.ndarray, tag: bytes
 ) -> tuple[_PoseCache, _PoseCache]:
     """The caches of both pose stacks: the first reuses the last call's second when equal."""
-    version = world._obstacles.version
+    version = world.obstacles.version
     key0, key1 = T0.tobytes() + tag, T1.tobytes() + tag
-    last = world._swept_cache
+    last = world.swept.last
     if last is not None and last.key == key0 and last.version == version:
         first = last
     else:
         first = _PoseCache(key0, version)
     second = first if key1 == key0 else _PoseCache(key1, version)
-    world._swept_cache = second
+    world.swept.last = second
     return first, second
 
 
 def swept_contacts(
-    world: CollisionWorld,
+    world: SweptWorld,
     poses0: Mapping[str, np.ndarray],
     poses1: Mapping[str, np.ndarray],
     max_distance: float,
@@ -517,7 +553,7 @@ def swept_contacts(
     if links is None:
         chosen = [k for k in world.links if k in poses0 and k in poses1]
     else:
-        chosen = world._selected(links)
+        chosen = world.selected(links)
         missing = [k for k in chosen if k not in poses0 or k not in poses1]
         if missing:
             raise CasplanError(f"swept_contacts: no pose for links {missing} in both pose maps")
@@ -541,7 +577,7 @@ def swept_contacts(
 
 
 def _candidates(
-    world: CollisionWorld,
+    world: SweptWorld,
     T: tuple[np.ndarray, np.ndarray],
     cores: _Cores,
     caches: tuple[_PoseCache, _PoseCache],
@@ -552,7 +588,7 @@ def _candidates(
     For every shape and piece at once: the gap of the swept core points' world AABB to the
     piece's, and the largest gap of their projections on the piece box's axes.
     """
-    axes, index, o_lo, o_hi = world._obstacles.frames()
+    axes, index, o_lo, o_hi = world.obstacles.frames()
     first, second = caches
     first.place(T[0], cores, axes)
     second.place(T[1], cores, axes)

@@ -46,11 +46,11 @@ from casplan.collision.pairs import (
     world_boxes,
 )
 from casplan.collision.robot_geometry import LinkShape, link_shapes
+from casplan.collision.swept import SweptContact, SweptState, swept_contacts
 from casplan.errors import CasplanError, RobotModelError, did_you_mean
 from casplan.scene import Scene
 
 if TYPE_CHECKING:
-    from casplan.collision.swept import SweptContact
     from casplan.robot import Robot
 
 BROADPHASES = ("aabb", "fcl")
@@ -100,9 +100,10 @@ class CollisionWorld:
         self._build_links()
         self._acm_version = -1
         self._pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
-        self._obstacles = ObstacleSet(self.scene, self._owner)
-        self._swept_cache: Any = None  # the last swept query's second poses (see swept.py)
-        self._swept_cores: dict[tuple[str, ...], Any] = {}  # per link list (see swept.py)
+        self.obstacles = ObstacleSet(self.scene, self._owner)
+        """The obstacle pieces: FCL objects, world boxes and frames, a version per change."""
+        self.swept = SweptState()
+        """The swept queries' caches and counters (see :mod:`casplan.collision.swept`)."""
         self._selections: dict[tuple[str, ...], list[str]] = {}
         self._keep: dict[tuple[str, ...], np.ndarray] = {}
 
@@ -131,7 +132,11 @@ class CollisionWorld:
         self._robot_manager.registerObjects([e.obj for e in self.entries])
         self._robot_manager.setup()
 
-    def _selected(self, links: Iterable[str]) -> list[str]:
+    def link_entries(self, link: str) -> list[LinkEntry]:
+        """The entries (FCL object and shape) of a link's collision shapes."""
+        return self._by_link[link]
+
+    def selected(self, links: Iterable[str]) -> list[str]:
         """The world's links among ``links`` (validated; cached per tuple of names)."""
         key = tuple(links)
         found = self._selections.get(key)
@@ -162,26 +167,26 @@ class CollisionWorld:
     @property
     def obstacle_entries(self) -> list[ObstacleEntry]:
         """One entry per obstacle piece (FCL object, shape, obstacle)."""
-        return self._obstacles.entries
+        return self.obstacles.entries
 
     @property
     def obstacle_lo(self) -> np.ndarray:
         """(m, 3) world AABB lower corners of the obstacle pieces [m]."""
-        return self._obstacles.lo
+        return self.obstacles.lo
 
     @property
     def obstacle_hi(self) -> np.ndarray:
         """(m, 3) world AABB upper corners of the obstacle pieces [m]."""
-        return self._obstacles.hi
+        return self.obstacles.hi
 
     @property
     def obstacle_version(self) -> int:
         """Bumped by every obstacle change (pose, addition, removal); caches key on it."""
-        return self._obstacles.version
+        return self.obstacles.version
 
     def sync_obstacles(self) -> None:
         """Re-read every obstacle's ``T_world`` (after changing it without ``set_pose``)."""
-        self._obstacles.sync()
+        self.obstacles.sync()
 
     # ----------------------------------------------------------------------------- robot
 
@@ -301,7 +306,7 @@ class CollisionWorld:
             Contacts, obstacle pairs first, each pair once.
         """
         every = links is None
-        chosen = self.links if every else self._selected(links)
+        chosen = self.links if every else self.selected(links)
         self._check_posed(chosen)
         out: list[Contact] = []
         if obstacles and self.obstacle_entries:
@@ -337,9 +342,9 @@ class CollisionWorld:
                 self._T[I, :3, :3],
                 c[I],
                 self._box_h[I],
-                self._obstacles.R[J],
-                self._obstacles.c[J],
-                self._obstacles.h[J],
+                self.obstacles.R[J],
+                self.obstacles.c[J],
+                self.obstacles.h[J],
             )
             near = (box < margin) | (box <= 0.0)
             I, J = I[near], J[near]
@@ -357,7 +362,7 @@ class CollisionWorld:
         for entry in self.entries:
             self._push(entry)
         self._robot_manager.update()
-        obstacles = self._obstacles.manager_ready()
+        obstacles = self.obstacles.manager_ready()
         found: list[tuple] = []
         if every:
             self._robot_manager.distance(obstacles, (margin, found), collect)
@@ -426,8 +431,6 @@ class CollisionWorld:
         See :func:`casplan.collision.swept.swept_contacts` (the world's own link poses are not
         changed).
         """
-        from casplan.collision.swept import swept_contacts
-
         return swept_contacts(self, poses0, poses1, max_distance, links)
 
     def first_collision(
