@@ -41,7 +41,8 @@ call's first poses are the same (byte for byte, obstacles unchanged).
 **Support points and α** (TrajOpt §3.3). ``n`` is the unit normal from the link's swept hull to
 the obstacle. The link points most *toward* the obstacle maximise ``n·v``, so the support point
 at pose k is the mean of the core points with ``n·v ≥ max n·v − 1e-3`` (plus ``inflate · n`` for
-spheres). With ``s_k = n·p_k``: ``α = 0`` if ``s0 − s1 > 0.01`` (pose 0 is the one reaching
+spheres). When one pose alone supports the hull along ``n`` (α = 0 or 1 below), the witness
+point lies on that pose's shape and is its support point: the row's gradient is then exact. With ``s_k = n·p_k``: ``α = 0`` if ``s0 − s1 > 0.01`` (pose 0 is the one reaching
 toward the obstacle), ``α = 1`` if ``s1 − s0 > 0.01``, else
 ``α = |pc − p0| / (|pc − p0| + |pc − p1|)`` (0.5 when that sum < 1e-3), ``pc`` the contact point
 on the hull. The linearization is then
@@ -424,14 +425,14 @@ def _swept_contact(
     d, pl, po, n, (s0, s1, top0, top1) = result
     p0, level0 = _support_from(cloud.P0, s0, top0, n, shape.inflate)
     p1, level1 = _support_from(cloud.P1, s1, top1, n, shape.inflate)
-    local0 = (p0 - T[0][:3, 3]) @ T[0][:3, :3]
-    local1 = (p1 - T[1][:3, 3]) @ T[1][:3, :3]
     if level0 - level1 > ALPHA_GAP:  # swept_alpha with the supports' projections known
-        alpha = 0.0
+        alpha, p0 = 0.0, pl  # the support is at pose 0 alone: its witness point is exact
     elif level1 - level0 > ALPHA_GAP:
-        alpha = 1.0
+        alpha, p1 = 1.0, pl
     else:
         alpha = swept_alpha(p0, p1, pl, n)
+    local0 = (p0 - T[0][:3, 3]) @ T[0][:3, :3]
+    local1 = (p1 - T[1][:3, 3]) @ T[1][:3, :3]
     head = (shape.link, shape.index, target.obstacle.name, target.index)
     return SweptContact(*head, d, pl, po, n, local0, local1, alpha, *discrete)
 

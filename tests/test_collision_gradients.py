@@ -1,0 +1,246 @@
+"""The collision rows' Jacobians against finite differences, in every mode of the term.
+
+Modes: discrete or swept (continuous) × with or without self pairs × swept in pieces
+(``max_sweep_step``). Each row is d_safe − d of one contact; a row is compared only where the
+same pair fills it at x and at x ± h (a contact that enters or leaves a slot is a different
+function).
+
+Two collision models:
+
+- the **sphere model** (``panda_spherized.urdf``): every distance is in closed form (sphere–sphere,
+  sphere–capsule for the swept spheres), and TrajOpt's α is the exact barycentric weight of the
+  contact on the capsule's axis, so every row is exact — the tolerance is round-off;
+- the **hull model** (convex hulls through FCL/libccd, whose distances carry ~1e-7 m of noise):
+  discrete rows are exact up to that noise; swept rows are exact where the contact's support is
+  at one pose (α ∈ {0, 1}), which these cases set up; elsewhere the α-blend is an
+  approximation of the hull's barycentric weight and is not held to FD.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import casplan
+from casplan import data
+from casplan.blocks import EvalOptions
+from casplan.collision.linearization import UNUSED, CollisionBlock, _pair_key
+
+PANDA = data.robot_urdf("panda")
+SPHERES = data.robot_urdf("panda", "_spherized")
+ARM = "+".join(f"panda_joint{i}" for i in range(1, 8))
+READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+FOLDED = np.array([0.3, 0.9, 0.2, -2.9, 2.6, 0.4, -0.6])
+"""A posture that brings the hand near the upper arm (self pairs within the query distance)."""
+
+
+@pytest.fixture(scope="module")
+def panda() -> casplan.Robot:
+    return casplan.Robot.load(PANDA)
+
+
+def _spec(obstacles: list[dict], *, continuous: bool, self_collision: bool, spheres: bool,
+          sweep_step: float = math.inf, n_steps: int = 3, start_fixed: bool = False,
+          dist_pen: float = 0.03) -> dict:
+    params: dict = {"coeffs": [10], "dist_pen": [dist_pen], "continuous": continuous,
+                    "self_collision": self_collision, "max_contacts": 4, "query_distance": 0.2}
+    if math.isfinite(sweep_step):
+        params["max_sweep_step"] = sweep_step
+    robot: dict = {"urdf": str(PANDA), "start": READY.tolist()}
+    if spheres:
+        robot["collision_urdf"] = str(SPHERES)
+    return {"robot": robot, "scene": {"obstacles": obstacles},
+            "basic_info": {"n_steps": n_steps, "manip": ARM, "start_fixed": start_fixed},
+            "costs": [{"type": "collision", "params": params}],
+            "init_info": {"type": "stationary"}}
+
+
+def _ball(name: str, xyz, radius: float = 0.05) -> dict:
+    return {"name": name, "type": "sphere", "radius": radius, "pose": {"xyz": list(map(float, xyz))}}
+
+
+def _block(problem: casplan.Problem) -> CollisionBlock:
+    (block,) = [b for b in problem.blocks if isinstance(b, CollisionBlock)]
+    return block
+
+
+def _row_keys(block: CollisionBlock) -> list:
+    """The pair (and piece) filling each row at the last evaluation, None for unused slots."""
+    keys: list = []
+    for slots, found in zip(block.slots, block.last_contacts, strict=True):
+        keys += [_pair_key(c) for c in found] + [None] * (slots.count - len(found))
+    return keys
+
+
+def _dense(block: CollisionBlock, jac: np.ndarray, n: int) -> np.ndarray:
+    J = np.zeros((block.n_rows, n))
+    np.add.at(J, (block.jac_rows, block.jac_cols), jac)
+    return J
+
+
+def check_gradients(problem: casplan.Problem, X: np.ndarray, h: float, atol: float,
+                    rows: np.ndarray | None = None) -> int:
+    """Compare every stable row's Jacobian with central differences; returns rows × vars checked.
+
+    The swept pieces are counted on X itself for all evaluations (a solve's reference)."""
+    block = _block(problem)
+    x = X.reshape(-1)
+    options = EvalOptions(sweep_reference=X)
+    values, jac = block.evaluate(x, options)
+    keys = _row_keys(block)
+    J = _dense(block, jac, x.size)
+    chosen = range(block.n_rows) if rows is None else rows
+    checked = 0
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = h
+        plus, _ = block.evaluate(x + e, options)
+        keys_plus = _row_keys(block)
+        minus, _ = block.evaluate(x - e, options)
+        keys_minus = _row_keys(block)
+        for r in chosen:
+            if keys[r] is None or not keys[r] == keys_plus[r] == keys_minus[r]:
+                continue
+            fd = (plus[r] - minus[r]) / (2 * h)
+            assert J[r, i] == pytest.approx(fd, abs=atol), (r, i, keys[r], values[r])
+            checked += 1
+    return checked
+
+
+def _near(robot: casplan.Robot, q: np.ndarray, link: str, offset) -> np.ndarray:
+    T = robot.kinematics(ARM).link_transform_numeric(link, q)
+    return T[:3, 3] + np.asarray(offset, float)
+
+
+# --------------------------------------------------------------------------- discrete
+
+
+@pytest.mark.parametrize("spheres", [True, False], ids=["spheres", "hulls"])
+@pytest.mark.parametrize("self_collision", [False, True], ids=["obstacles", "with_self"])
+def test_discrete_rows_are_exact(panda, spheres, self_collision):
+    X = np.array([READY, FOLDED, FOLDED + 0.05])
+    obstacles = [_ball("a", _near(panda, FOLDED, "panda_hand", (0.0, 0.09, 0.02))),
+                 _ball("b", _near(panda, READY, "panda_link5", (0.08, 0.0, 0.0)))]
+    problem = casplan.compile(_spec(obstacles, continuous=False, self_collision=self_collision,
+                                    spheres=spheres), panda)
+    h, atol = (1e-6, 1e-7) if spheres else (1e-4, 2e-3)
+    assert check_gradients(problem, X, h, atol) > 40
+
+
+def test_self_rows_move_both_links(panda):
+    """A self pair's row has ∂r/∂q = nᵀ(J_a(p_a) − J_b(p_b)): both links' Jacobians, with signs
+    (the sphere model, where every such row is exact, sees it)."""
+    problem = casplan.compile(_spec([], continuous=False, self_collision=True, spheres=True),
+                              panda)
+    X = np.array([FOLDED, FOLDED + 0.02, FOLDED - 0.03])
+    block = _block(problem)
+    block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    self_rows = [r for r, k, s in zip(range(block.n_rows), _row_keys(block),
+                                      [s for s in block.slots for _ in range(s.count)],
+                                      strict=True) if k is not None and s.kind == "self"]
+    assert len(self_rows) >= 3, "the folded posture should bring links near each other"
+    assert check_gradients(problem, X, 1e-6, 1e-7, np.array(self_rows)) > 3 * 7
+
+
+# --------------------------------------------------------------------------- swept
+
+
+def _swept_case(panda, spheres: bool, sweep_step: float = math.inf) -> tuple:
+    """Three waypoints moving the hand past a ball: segment 0 approaches it, segment 1 leaves."""
+    q1 = READY + np.array([0.2, 0.25, 0.1, 0.3, -0.2, 0.1, 0.2])
+    X = np.array([READY, q1, q1 + np.array([0.5, -0.3, 0.2, 0.25, 0.3, -0.2, 0.1])])
+    ball = _ball("ball", _near(panda, q1, "panda_hand", (0.0, 0.0, -0.12)), 0.04)
+    problem = casplan.compile(_spec([ball], continuous=True, self_collision=False,
+                                    spheres=spheres, sweep_step=sweep_step), panda)
+    return problem, X
+
+
+def test_swept_sphere_rows_are_exact_for_every_alpha(panda):
+    """Swept spheres are capsules: α is the exact barycentric weight, every row exact."""
+    problem, X = _swept_case(panda, spheres=True)
+    block = _block(problem)
+    block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    alphas = [c.contact.alpha for found in block.last_contacts for c in found]
+    assert any(0.05 < a < 0.95 for a in alphas), alphas  # interior α are exercised
+    assert any(a in (0.0, 1.0) for a in alphas) or len(alphas) > 3
+    assert check_gradients(problem, X, 1e-6, 1e-6) > 50
+
+
+def test_swept_hull_rows_are_exact_where_one_pose_supports(panda):
+    """With hulls, rows whose contact is supported at one pose (α ∈ {0, 1}) are exact: the
+    gradient lands on that waypoint alone (swapping α and 1 − α would put it on the other)."""
+    problem, X = _swept_case(panda, spheres=False)
+    block = _block(problem)
+    block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    rows, r = [], 0
+    for slots, found in zip(block.slots, block.last_contacts, strict=True):
+        rows += [r + k for k, c in enumerate(found) if c.contact.alpha in (0.0, 1.0)]
+        r += slots.count
+    assert len(rows) >= 2
+    assert check_gradients(problem, X, 1e-4, 2e-3, np.array(rows)) > 2 * 7
+
+
+def test_swept_pieces_are_exact_and_counted_on_the_reference(panda):
+    """Subdivided sweeps: each piece's gradient goes to both waypoints by the piece's
+    fractions; with the pieces counted on a fixed reference the rows have no jumps."""
+    problem, X = _swept_case(panda, spheres=True, sweep_step=0.1)
+    block = _block(problem)
+    block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    assert max(c.j for found in block.last_contacts for c in found) >= 1  # several pieces
+    assert check_gradients(problem, X, 1e-6, 1e-6) > 50
+
+
+def test_piece_count_does_not_jump_inside_a_perturbation(panda):
+    """A joint step just past a multiple of max_sweep_step: counted on the point evaluated, the
+    piece count changes inside ±1e-3 and the rows jump; counted on the solve's reference they
+    move by no more than their slope allows."""
+    step = 0.1
+    q1 = READY.copy()
+    q1[0] += 3 * step + 2e-4
+    X = np.array([READY, q1, q1])
+    ball = _ball("ball", _near(panda, READY + (q1 - READY) * 0.5, "panda_hand", (0, 0, -0.1)))
+    problem = casplan.compile(_spec([ball], continuous=True, self_collision=False, spheres=True,
+                                    sweep_step=step), panda)
+    block = _block(problem)
+    x = X.reshape(-1)
+    e = np.zeros_like(x)
+    e[7] = -1e-3  # q1[0] − 1e-3: three pieces instead of four when counted on the point
+    fixed = EvalOptions(sweep_reference=X)
+    _, jac = block.evaluate(x, fixed)
+    slope = float(np.abs(_dense(block, jac, x.size)[:, 7]).max())
+    a, _ = block.evaluate(x, fixed)
+    b, _ = block.evaluate(x + e, fixed)
+    assert np.abs(a - b).max() <= 2 * slope * 1e-3 + 1e-9
+    c, _ = block.evaluate(x + e, EvalOptions())  # counted on the point itself: 3 pieces
+    assert len(np.unique([p.j for found in block.last_contacts for p in found])) <= 3
+
+
+# --------------------------------------------------------------------------- fixed endpoints
+
+
+def test_margin_is_clipped_to_a_fixed_endpoints_clearance(panda):
+    """A fixed start 1 cm from an obstacle with a 3 cm margin: the segment leaving it cannot be
+    clearer than the start itself, so its row is clipped to the start's clearance (0, not the
+    2 cm that would drive the penalty up for nothing)."""
+    hand = _near(panda, READY, "panda_hand", (0.0, 0.0, 0.0))
+    T = panda.kinematics(ARM).link_transform_numeric("panda_hand", READY)
+    probe = casplan.compile(_spec([_ball("probe", hand + T[:3, 2] * 0.3, 0.01)],
+                                  continuous=False, self_collision=False, spheres=True), panda)
+    # a ball 1 cm from the moving sphere nearest the probe
+    nearest = min(probe.collision.contacts_at(READY, 2.0, self_collision=False),
+                  key=lambda c: c.distance)
+    centre = nearest.point_a + nearest.normal * (0.01 + 0.03)
+    spec = _spec([_ball("near", centre, 0.03)], continuous=True, self_collision=False,
+                 spheres=True, start_fixed=True, dist_pen=0.03)
+    problem = casplan.compile(spec, panda)
+    away = READY + np.array([0, -0.3, 0, 0.3, 0, 0, 0])
+    X = np.array([READY, away, away])
+    values, _ = _block(problem).evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    first = _block(problem).slots[0]
+    row = values[first.first_row : first.first_row + first.count]
+    used = row[row > UNUSED]
+    assert used.size >= 1
+    assert used.max() == pytest.approx(0.0, abs=1e-6)  # clipped: d_start − d_swept = 0
+
