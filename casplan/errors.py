@@ -49,9 +49,32 @@ def format_path(parts: tuple[object, ...] | list[object]) -> str:
     return out
 
 
+def brief(value: object, limit: int = 60, quote: bool = True) -> str:
+    """A bounded text of a value for messages: a repr (or the string itself, ``quote=False``)
+    cut to at most ``limit`` characters, computed without formatting the whole value (a
+    multi-megabyte input costs no more than a short one)."""
+    import reprlib
+
+    if isinstance(value, str) and not quote:
+        text = value[: limit + 1]
+    else:
+        shorter = reprlib.Repr()
+        shorter.maxlevel, shorter.maxdict = 3, 4
+        shorter.maxlist = shorter.maxtuple = shorter.maxset = 6
+        shorter.maxstring = shorter.maxother = shorter.maxlong = limit
+        try:
+            text = shorter.repr(value)
+        except (ValueError, RecursionError):  # an int too long to print, a deep object
+            text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def did_you_mean(word: str, choices: list[str] | tuple[str, ...]) -> str:
     """A ``" (did you mean 'x'?)"`` hint for the closest choice, or "" when none is close."""
     import difflib
+
+    if len(word) > 4 * max((len(c) for c in choices), default=0) + 8:
+        return ""  # far longer than every choice: no typo of one (and difflib would be slow)
 
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""

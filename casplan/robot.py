@@ -117,7 +117,8 @@ def _locate(
 ) -> tuple[str | None, Path, Path | None]:
     """(name or None, URDF path, SRDF path or None) for a short name or a URDF path."""
     key = os.fspath(name_or_path)
-    if key in KNOWN_ROBOTS:
+    if key.lower() in KNOWN_ROBOTS:  # short names, in any case
+        key = key.lower()
         urdf_rel, srdf_rel = KNOWN_ROBOTS[key]
         robots = erd_robots_dir()
         srdf_path = Path(srdf) if srdf is not None else robots / srdf_rel
@@ -125,11 +126,15 @@ def _locate(
     path = Path(key).expanduser()
     if not path.is_file() and not path.is_absolute() and (erd_robots_dir() / path).is_file():
         path = erd_robots_dir() / path
+    if path.is_dir():
+        raise RobotModelError(f"{path} is a folder; give a URDF file or a known robot name")
     if not path.is_file():
         known = ", ".join(KNOWN_ROBOTS)
+        if not isinstance(name_or_path, str) or path.suffix or os.sep in key:  # a path
+            raise RobotModelError(f"URDF file not found: no URDF file at {path}")
         raise RobotModelError(
-            f"unknown robot '{key}'{did_you_mean(key, list(KNOWN_ROBOTS))}: not a known name "
-            f"({known}) and no URDF file at {path}"
+            f"unknown robot {key[:60]!r}{did_you_mean(key, list(KNOWN_ROBOTS))}: not a known "
+            f"name ({known}) and no URDF file at {path}"
         )
     if srdf is not None:
         return None, path, Path(srdf)

@@ -25,12 +25,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from pydantic import ValidationError
 
-from casplan.errors import CasplanError, SpecError, did_you_mean
+from casplan.errors import CasplanError, SpecError, brief, did_you_mean
 from casplan.spec import models
 from casplan.spec.errors import spec_error_from
+from casplan.spec.reader import read_document
 from casplan.sym import pose_matrix
 
 SCENE_FORMAT = "casplan-scene-v1"
@@ -153,7 +153,10 @@ def _check_mesh_file(file: Path, decomposition: str, path: str) -> None:
     try:
         mesh = trimesh.load(str(file), force="mesh")
     except Exception as err:  # trimesh raises many types on unreadable files
-        raise SpecError(f"{path}.file", f"cannot read mesh file {file}: {err}") from err
+        # its message may quote the file: name the exception type only
+        raise SpecError(
+            f"{path}.file", f"cannot read mesh file {file} ({type(err).__name__})"
+        ) from err
     if not mesh.is_watertight:
         raise SpecError(
             f"{path}.decomposition",
@@ -258,37 +261,39 @@ class Scene:
         self._listeners = alive
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> Scene:
+    def load(cls, path: str | os.PathLike, origin: str = "") -> Scene:
         """Read a ``casplan-scene-v1`` YAML file; mesh paths are relative to its folder.
+
+        The file is read by :func:`casplan.spec.reader.read_document` (size, depth and alias
+        limits, plain data, no duplicate keys). Until its ``format`` says it is a scene file,
+        no error quotes it: a wrong path (``scene.file: /etc/shadow``) says which kind of file
+        was expected, never what the file holds.
+
+        Args:
+            path: The scene file.
+            origin: Where the path came from (``"scene.file"``): the error path of problems
+                with the file as a whole; default the file itself.
 
         Raises:
             SpecError: With a path such as ``"<file>: obstacles[3].size"``.
         """
-        file = Path(path)
-        if not file.is_file():
-            raise SpecError(str(file), "scene file not found")
-        try:
-            data = yaml.safe_load(file.read_text())
-        except (OSError, yaml.YAMLError) as err:
-            raise SpecError(str(file), f"not a readable YAML file: {err}") from None
+        file = Path(os.path.expanduser(path))
+        where = origin or str(file)
+        data = read_document(file, "scene file", where=where, prefix=str(file))
+        _check_scene_document(data, file, origin)
         return cls._from_data(data, str(file), file.resolve().parent)
 
     @classmethod
-    def _from_data(cls, data: Any, where: str, base_dir: Path) -> Scene:
-        """A scene from parsed scene-file data (``where`` prefixes error paths)."""
-        if not isinstance(data, dict):
-            raise SpecError(where, f"expected a mapping, got {type(data).__name__}")
+    def _from_data(cls, data: dict, where: str, base_dir: Path) -> Scene:
+        """A scene from a scene-file mapping whose format is checked (``where`` prefixes
+        error paths)."""
         for key in data:
             if key not in _TOP_KEYS:
                 raise SpecError(
                     where,
-                    f"unknown key '{key}'{did_you_mean(str(key), _TOP_KEYS)}"
+                    f"unknown key {brief(str(key), 40)}{did_you_mean(str(key), _TOP_KEYS)}"
                     f"; allowed: {', '.join(_TOP_KEYS)}",
                 )
-        if data.get("format") != SCENE_FORMAT:
-            raise SpecError(
-                f"{where}: format", f"expected '{SCENE_FORMAT}', got {data.get('format')!r}"
-            )
         entries = data.get("obstacles") or []
         if not isinstance(entries, list):
             raise SpecError(f"{where}: obstacles", "expected a list of obstacles")
@@ -324,13 +329,35 @@ class Scene:
         if section.file is not None:
             file = Path(os.path.expanduser(section.file))
             file = file if file.is_absolute() else base / file
-            if not file.is_file():
-                raise SpecError("scene.file", f"scene file not found: {file}")
-            scene = cls.load(file)
+            scene = cls.load(file, origin="scene.file")
         for i, model in enumerate(section.obstacles):
             path = f"scene.obstacles[{i}]"
             scene.add(Obstacle.from_model(model, base, path), path=f"{path}.name")
         return scene
+
+
+def _check_scene_document(data: Any, file: Path, origin: str) -> None:
+    """A scene file's data is a mapping whose ``format`` is ``casplan-scene-v1``.
+
+    The found format is shown only when it is a ``casplan-…`` name (a version mismatch); any
+    other content of a file that is not a scene file stays unquoted.
+    """
+    expected = f"a {SCENE_FORMAT} YAML mapping (format: {SCENE_FORMAT}, obstacles: [...])"
+    if not isinstance(data, dict):
+        kind = "empty" if data is None else f"a {type(data).__name__}, not a mapping"
+        raise SpecError(origin or str(file), f"{file} is not a scene file: it is {kind}; "
+                        f"expected {expected}")
+    found = data.get("format")
+    if found == SCENE_FORMAT:
+        return
+    if isinstance(found, str) and found.startswith("casplan-") and len(found) <= 40:
+        shown = f"got {found!r}"
+    else:
+        shown = "it has no format key" if found is None else "its format is something else"
+    raise SpecError(
+        origin or f"{file}: format",
+        f"{file} is not a {SCENE_FORMAT} file: expected '{SCENE_FORMAT}', {shown}",
+    )
 
 
 def _robot_base_pose(robot: Any, where: str) -> np.ndarray | None:

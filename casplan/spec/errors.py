@@ -6,7 +6,7 @@ import typing
 
 from pydantic import BaseModel, ValidationError
 
-from casplan.errors import SpecError, did_you_mean, format_path
+from casplan.errors import SpecError, brief, did_you_mean, format_path
 
 
 def _submodel(annotation: object) -> type[BaseModel] | None:
@@ -31,8 +31,13 @@ def _model_at(root: type[BaseModel], loc: tuple[object, ...]) -> type[BaseModel]
     return model
 
 
+def _short_loc(loc: tuple[object, ...]) -> tuple[object, ...]:
+    """Location parts with long keys (a dict key of the input) cut to 40 characters."""
+    return tuple(p if isinstance(p, int) else brief(str(p), 40, quote=False) for p in loc)
+
+
 def _describe(error: dict, root: type[BaseModel]) -> tuple[str, str]:
-    """(path, sentence) for one pydantic error."""
+    """(path, sentence) for one pydantic error; the input is shown cut to 60 characters."""
     loc = tuple(error.get("loc", ()))
     kind = error.get("type", "")
     if kind == "extra_forbidden":
@@ -41,19 +46,19 @@ def _describe(error: dict, root: type[BaseModel]) -> tuple[str, str]:
         allowed = sorted(model.model_fields) if model is not None else []
         hint = did_you_mean(key, allowed)
         listing = f"; allowed: {', '.join(allowed)}" if allowed else ""
-        return format_path(parent), f"unknown key '{key}'{hint}{listing}"
+        return format_path(_short_loc(parent)), f"unknown key {brief(key, 40)}{hint}{listing}"
     if kind == "missing":
-        return format_path(loc), "missing required field"
-    found = error.get("input")
+        return format_path(_short_loc(loc)), "missing required field"
     text = error.get("msg", "invalid value")
-    shown = repr(found)
-    if len(shown) > 60:
-        shown = shown[:57] + "..."
-    return format_path(loc), f"{text[0].lower()}{text[1:]}, got {shown}"
+    shown = brief(error.get("input"))
+    return format_path(_short_loc(loc)), f"{text[0].lower()}{text[1:]}, got {shown}"
 
 
 def spec_error_from(err: ValidationError, root: type[BaseModel], prefix: str = "") -> SpecError:
-    """The first error of a ValidationError as a SpecError (the count of others is appended)."""
+    """The first error of a ValidationError as a SpecError (the count of others is appended).
+
+    ``all_errors`` of the result holds (path, sentence) of the first 20 errors.
+    """
     errors = err.errors()
     path, message = _describe(errors[0], root)
     if prefix:
@@ -61,5 +66,5 @@ def spec_error_from(err: ValidationError, root: type[BaseModel], prefix: str = "
     if len(errors) > 1:
         message += f" (and {len(errors) - 1} more error{'s' if len(errors) > 2 else ''})"
     out = SpecError(path, message)
-    out.all_errors = [_describe(e, root) for e in errors]  # type: ignore[attr-defined]
+    out.all_errors = [_describe(e, root) for e in errors[:20]]  # type: ignore[attr-defined]
     return out

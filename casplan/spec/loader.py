@@ -6,18 +6,17 @@ DOF, link and joint names) is checked by :func:`casplan.compile`.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import BaseModel, ValidationError
 
-from casplan.errors import SpecError, did_you_mean
+from casplan.errors import SpecError, brief, did_you_mean
 from casplan.spec.errors import spec_error_from
 from casplan.spec.models import InitInfo, RawSpec, TermEntry
+from casplan.spec.reader import read_document
 from casplan.sqp.params import SQPParams, sqp_param_names
 from casplan.terms import lookup
 
@@ -61,39 +60,56 @@ class ProblemSpec:
         return self.raw.model_dump(mode="json", exclude_none=True)
 
 
-def _read_text(text: str, name: str) -> Any:
+SPEC_SUFFIXES = (".yaml", ".yml", ".json")
+"""Suffixes of spec files."""
+
+
+def _names_a_file(text: str) -> bool:
+    """Whether a string given as the spec is a file path rather than JSON/YAML text.
+
+    One line that ends with a spec suffix, names an existing file or folder, or looks like a
+    path (a separator and no YAML ``key: value``).
+    """
+    if "\n" in text or not text.strip() or text.lstrip()[:1] in "{[":
+        return False
+    if text.endswith(SPEC_SUFFIXES):
+        return True
     try:
-        if name.endswith(".json"):
-            return json.loads(text)
-        return yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        if isinstance(err, json.JSONDecodeError):
-            where = f" at line {err.lineno}"
-        reason = getattr(err, "problem", None) or getattr(err, "msg", None) or str(err)
-        raise SpecError(
-            "", f"{name}: not valid {'JSON' if name.endswith('.json') else 'YAML'}{where}: {reason}"
-        ) from err
+        if os.path.exists(text):
+            return True
+    except ValueError:  # a NUL in the string: not a path
+        return False
+    return os.sep in text and ": " not in text
 
 
 def _read_source(source: Any) -> tuple[Any, Path, str]:
     """(data, base directory, source name) from a path, a JSON/YAML string or a dict."""
     if isinstance(source, dict):
         return source, Path.cwd(), "<dict>"
-    looks_like_path = (
-        isinstance(source, str)
-        and "\n" not in source
-        and source.endswith((".json", ".yaml", ".yml"))
-    )
-    if isinstance(source, os.PathLike) or looks_like_path:
+    if isinstance(source, os.PathLike) or (isinstance(source, str) and _names_a_file(source)):
         path = Path(source)
-        if not path.is_file():
-            raise SpecError("", f"spec file not found: {path}")
-        return _read_text(path.read_text(), path.name), path.resolve().parent, str(path)
-    if isinstance(source, str):
-        return _read_text(source, "<text>"), Path.cwd(), "<text>"
-    raise SpecError("", f"expected a spec file path, JSON/YAML text or dict, got {type(source)}")
+        data = read_document(path, "spec file", suffixes=SPEC_SUFFIXES)
+        return data, path.resolve().parent, str(path)
+    if isinstance(source, (str, bytes)):
+        return read_document(source, "spec"), Path.cwd(), "<text>"
+    raise SpecError(
+        "", f"expected a spec file path, JSON/YAML text or dict, got {type(source).__name__}"
+    )
+
+
+def _not_a_mapping(data: Any, source: Any) -> SpecError:
+    """The error for a document that is not a mapping, saying what it is instead."""
+    expected = "expected a mapping with basic_info, costs, constraints, init_info"
+    if data is None:
+        return SpecError("", f"{expected}; got an empty document")
+    if isinstance(data, str) and isinstance(source, str) and "\n" not in source.strip():
+        return SpecError(
+            "",
+            f"{expected}; got the text {brief(data, 40)}: neither a spec nor an existing "
+            f".yaml or .json file",
+        )
+    kind = {list: "a list", str: "a string"}.get(type(data), f"a {type(data).__name__}")
+    return SpecError("", f"{expected}; got {kind} ({type(data).__name__})")
 
 
 def _validate_term(entry: TermEntry, role: str, path: str) -> TermSpec:
@@ -168,7 +184,9 @@ def load_spec(source: Any) -> ProblemSpec:
     """Read and validate a spec.
 
     Args:
-        source: A path to a ``.json``/``.yaml`` file, JSON or YAML text, or a dict.
+        source: A path to a ``.json``/``.yaml`` file, JSON or YAML text, or a dict. Files and
+            text are read by :func:`casplan.spec.reader.read_document` (size, depth and alias
+            limits, duplicate keys refused, plain data only).
 
     Returns:
         The validated spec.
@@ -178,11 +196,7 @@ def load_spec(source: Any) -> ProblemSpec:
     """
     data, base_dir, name = _read_source(source)
     if not isinstance(data, dict):
-        raise SpecError(
-            "",
-            f"expected a mapping with basic_info, costs, constraints, init_info; "
-            f"got {type(data).__name__}",
-        )
+        raise _not_a_mapping(data, source)
     try:
         raw = RawSpec.model_validate(data)
     except ValidationError as err:

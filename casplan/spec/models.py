@@ -5,6 +5,11 @@ A spec has the four sections of the original TrajOpt request (``basic_info``, ``
 ``robot``, ``scene`` and ``solver`` sections. Every model forbids unknown keys and non-finite
 numbers. Term ``params`` are validated per term ``type`` by :mod:`casplan.spec.loader` against the
 term registry, so this module stays free of robots and CasADi.
+
+Numbers are JSON numbers (``true`` is not 1, ``"3"`` is not 3) with generous physical bounds:
+coefficients ≤ 1e9, positions and lengths ≤ 1e4 m, joint values ≤ 1e4 rad or m, n_steps ≤ 10 000,
+quaternion norms in [1e-6, 1e4]; names ≤ 256 and paths ≤ 4096 characters. The types and their
+bounds are those of :mod:`casplan.terms.params` (one table for specs and term parameters).
 """
 
 from __future__ import annotations
@@ -13,7 +18,17 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-FiniteFloat = float  # non-finite values are rejected by the model config (allow_inf_nan=False)
+from casplan.terms.params import (
+    MAX_STEPS,
+    XYZ,
+    Coeff,
+    Count,
+    Joint,
+    Length,
+    Name,
+    PathText,
+    Quaternion,
+)
 
 
 class StrictModel(BaseModel):
@@ -25,24 +40,24 @@ class StrictModel(BaseModel):
 class BasicInfo(StrictModel):
     """The ``basic_info`` section: size of the trajectory and which DOFs it optimizes."""
 
-    n_steps: int = Field(ge=1, le=100_000)
+    n_steps: Count = Field(ge=1, le=MAX_STEPS)
     """Number of waypoints T; the variables are a (T, n_dof) matrix."""
-    manip: str
+    manip: PathText
     """DOFs: a group (``rightarm``), ``+``-joined groups or joints, ``base``, ``active``."""
     start_fixed: bool = True
     """Fix the first waypoint to the robot's current (start) DOF values."""
-    dofs_fixed: list[int] = Field(default_factory=list)
+    dofs_fixed: list[Count] = Field(default_factory=list)
     """Columns j held at their start value at every timestep (x[t, j] = x[0, j])."""
-    robot: str = ""
+    robot: Name = ""
     """Name of the robot (the original's field); "" means the spec's robot. Checked when given."""
 
 
 class TermEntry(StrictModel):
     """One entry of ``costs`` or ``constraints``: ``{type, name, params}``."""
 
-    type: str
+    type: Name
     """Term type, a key of the term registry (``joint_vel``, ``pose``, ...)."""
-    name: str | None = None
+    name: Name | None = None
     """Name in results and messages; defaults to the type."""
     params: dict[str, Any] = Field(default_factory=dict)
     """Per-type parameters, validated against the term's own model."""
@@ -53,23 +68,23 @@ class TermEntry(StrictModel):
 class InitInfo(StrictModel):
     """The ``init_info`` section: the initial trajectory."""
 
-    type: str
+    type: Name
     """``stationary``, ``straight_line``, ``given_traj`` or ``ik``."""
-    endpoint: list[float] | None = None
+    endpoint: list[Joint] | None = None
     """``straight_line``: final DOF values (n_dof)."""
-    data: list[list[float]] | None = None
+    data: list[list[Joint]] | None = None
     """``given_traj``: the trajectory, n_steps rows of n_dof values."""
-    link: str | None = None
+    link: Name | None = None
     """``ik``: the link whose pose the IK endpoint reaches."""
-    xyz: list[float] | None = None
+    xyz: XYZ | None = None
     """``ik``: target position [m] in the world frame."""
-    wxyz: list[float] | None = None
+    wxyz: Quaternion | None = None
     """``ik``: target orientation (unit quaternion, w first)."""
-    pos_coeffs: list[float] | None = None
+    pos_coeffs: list[Coeff] | None = None
     """``ik``: weights of the position error (default [1, 1, 1])."""
-    rot_coeffs: list[float] | None = None
+    rot_coeffs: list[Coeff] | None = None
     """``ik``: weights of the rotation error (default [1, 1, 1])."""
-    waypoints: list[list[float]] = Field(default_factory=list)
+    waypoints: list[list[Joint]] = Field(default_factory=list)
     """Multi-start: if the first init does not give a safe solution, try start → waypoint →
     goal through each of these postures (n_dof values), the waypoint at row (n_steps − 1) // 2."""
 
@@ -77,27 +92,27 @@ class InitInfo(StrictModel):
 class RobotSpec(StrictModel):
     """The ``robot`` section: which model, and its start state."""
 
-    model: str | None = None
+    model: PathText | None = None
     """Short name of an installed model (``pr2``, ``panda``, ``talos``, ``ur5``) or a URDF path."""
-    urdf: str | None = None
+    urdf: PathText | None = None
     """Path to a URDF (relative to the spec file); alternative to ``model``."""
-    srdf: str | None = None
+    srdf: PathText | None = None
     """Path to an SRDF (relative to the spec file); default: found beside the URDF."""
-    joint_values: dict[str, float] = Field(default_factory=dict)
+    joint_values: dict[Name, Joint] = Field(default_factory=dict)
     """Current values of any joints by name [rad or m], applied before ``start``."""
-    start: list[float] | None = None
+    start: list[Joint] | None = None
     """Start values of the manip DOFs, in the order of ``basic_info.manip``."""
-    base_pose: list[float] | None = None
+    base_pose: list[Joint] | None = None
     """Planar base pose (x [m], y [m], yaw [rad])."""
     collision_mode: Literal["hull", "pieces"] = "hull"
     """Collision geometry of mesh links: one convex hull, or convex pieces (a decomposition)."""
-    collision_per_link: dict[str, Literal["hull", "pieces"]] = Field(default_factory=dict)
+    collision_per_link: dict[Name, Literal["hull", "pieces"]] = Field(default_factory=dict)
     """Per-link override of ``collision_mode``."""
-    collision_urdf: str | None = None
+    collision_urdf: PathText | None = None
     """Another URDF giving the collision elements (e.g. a sphere model), relative to the spec."""
-    allow_collisions: list[tuple[str, str]] = Field(default_factory=list)
+    allow_collisions: list[tuple[Name, Name]] = Field(default_factory=list)
     """Link pairs never checked (added to the ACM: adjacent links and the SRDF's pairs)."""
-    check_collisions: list[tuple[str, str]] = Field(default_factory=list)
+    check_collisions: list[tuple[Name, Name]] = Field(default_factory=list)
     """Link pairs checked even if the SRDF disables them."""
 
     @model_validator(mode="after")
@@ -108,26 +123,24 @@ class RobotSpec(StrictModel):
 
 
 class Pose(StrictModel):
-    """A world-frame pose: position [m] and unit quaternion (w, x, y, z)."""
+    """A world-frame pose: position [m] and quaternion (w, x, y, z), normalized when used."""
 
-    xyz: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3)
-    wxyz: list[float] = Field(
-        default_factory=lambda: [1.0, 0.0, 0.0, 0.0], min_length=4, max_length=4
-    )
+    xyz: XYZ = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    wxyz: Quaternion = Field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
 
 
 class Obstacle(StrictModel):
     """A scene obstacle (``casplan-scene-v1``): box, sphere, cylinder, capsule or mesh."""
 
-    name: str
+    name: Name
     type: Literal["box", "sphere", "cylinder", "capsule", "mesh"]
-    size: list[float] | None = Field(default=None, min_length=3, max_length=3)
+    size: list[Length] | None = Field(default=None, min_length=3, max_length=3)
     """Box: full edge lengths [m]."""
-    radius: float | None = Field(default=None, gt=0)
+    radius: Length | None = None
     """Sphere, cylinder, capsule: radius [m]."""
-    length: float | None = Field(default=None, gt=0)
+    length: Length | None = None
     """Cylinder, capsule: full length along the local z axis [m]."""
-    file: str | None = None
+    file: PathText | None = None
     """Mesh: path of the mesh file."""
     decomposition: Literal["hull", "pieces"] = "hull"
     """Mesh: one convex hull, or convex pieces (V-HACD; needs a watertight mesh)."""
@@ -153,7 +166,7 @@ class Obstacle(StrictModel):
 class SceneSpec(StrictModel):
     """The ``scene`` section: obstacles inline and/or a ``casplan-scene-v1`` file."""
 
-    file: str | None = None
+    file: PathText | None = None
     """Path of a scene file (relative to the spec file)."""
     obstacles: list[Obstacle] = Field(default_factory=list)
 
@@ -162,7 +175,7 @@ class SolverSpec(StrictModel):
     """The ``solver`` section: which optimizer, which QP backend, and their parameters."""
 
     type: Literal["sqp", "ipopt"] = "sqp"
-    qp: str = "auto"
+    qp: Name = "auto"
     """QP backend of the SQP: ``osqp``, ``clarabel``, or ``auto`` (Clarabel when the problem has
     a collision term, OSQP otherwise). Measured on MotionBenchMaker Panda problems, OSQP's ADMM
     needs thousands of iterations on the hinge-heavy QPs of collision terms (0.1–0.5 s each)
@@ -170,7 +183,7 @@ class SolverSpec(StrictModel):
     warm-starts."""
     params: dict[str, Any] = Field(default_factory=dict)
     """SQP parameters (:class:`casplan.sqp.SQPParams` fields)."""
-    collision_escalation: int = Field(default=2, ge=0, le=10)
+    collision_escalation: Count = Field(default=2, ge=0, le=10)
     """When a start ends in collision by the dense check, re-solve from its trajectory with the
     collision coefficients ×10, up to this many times, before the next start."""
     qp_options: dict[str, dict[str, Any]] = Field(default_factory=dict)

@@ -7,11 +7,10 @@ from typing import ClassVar
 
 import casadi as ca
 import numpy as np
-from pydantic import Field
 
 from casplan.sym import pose_error, pose_matrix
 from casplan.terms.base import BuildContext, Residual
-from casplan.terms.params import NonNegative, TermParams
+from casplan.terms.params import XYZ, Distance, Name, NonNegative, Quaternion, TermParams, Timestep
 from casplan.terms.registry import TermType, register
 
 
@@ -23,13 +22,13 @@ class PoseParams(TermParams):
     """
 
     expand: ClassVar[dict[str, str]] = {"pos_coeffs": "xyz", "rot_coeffs": "xyz"}
-    xyz: list[float] = Field(min_length=3, max_length=3)
+    xyz: XYZ
     """Target position in the world frame [m]."""
-    wxyz: list[float] = Field(min_length=4, max_length=4)
+    wxyz: Quaternion
     """Target orientation, a unit quaternion (w first)."""
-    link: str
+    link: Name
     """The robot link whose frame must reach the target."""
-    timestep: int | None = None
+    timestep: Timestep | None = None
     """Waypoint index; default the last."""
     pos_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
     """Weights of the position error rows [per m]."""
@@ -40,12 +39,12 @@ class PoseParams(TermParams):
 class CartVelParams(TermParams):
     """``cart_vel``: |p[i+1] − p[i]| ≤ max_displacement per axis, first_step ≤ i < last_step."""
 
-    max_displacement: NonNegative
+    max_displacement: Distance
     """Largest displacement of the link origin per step and axis [m]."""
-    first_step: int
-    last_step: int
+    first_step: Timestep
+    last_step: Timestep
     """Last waypoint (inclusive)."""
-    link: str
+    link: Name
     """The robot link whose origin is limited."""
 
 

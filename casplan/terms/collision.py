@@ -16,7 +16,16 @@ from typing import ClassVar
 from pydantic import Field
 
 from casplan.terms.base import BuildContext
-from casplan.terms.params import NonNegative, TermParams
+from casplan.terms.params import (
+    MAX_JOINT,
+    MAX_MARGIN,
+    Count,
+    Float,
+    Margin,
+    NonNegative,
+    TermParams,
+    Timestep,
+)
 from casplan.terms.registry import TermType, register
 
 
@@ -26,26 +35,26 @@ class CollisionParams(TermParams):
     expand: ClassVar[dict[str, str]] = {"coeffs": "steps", "dist_pen": "steps"}
     coeffs: list[NonNegative]
     """Penalty coefficient per timestep (1 value expands) [cost per m]."""
-    dist_pen: list[float]
+    dist_pen: list[Margin]
     """Safety margin d_safe per timestep (1 value expands) [m]."""
     continuous: bool = True
     """Sweep links between waypoints (swept hulls) instead of checking waypoints only."""
-    first_step: int = 0
-    last_step: int | None = None
+    first_step: Timestep = 0
+    last_step: Timestep | None = None
     """Last waypoint (inclusive); default the last."""
-    gap: int = Field(default=1, ge=1)
+    gap: Count = Field(default=1, ge=1)
     """Continuous: sweep from waypoint t to t + gap."""
     self_collision: bool = True
     """Check link–link pairs (not allowed by the ACM) at the waypoints."""
-    self_dist_pen: float | None = None
+    self_dist_pen: Margin | None = None
     """Margin of self pairs [m]; default min(0.01, dist_pen) (fixed endpoints sit close)."""
-    max_contacts: int = Field(default=8, ge=1, le=1000)
+    max_contacts: Count = Field(default=8, ge=1, le=1000)
     """Rows (slots) per waypoint or segment; the closest contacts fill them."""
-    max_sweep_step: float = Field(default=math.inf, gt=0)
+    max_sweep_step: Float = Field(default=math.inf, gt=0, le=MAX_JOINT)
     """Continuous: a segment whose largest joint step exceeds this is swept in pieces [rad or
     m], since the arc a link draws leaves the hull of its end poses (see collision/sweep.py).
     Off by default (the original's two-pose hull); a collision escalation turns it on."""
-    query_distance: float | None = Field(default=None, gt=0)
+    query_distance: Float | None = Field(default=None, gt=0, le=2 * MAX_MARGIN)
     """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04."""
 
 

@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from casplan.terms.base import BuildContext, Residual
-from casplan.terms.params import NonNegative, TermParams
+from casplan.terms.params import Joint, JointStep, NonNegative, TermParams, Timestep
 from casplan.terms.registry import TermType, register
 
 # Finite-difference stencils over consecutive waypoints: velocity, acceleration, jerk.
@@ -37,11 +37,11 @@ class JointPosParams(TermParams):
     """``joint_pos``: Σⱼ cⱼ (x[t, j] − valsⱼ)² at one timestep."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof_exact", "coeffs": "dof"}
-    vals: list[float]
+    vals: list[Joint]
     """Target DOF values [rad or m], one per DOF."""
     coeffs: list[NonNegative]
     """Weight per DOF (1 value expands to every DOF)."""
-    timestep: int | None = None
+    timestep: Timestep | None = None
     """Waypoint index; default the last."""
 
 
@@ -49,9 +49,9 @@ class JointTargetParams(TermParams):
     """``joint``: x[t, j] = valsⱼ, a hard linear equality."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof_exact"}
-    vals: list[float]
+    vals: list[Joint]
     """Target DOF values [rad or m], one per DOF."""
-    timestep: int | None = None
+    timestep: Timestep | None = None
     """Waypoint index; default the last."""
 
 
@@ -59,10 +59,10 @@ class JointVelLimitsParams(TermParams):
     """``joint_vel_limits``: |x[i+1, j] − x[i, j]| ≤ valsⱼ for first_step ≤ i < last_step."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof"}
-    vals: list[NonNegative]
+    vals: list[JointStep]
     """Largest change per step of each DOF [rad or m]."""
-    first_step: int = 0
-    last_step: int | None = None
+    first_step: Timestep = 0
+    last_step: Timestep | None = None
     """Last waypoint (inclusive); default the last."""
 
 
