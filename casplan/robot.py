@@ -128,6 +128,8 @@ def _locate(
         path = erd_robots_dir() / path
     if path.is_dir():
         raise RobotModelError(f"{path} is a folder; give a URDF file or a known robot name")
+    if path.is_file() and path.suffix.lower() not in (".urdf", ".xml"):
+        raise RobotModelError(f"{path} is a {path.suffix or 'suffix-less'} file; give a .urdf file")
     if not path.is_file():
         known = ", ".join(KNOWN_ROBOTS)
         if not isinstance(name_or_path, str) or path.suffix or os.sep in key:  # a path

@@ -51,7 +51,9 @@ def _describe(error: dict, root: type[BaseModel]) -> tuple[str, str]:
         return format_path(_short_loc(loc)), "missing required field"
     text = error.get("msg", "invalid value")
     shown = brief(error.get("input"))
-    return format_path(_short_loc(loc)), f"{text[0].lower()}{text[1:]}, got {shown}"
+    text = f"{text[0].lower()}{text[1:]}"
+    found = f"{text}: {shown}" if ", got " in text else f"{text}, got {shown}"
+    return format_path(_short_loc(loc)), found
 
 
 def spec_error_from(err: ValidationError, root: type[BaseModel], prefix: str = "") -> SpecError:
@@ -59,7 +61,7 @@ def spec_error_from(err: ValidationError, root: type[BaseModel], prefix: str = "
 
     ``all_errors`` of the result holds (path, sentence) of the first 20 errors.
     """
-    errors = err.errors()
+    errors = err.errors(include_url=False)
     path, message = _describe(errors[0], root)
     if prefix:
         path = f"{prefix}.{path}" if path else prefix

@@ -6,12 +6,21 @@ DOF, link and joint names) is checked by :func:`casplan.compile`.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ValidationError
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+)
 
 from casplan.errors import SpecError, brief, did_you_mean
 from casplan.spec.errors import spec_error_from
@@ -19,6 +28,7 @@ from casplan.spec.models import InitInfo, RawSpec, TermEntry
 from casplan.spec.reader import read_document
 from casplan.sqp.params import SQPParams, sqp_param_names
 from casplan.terms import lookup
+from casplan.terms.params import MAX_COEFF, Float, Int, number_only
 
 INIT_TYPES = ("stationary", "straight_line", "given_traj", "ik")
 QP_BACKENDS = ("osqp", "clarabel")
@@ -158,7 +168,8 @@ def _sqp_params(raw: RawSpec) -> SQPParams:
         if key not in names:
             hint = did_you_mean(key, names)
             raise SpecError(
-                f"solver.params.{key}", f"unknown SQP parameter{hint}; known: {', '.join(names)}"
+                f"solver.params.{brief(key, 40, quote=False)}",
+                f"unknown SQP parameter{hint}; known: {', '.join(names)}",
             )
     if raw.solver.qp not in (*QP_BACKENDS, "auto"):
         raise SpecError(
@@ -170,14 +181,35 @@ def _sqp_params(raw: RawSpec) -> SQPParams:
     for key in raw.solver.qp_options:
         if key not in QP_BACKENDS:
             raise SpecError(
-                f"solver.qp_options.{key}",
+                f"solver.qp_options.{brief(key, 40, quote=False)}",
                 f"unknown QP backend{did_you_mean(key, list(QP_BACKENDS))}; "
                 f"settings are given per backend: {', '.join(QP_BACKENDS)}",
             )
     try:
-        return SQPParams(**raw.solver.params)
+        values = _sqp_params_model().model_validate(raw.solver.params)
+    except ValidationError as err:
+        raise spec_error_from(err, _sqp_params_model(), prefix="solver.params") from None
+    try:
+        return SQPParams(**values.model_dump(exclude_unset=True))
     except (TypeError, ValueError) as err:
         raise SpecError("solver.params", str(err)) from None
+
+
+@functools.cache
+def _sqp_params_model() -> type[BaseModel]:
+    """The SQPParams fields as a pydantic model: numbers, not booleans or strings, in
+    [0, 1e9]; ``max_time`` [s] may be ``.inf``."""
+    fields: dict[str, Any] = {}
+    for field in dataclasses.fields(SQPParams):
+        if field.type in (int, "int"):
+            kind: Any = Annotated[Int, Field(ge=0, le=10**9)]
+        elif field.name == "max_time":
+            kind = Annotated[float, BeforeValidator(number_only), Field(ge=0)]
+        else:
+            kind = Annotated[Float, Field(ge=0, le=MAX_COEFF)]
+        fields[field.name] = (kind, field.default)
+    config = ConfigDict(extra="forbid", frozen=True)
+    return create_model("SolverParams", __config__=config, **fields)
 
 
 def load_spec(source: Any) -> ProblemSpec:

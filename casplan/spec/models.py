@@ -28,6 +28,7 @@ from casplan.terms.params import (
     Name,
     PathText,
     Quaternion,
+    Values,
 )
 
 
@@ -46,7 +47,7 @@ class BasicInfo(StrictModel):
     """DOFs: a group (``rightarm``), ``+``-joined groups or joints, ``base``, ``active``."""
     start_fixed: bool = True
     """Fix the first waypoint to the robot's current (start) DOF values."""
-    dofs_fixed: list[Count] = Field(default_factory=list)
+    dofs_fixed: Values[Count] = Field(default_factory=list)
     """Columns j held at their start value at every timestep (x[t, j] = x[0, j])."""
     robot: Name = ""
     """Name of the robot (the original's field); "" means the spec's robot. Checked when given."""
@@ -70,9 +71,9 @@ class InitInfo(StrictModel):
 
     type: Name
     """``stationary``, ``straight_line``, ``given_traj`` or ``ik``."""
-    endpoint: list[Joint] | None = None
+    endpoint: Values[Joint] | None = None
     """``straight_line``: final DOF values (n_dof)."""
-    data: list[list[Joint]] | None = None
+    data: Values[Values[Joint]] | None = None
     """``given_traj``: the trajectory, n_steps rows of n_dof values."""
     link: Name | None = None
     """``ik``: the link whose pose the IK endpoint reaches."""
@@ -80,11 +81,11 @@ class InitInfo(StrictModel):
     """``ik``: target position [m] in the world frame."""
     wxyz: Quaternion | None = None
     """``ik``: target orientation (unit quaternion, w first)."""
-    pos_coeffs: list[Coeff] | None = None
+    pos_coeffs: Values[Coeff] | None = None
     """``ik``: weights of the position error (default [1, 1, 1])."""
-    rot_coeffs: list[Coeff] | None = None
+    rot_coeffs: Values[Coeff] | None = None
     """``ik``: weights of the rotation error (default [1, 1, 1])."""
-    waypoints: list[list[Joint]] = Field(default_factory=list)
+    waypoints: Values[Values[Joint]] = Field(default_factory=list)
     """Multi-start: if the first init does not give a safe solution, try start → waypoint →
     goal through each of these postures (n_dof values), the waypoint at row (n_steps − 1) // 2."""
 
@@ -100,9 +101,9 @@ class RobotSpec(StrictModel):
     """Path to an SRDF (relative to the spec file); default: found beside the URDF."""
     joint_values: dict[Name, Joint] = Field(default_factory=dict)
     """Current values of any joints by name [rad or m], applied before ``start``."""
-    start: list[Joint] | None = None
+    start: Values[Joint] | None = None
     """Start values of the manip DOFs, in the order of ``basic_info.manip``."""
-    base_pose: list[Joint] | None = None
+    base_pose: Values[Joint] | None = None
     """Planar base pose (x [m], y [m], yaw [rad])."""
     collision_mode: Literal["hull", "pieces"] = "hull"
     """Collision geometry of mesh links: one convex hull, or convex pieces (a decomposition)."""
@@ -110,9 +111,9 @@ class RobotSpec(StrictModel):
     """Per-link override of ``collision_mode``."""
     collision_urdf: PathText | None = None
     """Another URDF giving the collision elements (e.g. a sphere model), relative to the spec."""
-    allow_collisions: list[tuple[Name, Name]] = Field(default_factory=list)
+    allow_collisions: Values[tuple[Name, Name]] = Field(default_factory=list)
     """Link pairs never checked (added to the ACM: adjacent links and the SRDF's pairs)."""
-    check_collisions: list[tuple[Name, Name]] = Field(default_factory=list)
+    check_collisions: Values[tuple[Name, Name]] = Field(default_factory=list)
     """Link pairs checked even if the SRDF disables them."""
 
     @model_validator(mode="after")
@@ -134,7 +135,7 @@ class Obstacle(StrictModel):
 
     name: Name
     type: Literal["box", "sphere", "cylinder", "capsule", "mesh"]
-    size: list[Length] | None = Field(default=None, min_length=3, max_length=3)
+    size: Values[Length] | None = Field(default=None, min_length=3, max_length=3)
     """Box: full edge lengths [m]."""
     radius: Length | None = None
     """Sphere, cylinder, capsule: radius [m]."""
@@ -168,7 +169,7 @@ class SceneSpec(StrictModel):
 
     file: PathText | None = None
     """Path of a scene file (relative to the spec file)."""
-    obstacles: list[Obstacle] = Field(default_factory=list)
+    obstacles: Values[Obstacle] = Field(default_factory=list)
 
 
 class SolverSpec(StrictModel):
@@ -200,8 +201,8 @@ class RawSpec(StrictModel):
     """A whole spec before term parameters are validated."""
 
     basic_info: BasicInfo
-    costs: list[TermEntry] = Field(default_factory=list)
-    constraints: list[TermEntry] = Field(default_factory=list)
+    costs: Values[TermEntry] = Field(default_factory=list)
+    constraints: Values[TermEntry] = Field(default_factory=list)
     init_info: InitInfo
     robot: RobotSpec | None = None
     scene: SceneSpec | None = None

@@ -1,6 +1,8 @@
 """A YAML loader for plain data: JSON types only, bounded in depth and expanded size.
 
-PyYAML's pure-Python safe loader (its C loader composes recursively in C, unguarded), with:
+PyYAML's safe constructor and resolver over libyaml's event parser when PyYAML has it (else its
+pure-Python parser, 3–4 times slower), composed in Python (PyYAML's C composer recurses without
+a depth guard), with:
 
 - only JSON types: the constructors of ``!!binary``, ``!!timestamp``, ``!!omap``, ``!!pairs`` and
   ``!!set`` are removed (so is the implicit timestamp: ``2024-01-01`` is a string), and
@@ -10,8 +12,9 @@ PyYAML's pure-Python safe loader (its C loader composes recursively in C, unguar
   ``max_nodes``; aliases are counted against ``max_aliases``; an alias inside the collection it
   names (a cycle) is refused; nesting deeper than ``max_depth`` is refused before the composer's
   recursion gets near Python's limit;
-- while constructing: a repeated key in a mapping (not the ``<<`` merge key) and a key that is a
-  collection are refused; a value Python cannot hold (an int of 5000 digits) is a YAML error.
+- while constructing: a repeated key in a mapping (not the ``<<`` merge key), a key that is a
+  collection and a mapping of more than ``max_keys`` keys are refused; a value Python cannot
+  hold (an int of 5000 digits) is a YAML error.
 
 Problems at a place raise :class:`DocumentProblem` (path parts and a message with the line); a
 document that cannot be parsed raises :class:`UnreadableDocument` with line and column. No
@@ -21,10 +24,21 @@ message quotes the document.
 from __future__ import annotations
 
 import re
-from typing import Any
+from typing import Any, Protocol
 
 import yaml
+from yaml.composer import Composer
+from yaml.constructor import SafeConstructor
 from yaml.nodes import MappingNode, ScalarNode
+from yaml.parser import Parser
+from yaml.reader import Reader
+from yaml.resolver import Resolver
+from yaml.scanner import Scanner
+
+try:
+    from yaml.cyaml import CParser
+except ImportError:  # PyYAML built without libyaml
+    CParser = None
 
 from casplan.errors import brief
 
@@ -42,6 +56,19 @@ class DocumentProblem(Exception):
         self.place, self.message = place, message
 
 
+class YamlLimits(Protocol):
+    """The bounds the loader applies (:class:`casplan.spec.reader.Limits` has them)."""
+
+    @property
+    def max_depth(self) -> int: ...
+    @property
+    def max_nodes(self) -> int: ...
+    @property
+    def max_aliases(self) -> int: ...
+    @property
+    def max_keys(self) -> int: ...
+
+
 class UnreadableDocument(Exception):
     """The document as a whole cannot be parsed (the message names it, line and column)."""
 
@@ -51,8 +78,9 @@ _NOT_PLAIN_DATA = ("binary", "timestamp", "omap", "pairs", "set")
 _MERGE = "tag:yaml.org,2002:merge"
 
 
-class PlainDataLoader(yaml.SafeLoader):
-    """PyYAML's safe loader, restricted to JSON types and bounded (see the module docstring)."""
+class PlainData(Composer, SafeConstructor, Resolver):
+    """The composer and constructor of a plain-data loader (see the module docstring); the
+    parser (events) comes from a subclass."""
 
     yaml_constructors = {
         tag: fn
@@ -64,9 +92,12 @@ class PlainDataLoader(yaml.SafeLoader):
         for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
     }
 
-    def __init__(self, text: str, max_depth: int, max_nodes: int, max_aliases: int) -> None:
-        super().__init__(text)
-        self.max_depth, self.max_nodes, self.max_aliases = max_depth, max_nodes, max_aliases
+    def _setup(self, limits: YamlLimits) -> None:
+        Composer.__init__(self)
+        SafeConstructor.__init__(self)
+        Resolver.__init__(self)
+        self.max_depth, self.max_nodes = limits.max_depth, limits.max_nodes
+        self.max_aliases, self.max_keys = limits.max_aliases, limits.max_keys
         self._place: list[object] = []
         self._nodes = 0
         self._aliases = 0
@@ -128,6 +159,10 @@ class PlainDataLoader(yaml.SafeLoader):
     def construct_mapping(self, node: Any, deep: bool = False) -> dict:
         """A mapping; a repeated key is an error (merge keys ``<<`` may be overridden)."""
         if isinstance(node, MappingNode):
+            if len(node.value) > self.max_keys:
+                raise DocumentProblem(
+                    self._places.get(id(node), ()), f"more than {self.max_keys} keys in a mapping"
+                )
             seen: dict[Any, Any] = {}
             for key_node, _ in node.value:
                 if key_node.tag == _MERGE:
@@ -148,13 +183,36 @@ class PlainDataLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-PlainDataLoader.add_implicit_resolver(
+class PurePythonLoader(Reader, Scanner, Parser, PlainData):
+    """A plain-data loader on PyYAML's pure-Python reader, scanner and parser."""
+
+    def __init__(self, text: str, limits: YamlLimits) -> None:
+        Reader.__init__(self, text)
+        Scanner.__init__(self)
+        Parser.__init__(self)
+        self._setup(limits)
+
+
+if CParser is not None:
+
+    class LibyamlLoader(PlainData, CParser):
+        """A plain-data loader on libyaml's parser (events only; composed in Python)."""
+
+        def __init__(self, text: str, limits: YamlLimits) -> None:
+            CParser.__init__(self, text)
+            self._setup(limits)
+
+
+PlainData.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
     list("-+0123456789"),
 )
 
-_QUOTED = re.compile(r"'(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\"|#x[0-9a-fA-F]+")
+_QUOTED = re.compile(r"'(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\"")
+_SHOWN = 12
+"""Quoted fragments of a YAML problem up to this long are shown (a token such as ``','`` or
+``'<scalar>'``, one character); longer ones (an alias name, a tag) are cut to "…"."""
 
 
 def _yaml_reason(err: yaml.YAMLError) -> str:
@@ -164,7 +222,8 @@ def _yaml_reason(err: yaml.YAMLError) -> str:
     problem = str(getattr(err, "problem", None) or "malformed")
     if "constructor for the tag" in problem:
         return "a tag (!!…) that is not plain data (mappings, lists, strings, numbers)"
-    return re.sub(r"\s+", " ", _QUOTED.sub("…", problem)).strip()
+    shown = _QUOTED.sub(lambda m: m[0] if len(m[0]) <= _SHOWN else "…", problem)
+    return re.sub(r"\s+", " ", shown).strip()
 
 
 def _yaml_where(err: yaml.YAMLError) -> str:
@@ -175,14 +234,17 @@ def _yaml_where(err: yaml.YAMLError) -> str:
     return f" at character {position}" if position is not None else ""
 
 
-def parse_yaml(text: str, name: str, max_depth: int, max_nodes: int, max_aliases: int) -> Any:
+def parse_yaml(text: str, name: str, limits: YamlLimits, pure_python: bool = False) -> Any:
     """The plain data of one YAML document (``name`` names it in messages).
+
+    ``pure_python`` uses PyYAML's own parser even when libyaml is there (for tests).
 
     Raises:
         DocumentProblem: A limit, a duplicate key, a collection as key (with the place).
         UnreadableDocument: Not valid YAML, a refused tag (with line and column).
     """
-    loader = PlainDataLoader(text, max_depth, max_nodes, max_aliases)
+    kind = PurePythonLoader if CParser is None or pure_python else LibyamlLoader
+    loader = kind(text, limits)
     try:
         return loader.get_single_data()
     except yaml.YAMLError as err:

@@ -53,17 +53,25 @@ class Limits:
     """Bounds on one document.
 
     Attributes:
-        max_bytes: Largest file or text [bytes]; 16 MiB holds a 10 000-step trajectory of 40 DOFs.
+        max_bytes: Largest file or text [bytes]; 16 MiB holds a 10 000-step trajectory of 40 DOFs
+            four times over (JSON reads in about 0.5 s per MiB).
+        max_yaml_bytes: Largest YAML document [bytes]: YAML reads in about 3 s per MiB with
+            libyaml (12 s without), so 4 MiB bounds reading to about 12 s (50 s); larger
+            documents can be given as JSON.
         max_depth: Deepest nesting of collections (a spec needs 6, an MBM set 7).
         max_nodes: Most values once every YAML alias is expanded (a JSON document cannot
             expand; it is bounded by ``max_bytes``).
         max_aliases: Most YAML aliases (``*name``) in one document.
+        max_keys: Most keys in one mapping (a model given a million unknown keys would
+            report a million errors).
     """
 
     max_bytes: int = 16 * 2**20
+    max_yaml_bytes: int = 4 * 2**20
     max_depth: int = 64
     max_nodes: int = 2_000_000
     max_aliases: int = 10_000
+    max_keys: int = 10_000
 
 
 LIMITS = Limits()
@@ -127,7 +135,7 @@ def read_document(
         path_text = f"{inner}: {place}" if inner and place else inner or place
         raise SpecError(path_text, f"{problem.message} in {name}") from None
     except UnreadableDocument as err:
-        raise SpecError(where, str(err)) from None
+        raise SpecError(where, f"{err} (expected a {what})") from None
 
 
 def _check_size(size: int, name: str, what: str, where: str, limits: Limits) -> None:
@@ -249,9 +257,16 @@ def _check_json(data: Any, limits: Limits) -> None:
             raise DocumentProblem(place, f"collections nested deeper than {limits.max_depth}")
         if isinstance(node, _DuplicateKeys):
             raise DocumentProblem(place, f"duplicate key {brief(node.duplicate)}")
+        if isinstance(node, dict) and len(node) > limits.max_keys:
+            raise DocumentProblem(place, f"more than {limits.max_keys} keys in a mapping")
         items = node.items() if isinstance(node, dict) else enumerate(node)
         stack.extend((v, (*place, k)) for k, v in items if isinstance(v, (dict, list)))
 
 
 def _parse_yaml(text: str, name: str, limits: Limits) -> Any:
-    return parse_yaml(text, name, limits.max_depth, limits.max_nodes, limits.max_aliases)
+    if len(text) > limits.max_yaml_bytes:
+        raise UnreadableDocument(
+            f"{name} is {len(text)} characters of YAML; a YAML document may have at most "
+            f"{limits.max_yaml_bytes} (give a larger one as JSON, up to {limits.max_bytes} bytes)"
+        )
+    return parse_yaml(text, name, limits)

@@ -10,7 +10,16 @@ import numpy as np
 
 from casplan.sym import pose_error, pose_matrix
 from casplan.terms.base import BuildContext, Residual
-from casplan.terms.params import XYZ, Distance, Name, NonNegative, Quaternion, TermParams, Timestep
+from casplan.terms.params import (
+    XYZ,
+    Distance,
+    Name,
+    NonNegative,
+    Quaternion,
+    TermParams,
+    Timestep,
+    Values,
+)
 from casplan.terms.registry import TermType, register
 
 
@@ -30,9 +39,9 @@ class PoseParams(TermParams):
     """The robot link whose frame must reach the target."""
     timestep: Timestep | None = None
     """Waypoint index; default the last."""
-    pos_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
+    pos_coeffs: Values[NonNegative] = [1.0, 1.0, 1.0]
     """Weights of the position error rows [per m]."""
-    rot_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
+    rot_coeffs: Values[NonNegative] = [1.0, 1.0, 1.0]
     """Weights of the rotation error rows (quaternion vector part)."""
 
 

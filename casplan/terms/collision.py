@@ -25,6 +25,7 @@ from casplan.terms.params import (
     NonNegative,
     TermParams,
     Timestep,
+    Values,
 )
 from casplan.terms.registry import TermType, register
 
@@ -33,9 +34,9 @@ class CollisionParams(TermParams):
     """``collision``: hinge max(0, dist_pen − d) on every pair within the query distance."""
 
     expand: ClassVar[dict[str, str]] = {"coeffs": "steps", "dist_pen": "steps"}
-    coeffs: list[NonNegative]
+    coeffs: Values[NonNegative]
     """Penalty coefficient per timestep (1 value expands) [cost per m]."""
-    dist_pen: list[Margin]
+    dist_pen: Values[Margin]
     """Safety margin d_safe per timestep (1 value expands) [m]."""
     continuous: bool = True
     """Sweep links between waypoints (swept hulls) instead of checking waypoints only."""

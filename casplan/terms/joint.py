@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from casplan.terms.base import BuildContext, Residual
-from casplan.terms.params import Joint, JointStep, NonNegative, TermParams, Timestep
+from casplan.terms.params import Joint, JointStep, NonNegative, TermParams, Timestep, Values
 from casplan.terms.registry import TermType, register
 
 # Finite-difference stencils over consecutive waypoints: velocity, acceleration, jerk.
@@ -29,7 +29,7 @@ class CoeffsParams(TermParams):
     """``joint_vel`` / ``joint_acc`` / ``joint_jerk``: Σₜ Σⱼ cⱼ (Δᵏ x[t, j])²."""
 
     expand: ClassVar[dict[str, str]] = {"coeffs": "dof"}
-    coeffs: list[NonNegative] = [1.0]
+    coeffs: Values[NonNegative] = [1.0]
     """Weight per DOF (1 value expands to every DOF) [cost per rad² per step]."""
 
 
@@ -37,9 +37,9 @@ class JointPosParams(TermParams):
     """``joint_pos``: Σⱼ cⱼ (x[t, j] − valsⱼ)² at one timestep."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof_exact", "coeffs": "dof"}
-    vals: list[Joint]
+    vals: Values[Joint]
     """Target DOF values [rad or m], one per DOF."""
-    coeffs: list[NonNegative]
+    coeffs: Values[NonNegative]
     """Weight per DOF (1 value expands to every DOF)."""
     timestep: Timestep | None = None
     """Waypoint index; default the last."""
@@ -49,7 +49,7 @@ class JointTargetParams(TermParams):
     """``joint``: x[t, j] = valsⱼ, a hard linear equality."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof_exact"}
-    vals: list[Joint]
+    vals: Values[Joint]
     """Target DOF values [rad or m], one per DOF."""
     timestep: Timestep | None = None
     """Waypoint index; default the last."""
@@ -59,7 +59,7 @@ class JointVelLimitsParams(TermParams):
     """``joint_vel_limits``: |x[i+1, j] − x[i, j]| ≤ valsⱼ for first_step ≤ i < last_step."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof"}
-    vals: list[JointStep]
+    vals: Values[JointStep]
     """Largest change per step of each DOF [rad or m]."""
     first_step: Timestep = 0
     last_step: Timestep | None = None

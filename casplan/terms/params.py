@@ -23,10 +23,17 @@ names / paths             ≤ 256 / 4096 characters          :data:`MAX_NAME`, :
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import numpy as np
-from pydantic import AfterValidator, AllowInfNan, BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import (
+    AfterValidator,
+    AllowInfNan,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+)
 from pydantic_core import PydanticCustomError
 
 MAX_COEFF = 1e9
@@ -54,7 +61,8 @@ def _refuse_non_numbers(value: Any, kind: str) -> Any:
     return value
 
 
-def _number(value: Any) -> Any:
+def number_only(value: Any) -> Any:
+    """A pydantic before-validator refusing booleans and strings where a number is expected."""
     return _refuse_non_numbers(value, "number")
 
 
@@ -62,7 +70,11 @@ def _integer(value: Any) -> Any:
     return _refuse_non_numbers(value, "integer")
 
 
-Float = Annotated[float, BeforeValidator(_number), AllowInfNan(False)]
+T = TypeVar("T")
+Values = Annotated[list[T], Field(fail_fast=True)]
+"""A list validated up to its first bad item (``Values[Joint]``): one error for a list of a
+million bad values, not a million (pydantic would collect them all)."""
+Float = Annotated[float, BeforeValidator(number_only), AllowInfNan(False)]
 """A finite number (an int is accepted)."""
 Int = Annotated[int, BeforeValidator(_integer)]
 """An integer (an integral float is accepted; a bool or a string is not)."""
@@ -99,19 +111,19 @@ def _unit_quaternion(wxyz: list[float]) -> list[float]:
     if norm > MAX_QUAT_NORM:
         raise PydanticCustomError(
             "quaternion_norm",
-            "Quaternion norm {norm:.3g} exceeds {limit:g} (it is normalized; give ≈ unit values)",
-            {"norm": norm, "limit": MAX_QUAT_NORM},
+            f"Quaternion norm {norm:.3g} exceeds {MAX_QUAT_NORM:g} (it is normalized; give "
+            "about unit values)",
         )
     return wxyz
 
 
 Quaternion = Annotated[
-    list[Annotated[Float, Field(ge=-MAX_QUAT_NORM, le=MAX_QUAT_NORM)]],
+    Values[Annotated[Float, Field(ge=-MAX_QUAT_NORM, le=MAX_QUAT_NORM)]],
     Field(min_length=4, max_length=4),
     AfterValidator(_unit_quaternion),
 ]
 """A rotation as a quaternion (w, x, y, z), norm in [MIN_QUAT_NORM, MAX_QUAT_NORM]."""
-XYZ = Annotated[list[Position], Field(min_length=3, max_length=3)]
+XYZ = Annotated[Values[Position], Field(min_length=3, max_length=3)]
 """A position (x, y, z) [m]."""
 
 
