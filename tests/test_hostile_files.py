@@ -236,6 +236,8 @@ def test_the_reader_api(tmp_path):
         read_document("a: !!python/object/apply:os.system [ls]", "document")
     with pytest.raises(SpecError, match="more than 5 keys in a mapping"):
         read_document(json.dumps({str(i): i for i in range(6)}), "d", limits=Limits(max_keys=5))
+    with pytest.raises(SpecError, match="lone surrogate at offset 3"):
+        read_document("a: \ud800", "document")
     with pytest.raises(SpecError, match="YAML document may have at most 8"):
         read_document("a: [1, 2, 3]", "d", limits=Limits(max_yaml_bytes=8))
 

@@ -118,8 +118,8 @@ def _not_a_mapping(data: Any, source: Any) -> SpecError:
             f"{expected}; got the text {brief(data, 40)}: neither a spec nor an existing "
             f".yaml or .json file",
         )
-    kind = {list: "a list", str: "a string"}.get(type(data), f"a {type(data).__name__}")
-    return SpecError("", f"{expected}; got {kind} ({type(data).__name__})")
+    kind = {list: "a list", str: "a string", bool: "a boolean"}.get(type(data), "a number")
+    return SpecError("", f"{expected}; got {kind}")
 
 
 def _validate_term(entry: TermEntry, role: str, path: str) -> TermSpec:

@@ -38,7 +38,7 @@ from yaml.scanner import Scanner
 try:
     from yaml.cyaml import CParser
 except ImportError:  # PyYAML built without libyaml
-    CParser = None
+    CParser = None  # type: ignore[assignment,misc]
 
 from casplan.errors import brief
 

@@ -3,11 +3,14 @@
 Every document a user hands to casplan is read here, so every reader gets the same defences:
 
 - **files**: only regular files with an expected suffix; a folder, a device or a ``.txt`` file is
-  told so in a sentence. At most ``limits.max_bytes`` are read (the size is checked before).
-- **encoding**: UTF-8 text (a BOM is dropped); a binary file (NUL bytes, invalid UTF-8) is refused.
-- **plain data only**: the YAML loader is PyYAML's pure-Python safe loader restricted to JSON
-  types (mappings, lists, strings, numbers, booleans, null): ``!!python/…``, ``!!binary``,
-  ``!!set`` and timestamps are refused; ``1e-5`` reads as a number as in YAML 1.2 and JSON.
+  told so in a sentence. At most ``limits.max_bytes`` are read (the size is checked before), and
+  a YAML document has at most ``limits.max_yaml_bytes`` (YAML reads ~50 times slower than JSON).
+- **encoding**: UTF-8 text (a BOM is dropped); a binary file (NUL bytes, invalid UTF-8) or a str
+  holding a lone surrogate is refused.
+- **plain data only**: the YAML loader (:mod:`casplan.spec.plain_yaml`: PyYAML's safe
+  constructor on libyaml's events) builds JSON types only (mappings, lists, strings, numbers,
+  booleans, null): ``!!python/…``, ``!!binary``, ``!!set`` and timestamps are refused; ``1e-5``
+  reads as a number as in YAML 1.2 and JSON.
 - **bounded size**: anchors and aliases are allowed, but each alias counts its whole subtree
   against ``limits.max_nodes`` (so a "billion laughs" stops after that many nodes, in
   milliseconds), at most ``limits.max_aliases`` aliases are used, and an alias inside the
@@ -15,7 +18,9 @@ Every document a user hands to casplan is read here, so every reader gets the sa
 - **bounded depth**: collections nested deeper than ``limits.max_depth`` are refused (JSON and
   YAML) before Python's recursion limit is reached.
 - **no duplicate keys**: a repeated key is an error naming the key and its place (YAML also gives
-  both lines), where JSON and YAML would let the last one win.
+  both lines), where JSON and YAML would let the last one win; a mapping has at most
+  ``limits.max_keys`` keys, and the spec models validate lists up to their first bad item, so a
+  hostile document cannot make pydantic collect millions of errors.
 - **no echo**: messages give the file, the line and column and what was expected, never the
   document's text (a wrong ``scene.file`` must not print someone's ``/etc/shadow``).
 
@@ -28,6 +33,9 @@ Usage::
     data = read_document('{"basic_info": {}}', "spec")              # text: JSON, else YAML
     data = read_document(path, "scene file", where="scene.file", prefix=str(path))
     data = read_document(path, "problem set", suffixes=(".json",), limits=Limits(max_bytes=2**24))
+
+The MBM problem-set loader (:mod:`casplan.bench.mbm`) can switch to the last form; its errors
+then gain the same guarantees (it reads JSON with ``json.loads`` today).
 """
 
 from __future__ import annotations
@@ -127,6 +135,7 @@ def read_document(
         name, fmt = "<text>", "auto"
         _check_size(len(source), name, what, where, limits)  # characters or bytes
         text = _decode(source, name, what, where) if isinstance(source, bytes) else source
+        _check_unicode(text, name, what, where)
     inner = where if prefix is None else prefix
     try:
         return _parse(text, fmt, name, limits)
@@ -172,6 +181,17 @@ def _read_file(
         raise SpecError(where, f"cannot read {what} {path}: {err.strerror or 'error'}") from None
     _check_size(len(raw), str(path), what, where, limits)
     return raw
+
+
+def _check_unicode(text: str, name: str, what: str, where: str) -> None:
+    """Text given as a str encodes to UTF-8 (a lone surrogate cannot: libyaml would raise)."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as err:
+        raise SpecError(
+            where, f"{name} is not valid Unicode (a lone surrogate at offset {err.start}); "
+            f"expected a {what}"
+        ) from None
 
 
 def _decode(raw: bytes, name: str, what: str, where: str) -> str:
