@@ -97,20 +97,27 @@ def locate_model(
 ) -> tuple[str | None, Path, Path | None]:
     """(name or None, URDF path, SRDF path or None) for a short name or a URDF path."""
     key = os.fspath(name_or_path)
-    if key in KNOWN_ROBOTS:
+    if key.lower() in KNOWN_ROBOTS:  # short names, in any case
+        key = key.lower()
         urdf_rel, srdf_rel = KNOWN_ROBOTS[key]
         robots = erd_robots_dir()
         srdf_path = Path(srdf) if srdf is not None else robots / srdf_rel
         return key, robots / urdf_rel, srdf_path
     path = Path(key).expanduser()
+    if path.is_dir():
+        raise RobotModelError(f"{path} is a folder; give a URDF file or a known robot name")
+    if path.is_file() and path.suffix.lower() not in (".urdf", ".xml"):
+        raise RobotModelError(f"{path} is a {path.suffix or 'suffix-less'} file; give a .urdf file")
     if not path.is_file() and not path.is_absolute():
         with contextlib.suppress(RobotModelError):  # an ERD-relative path needs ERD
             path = erd_robots_dir() / path if (erd_robots_dir() / path).is_file() else path
     if not path.is_file():
+        if not isinstance(name_or_path, str) or path.suffix or os.sep in key:  # a path
+            raise RobotModelError(f"URDF file not found: no URDF file at {path}")
         known = ", ".join(KNOWN_ROBOTS)
         raise RobotModelError(
-            f"unknown robot '{key}'{did_you_mean(key, list(KNOWN_ROBOTS))}: not a known name "
-            f"({known}) and no URDF file at {path}"
+            f"unknown robot {key[:60]!r}{did_you_mean(key, list(KNOWN_ROBOTS))}: not a known "
+            f"name ({known}) and no URDF file at {path}"
         )
     if srdf is not None:
         return None, path, Path(srdf)

@@ -350,7 +350,12 @@ def test_swept_alpha_and_support_points(tmp_path: Path) -> None:
         assert c.distance == pytest.approx(0.1, abs=1e-6)
         assert c.alpha == alpha
         np.testing.assert_allclose(c.normal, [1, 0, 0], atol=1e-6)
-        np.testing.assert_allclose(c.p0_local, [0.05, 0, 0], atol=1e-9)  # the face's centre
+        # the supporting pose's point is on its face toward the wall (its witness point)
+        supported = c.p1_local if alpha == 1.0 else c.p0_local
+        assert supported[0] == pytest.approx(0.05, abs=1e-9)
+        assert np.abs(supported[1:]).max() <= 0.05 + 1e-9
+        other = c.p0_local if alpha == 1.0 else c.p1_local
+        np.testing.assert_allclose(other, [0.05, 0, 0], atol=1e-9)  # the face's centre
         assert sorted([c.distance0, c.distance1]) == pytest.approx([0.1, 0.4], abs=1e-6)
     (c,) = world.swept_contacts({"cube": near}, {"cube": side}, 0.2)
     assert 0.0 < c.alpha < 1.0

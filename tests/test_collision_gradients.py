@@ -58,7 +58,8 @@ def _spec(obstacles: list[dict], *, continuous: bool, self_collision: bool, sphe
 
 
 def _ball(name: str, xyz, radius: float = 0.05) -> dict:
-    return {"name": name, "type": "sphere", "radius": radius, "pose": {"xyz": list(map(float, xyz))}}
+    return {"name": name, "type": "sphere", "radius": radius,
+            "pose": {"xyz": [float(v) for v in xyz]}}
 
 
 def _block(problem: casplan.Problem) -> CollisionBlock:
@@ -213,7 +214,7 @@ def test_piece_count_does_not_jump_inside_a_perturbation(panda):
     a, _ = block.evaluate(x, fixed)
     b, _ = block.evaluate(x + e, fixed)
     assert np.abs(a - b).max() <= 2 * slope * 1e-3 + 1e-9
-    c, _ = block.evaluate(x + e, EvalOptions())  # counted on the point itself: 3 pieces
+    block.evaluate(x + e, EvalOptions())  # counted on the point itself: 3 pieces
     assert len(np.unique([p.j for found in block.last_contacts for p in found])) <= 3
 
 

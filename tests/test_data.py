@@ -80,16 +80,20 @@ def test_missing_data_names_what_is_missing():
         data.mbm_file("pr2")
 
 
-def test_scene_file_names_a_shipped_scene_unless_a_file_is_there(tmp_path, pr2):
+def test_scene_file_names_a_shipped_scene_or_a_file(tmp_path, pr2):
+    """A bare name is a scene casplan ships; a name with its suffix is a file beside the spec."""
     spec = {**TUTORIAL_REQUEST, "scene": {"file": "tabletop"}}
-    (slab,) = casplan.compile(spec, pr2).scene
-    np.testing.assert_allclose(slab.T_world[:3, 3], [0.7, 0, 0.7])  # tabletop.yaml's slab
-    (tmp_path / "tabletop").write_text(
+    (tmp_path / "tabletop.yaml").write_text(
         "format: casplan-scene-v1\nobstacles:\n"
         "  - {name: mine, type: sphere, radius: 0.1, pose: {xyz: [2, 0, 0]}}\n")
     path = tmp_path / "spec.yaml"
     path.write_text(yaml.safe_dump(spec))
+    (slab,) = casplan.compile(path, pr2).scene
+    np.testing.assert_allclose(slab.T_world[:3, 3], [0.7, 0, 0.7])  # the shipped slab
+    path.write_text(yaml.safe_dump({**spec, "scene": {"file": "tabletop.yaml"}}))
     assert [o.name for o in casplan.compile(path, pr2).scene] == ["mine"]
+    with pytest.raises(casplan.SpecError, match=r"scene\.file: .*tabeltop.*table\.yaml"):
+        casplan.compile({**spec, "scene": {"file": "tabeltop"}}, pr2)
 
 
 def _readme_collision_snippet() -> dict:

@@ -42,10 +42,12 @@ call's first poses are the same (byte for byte, obstacles unchanged).
 the obstacle. The link points most *toward* the obstacle maximise ``n·v``, so the support point
 at pose k is the mean of the core points with ``n·v ≥ max n·v − 1e-3`` (plus ``inflate · n`` for
 spheres). When one pose alone supports the hull along ``n`` (α = 0 or 1 below), the witness
-point lies on that pose's shape and is its support point: the row's gradient is then exact. With ``s_k = n·p_k``: ``α = 0`` if ``s0 − s1 > 0.01`` (pose 0 is the one reaching
-toward the obstacle), ``α = 1`` if ``s1 − s0 > 0.01``, else
-``α = |pc − p0| / (|pc − p0| + |pc − p1|)`` (0.5 when that sum < 1e-3), ``pc`` the contact point
-on the hull. The linearization is then
+point lies on that pose's shape and is used instead: the gradient nᵀJ(p) at the minimizing
+point is then exact (envelope theorem) — the averaged support point would turn a sphere's
+contact in the middle of a face into the face's centre. With ``s_k = n·p_k``: ``α = 0`` if
+``s0 − s1 > 0.01`` (pose 0 is the one reaching toward the obstacle), ``α = 1`` if
+``s1 − s0 > 0.01``, else ``α = |pc − p0| / (|pc − p0| + |pc − p1|)`` (0.5 when that sum
+< 1e-3), ``pc`` the contact point on the hull. The linearization is then
 ``d ≈ d₀ + (1−α) nᵀ(−J_{t}(p0)) Δx_t + α nᵀ(−J_{t+1}(p1)) Δx_{t+1}``.
 """
 
@@ -426,7 +428,7 @@ def _swept_contact(
     p0, level0 = _support_from(cloud.P0, s0, top0, n, shape.inflate)
     p1, level1 = _support_from(cloud.P1, s1, top1, n, shape.inflate)
     if level0 - level1 > ALPHA_GAP:  # swept_alpha with the supports' projections known
-        alpha, p0 = 0.0, pl  # the support is at pose 0 alone: its witness point is exact
+        alpha, p0 = 0.0, pl  # pose 0 alone supports: the witness lies on it, exactly
     elif level1 - level0 > ALPHA_GAP:
         alpha, p1 = 1.0, pl
     else:

@@ -6,19 +6,28 @@ DOF, link and joint names) is checked by :func:`casplan.compile`.
 
 from __future__ import annotations
 
-import json
+import dataclasses
+import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+)
 
-from casplan.errors import SpecError, did_you_mean
+from casplan.errors import SpecError, brief, did_you_mean
 from casplan.qp import BACKENDS as QP_BACKENDS
 from casplan.spec.errors import spec_error_from
 from casplan.spec.models import InitInfo, RawSpec, TermEntry
+from casplan.spec.numbers import MAX_COEFF, Float, Int, number_only
+from casplan.spec.reader import read_document
 from casplan.spec.terms import lookup_kind
 from casplan.sqp.params import SQPParams, sqp_param_names
 
@@ -61,39 +70,56 @@ class ProblemSpec:
         return self.raw.model_dump(mode="json", exclude_none=True)
 
 
-def _read_text(text: str, name: str) -> Any:
+SPEC_SUFFIXES = (".yaml", ".yml", ".json")
+"""Suffixes of spec files."""
+
+
+def _names_a_file(text: str) -> bool:
+    """Whether a string given as the spec is a file path rather than JSON/YAML text.
+
+    One line that ends with a spec suffix, names an existing file or folder, or looks like a
+    path (a separator and no YAML ``key: value``).
+    """
+    if "\n" in text or not text.strip() or text.lstrip()[:1] in "{[":
+        return False
+    if text.endswith(SPEC_SUFFIXES):
+        return True
     try:
-        if name.endswith(".json"):
-            return json.loads(text)
-        return yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        if isinstance(err, json.JSONDecodeError):
-            where = f" at line {err.lineno}"
-        reason = getattr(err, "problem", None) or getattr(err, "msg", None) or str(err)
-        raise SpecError(
-            "", f"{name}: not valid {'JSON' if name.endswith('.json') else 'YAML'}{where}: {reason}"
-        ) from err
+        if os.path.exists(text):
+            return True
+    except ValueError:  # a NUL in the string: not a path
+        return False
+    return os.sep in text and ": " not in text
 
 
 def _read_source(source: Any) -> tuple[Any, Path, str]:
     """(data, base directory, source name) from a path, a JSON/YAML string or a dict."""
     if isinstance(source, dict):
         return source, Path.cwd(), "<dict>"
-    looks_like_path = (
-        isinstance(source, str)
-        and "\n" not in source
-        and source.endswith((".json", ".yaml", ".yml"))
-    )
-    if isinstance(source, os.PathLike) or looks_like_path:
+    if isinstance(source, os.PathLike) or (isinstance(source, str) and _names_a_file(source)):
         path = Path(source)
-        if not path.is_file():
-            raise SpecError("", f"spec file not found: {path}")
-        return _read_text(path.read_text(), path.name), path.resolve().parent, str(path)
-    if isinstance(source, str):
-        return _read_text(source, "<text>"), Path.cwd(), "<text>"
-    raise SpecError("", f"expected a spec file path, JSON/YAML text or dict, got {type(source)}")
+        data = read_document(path, "spec file", suffixes=SPEC_SUFFIXES)
+        return data, path.resolve().parent, str(path)
+    if isinstance(source, (str, bytes)):
+        return read_document(source, "spec"), Path.cwd(), "<text>"
+    raise SpecError(
+        "", f"expected a spec file path, JSON/YAML text or dict, got {type(source).__name__}"
+    )
+
+
+def _not_a_mapping(data: Any, source: Any) -> SpecError:
+    """The error for a document that is not a mapping, saying what it is instead."""
+    expected = "expected a mapping with basic_info, costs, constraints, init_info"
+    if data is None:
+        return SpecError("", f"{expected}; got an empty document")
+    if isinstance(data, str) and isinstance(source, str) and "\n" not in source.strip():
+        return SpecError(
+            "",
+            f"{expected}; got the text {brief(data, 40)}: neither a spec nor an existing "
+            f".yaml or .json file",
+        )
+    kind = {list: "a list", str: "a string", bool: "a boolean"}.get(type(data), "a number")
+    return SpecError("", f"{expected}; got {kind}")
 
 
 def _validate_term(entry: TermEntry, role: str, path: str) -> TermSpec:
@@ -142,7 +168,8 @@ def _sqp_params(raw: RawSpec) -> SQPParams:
         if key not in names:
             hint = did_you_mean(key, names)
             raise SpecError(
-                f"solver.params.{key}", f"unknown SQP parameter{hint}; known: {', '.join(names)}"
+                f"solver.params.{brief(key, 40, quote=False)}",
+                f"unknown SQP parameter{hint}; known: {', '.join(names)}",
             )
     if raw.solver.qp not in (*QP_BACKENDS, "auto"):
         raise SpecError(
@@ -154,21 +181,44 @@ def _sqp_params(raw: RawSpec) -> SQPParams:
     for key in raw.solver.qp_options:
         if key not in QP_BACKENDS:
             raise SpecError(
-                f"solver.qp_options.{key}",
+                f"solver.qp_options.{brief(key, 40, quote=False)}",
                 f"unknown QP backend{did_you_mean(key, list(QP_BACKENDS))}; "
                 f"settings are given per backend: {', '.join(QP_BACKENDS)}",
             )
     try:
-        return SQPParams(**raw.solver.params)
+        values = _sqp_params_model().model_validate(raw.solver.params)
+    except ValidationError as err:
+        raise spec_error_from(err, _sqp_params_model(), prefix="solver.params") from None
+    try:
+        return SQPParams(**values.model_dump(exclude_unset=True))
     except (TypeError, ValueError) as err:
         raise SpecError("solver.params", str(err)) from None
+
+
+@functools.cache
+def _sqp_params_model() -> type[BaseModel]:
+    """The SQPParams fields as a pydantic model: numbers, not booleans or strings, in
+    [0, 1e9]; ``max_time`` [s] may be ``.inf``."""
+    fields: dict[str, Any] = {}
+    for field in dataclasses.fields(SQPParams):
+        if field.type in (int, "int"):
+            kind: Any = Annotated[Int, Field(ge=0, le=10**9)]
+        elif field.name == "max_time":
+            kind = Annotated[float, BeforeValidator(number_only), Field(ge=0)]
+        else:
+            kind = Annotated[Float, Field(ge=0, le=MAX_COEFF)]
+        fields[field.name] = (kind, field.default)
+    config = ConfigDict(extra="forbid", frozen=True)
+    return create_model("SolverParams", __config__=config, **fields)
 
 
 def load_spec(source: Any) -> ProblemSpec:
     """Read and validate a spec.
 
     Args:
-        source: A path to a ``.json``/``.yaml`` file, JSON or YAML text, or a dict.
+        source: A path to a ``.json``/``.yaml`` file, JSON or YAML text, or a dict. Files and
+            text are read by :func:`casplan.spec.reader.read_document` (size, depth and alias
+            limits, duplicate keys refused, plain data only).
 
     Returns:
         The validated spec.
@@ -178,11 +228,7 @@ def load_spec(source: Any) -> ProblemSpec:
     """
     data, base_dir, name = _read_source(source)
     if not isinstance(data, dict):
-        raise SpecError(
-            "",
-            f"expected a mapping with basic_info, costs, constraints, init_info; "
-            f"got {type(data).__name__}",
-        )
+        raise _not_a_mapping(data, source)
     try:
         raw = RawSpec.model_validate(data)
     except ValidationError as err:

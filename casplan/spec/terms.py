@@ -12,19 +12,29 @@ import math
 from dataclasses import dataclass
 from typing import Annotated, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from casplan.errors import SpecError, did_you_mean
+from casplan.spec.numbers import (
+    MAX_JOINT,
+    MAX_MARGIN,
+    XYZ,
+    Count,
+    Distance,
+    Float,
+    Joint,
+    JointStep,
+    Margin,
+    Name,
+    NonNegative,
+    Quaternion,
+    TermParams,
+    Timestep,
+    Values,
+)
 
 Role = Literal["cost", "constraint"]
 Penalty = Literal["squared", "abs", "hinge"]
-NonNegative = Annotated[float, Field(ge=0)]
-
-
-class TermParams(BaseModel):
-    """Base of every term's ``params`` model: unknown keys and NaN/inf are errors."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 
 @dataclass(frozen=True)
@@ -90,7 +100,7 @@ class CoeffsParams(TermParams):
     """``joint_vel`` / ``joint_acc`` / ``joint_jerk``: Σₜ Σⱼ cⱼ (Δᵏ x[t, j])²."""
 
     expand: ClassVar[dict[str, str]] = {"coeffs": "dof"}
-    coeffs: list[NonNegative] = [1.0]
+    coeffs: Values[NonNegative] = [1.0]
     """Weight per DOF (1 value expands to every DOF) [cost per rad² per step]."""
 
 
@@ -98,11 +108,11 @@ class JointPosParams(TermParams):
     """``joint_pos``: Σⱼ cⱼ (x[t, j] − valsⱼ)² at one timestep."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof_exact", "coeffs": "dof"}
-    vals: list[float]
+    vals: Values[Joint]
     """Target DOF values [rad or m], one per DOF."""
-    coeffs: list[NonNegative]
+    coeffs: Values[NonNegative]
     """Weight per DOF (1 value expands to every DOF)."""
-    timestep: int | None = None
+    timestep: Timestep | None = None
     """Waypoint index; default the last."""
 
 
@@ -110,9 +120,9 @@ class JointTargetParams(TermParams):
     """``joint``: x[t, j] = valsⱼ, a hard linear equality."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof_exact"}
-    vals: list[float]
+    vals: Values[Joint]
     """Target DOF values [rad or m], one per DOF."""
-    timestep: int | None = None
+    timestep: Timestep | None = None
     """Waypoint index; default the last."""
 
 
@@ -120,10 +130,10 @@ class JointVelLimitsParams(TermParams):
     """``joint_vel_limits``: |x[i+1, j] − x[i, j]| ≤ valsⱼ for first_step ≤ i < last_step."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof"}
-    vals: list[NonNegative]
+    vals: Values[JointStep]
     """Largest change per step of each DOF [rad or m]."""
-    first_step: int = 0
-    last_step: int | None = None
+    first_step: Timestep = 0
+    last_step: Timestep | None = None
     """Last waypoint (inclusive); default the last."""
 
 
@@ -151,30 +161,30 @@ class PoseParams(TermParams):
     """
 
     expand: ClassVar[dict[str, str]] = {"pos_coeffs": "xyz", "rot_coeffs": "xyz"}
-    xyz: list[float] = Field(min_length=3, max_length=3)
+    xyz: XYZ
     """Target position in the world frame [m]."""
-    wxyz: list[float] = Field(min_length=4, max_length=4)
+    wxyz: Quaternion
     """Target orientation, a unit quaternion (w first)."""
-    link: str
+    link: Name
     """The robot link whose frame must reach the target."""
-    timestep: int | list[int] | None = None
+    timestep: Timestep | Values[Timestep] | None = None
     """Waypoint index, or a list of them (e.g. a planted foot held at every step); default the
     last."""
-    pos_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
+    pos_coeffs: Values[NonNegative] = [1.0, 1.0, 1.0]
     """Weights of the position error rows [per m]."""
-    rot_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
+    rot_coeffs: Values[NonNegative] = [1.0, 1.0, 1.0]
     """Weights of the rotation error rows (quaternion vector part)."""
 
 
 class CartVelParams(TermParams):
     """``cart_vel``: |p[i+1] − p[i]| ≤ max_displacement per axis, first_step ≤ i < last_step."""
 
-    max_displacement: NonNegative
+    max_displacement: Distance
     """Largest displacement of the link origin per step and axis [m]."""
-    first_step: int
-    last_step: int
+    first_step: Timestep
+    last_step: Timestep
     """Last waypoint (inclusive)."""
-    link: str
+    link: Name
     """The robot link whose origin is limited."""
 
 
@@ -190,29 +200,29 @@ class CollisionParams(TermParams):
     """``collision``: hinge max(0, dist_pen − d) on every pair within the query distance."""
 
     expand: ClassVar[dict[str, str]] = {"coeffs": "steps", "dist_pen": "steps"}
-    coeffs: list[NonNegative]
+    coeffs: Values[NonNegative]
     """Penalty coefficient per timestep (1 value expands) [cost per m]."""
-    dist_pen: list[float]
+    dist_pen: Values[Margin]
     """Safety margin d_safe per timestep (1 value expands) [m]."""
     continuous: bool = True
     """Sweep links between waypoints (swept hulls) instead of checking waypoints only."""
-    first_step: int = 0
-    last_step: int | None = None
+    first_step: Timestep = 0
+    last_step: Timestep | None = None
     """Last waypoint (inclusive); default the last."""
-    gap: int = Field(default=1, ge=1)
+    gap: Count = Field(default=1, ge=1)
     """Continuous: sweep from waypoint t to t + gap."""
     self_collision: bool = True
     """Check link–link pairs (not allowed by the ACM) at the waypoints."""
-    self_dist_pen: float | None = None
+    self_dist_pen: Margin | None = None
     """Margin of self pairs [m]; default min(0.01, dist_pen) (fixed endpoints sit close)."""
-    max_contacts: int = Field(default=8, ge=1, le=1000)
+    max_contacts: Count = Field(default=8, ge=1, le=1000)
     """Rows (slots) per waypoint or segment; the closest contacts fill them."""
-    max_sweep_step: float = Field(default=math.inf, gt=0)
+    max_sweep_step: Float = Field(default=math.inf, gt=0, le=MAX_JOINT)
     """Continuous: a segment whose largest joint step exceeds this is swept in pieces [rad or
     m], since the arc a link draws leaves the hull of its end poses (see
     casplan.collision.segments). Off by default (the original's two-pose hull); a collision
     escalation turns it on."""
-    query_distance: float | None = Field(default=None, gt=0)
+    query_distance: Float | None = Field(default=None, gt=0, le=2 * MAX_MARGIN)
     """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04."""
 
 
@@ -225,13 +235,14 @@ declare(TermKind("collision", CollisionParams, frozenset({"cost", "constraint"})
 class ZmpParams(TermParams):
     """``zmp``: aᵢ·(c_x, c_y) + cᵢ + margin ≤ 0 over the support polygon's edges, per timestep."""
 
-    planted_links: list[str] = Field(min_length=1)
+    planted_links: Values[Name] = Field(min_length=1)
     """The sole links of the feet on the ground; their poses now place the polygon."""
-    timestep: int | list[int] | None = None
+    timestep: Timestep | Values[Timestep] | None = None
     """Waypoint index or indices; default every waypoint."""
-    margin: NonNegative = 0.0
+    margin: Annotated[Float, Field(ge=0, le=MAX_MARGIN)] = 0.0
     """Inward offset of every edge [m]."""
-    sole: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    sole: Values[Annotated[Float, Field(ge=-MAX_MARGIN, le=MAX_MARGIN)]] | None = Field(
+        default=None, min_length=4, max_length=4)
     """Sole rectangle (x_min, x_max, y_min, y_max) [m] in the sole frame; default the robot's
     (``casplan.terms.balance.SOLE_RECTANGLES``)."""
     coeff: NonNegative = 1.0
@@ -241,13 +252,14 @@ class ZmpParams(TermParams):
 class FootHeightParams(TermParams):
     """``foot_height``: clearance − z_k ≤ 0 for the four sole corners k, per timestep."""
 
-    link: str
+    link: Name
     """The sole link."""
-    clearance: float = 0.0
+    clearance: Margin = 0.0
     """Lowest world z of the corners [m]; 0 keeps the sole above the ground."""
-    timestep: int | list[int] | None = None
+    timestep: Timestep | Values[Timestep] | None = None
     """Waypoint index or indices; default every waypoint."""
-    sole: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    sole: Values[Annotated[Float, Field(ge=-MAX_MARGIN, le=MAX_MARGIN)]] | None = Field(
+        default=None, min_length=4, max_length=4)
     """Sole rectangle (x_min, x_max, y_min, y_max) [m]; default the robot's."""
     coeff: NonNegative = 1.0
     """Weight of every row."""
