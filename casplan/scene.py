@@ -34,15 +34,8 @@ from casplan.spec.reader import read_document
 from casplan.sym import pose_matrix
 
 SCENE_FORMAT = "casplan-scene-v1"
-OBSTACLE_TYPES = ("box", "sphere", "cylinder", "capsule", "mesh")
+OBSTACLE_TYPES = tuple(models.OBSTACLE_FIELDS)
 _TOP_KEYS = ("format", "name", "source", "robot", "obstacles")
-_NEEDED = {
-    "box": ("size",),
-    "sphere": ("radius",),
-    "cylinder": ("radius", "length"),
-    "capsule": ("radius", "length"),
-    "mesh": ("file",),
-}
 
 SceneListener = Callable[[str, "Obstacle"], None]
 """``listener(event, obstacle)`` with event ``"add"``, ``"remove"`` or ``"pose"``."""
@@ -94,7 +87,7 @@ class Obstacle:
                 f"{did_you_mean(self.type, OBSTACLE_TYPES)}; "
                 f"known: {', '.join(OBSTACLE_TYPES)}",
             )
-        missing = [f for f in _NEEDED[self.type] if getattr(self, f) is None]
+        missing = [f for f in models.OBSTACLE_FIELDS[self.type] if getattr(self, f) is None]
         if missing:
             raise SpecError(f"{where}.{missing[0]}", f"a {self.type} needs {', '.join(missing)}")
         if self.size is not None:

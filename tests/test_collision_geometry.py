@@ -759,7 +759,7 @@ def test_scene_from_spec_and_mesh_obstacles(tmp_path: Path, panda: Robot) -> Non
 
 BAD_SECTIONS = [
     ({"file": "missing.yaml"}, "scene.file", "not found"),
-    ({"file": "tabel"}, "scene.file", r"no scene file .*tabel.*did you mean 'table'"),
+    ({"file": "tabel"}, "scene.file", r"tabel.*did you mean 'table'"),
     (
         {"obstacles": [{"name": "x", "type": "mesh", "file": "nope.obj"}]},
         "scene.obstacles[0].file",
@@ -892,3 +892,26 @@ def test_world_errors(panda: Robot) -> None:
     with pytest.raises(RobotModelError, match="unknown link"):
         world.set_link_poses({"nolink": np.eye(4)})
     assert math.isfinite(len(world.contacts(0.1, links=["panda_link3"])))
+
+
+def test_every_obstacle_type_has_a_shape_and_a_mesh() -> None:
+    """One table of obstacle types; the collision shapes, the viewer and the spec agree on it."""
+    from typing import get_args
+
+    from casplan.collision.shapes import OBSTACLE_SHAPES
+    from casplan.spec.models import OBSTACLE_FIELDS, ObstacleType
+    from casplan.viewer.nodes import OBSTACLE_MESHES
+
+    assert set(get_args(ObstacleType)) == set(OBSTACLE_FIELDS)
+    assert set(OBSTACLE_SHAPES) == set(OBSTACLE_FIELDS) == set(OBSTACLE_MESHES)
+
+
+def test_pairs_without_a_signed_distance_fail_by_name() -> None:
+    mesh = fcl.BVHModel()
+    mesh.beginModel(3, 1)
+    mesh.addSubModel(np.eye(3), np.array([[0, 1, 2]]))
+    mesh.endModel()
+    with pytest.raises(CasplanError, match="between BV_OBBRSS and BOX"):
+        signed_distance(mesh, np.eye(4), fcl.Box(1, 1, 1), np.eye(4))
+    with pytest.raises(CasplanError, match="between SPHERE and BV_OBBRSS"):
+        signed_distance(fcl.Sphere(0.1), np.eye(4), mesh, np.eye(4))

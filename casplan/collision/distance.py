@@ -39,6 +39,7 @@ from casplan.collision.closed_form import (
     sphere_capsule,
     sphere_sphere,
 )
+from casplan.errors import CasplanError
 
 SIGNED_REQUEST = fcl.DistanceRequest(
     enable_nearest_points=True,
@@ -114,21 +115,54 @@ def _capsule_vs(o1: fcl.CollisionObject, g1: fcl.Capsule, o2: fcl.CollisionObjec
     return d - g1.radius, q1 + g1.radius * n, q2
 
 
-def _round_pair(
-    o1: fcl.CollisionObject, g1: object, o2: fcl.CollisionObject, g2: object
-) -> DistanceTuple:
-    """Pairs with a sphere or capsule (see the module docstring)."""
-    if isinstance(g1, fcl.Sphere):
-        return _sphere_vs(o1.getTranslation(), g1.radius, o2, g2)
-    if isinstance(g2, fcl.Sphere):
-        d, p2, p1 = _sphere_vs(o2.getTranslation(), g2.radius, o1, g1)
-        return d, p1, p2
-    if isinstance(g1, fcl.Capsule) and isinstance(g2, fcl.Box | fcl.Convex):
-        return _capsule_vs(o1, g1, o2)
-    if isinstance(g2, fcl.Capsule) and isinstance(g1, fcl.Box | fcl.Convex):
-        d, p2, p1 = _capsule_vs(o2, g2, o1)
-        return d, p1, p2
+def _sphere_first(o1: fcl.CollisionObject, g1: object, o2: fcl.CollisionObject, g2: object
+                  ) -> DistanceTuple:
+    assert isinstance(g1, fcl.Sphere)
+    return _sphere_vs(o1.getTranslation(), g1.radius, o2, g2)
+
+
+def _capsule_first(o1: fcl.CollisionObject, g1: object, o2: fcl.CollisionObject, g2: object
+                   ) -> DistanceTuple:
+    assert isinstance(g1, fcl.Capsule)
+    return _capsule_vs(o1, g1, o2)
+
+
+def _by_fcl(o1: fcl.CollisionObject, g1: object, o2: fcl.CollisionObject, g2: object
+            ) -> DistanceTuple:
     return _fcl(o1, o2)
+
+
+PairFunction = Callable[[fcl.CollisionObject, object, fcl.CollisionObject, object],
+                        DistanceTuple]
+_T = fcl.NODE_TYPE
+_SOLID = (_T.GEOM_BOX, _T.GEOM_CONVEX, _T.GEOM_CYLINDER, _T.GEOM_CAPSULE, _T.GEOM_SPHERE)
+PAIRS: dict[tuple[int, int], PairFunction] = {
+    **{(_T.GEOM_SPHERE, b): _sphere_first for b in _SOLID},
+    (_T.GEOM_CAPSULE, _T.GEOM_BOX): _capsule_first,
+    (_T.GEOM_CAPSULE, _T.GEOM_CONVEX): _capsule_first,
+    **{(a, b): _by_fcl for a in (_T.GEOM_BOX, _T.GEOM_CONVEX, _T.GEOM_CYLINDER, _T.GEOM_CAPSULE)
+       for b in (_T.GEOM_BOX, _T.GEOM_CONVEX, _T.GEOM_CYLINDER, _T.GEOM_CAPSULE)
+       if _T.GEOM_CAPSULE not in (a, b) or {a, b} <= {_T.GEOM_CAPSULE, _T.GEOM_CYLINDER}},
+}
+"""The one dispatch table of signed distances, keyed by the pair of FCL node types (looked up
+in both orders; see the module docstring). A pair missing here — a BVH mesh, a plane — fails
+loudly, naming both."""
+
+
+_NAMES = {getattr(_T, n): n.removeprefix("GEOM_") for n in dir(_T) if n.isupper()}
+
+
+def _pair_function(t1: int, t2: int) -> tuple[PairFunction, bool]:
+    """(function, swapped) for node types t1, t2; swapped: call it with the objects swapped."""
+    found = PAIRS.get((t1, t2))
+    if found is not None:
+        return found, False
+    found = PAIRS.get((t2, t1))
+    if found is not None:
+        return found, True
+    raise CasplanError(f"no signed distance between {_NAMES.get(t1, t1)} and "
+                       f"{_NAMES.get(t2, t2)} (BVH meshes and planes are not supported: use "
+                       "convex shapes)")
 
 
 def pair_distance(
@@ -146,14 +180,21 @@ def pair_distance(
         (d, p1, p2, g1, g2): distance [m], world witness points on o1 and o2, and the two
         original Python geometry objects (the identity of callback copies; None for non-round
         pairs when not given).
+
+    Raises:
+        CasplanError: A pair of shapes without an exact signed distance (see :data:`PAIRS`).
     """
     t1, t2 = o1.getNodeType(), o2.getNodeType()
+    function, swapped = _pair_function(t1, t2)
     if t1 in _ROUND or t2 in _ROUND:
         if g1 is None or g2 is None:
             res = fcl.DistanceResult()
             fcl.distance(o1, o2, _PLAIN_REQUEST, res)
             g1, g2 = res.o1, res.o2
-        d, p1, p2 = _round_pair(o1, g1, o2, g2)
+        if swapped:
+            d, p2, p1 = function(o2, g2, o1, g1)
+        else:
+            d, p1, p2 = function(o1, g1, o2, g2)
         return d, p1, p2, g1, g2
     res = fcl.DistanceResult()
     d = fcl.distance(o1, o2, SIGNED_REQUEST, res)

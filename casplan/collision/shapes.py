@@ -19,6 +19,7 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -327,19 +328,25 @@ def mesh_shapes(
     return [convex_shape(V, F) for V, F in convex_sets(path, scale, mode, vhacd)]
 
 
+OBSTACLE_SHAPES: dict[str, Callable[[Any], list[Shape]]] = {
+    "box": lambda o: [box_shape(o.size)],
+    "sphere": lambda o: [sphere_shape(o.radius)],
+    "cylinder": lambda o: [cylinder_shape(o.radius, o.length)],
+    "capsule": lambda o: [capsule_shape(o.radius, o.length)],
+    "mesh": lambda o: mesh_shapes(o.file, None, o.decomposition),
+}
+"""Obstacle type (:data:`casplan.spec.models.OBSTACLE_FIELDS`) → its convex shapes."""
+
+
 def obstacle_shapes(obstacle: Any) -> list[Shape]:
     """Shapes of a :class:`casplan.scene.Obstacle` in its own frame.
 
     Raises:
         MeshError: For a mesh obstacle whose file cannot be used.
+        CasplanError: An obstacle type without a shape function.
     """
-    kind = obstacle.type
-    if kind == "box":
-        return [box_shape(obstacle.size)]
-    if kind == "sphere":
-        return [sphere_shape(obstacle.radius)]
-    if kind == "cylinder":
-        return [cylinder_shape(obstacle.radius, obstacle.length)]
-    if kind == "capsule":
-        return [capsule_shape(obstacle.radius, obstacle.length)]
-    return mesh_shapes(obstacle.file, None, obstacle.decomposition)
+    make = OBSTACLE_SHAPES.get(obstacle.type)
+    if make is None:
+        raise CasplanError(f"obstacle '{obstacle.name}': no collision shapes for type "
+                           f"'{obstacle.type}' (known: {', '.join(OBSTACLE_SHAPES)})")
+    return make(obstacle)

@@ -131,11 +131,26 @@ class Pose(StrictModel):
     wxyz: Quaternion = Field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
 
 
+ObstacleType = Literal["box", "sphere", "cylinder", "capsule", "mesh"]
+OBSTACLE_FIELDS: dict[str, tuple[str, ...]] = {
+    "box": ("size",),
+    "sphere": ("radius",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "mesh": ("file",),
+}
+"""The one table of obstacle types and the fields each needs. Spec obstacles and scene files are
+validated here (:class:`Obstacle`), Python obstacles too (:class:`casplan.scene.Obstacle`); the
+collision shapes (:data:`casplan.collision.shapes.OBSTACLE_SHAPES`) and the viewer's meshes
+dispatch on the same names. A new type: add it here and to ``ObstacleType``, give it a shape
+function and a mesh function."""
+
+
 class Obstacle(StrictModel):
     """A scene obstacle (``casplan-scene-v1``): box, sphere, cylinder, capsule or mesh."""
 
     name: Name
-    type: Literal["box", "sphere", "cylinder", "capsule", "mesh"]
+    type: ObstacleType
     size: Values[Length] | None = Field(default=None, min_length=3, max_length=3)
     """Box: full edge lengths [m]."""
     radius: Length | None = None
@@ -150,14 +165,7 @@ class Obstacle(StrictModel):
 
     @model_validator(mode="after")
     def _shape_fields(self) -> Obstacle:
-        needed = {
-            "box": ("size",),
-            "sphere": ("radius",),
-            "cylinder": ("radius", "length"),
-            "capsule": ("radius", "length"),
-            "mesh": ("file",),
-        }[self.type]
-        missing = [f for f in needed if getattr(self, f) is None]
+        missing = [f for f in OBSTACLE_FIELDS[self.type] if getattr(self, f) is None]
         if missing:
             raise ValueError(f"a {self.type} needs {', '.join(missing)}")
         if self.size is not None and min(self.size) <= 0:

@@ -18,6 +18,8 @@ import re
 import numpy as np
 import trimesh
 
+from casplan.errors import CasplanError
+
 GHOST_COLOR, GHOST_OPACITY = (90, 140, 230), 0.15
 OBSTACLE_COLOR = (170, 120, 80)
 PATH_COLOR = (230, 120, 20)
@@ -115,17 +117,27 @@ def add_targets(server, targets: list) -> list:
     return out
 
 
-def _obstacle_mesh(obstacle) -> trimesh.Trimesh | None:
-    if obstacle.type == "box":
-        return trimesh.creation.box(extents=obstacle.size)
-    if obstacle.type == "sphere":
-        return trimesh.creation.icosphere(subdivisions=3, radius=obstacle.radius)
-    if obstacle.type == "cylinder":
-        return trimesh.creation.cylinder(radius=obstacle.radius, height=obstacle.length)
-    if obstacle.type == "capsule":
-        return trimesh.creation.capsule(height=obstacle.length, radius=obstacle.radius)
+def _mesh_file(obstacle) -> trimesh.Trimesh | None:
     mesh = trimesh.load(str(obstacle.file), force="mesh")
     return mesh if isinstance(mesh, trimesh.Trimesh) else None
+
+
+OBSTACLE_MESHES = {
+    "box": lambda o: trimesh.creation.box(extents=o.size),
+    "sphere": lambda o: trimesh.creation.icosphere(subdivisions=3, radius=o.radius),
+    "cylinder": lambda o: trimesh.creation.cylinder(radius=o.radius, height=o.length),
+    "capsule": lambda o: trimesh.creation.capsule(height=o.length, radius=o.radius),
+    "mesh": _mesh_file,
+}
+"""Obstacle type (:data:`casplan.spec.models.OBSTACLE_FIELDS`) → the mesh the viewer draws."""
+
+
+def _obstacle_mesh(obstacle) -> trimesh.Trimesh | None:
+    make = OBSTACLE_MESHES.get(obstacle.type)
+    if make is None:
+        raise CasplanError(f"obstacle '{obstacle.name}': the viewer cannot draw type "
+                           f"'{obstacle.type}' (known: {', '.join(OBSTACLE_MESHES)})")
+    return make(obstacle)
 
 
 def add_obstacles(server, scene) -> dict:
