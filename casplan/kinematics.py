@@ -22,7 +22,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import casadi as ca
 import numpy as np
@@ -32,7 +32,28 @@ from casplan.errors import RobotModelError, did_you_mean
 if TYPE_CHECKING:
     import yourdfpy
 
-    from casplan.robot import Robot
+    from casplan.mass import LinkMass
+    from casplan.virtual_base import VirtualBase
+
+
+class RobotModel(Protocol):
+    """What a group's kinematics needs of its robot (:class:`casplan.Robot` is one)."""
+
+    name: str
+    tree: KinematicTree
+    masses: list[LinkMass]
+
+    @property
+    def base(self) -> VirtualBase: ...
+
+    @property
+    def dof_names(self) -> list[str]: ...
+
+    def check_dofs(self, dofs: Sequence[str]) -> list[str]: ...
+
+    def dof_limits(self, dofs: Sequence[str]) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def joint_values(self, dofs: Sequence[str] | None = None) -> np.ndarray: ...
 
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 _SNAP = 1e-14  # |entries| of joint origins below this are exact zeros (cos(pi/2) noise)
@@ -233,7 +254,7 @@ class Kinematics:
         p: The (n_param, 1) SX symbol of the parameters.
     """
 
-    def __init__(self, robot: Robot, dofs: Sequence[str]) -> None:
+    def __init__(self, robot: RobotModel, dofs: Sequence[str]) -> None:
         self._robot = robot
         self._tree: KinematicTree = robot.tree
         self.dofs = robot.check_dofs(dofs)

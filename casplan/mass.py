@@ -14,17 +14,23 @@ where :math:`\\bar c_L` is the origin of link L's ``<inertial>`` frame in the li
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import casadi as ca
 import numpy as np
 
 from casplan.errors import RobotModelError
 
+
+class LinkPoses(Protocol):
+    """What the centre of mass needs of a group's kinematics: symbolic link poses."""
+
+    def link_pose(self, link: str) -> ca.SX: ...
+
+
 if TYPE_CHECKING:
     import yourdfpy
 
-    from casplan.kinematics import Kinematics
 
 
 @dataclass(frozen=True)
@@ -68,7 +74,7 @@ def total_mass(masses: list[LinkMass]) -> float:
     return float(sum(m.mass for m in masses))
 
 
-def com_expression(kin: Kinematics, masses: list[LinkMass], robot_name: str) -> ca.SX:
+def com_expression(kin: LinkPoses, masses: list[LinkMass], robot_name: str) -> ca.SX:
     """The (3, 1) world centre of mass [m] as an SX expression of ``kin.q`` and ``kin.p``.
 
     Raises:

@@ -17,6 +17,7 @@ full ``length`` [m]; quaternions are (w, x, y, z). Obstacle poses can change at 
 
 from __future__ import annotations
 
+import inspect
 import os
 import weakref
 from collections.abc import Callable, Iterator
@@ -239,8 +240,8 @@ class Scene:
 
         Bound methods are held weakly, so a discarded subscriber stops listening.
         """
-        if hasattr(listener, "__self__"):
-            self._listeners.append(weakref.WeakMethod(listener))  # type: ignore[arg-type]
+        if inspect.ismethod(listener):
+            self._listeners.append(weakref.WeakMethod(listener))
         else:
             self._listeners.append(lambda: listener)
 

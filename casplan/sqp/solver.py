@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from casplan.qp import QP, QPBackend, QPSolution, make_backend, make_with_fallback
+from casplan.qp import QP, QPBackend, QPSolution, make_with_fallback
 from casplan.sqp.convexify import ConvexModel
 from casplan.sqp.model import NLProblem, group_max, row_penalties, row_violations
 from casplan.sqp.params import SQPParams
@@ -57,7 +57,7 @@ class SQP:
         self.problem = problem
         self.params = params or SQPParams()
         self.model = ConvexModel(problem)
-        self.qp_name = qp
+        self.qp_name, self.qp_fallback = qp, qp_fallback
         self._qp_options = dict(qp_options or {})
         self.backend: QPBackend = make_with_fallback(qp, qp_fallback, **self._qp_options)
         """The model QPs' backend: ``qp`` with its options, and — unless ``qp_fallback`` is None
@@ -119,15 +119,16 @@ class _Run:
         return self._result(status, message)
 
     def _project(self) -> np.ndarray:
-        backend = make_backend(self.sqp.qp_name, **self.sqp._qp_options)
+        sqp = self.sqp
+        backend = make_with_fallback(sqp.qp_name, sqp.qp_fallback, **sqp._qp_options)
         self.n_qp += 1
-        x, ok = project_point(self.p, self.x_init, backend)
-        if not ok:
-            raise _Stop(
-                SQPStatus.QP_FAILED,
-                "the bounds and linear constraints are infeasible "
-                "(projection of the initial trajectory failed)",
-            )
+        x, status = project_point(self.p, self.x_init, backend)
+        if status == "primal_infeasible":
+            raise _Stop(SQPStatus.QP_FAILED, "the bounds and linear constraints are infeasible "
+                        f"(projection of the initial trajectory, {backend.name})")
+        if status not in ("solved", "solved_inaccurate"):
+            raise _Stop(SQPStatus.QP_FAILED, "the projection of the initial trajectory onto the "
+                        f"bounds and linear constraints failed ({backend.name}: {status})")
         return x
 
     def _penalty_loop(self) -> tuple[SQPStatus, str]:
