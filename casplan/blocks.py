@@ -121,9 +121,9 @@ class CasadiBlock:
         self.jac_cols = np.asarray(cols, dtype=np.int64)
         self.function = ca.Function("residuals", [x, p], [r, J.nz[:]], ["x", "p"], ["r", "J"])
         self.n_rows = int(r.shape[0])
-        self.kinds = np.concatenate([np.full(g.expr.shape[0], g.kind) for g in parts] or [[]])
-        self.weights = np.concatenate([g.weights for g in parts] or [[]])
-        self.groups = np.concatenate([np.full(g.expr.shape[0], g.group) for g in parts] or [[]])
+        self.kinds = _cat([np.full(g.expr.shape[0], g.kind) for g in parts], np.int64)
+        self.weights = _cat([g.weights for g in parts], float)
+        self.groups = _cat([np.full(g.expr.shape[0], g.group) for g in parts], np.int64)
         self.labels = tuple(lab for g in parts for lab in g.labels)
         self.robot_p = np.asarray(robot_p, dtype=float)
         term = np.zeros(0) if term_p is None else np.asarray(term_p, dtype=float)
@@ -184,5 +184,5 @@ class BlockStack:
 
 
 def _cat(parts: list[np.ndarray], dtype: type) -> np.ndarray:
-    arrays = [np.asarray(p, dtype=dtype) for p in parts]
+    arrays: list[np.ndarray] = [np.asarray(p, dtype=dtype) for p in parts]
     return np.concatenate(arrays) if arrays else np.zeros(0, dtype=dtype)

@@ -7,6 +7,9 @@ Backend exceptions are wrapped at the boundary with ``raise ... from err``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 
 class CasplanError(Exception):
     """Base class of every error raised by casplan on purpose.
@@ -16,11 +19,11 @@ class CasplanError(Exception):
     subclass may take any constructor arguments (``SpecError(path, message)``).
     """
 
-    def __reduce__(self) -> tuple:
+    def __reduce__(self) -> tuple[Any, ...]:
         return _rebuild, (type(self), self.args), dict(self.__dict__)
 
 
-def _rebuild(cls: type[CasplanError], args: tuple) -> CasplanError:
+def _rebuild(cls: type[CasplanError], args: tuple[Any, ...]) -> CasplanError:
     """An instance of ``cls`` with these ``args``, its ``__init__`` not called (for pickle)."""
     return cls.__new__(cls, *args)
 
@@ -36,6 +39,8 @@ class SpecError(CasplanError, ValueError):
     def __init__(self, path: str, message: str) -> None:
         self.path = path
         self.message = message
+        self.all_errors: list[tuple[str, str]] = [(path, message)]
+        """(path, sentence) of every problem found (several for a pydantic error)."""
         super().__init__(f"{path}: {message}" if path else message)
 
 
@@ -55,7 +60,7 @@ class SolverNotFound(CasplanError, ValueError):
     """An unknown or uninstalled solver or QP backend was requested."""
 
 
-def format_path(parts: tuple[object, ...] | list[object]) -> str:
+def format_path(parts: Sequence[object]) -> str:
     """Join location parts into a spec path: ``("costs", 1, "params")`` → ``costs[1].params``."""
     out = ""
     for part in parts:

@@ -165,7 +165,7 @@ class KinematicTree:
                 if master in seen:
                     raise RobotModelError(f"mimic joints form a cycle through '{master}'")
                 seen.add(master)
-                m2, mult2, off2 = self.joints[master].mimic
+                m2, mult2, off2 = self.joints[master].mimic or (None, 1.0, 0.0)
                 master, mult, offset = m2, mult * mult2, mult * off2 + offset
             if master not in self.joints or not self.joints[master].movable:
                 master, mult = None, 0.0
@@ -194,7 +194,7 @@ def _rows(rows: Sequence[Sequence[float | ca.SX]]) -> ca.SX:
     return ca.vertcat(*[ca.horzcat(*row) for row in rows])
 
 
-def _combine(terms: Sequence[tuple[float, ca.SX | None]]) -> float | ca.SX:
+def _combine(terms: Sequence[tuple[float | ca.SX, ca.SX | float | None]]) -> float | ca.SX:
     """Sum of ``coef * expr`` (``expr=None`` means 1), skipping zero coefficients exactly."""
     out: float | ca.SX = 0.0
     for coef, expr in terms:
@@ -323,7 +323,8 @@ class Kinematics:
         return self._functions[link]
 
     def link_transform_numeric(
-        self, link: str, q: Sequence[float] | np.ndarray, p: Sequence[float] | None = None
+        self, link: str, q: Sequence[float] | np.ndarray,
+        p: Sequence[float] | np.ndarray | None = None
     ) -> np.ndarray:
         """World pose (4, 4) of ``link`` at ``q``; ``p`` defaults to :meth:`parameter_values`."""
         p_val = self.parameter_values() if p is None else np.asarray(p, dtype=float)

@@ -258,7 +258,7 @@ class Robot:
         if name in self._values:
             return self._values[name]
         if name in self.mimic_joints:
-            master, mult, offset = self.tree.joints[name].mimic
+            master, mult, offset = self.tree.joints[name].mimic or (None, 1.0, 0.0)
             return mult * (0.0 if master is None else self._values[master]) + offset
         raise self._dof_error(name)
 

@@ -126,7 +126,7 @@ class Obstacle:
         return cls(
             model.name,
             model.type,
-            size=model.size,
+            size=None if model.size is None else np.asarray(model.size, float),
             radius=model.radius,
             length=model.length,
             file=file,
@@ -151,7 +151,7 @@ def _check_mesh_file(file: Path, decomposition: str, path: str) -> None:
         raise SpecError(
             f"{path}.file", f"cannot read mesh file {file} ({type(err).__name__})"
         ) from err
-    if not mesh.is_watertight:
+    if not getattr(mesh, "is_watertight", False):
         raise SpecError(
             f"{path}.decomposition",
             f"mesh file {file} is not watertight, so it "

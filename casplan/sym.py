@@ -177,9 +177,9 @@ def link_direction(problem, link: str, local: Sequence[float], q):
     is zero when the gripper's z axis points straight up (or down).
     """
     R = link_rotation(problem, link, q)
-    local = np.asarray(local, dtype=float)
+    vector = np.asarray(local, dtype=float)
     if _is_symbolic(R):
-        return ca.mtimes(R, ca.DM(local))
+        return ca.mtimes(R, ca.DM(vector))
     return R @ local
 
 

@@ -102,7 +102,7 @@ class FloatingBase:
         )
 
     @staticmethod
-    def values(xyz: Sequence[float], xyzw: Sequence[float]) -> np.ndarray:
+    def values(xyz: Sequence[float] | np.ndarray, xyzw: Sequence[float] | np.ndarray) -> np.ndarray:
         """The six DOF values of a pose given as position [m] and quaternion (x, y, z, w)."""
         from scipy.spatial.transform import Rotation
 

@@ -91,7 +91,7 @@ def _solve_goals(scene: str, obstacles: list[dict], seed: int, targets: list[int
     robot.set_joint_values(list(state.values()), list(state))
     arm = ARM[scene]
     link = f"{arm[0]}_gripper_tool_frame"
-    world = Scene.from_spec(SceneSpec(obstacles=obstacles), Path.cwd())
+    world = Scene.from_spec(SceneSpec.model_validate({"obstacles": obstacles}), Path.cwd())
     goals = []
     grid = target_grid()
     bar = progress_bar(len(targets), f"IK {scene}", unit="target") if progress else None

@@ -65,10 +65,10 @@ class LinkJacobians:
             mapped = self._single.map(n)
             if len(self._jac_maps) < 64:
                 self._jac_maps[n] = mapped
-        return self._unpack(*mapped(X.T, np.repeat(np.asarray(p, float).reshape(-1, 1), n,
-                                                   axis=1)), n)
+        flat, jac = mapped(X.T, np.repeat(np.asarray(p, float).reshape(-1, 1), n, axis=1))
+        return self._unpack(flat, jac, n)
 
-    def _unpack(self, flat, jac, n: int) -> tuple[np.ndarray, np.ndarray]:
+    def _unpack(self, flat: object, jac: object, n: int) -> tuple[np.ndarray, np.ndarray]:
         k = len(self.links)
         top = np.asarray(flat).reshape(k, 4, 3, n)
         T = np.zeros((n, k, 4, 4))

@@ -14,7 +14,7 @@ curvature, for the SQP's model) are 0 here, since Ipopt has the exact Hessian; `
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -32,6 +32,9 @@ DEFAULT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-6, "max_iter": 1000}
 CASPLAN_OPTIONS = {"external": "auto", "step_tol": 1e-4, "max_rounds": 30, "box": 0.2}
 """casplan's own keys in ``solver.ipopt`` (not passed to Ipopt): see :mod:`casplan.nlp`."""
 EXTERNAL_MODES = ("auto", "callback", "linearize")
+Symbolic = Any
+"""An SX or an MX expression: the formulation is pure SX when every row is in the graph (or
+frozen), MX when callbacks join it — the same code builds both, so it is typed loosely."""
 
 
 def split_options(options: dict) -> tuple[dict, dict]:
@@ -76,11 +79,11 @@ class Formulation:
         self.cb_blocks = [b for b in outside if not linearized(b, external)]
         self.lin_blocks = [b for b in outside if linearized(b, external)]
         self.symbolic = not self.cb_blocks
-        X = ca.SX if self.symbolic else ca.MX
+        X: Any = ca.SX if self.symbolic else ca.MX  # see Symbolic
         self.n = problem.n_vars
-        self.x = X.sym("x", self.n)
-        self.p_smooth = X.sym("p", smooth.p_value.size)
-        self.lin_param = X.sym("lin", 0)
+        self.x: Symbolic = X.sym("x", self.n)
+        self.p_smooth: Symbolic = X.sym("p", smooth.p_value.size)
+        self.lin_param: Symbolic = X.sym("lin", 0)
         r_cb = self._callback_rows() if self.cb_blocks else None
         r_lin = self._linearized_rows(X, stack) if self.lin_blocks else None
         parts, offsets = [self._smooth_rows()], {True: 0, False: 0}
@@ -95,7 +98,7 @@ class Formulation:
             offsets[lin] += block.n_rows
         self._rows(ca.vertcat(*parts), rows)
 
-    def _smooth_rows(self) -> ca.SX | ca.MX:
+    def _smooth_rows(self) -> Symbolic:
         """r(x) of the CasADi block: inlined (SX), or one SX Function of r alone (MX), so that
         CasADi does not differentiate the block's Jacobian output too."""
         if self.symbolic:
@@ -104,11 +107,11 @@ class Formulation:
         rows = ca.Function("smooth_rows", [xs, ps], [self.smooth.function(xs, ps)[0]])
         return rows(self.x, self.p_smooth)
 
-    def _callback_rows(self) -> ca.MX:
+    def _callback_rows(self) -> Symbolic:
         self.callback = ExternalRows(BlockStack(self.cb_blocks), self.n)
         return self.callback(self.x)
 
-    def _linearized_rows(self, X: type, stack: BlockStack) -> ca.SX | ca.MX:
+    def _linearized_rows(self, X: Any, stack: BlockStack) -> Symbolic:
         """c + J x with c and J's nonzeros as NLP parameters; index maps into the stack."""
         ext = self.ext = BlockStack(self.lin_blocks)
         pattern = ca.Sparsity.triplet(ext.n_rows, self.n, ext.jac_rows.tolist(),
@@ -132,7 +135,7 @@ class Formulation:
         return any(b.source == BlockSource.PYTHON and np.isin(b.kinds, kinds).any()
                    for b in self.cb_blocks)
 
-    def _rows(self, r: ca.SX | ca.MX, rows: RowInfo) -> None:
+    def _rows(self, r: Symbolic, rows: RowInfo) -> None:
         kinds, w = rows.kinds, rows.weights
 
         def pick(*ks: RowKind) -> list[int]:
@@ -142,7 +145,7 @@ class Formulation:
                                              RowKind.HINGE))
         eq, ineq = pick(RowKind.EQ), pick(RowKind.INEQ)
         self.abs_rows, self.hinge_rows = np.array(ab, int), np.array(hi, int)
-        X = type(self.x)
+        X: Any = type(self.x)
         t, h = X.sym("t", len(ab)), X.sym("h", len(hi))
         self.z = ca.vertcat(self.x, t, h)
         f = ca.dot(ca.DM(w[sq]), r[sq] ** 2) if sq else 0
@@ -155,8 +158,8 @@ class Formulation:
                                                                -inf), p.linear_l])
         self.ubg = np.concatenate([np.zeros(len(eq) + len(ineq) + 2 * len(ab) + len(hi)),
                                    p.linear_u])
-        self.nlp = {"x": self.z, "f": f, "g": ca.vertcat(*g),
-                    "p": ca.vertcat(self.p_smooth, self.lin_param)}
+        self.nlp_parameters = ca.vertcat(self.p_smooth, self.lin_param)
+        self.nlp = {"x": self.z, "f": f, "g": ca.vertcat(*g), "p": self.nlp_parameters}
         self.lbz = np.concatenate([p.lower, np.zeros(len(ab) + len(hi))])
         self.ubz = np.concatenate([p.upper, np.full(len(ab) + len(hi), inf)])
         self.eq_rows = len(eq)

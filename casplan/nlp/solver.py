@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Callable
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -45,11 +45,12 @@ Callback = Callable[[IterationRecord, np.ndarray], "bool | None"]
 def make_solver(form: Formulation, options: dict, iteration_callback: ca.Function | None = None
                 ) -> ca.Function:
     """``nlpsol("ipopt")`` of a formulation; a bad option becomes a SpecError naming it."""
-    opts: dict = {"print_time": 0, "ipopt": dict(options)}
+    opts: dict[str, Any] = {"print_time": 0, "ipopt": dict(options)}
     if iteration_callback is not None:
         opts["iteration_callback"] = iteration_callback
     try:
-        return ca.nlpsol("casplan_ipopt", "ipopt", form.nlp, opts)
+        nlp: dict[str, Any] = form.nlp
+        return ca.nlpsol("casplan_ipopt", "ipopt", nlp, opts)
     except RuntimeError as err:
         text = str(err)
         unknown = re.search(r"No such IPOPT option: (\w+)", text)
@@ -70,7 +71,7 @@ class IterationRelay(ca.Callback):
         self.form = form
         self.sizes = {"x": form.z.shape[0], "f": 1, "g": form.lbg.size,
                       "lam_x": form.z.shape[0], "lam_g": form.lbg.size,
-                      "lam_p": form.nlp["p"].shape[0]}
+                      "lam_p": int(form.nlp_parameters.shape[0])}
         self.callback: Callback | None = None
         self.t0, self.count = 0.0, 0
         self.construct("casplan_iterations", {})
@@ -90,7 +91,7 @@ class IterationRelay(ca.Callback):
     def get_sparsity_in(self, i: int) -> ca.Sparsity:
         return ca.Sparsity.dense(self.sizes[ca.nlpsol_out(i)], 1)
 
-    def eval(self, arg: list) -> list:
+    def eval(self, arg: Sequence[Any]) -> list[Any]:
         if self.callback is None:
             return [0]
         z = np.asarray(arg[0], float).ravel()

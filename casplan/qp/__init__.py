@@ -46,12 +46,14 @@ __all__ = [
 
 def _load_osqp() -> type:
     """Import and return :class:`~casplan.qp.osqp_backend.OSQPBackend`."""
-    return importlib.import_module("casplan.qp.osqp_backend").OSQPBackend
+    backend: type = importlib.import_module("casplan.qp.osqp_backend").OSQPBackend
+    return backend
 
 
 def _load_clarabel() -> type:
     """Import and return :class:`~casplan.qp.clarabel_backend.ClarabelBackend`."""
-    return importlib.import_module("casplan.qp.clarabel_backend").ClarabelBackend
+    backend: type = importlib.import_module("casplan.qp.clarabel_backend").ClarabelBackend
+    return backend
 
 
 _LOADERS: dict[str, Callable[[], type]] = {"osqp": _load_osqp, "clarabel": _load_clarabel}

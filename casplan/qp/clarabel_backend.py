@@ -86,7 +86,7 @@ class _ConeForm:
 
     A: sp.csc_matrix
     b: np.ndarray
-    cones: list
+    cones: list[Any]
     eq: np.ndarray
     up: np.ndarray
     lo: np.ndarray
@@ -111,7 +111,7 @@ def to_cone_form(qp: QP) -> _ConeForm:
     A = qp.A.tocsr()
     A_c = sp.vstack([A[eq], A[up], -A[lo]], format="csc")
     b = np.concatenate([qp.u[eq], qp.u[up], -qp.l[lo]])
-    cones: list = []
+    cones: list[Any] = []
     if len(eq):
         cones.append(clarabel.ZeroConeT(len(eq)))
     if len(up) + len(lo):

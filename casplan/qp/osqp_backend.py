@@ -14,6 +14,7 @@ import functools
 import os
 import sys
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -52,7 +53,7 @@ _NO_PRIMAL = frozenset({"primal_infeasible", "dual_infeasible", "failed"})
 
 
 @contextlib.contextmanager
-def _quiet_stdout():
+def _quiet_stdout() -> Iterator[None]:
     """Silence C-level stdout: OSQP 1.1 prints "Polishing not needed ..." even when not verbose."""
     try:
         sys.stdout.flush()
@@ -100,7 +101,11 @@ def _normalize_settings(settings: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _pattern(qp: QP) -> tuple:
+Pattern = tuple[Any, ...]
+"""The structural key of a QP (see :func:`_pattern`)."""
+
+
+def _pattern(qp: QP) -> Pattern:
     """The structural key of a QP: shapes and the CSC index arrays of P and A (copied)."""
     return (
         qp.P.shape,
@@ -112,7 +117,7 @@ def _pattern(qp: QP) -> tuple:
     )
 
 
-def _same_pattern(a: tuple | None, b: tuple) -> bool:
+def _same_pattern(a: Pattern | None, b: Pattern) -> bool:
     """True when two :func:`_pattern` keys are identical."""
     if a is None:
         return False
@@ -148,7 +153,7 @@ class OSQPBackend:
     def __init__(self, **settings: Any) -> None:
         self.settings: dict[str, Any] = {**_DEFAULTS, **_normalize_settings(settings)}
         self._solver: osqp.OSQP | None = None
-        self._pattern: tuple | None = None
+        self._pattern: Pattern | None = None
         self._values: dict[str, np.ndarray] = {}
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -177,16 +182,16 @@ class OSQPBackend:
                 self._setup(qp, key)
             else:
                 self._update(qp)
-            self._warm_start(qp)
+            solver = self._warm_start(qp)
             with _quiet_stdout():
-                res = self._solver.solve(raise_error=False)
+                res = solver.solve(raise_error=False)
         except Exception as err:
             self.reset()
             raise QPSolverError(f"OSQP failed on a QP with n={qp.n}, m={qp.m}: {err!r}") from err
         elapsed = time.perf_counter() - start
         return self._solution(qp, res, setup, elapsed)
 
-    def _setup(self, qp: QP, key: tuple) -> None:
+    def _setup(self, qp: QP, key: Pattern) -> None:
         """Create and set up a fresh OSQP object (copies, so OSQP never aliases the caller's QP)."""
         values = _values(qp)
         solver = osqp.OSQP()
@@ -203,19 +208,24 @@ class OSQPBackend:
         """
         values = _values(qp)
         changed = {k: v for k, v in values.items() if not np.array_equal(v, self._values[k])}
-        if changed:
+        if changed and self._solver is not None:
             self._solver.update(**changed)
         self._values = values
 
-    def _warm_start(self, qp: QP) -> None:
-        """Warm-start from the last found solution when its sizes fit, else start from zero."""
+    def _warm_start(self, qp: QP) -> Any:
+        """Warm-start from the last found solution when its sizes fit, else from zero; returns
+        the (set-up) OSQP object."""
+        solver = self._solver
+        if solver is None:
+            raise QPSolverError("OSQP: solve called before setup")
         if not self.settings.get("warm_starting", True):
-            return
+            return solver
         warm = self._warm
         if warm is not None and warm[0].shape == (qp.n,) and warm[1].shape == (qp.m,):
-            self._solver.warm_start(x=warm[0], y=warm[1])
+            solver.warm_start(x=warm[0], y=warm[1])
         else:
-            self._solver.warm_start(x=np.zeros(qp.n), y=np.zeros(qp.m))
+            solver.warm_start(x=np.zeros(qp.n), y=np.zeros(qp.m))
+        return solver
 
     def _solution(self, qp: QP, res: Any, setup: bool, elapsed: float) -> QPSolution:
         """Map OSQP's result to a :class:`QPSolution` and remember it for the next warm start."""
@@ -243,5 +253,5 @@ class OSQPBackend:
                 "rho_estimate": info.rho_estimate,
             },
         )
-        self._warm = (sol.x, sol.y) if sol.found and sol.y is not None else None
+        self._warm = (sol.x, sol.y) if sol.x is not None and sol.y is not None else None
         return sol

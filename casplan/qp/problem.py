@@ -12,9 +12,11 @@ only when the pattern is unchanged), so they are kept, never eliminated.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 STATUSES = (
     "solved",
@@ -49,7 +51,7 @@ def _as_csc(name: str, mat: object) -> sp.csc_matrix:
     return out
 
 
-def _as_vector(name: str, vec: object, size: int, *, allow_inf: str = "") -> np.ndarray:
+def _as_vector(name: str, vec: ArrayLike, size: int, *, allow_inf: str = "") -> np.ndarray:
     """Return ``vec`` as a float64 vector of length ``size``.
 
     Args:
@@ -131,12 +133,12 @@ class QP:
     @property
     def n(self) -> int:
         """Number of variables."""
-        return self.P.shape[0]
+        return int(self.P.shape[0])
 
     @property
     def m(self) -> int:
         """Number of constraint rows."""
-        return self.A.shape[0]
+        return int(self.A.shape[0])
 
     def objective(self, x: np.ndarray) -> float:
         """½ xᵀPx + qᵀx, with P given by its upper triangle U: xᵀPx = 2 xᵀUx − Σᵢ Uᵢᵢ xᵢ²."""
@@ -170,10 +172,12 @@ class QPSolution:
     solve_time: float
     setup: bool
     objective: float | None
-    extras: dict = field(default_factory=dict)
+    extras: dict[str, Any] = field(default_factory=dict)
 
 
-def make_solution(qp: QP, x: object, y: object, status: str, **info: object) -> QPSolution:
+def make_solution(qp: QP, x: ArrayLike | None, y: ArrayLike | None, status: str, *,
+                  iterations: int = 0, solve_time: float = 0.0, setup: bool = True,
+                  extras: dict[str, Any] | None = None) -> QPSolution:
     """Build a :class:`QPSolution`, deciding ``found`` and ``objective`` the same way everywhere.
 
     Args:
@@ -181,7 +185,10 @@ def make_solution(qp: QP, x: object, y: object, status: str, **info: object) -> 
         x: Backend primal (any array-like) or None; dropped unless it is finite.
         y: Backend dual or None; dropped unless it is finite.
         status: One of :data:`STATUSES`.
-        **info: ``iterations``, ``solve_time``, ``setup`` and ``extras``.
+        iterations: Backend iterations.
+        solve_time: Wall time of the backend calls [s].
+        setup: Whether a full setup happened.
+        extras: Backend-specific information.
     """
     if status not in STATUSES:
         raise ValueError(f"unknown QP status {status!r}; expected one of {', '.join(STATUSES)}")
@@ -195,9 +202,9 @@ def make_solution(qp: QP, x: object, y: object, status: str, **info: object) -> 
         y=ya,
         status=status,
         found=found,
-        iterations=int(info.get("iterations", 0)),
-        solve_time=float(info.get("solve_time", 0.0)),
-        setup=bool(info.get("setup", True)),
-        objective=qp.objective(xa) if found else None,
-        extras=dict(info.get("extras", {})),
+        iterations=int(iterations),
+        solve_time=float(solve_time),
+        setup=bool(setup),
+        objective=qp.objective(xa) if xa is not None and found else None,
+        extras=dict(extras or {}),
     )

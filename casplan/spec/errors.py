@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import typing
+from collections.abc import Mapping
+from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
@@ -36,7 +38,7 @@ def _short_loc(loc: tuple[object, ...]) -> tuple[object, ...]:
     return tuple(p if isinstance(p, int) else brief(str(p), 40, quote=False) for p in loc)
 
 
-def _describe(error: dict, root: type[BaseModel]) -> tuple[str, str]:
+def _describe(error: Mapping[str, Any], root: type[BaseModel]) -> tuple[str, str]:
     """(path, sentence) for one pydantic error; the input is shown cut to 60 characters."""
     loc = tuple(error.get("loc", ()))
     kind = error.get("type", "")
@@ -68,5 +70,5 @@ def spec_error_from(err: ValidationError, root: type[BaseModel], prefix: str = "
     if len(errors) > 1:
         message += f" (and {len(errors) - 1} more error{'s' if len(errors) > 2 else ''})"
     out = SpecError(path, message)
-    out.all_errors = [_describe(e, root) for e in errors[:20]]  # type: ignore[attr-defined]
+    out.all_errors = [_describe(e, root) for e in errors[:20]]
     return out

@@ -13,6 +13,7 @@ one rule per field kind, declared by each params model in its ``expand`` class v
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel
@@ -40,6 +41,7 @@ def expand_values(
         SpecError: The list has a length the rule does not accept.
     """
     arr = np.asarray(values, dtype=float)
+    allowed: tuple[int, ...]
     if rule == "xyz":
         allowed, what = (1, 3), "(x, y, z)"
     elif rule == "dof":
@@ -60,17 +62,17 @@ def expand_values(
 
 def expand_params(
     params: BaseModel, path: str, n_dof: int, manip: str, n_steps: int = 1
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """Apply a params model's ``expand`` rules; returns the fields as a dict of expanded values.
 
     For ``steps`` the count is ``last_step − first_step + 1`` of the params (``last_step``
     defaulting to n_steps − 1, ``first_step`` to 0).
     """
     rules: dict[str, str] = getattr(type(params), "expand", {})
-    out: dict[str, object] = dict(params)
-    first = out.get("first_step") or 0
+    out: dict[str, Any] = dict(params)
+    first = int(out.get("first_step") or 0)
     last = out.get("last_step")
-    n_terms = (n_steps - 1 if last is None else last) - first + 1
+    n_terms = (n_steps - 1 if last is None else int(last)) - first + 1
     for field_name, rule in rules.items():
         value = out.get(field_name)
         if value is not None:

@@ -36,7 +36,7 @@ from yaml.resolver import Resolver
 from yaml.scanner import Scanner
 
 try:
-    from yaml.cyaml import CParser
+    from yaml.cyaml import CParser  # type: ignore[attr-defined]
 except ImportError:  # PyYAML built without libyaml
     CParser = None  # type: ignore[assignment,misc]
 
@@ -116,7 +116,7 @@ class PlainData(Composer, SafeConstructor, Resolver):
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         """Compose one node, counting expanded values, aliases and depth, recording places."""
-        event = self.peek_event()
+        event = self.peek_event()  # type: ignore[attr-defined]
         if isinstance(event, yaml.AliasEvent):
             return self._compose_alias(event, parent, index)
         part = index.value if isinstance(index, ScalarNode) else index
@@ -156,7 +156,7 @@ class PlainData(Composer, SafeConstructor, Resolver):
                 None, None, "a value that cannot be converted", node.start_mark
             ) from None
 
-    def construct_mapping(self, node: Any, deep: bool = False) -> dict:
+    def construct_mapping(self, node: Any, deep: bool = False) -> dict[Any, Any]:
         """A mapping; a repeated key is an error (merge keys ``<<`` may be overridden)."""
         if isinstance(node, MappingNode):
             if len(node.value) > self.max_keys:

@@ -230,13 +230,13 @@ class _NotJson(Exception):
     """The text is not JSON (the message says where)."""
 
 
-class _DuplicateKeys(dict):
+class _DuplicateKeys(dict[str, Any]):
     """A JSON object that repeated a key (the walk of :func:`_check_json` reports it)."""
 
     duplicate: object = None
 
 
-def _json_object(pairs: list[tuple[str, Any]]) -> dict:
+def _json_object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     """``object_pairs_hook``: a dict, marked when a key repeats (JSON lets the last one win)."""
     out = dict(pairs)
     if len(out) == len(pairs):

@@ -22,7 +22,8 @@ from casplan.qp import QP
 from casplan.sqp.model import NLProblem, RowKind
 
 
-def _csc_with_permutation(rows, cols, shape) -> tuple[sp.csc_matrix, np.ndarray]:
+def _csc_with_permutation(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]
+                          ) -> tuple[sp.csc_matrix, np.ndarray]:
     """A CSC pattern of unique (row, col) entries and the COO→CSC order of its data."""
     order = np.arange(1, len(rows) + 1, dtype=float)
     mat = sp.coo_matrix((order, (rows, cols)), shape=shape).tocsc()
@@ -95,7 +96,8 @@ class ConvexModel:
         self._pair_w = 2.0 * p.rows.weights[p.jac_rows[self._pair_a]]
         self._sq_entries = entries
 
-    def build(self, x0, values, jac, mu, box: float) -> QP:
+    def build(self, x0: np.ndarray, values: np.ndarray, jac: np.ndarray, mu: np.ndarray,
+              box: float) -> QP:
         """The QP of the model at x0 with trust box half-width ``box``.
 
         Args:
@@ -118,7 +120,7 @@ class ConvexModel:
         P = sp.csc_matrix((P_data, self.P.indices, self.P.indptr), self.P.shape)
         return QP(P, self._linear_cost(c, jac, mu), A, *self._bounds(x0, c, box))
 
-    def _linear_cost(self, c, jac, mu) -> np.ndarray:
+    def _linear_cost(self, c: np.ndarray, jac: np.ndarray, mu: np.ndarray) -> np.ndarray:
         p, rows = self.problem, self.problem.rows
         w_eff = rows.weights * np.where(
             np.isin(rows.kinds, (RowKind.EQ, RowKind.INEQ)), mu[rows.groups], 1.0
@@ -139,7 +141,8 @@ class ConvexModel:
         q[self.n + 2 * na :] = w_eff[self.hinge_rows]
         return q
 
-    def _bounds(self, x0, c, box) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(self, x0: np.ndarray, c: np.ndarray, box: float
+                ) -> tuple[np.ndarray, np.ndarray]:
         p = self.problem
         lo = np.minimum(np.maximum(x0 - box, p.lower), p.upper)
         hi = np.maximum(np.minimum(x0 + box, p.upper), p.lower)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,7 @@ class SQP:
         problem: NLProblem,
         params: SQPParams | None = None,
         qp: str = "osqp",
-        qp_options: dict | None = None,
+        qp_options: dict[str, Any] | None = None,
         qp_fallback: str | None = "clarabel",
     ) -> None:
         self.problem = problem
@@ -102,7 +103,9 @@ class _Run:
         self.n_qp = self.n_eval = self.iteration = 0
         self.x_init = x_init
         self.x = x_init
-        self.values = self.jac = None
+        self.values: np.ndarray = np.zeros(0)
+        self.jac: np.ndarray = np.zeros(0)
+        self._evaluated = False
 
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.n_eval += 1
@@ -113,6 +116,7 @@ class _Run:
         try:
             self.x = self._project()
             self.values, self.jac = self.evaluate(self.x)
+            self._evaluated = True
             status, message = self._penalty_loop()
         except _Stop as stop:
             status, message = stop.status, stop.message
@@ -178,7 +182,8 @@ class _Run:
             raise _Stop(SQPStatus.STALLED, f"stalled: merit fell {before - now:.3g} over {k} "
                                            f"steps")
 
-    def _trust_region(self, round_index: int, merit: float, box: float):
+    def _trust_region(self, round_index: int, merit: float, box: float
+                      ) -> tuple[float, float] | None:
         """Solve models until a step is accepted: (new merit, new box), or None if converged."""
         pr, model = self.params, self.sqp.model
         while box >= pr.min_trust_box_size:
@@ -186,7 +191,7 @@ class _Run:
             qp = model.build(self.x, self.values, self.jac, self.mu, box)
             sol, count = self.sqp.solve_qp(qp)
             self.n_qp += count
-            if not sol.found:
+            if not sol.found or sol.x is None:
                 raise _Stop(SQPStatus.QP_FAILED, f"QP backend {self.sqp.backend.name}: "
                                                  f"{sol.status}")
             x_new = sol.x[: self.p.n_vars]
@@ -212,9 +217,10 @@ class _Run:
     def _model_values(self, x_new: np.ndarray) -> np.ndarray:
         p = self.p
         dx = x_new - self.x
-        return self.values + np.bincount(
-            p.jac_rows, weights=self.jac * dx[p.jac_cols], minlength=p.rows.n_rows
-        )
+        change: np.ndarray = np.bincount(p.jac_rows, weights=self.jac * dx[p.jac_cols],
+                                         minlength=p.rows.n_rows)
+        out: np.ndarray = self.values + change
+        return out
 
     def _check_time(self) -> None:
         pr = self.params
@@ -223,7 +229,8 @@ class _Run:
         if self.n_qp >= pr.max_qp_solves:
             raise _Stop(SQPStatus.ITERATION_LIMIT, f"max_qp_solves = {pr.max_qp_solves} reached")
 
-    def _record(self, round_index, merit, approx, exact, box, outcome) -> None:
+    def _record(self, round_index: int, merit: float, approx: float, exact: float, box: float,
+                outcome: str) -> None:
         viol = row_violations(self.values, self.p.rows)
         self.log.append(
             IterationRecord(
@@ -246,7 +253,7 @@ class _Run:
 
     def _result(self, status: SQPStatus, message: str) -> SQPResult:
         values = self.values
-        if values is None:
+        if not self._evaluated:
             values, _ = self.p.evaluate(self.x)
         viol = row_violations(values, self.p.rows)
         max_viol = max(float(viol.max(initial=0.0)), linear_violation(self.p, self.x))

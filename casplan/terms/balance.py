@@ -29,7 +29,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from casplan.errors import RobotModelError, SpecError
 from casplan.robot import Robot
-from casplan.terms.base import BuildContext, Residual, resolve_timesteps
+from casplan.terms.base import BuildContext, Residual, TermOutput, resolve_timesteps
 from casplan.terms.registry import register
 
 TALOS_SOLE = (-0.108, 0.097, -0.062, 0.062)
@@ -136,7 +136,7 @@ def planted_polygon(
     return support_polygon(np.vstack(points), f"{ctx.path}.params.planted_links")
 
 
-def build_zmp(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+def build_zmp(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutput]:
     steps = resolve_timesteps(params.timestep, ctx, "all")
     A, c = planted_polygon(ctx, list(params.planted_links), params.sole)
     try:
@@ -148,7 +148,7 @@ def build_zmp(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
     return [Residual(ca.vertcat(*rows), np.full(len(labels), params.coeff), "ineq", labels)]
 
 
-def build_foot_height(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+def build_foot_height(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutput]:
     steps = resolve_timesteps(params.timestep, ctx, "all")
     _check_link(ctx, params.link, f"{ctx.path}.params.link")
     rect = sole_rectangle(_robot(ctx).name, params.link, params.sole, f"{ctx.path}.params")

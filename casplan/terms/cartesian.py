@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 
 from casplan.sym import pose_error, pose_matrix
-from casplan.terms.base import BuildContext, Residual, resolve_timesteps
+from casplan.terms.base import BuildContext, Residual, TermOutput, resolve_timesteps
 from casplan.terms.registry import register
 
 
@@ -22,7 +22,7 @@ def _check_quaternion(wxyz: list[float], ctx: BuildContext) -> None:
         )
 
 
-def build_pose(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+def build_pose(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutput]:
     steps = resolve_timesteps(params.timestep, ctx, "last")
     _check_quaternion(params.wxyz, ctx)
     target = pose_matrix(params.xyz, params.wxyz)
@@ -38,7 +38,7 @@ def build_pose(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
     return [Residual(ca.vertcat(*rows), np.tile(weights[keep], len(steps)), "eq", tuple(labels))]
 
 
-def build_cart_vel(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+def build_cart_vel(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutput]:
     from casplan.errors import SpecError
 
     first = ctx.check_step(params.first_step, "first_step")

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from casplan.terms.base import BuildContext, Residual
+from casplan.terms.base import BuildContext, Residual, Sense, TermOutput
 from casplan.terms.registry import register
 
 # Finite-difference stencils over consecutive waypoints: velocity, acceleration, jerk.
@@ -27,12 +27,17 @@ def _dof_labels(ctx: BuildContext, t: int) -> tuple[str, ...]:
     return tuple(f"t={t} {name}" for name in ctx.dofs)
 
 
-def _difference_residual(stencil: tuple[float, ...], params: SimpleNamespace, ctx: BuildContext):
+def _difference_residual(stencil: tuple[float, ...], params: SimpleNamespace, ctx: BuildContext
+                         ) -> list[TermOutput]:
     """Rows Σₖ sₖ x[t+k] for every window of the stencil, weighted per DOF."""
     width = len(stencil)
-    blocks, labels = [], []
+    blocks: list[ca.SX] = []
+    labels: list[str] = []
     for t in range(ctx.n_steps - width + 1):
-        blocks.append(sum(s * ctx.q(t + k) for k, s in enumerate(stencil)))
+        window = ca.SX.zeros(ctx.n_dof, 1)
+        for k, s in enumerate(stencil):
+            window += s * ctx.q(t + k)
+        blocks.append(window)
         labels.extend(_dof_labels(ctx, t))
     if not blocks:
         return []
@@ -40,7 +45,8 @@ def _difference_residual(stencil: tuple[float, ...], params: SimpleNamespace, ct
     return [Residual(ca.vertcat(*blocks), weights, "eq", tuple(labels))]
 
 
-def _keep_weighted(expr: ca.SX, weights: np.ndarray, sense, labels) -> list[Residual]:
+def _keep_weighted(expr: ca.SX, weights: np.ndarray, sense: Sense, labels: tuple[str, ...]
+                   ) -> list[TermOutput]:
     """Drop rows with zero weight (zero weight ≡ absent)."""
     keep = np.flatnonzero(weights > 0)
     if keep.size == 0:
@@ -49,7 +55,7 @@ def _keep_weighted(expr: ca.SX, weights: np.ndarray, sense, labels) -> list[Resi
     return [Residual(rows, weights[keep], sense, tuple(labels[i] for i in keep))]
 
 
-def build_joint_pos(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+def build_joint_pos(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutput]:
     t = ctx.check_step(ctx.n_steps - 1 if params.timestep is None else params.timestep, "timestep")
     expr = ctx.q(t) - ca.DM(params.vals)
     return _keep_weighted(expr, np.asarray(params.coeffs), "eq", _dof_labels(ctx, t))
@@ -68,14 +74,14 @@ def _check_within_limits(vals: np.ndarray, ctx: BuildContext) -> None:
             )
 
 
-def build_joint_target(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+def build_joint_target(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutput]:
     t = ctx.check_step(ctx.n_steps - 1 if params.timestep is None else params.timestep, "timestep")
     _check_within_limits(np.asarray(params.vals), ctx)
     expr = ctx.q(t) - ca.DM(params.vals)
     return [Residual(expr, np.ones(ctx.n_dof), "eq", _dof_labels(ctx, t))]
 
 
-def build_joint_vel_limits(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+def build_joint_vel_limits(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutput]:
     first = ctx.check_step(params.first_step, "first_step")
     last = ctx.n_steps - 1 if params.last_step is None else params.last_step
     ctx.check_step(last, "last_step")

@@ -168,14 +168,15 @@ def curvature_diagonal(fn: Callable[[np.ndarray], np.ndarray], v: np.ndarray, c0
 
 
 def check_jacobian(given: np.ndarray, numeric: np.ndarray, name: str, where: str,
-                   vars: Sequence, rtol: float = 1e-4) -> float:
+                   vars: Sequence[Sequence[object]], rtol: float = 1e-4) -> float:
     """Warn (:class:`JacobianMismatchWarning`) when |given − numeric| > rtol·(1 + |numeric|)
     anywhere; returns the largest difference."""
     diff = np.abs(given - numeric)
     worst = float(diff.max(initial=0.0))
     bad = diff > rtol * (1.0 + np.abs(numeric))
     if bad.any():
-        i, k = np.unravel_index(int(np.argmax(np.where(bad, diff, -1))), diff.shape)
+        i, k = (int(v) for v in np.unravel_index(int(np.argmax(np.where(bad, diff, -1))),
+                                                  diff.shape))
         warnings.warn(
             f"term '{name}' ({where}): the given Jacobian differs from central differences by "
             f"up to {worst:.3g} (row {i}, var {tuple(vars[k])}: given {given[i, k]:.6g}, "
@@ -259,6 +260,8 @@ class ScalarCostBlock:
         return self.fn.values(v, 1)
 
     def _g(self, v: np.ndarray) -> np.ndarray:
+        if self.grad is None:
+            raise self.fn.fail("no gradient function was given")
         return self.grad.values(v, v.size, "grad")
 
     def derivatives(self, v: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

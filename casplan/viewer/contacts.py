@@ -46,7 +46,8 @@ class ShownContact:
     @property
     def color(self) -> tuple[int, int, int]:
         """RGB 0–255 of d relative to d_safe (see the module docstring)."""
-        return tuple(int(c) for c in contact_color(self.distance, self.margin))
+        r, g, b = (int(c) for c in contact_color(self.distance, self.margin))
+        return r, g, b
 
     def describe(self) -> str:
         return (f"{self.link} – {self.other}: {self.distance * 1e3:.1f} mm "

@@ -25,6 +25,7 @@ from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT, Out, say
 if TYPE_CHECKING:
     from casplan.problem import Problem
     from casplan.result import Result
+    from casplan.sqp.result import IterationRecord
 
 MODES = ("step", "continue", "hidden")
 
@@ -131,7 +132,8 @@ class InteractiveSession:
     def __init__(self, problem, viewer, url: str, timeout: float | None, out: Out) -> None:
         self.problem, self.viewer, self.url = problem, viewer, url
         self.timeout, self.out = timeout, out
-        self.mode, self.records, self.pauses = "step", [], 0
+        self.mode, self.pauses = "step", 0
+        self.records: list[IterationRecord] = []
         self._resume = threading.Event()
         self._told = self._waiting = False
         gui = viewer.server.gui

@@ -46,7 +46,8 @@ class LinkVisual:
 def _color(mesh: trimesh.Trimesh) -> tuple[int, int, int]:
     rgb = np.asarray(getattr(mesh.visual, "main_color", (200, 200, 200)), float)[:3]
     scale = min(1.0, MAX_BRIGHTNESS / max(float(rgb.max()), 1.0))
-    return tuple(int(c * scale) for c in rgb)
+    r, g, b = (int(c * scale) for c in rgb)
+    return r, g, b
 
 
 def missing_meshes(urdf: yourdfpy.URDF, handler) -> list[str]:
@@ -98,7 +99,8 @@ def link_visuals(robot) -> dict[str, list[LinkVisual]]:
 
 
 def _group(urdf: yourdfpy.URDF) -> dict[str, list[LinkVisual]]:
-    graph, out = urdf.scene.graph, {}
+    graph = urdf.scene.graph
+    out: dict[str, list[LinkVisual]] = {}
     for geom_name, mesh in urdf.scene.geometry.items():
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             continue

@@ -115,10 +115,11 @@ class Chromium:
     """
 
     def __init__(self, width: int = 1280, height: int = 800, binary: str | None = None) -> None:
-        self.binary = binary or find_chromium()
-        if self.binary is None:
+        found = binary or find_chromium()
+        if found is None:
             raise CasplanError("no Chromium found: install it (apt-get install chromium) or "
                                "set CASPLAN_CHROMIUM to its path")
+        self.binary: str = found
         self.width, self.height = width, height
         self._profile = tempfile.mkdtemp(prefix="casplan-chromium-")
         self._proc: subprocess.Popen | None = None
@@ -168,20 +169,27 @@ class Chromium:
                 self._proc.wait()
         shutil.rmtree(self._profile, ignore_errors=True)
 
+    @property
+    def tab(self) -> _DevTools:
+        """The page's DevTools connection (open once the browser is entered)."""
+        if self.page is None:
+            raise CasplanError("Chromium is not running: use it in a with block")
+        return self.page
+
     def open(self, url: str, hide_toasts: bool = True) -> None:
         """Navigate to ``url``; with ``hide_toasts``, viser's notifications are hidden."""
-        self.page.call("Page.enable")
+        self.tab.call("Page.enable")
         if hide_toasts:
             script = (f"document.addEventListener('DOMContentLoaded', () => {{"
                       f"const s = document.createElement('style'); s.textContent = "
                       f"{json.dumps(HIDE_TOASTS)}; document.head.appendChild(s); }});")
-            self.page.call("Page.addScriptToEvaluateOnNewDocument", source=script)
-        self.page.call("Page.navigate", url=url)
-        self.page.wait_event("Page.loadEventFired")
+            self.tab.call("Page.addScriptToEvaluateOnNewDocument", source=script)
+        self.tab.call("Page.navigate", url=url)
+        self.tab.wait_event("Page.loadEventFired")
 
     def screenshot(self) -> bytes:
         """PNG bytes of the viewport now."""
-        data = self.page.call("Page.captureScreenshot", timeout=60.0, format="png")["data"]
+        data = self.tab.call("Page.captureScreenshot", timeout=60.0, format="png")["data"]
         return base64.b64decode(data)
 
     def canvas_opacity(self) -> float:
@@ -197,7 +205,7 @@ class Chromium:
                       "const c = cs.reduce((a, b) => a.width * a.height >= b.width * b.height "
                       "? a : b); if (c.clientWidth < innerWidth / 2) return 0; "
                       "return Number(getComputedStyle(c).opacity); })()")
-        result = self.page.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        result = self.tab.call("Runtime.evaluate", expression=expression, returnByValue=True)
         return float(result.get("result", {}).get("value", 0.0))
 
     def wait_for_scene(self, timeout: float = 40.0, interval: float = 0.5,

@@ -6,6 +6,7 @@ import contextlib
 import io
 import threading
 import time
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +39,7 @@ class Viewer:
     def __init__(self, problem, server=None, host: str = DEFAULT_HOST,
                  port: int = DEFAULT_PORT, out: Out = "stdout") -> None:
         self.problem = problem
+        self.server: Any
         self.server, self.url = (server, "") if server is not None else start_server(host, port,
                                                                                      out)
         self.visuals = link_visuals(problem.robot)
