@@ -28,7 +28,7 @@ from casplan.viewer.screenshot import content_fraction, decode_png, find_chromiu
 from casplan.viewer.server import free_port
 from casplan.viewer.trajectory import end_effector, targets
 
-from .conftest import JOINT_START, SPECS
+from .conftest import JOINT_START, ROOT, SPECS
 
 TABLE_SPEC = str(SPECS / "pr2_arm_to_joint_target_table.yaml")
 needs_viser = pytest.mark.skipif(importlib.util.find_spec("viser") is None,
@@ -373,17 +373,30 @@ def test_casplan_solve_view_and_interactive(tmp_path):
     assert "converged" in done.stdout
 
 
+def _readme_render_commands() -> list[list[str]]:
+    """The README's ``casplan solve … --out table.json`` and ``casplan render …`` lines."""
+    import shlex
+
+    text = (ROOT / "README.md").read_text().replace("\\\n", " ")
+    lines = [ln.split("#")[0].strip() for ln in text.splitlines()]
+    wanted = [ln for ln in lines if ln.startswith("casplan render table.json")
+              or (ln.startswith("casplan solve") and ln.endswith("--out table.json"))]
+    assert len(wanted) == 2, wanted
+    return [shlex.split(ln)[1:] for ln in wanted]
+
+
 @needs_viser
 @needs_chromium
-def test_casplan_render_writes_a_picture(result_file, tmp_path):
+def test_the_readme_render_command_writes_its_picture(tmp_path):
+    """The README's own solve and render commands, as written (their files in tmp_path)."""
     from casplan.cli import main
 
-    out = tmp_path / "traj.png"
-    code = main(["render", str(result_file), "--spec", TABLE_SPEC, "--out", str(out),
-                 "--timestep", "3", "--size", "800", "500"])
-    assert code == 0
-    image = decode_png(out.read_bytes())
-    assert image.shape == (500, 800, 3) and content_fraction(image) > 0.05
+    solve, render = _readme_render_commands()
+    swap = {"table.json": str(tmp_path / "table.json"), "traj.png": str(tmp_path / "traj.png")}
+    assert main([swap.get(a, a) for a in solve]) == 0
+    assert main([swap.get(a, a) for a in render]) == 0
+    image = decode_png((tmp_path / "traj.png").read_bytes())
+    assert image.shape == (900, 1400, 3) and content_fraction(image) > 0.05
 
 
 def test_importing_casplan_does_not_import_viser():

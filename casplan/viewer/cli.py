@@ -39,6 +39,9 @@ def add_parsers(sub, solve: argparse.ArgumentParser) -> None:
     render.add_argument("--size", type=int, nargs=2, default=(1280, 800),
                         metavar=("WIDTH", "HEIGHT"), help="picture size in pixels")
     render.add_argument("--panel", action="store_true", help="keep the control panel open")
+    render.add_argument("--wait", type=float, default=None, metavar="SECONDS",
+                        help="give up when the scene has not rendered after this long "
+                             "(default 120; software WebGL is slow on a loaded machine)")
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -56,7 +59,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from casplan.viewer.commands import render
 
     path = render(args.result, args.out, spec=args.spec, step=args.timestep,
-                  size=tuple(args.size), panel=args.panel)
+                  size=tuple(args.size), panel=args.panel, timeout=args.wait)
     print(f"picture written to {path}")
     return 0
 

@@ -128,7 +128,7 @@ def serve(viewer, out: Out = "stdout", seconds: float | None = None) -> None:
 
 def render(result, out_png: str | Path, problem=None, spec: str | None = None,
            step: int | None = None, size: tuple[int, int] = RENDER_SIZE, panel: bool = False,
-           timeout: float = 40.0) -> Path:
+           timeout: float | None = None) -> Path:
     """Write a PNG of a result through headless Chromium.
 
     Args:
@@ -139,9 +139,10 @@ def render(result, out_png: str | Path, problem=None, spec: str | None = None,
         step: The waypoint shown (default: the middle one).
         size: (width, height) [px].
         panel: Keep the control panel open in the picture.
-        timeout: Give up when the scene has not rendered after this many seconds.
+        timeout: Give up when the scene has not rendered after this many seconds (default
+            :data:`casplan.viewer.screenshot.DEFAULT_WAIT`).
     """
-    from casplan.viewer.screenshot import find_chromium, screenshot
+    from casplan.viewer.screenshot import DEFAULT_WAIT, find_chromium, screenshot
 
     if find_chromium() is None:
         raise CasplanError("casplan render needs Chromium: apt-get install chromium "
@@ -153,7 +154,8 @@ def render(result, out_png: str | Path, problem=None, spec: str | None = None,
     try:
         if not panel:
             viewer.server.gui.main_panel.minimize()
-        screenshot(viewer.url, out_png, *size, timeout=timeout)
+        screenshot(viewer.url, out_png, *size, timeout=DEFAULT_WAIT if timeout is None
+                   else timeout)
     finally:
         viewer.close()
     return Path(out_png)

@@ -2,8 +2,15 @@
 
 ``chromium --headless --screenshot`` fires on page load, before the scene arrives over the
 websocket, and gives a blank page. Instead: start Chromium with a DevTools port, navigate to the
-page, then take screenshots until two in a row agree and enough pixels differ from the
-background (the scene has rendered), up to a timeout. WebGL runs on SwiftShader
+page, wait (by a cheap script, no frame drawn) until viser's canvas has faded in — it stays
+translucent until the scene and its environment map have arrived — then take screenshots until
+two in a row agree and are not blank, up to a timeout.
+
+Why a picture takes seconds: WebGL runs on SwiftShader, a CPU rasterizer, and every
+``Page.captureScreenshot`` draws a frame — about 1 s for the PR2 with its ten faint ghosts
+(28 k triangles each, alpha-blended) at 1400 × 900 on an idle 2-core machine, 5–15 s when the
+machine is loaded. The old loop compared pairs of screenshots from the start and so drew many
+such frames from the start; waiting on the canvas's opacity first draws two or three. WebGL runs on SwiftShader
 (``--enable-unsafe-swiftshader``); the flags that silence background networking keep Chromium
 from calling out on a closed network.
 """
@@ -35,6 +42,8 @@ HIDE_TOASTS = ".mantine-Notifications-root, .mantine-Notification-root {display:
 """CSS that hides viser's toasts (the software-WebGL notice) in pictures."""
 MIN_CONTENT = 0.01
 """Fraction of pixels that must differ from the background for a non-blank picture."""
+DEFAULT_WAIT = 120.0
+"""Seconds a render waits for the scene before giving up (``casplan render --wait``)."""
 
 
 def find_chromium() -> str | None:
@@ -193,9 +202,10 @@ class Chromium:
         return base64.b64decode(data)
 
     def canvas_opacity(self) -> float:
-        """The computed opacity of the page's WebGL canvas (0 when there is none yet).
+        """The effective opacity of the page's WebGL canvas: its own times its ancestors' (0
+        when there is none yet).
 
-        viser keeps its canvas translucent until the environment map has loaded, then fades it
+        viser keeps the scene translucent until the environment map has loaded, then fades it
         in over a few frames; 1 means the scene is drawn at full strength. The scene's canvas is
         the largest one, and it fills at least half the page's width (smaller canvases, such as
         the axes gizmo, do not count).
@@ -204,23 +214,28 @@ class Chromium:
                       "if (!cs.length) return 0; "
                       "const c = cs.reduce((a, b) => a.width * a.height >= b.width * b.height "
                       "? a : b); if (c.clientWidth < innerWidth / 2) return 0; "
-                      "return Number(getComputedStyle(c).opacity); })()")
+                      "let o = 1; for (let e = c; e; e = e.parentElement) "
+                      "o *= Number(getComputedStyle(e).opacity); return o; })()")
         result = self.tab.call("Runtime.evaluate", expression=expression, returnByValue=True)
         return float(result.get("result", {}).get("value", 0.0))
 
-    def wait_for_scene(self, timeout: float = 40.0, interval: float = 0.5,
-                       min_content: float = MIN_CONTENT) -> bytes:
-        """Screenshots until the canvas is opaque, the picture is not blank and two in a row
-        agree (PNG bytes).
+    def wait_for_scene(self, timeout: float = DEFAULT_WAIT, interval: float = 0.25,
+                       min_content: float = MIN_CONTENT, settle: float = 0.5) -> bytes:
+        """The PNG of the scene once drawn: the canvas opaque (polled by a script, which draws
+        no frame), then screenshots until two in a row agree and are not blank.
 
         Raises:
             CasplanError: When the scene has not rendered within ``timeout`` [s].
         """
-        deadline, previous, fraction = time.monotonic() + timeout, None, 0.0
+        deadline, fraction = time.monotonic() + timeout, 0.0
+        while self.canvas_opacity() < 1.0:
+            if time.monotonic() >= deadline:
+                raise CasplanError(f"the scene did not appear within {timeout:.0f} s (the "
+                                   "viewer's canvas stayed translucent); try a longer --wait")
+            time.sleep(interval)
+        time.sleep(settle)
+        previous: np.ndarray | None = None
         while time.monotonic() < deadline:
-            if self.canvas_opacity() < 1.0:
-                time.sleep(interval / 2)
-                continue
             png = self.screenshot()
             image = decode_png(png)
             fraction = content_fraction(image)
@@ -228,14 +243,15 @@ class Chromium:
                     and previous.shape == image.shape
                     and np.abs(previous.astype(int) - image).mean() < 0.2):
                 return png
-            previous = image
+            previous = image if fraction >= min_content else None
             time.sleep(interval)
         raise CasplanError(f"the scene did not render within {timeout:.0f} s "
-                           f"({fraction:.1%} of the pixels differ from the background)")
+                           f"({fraction:.1%} of the pixels differ from the background); try a "
+                           "longer --wait")
 
 
 def screenshot(url: str, out: str | Path | None = None, width: int = 1280, height: int = 800,
-               timeout: float = 40.0) -> bytes:
+               timeout: float = DEFAULT_WAIT) -> bytes:
     """A PNG of the page at ``url`` once its scene has rendered; written to ``out`` if given."""
     with Chromium(width, height) as browser:
         browser.open(url)
