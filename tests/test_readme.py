@@ -25,7 +25,7 @@ def test_the_readme_python_blocks_run(monkeypatch, tmp_path):
     namespace: dict = {}
     for block in PYTHON_BLOCKS:
         code = block.replace('"result.json"', repr(str(tmp_path / "result.json")))
-        exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102
+        exec(compile(code, "README.md", "exec"), namespace)
     assert namespace["result"].success, namespace["result"].summary()
 
 
