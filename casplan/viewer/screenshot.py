@@ -10,9 +10,9 @@ Why a picture takes seconds: WebGL runs on SwiftShader, a CPU rasterizer, and ev
 ``Page.captureScreenshot`` draws a frame — about 1 s for the PR2 with its ten faint ghosts
 (28 k triangles each, alpha-blended) at 1400 × 900 on an idle 2-core machine, 5–15 s when the
 machine is loaded. The old loop compared pairs of screenshots from the start and so drew many
-such frames from the start; waiting on the canvas's opacity first draws two or three. WebGL
-runs on SwiftShader (``--enable-unsafe-swiftshader``); the flags that silence background networking keep Chromium
-from calling out on a closed network.
+such frames; waiting on the canvas's opacity first draws two or three. WebGL runs on
+SwiftShader (``--enable-unsafe-swiftshader``); the flags that silence background networking
+keep Chromium from calling out on a closed network.
 """
 
 from __future__ import annotations
