@@ -61,6 +61,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     from casplan.solving import solve
     from casplan.viewer.cli import after_solve, solve_callback
 
+    if args.out:
+        _check_out_path(args.out)
     if args.qp is not None and args.solver == "ipopt":
         print("warning: --qp is ignored with --solver ipopt (the QP backend is the SQP's)",
               file=sys.stderr)
@@ -78,12 +80,25 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0 if result.success else EXIT_FAILED
 
 
+def _check_out_path(out: str) -> None:
+    """``--out`` names a file that can be written, before anything is solved."""
+    from pathlib import Path
+
+    path = Path(out)
+    if path.is_dir():
+        raise CasplanError(f"--out {out}: is a folder; give a file name (e.g. {path / 'r.json'})")
+    if not path.parent.is_dir():
+        raise CasplanError(f"--out {out}: the folder {path.parent} does not exist")
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
     from casplan.compiler import compile as compile_problem
+    from casplan.solving import validate
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         problem = compile_problem(args.spec)
+        validate(problem)
     _print_warnings(caught)
     if args.traj:
         return _check_trajectory(problem, args.traj)

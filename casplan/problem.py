@@ -112,7 +112,7 @@ class Problem:
         object.__setattr__(self, "stack", stack)
         is_constraint = np.array([t.role == "constraint" for t in self.terms], dtype=bool)
         rows = RowInfo(stack.kinds, stack.weights, stack.groups,
-                       tuple(t.name for t in self.terms), is_constraint)
+                       tuple(t.name for t in self.terms), is_constraint, stack.labels)
         object.__setattr__(self, "rows", rows)
 
     @property
@@ -215,7 +215,7 @@ class ProblemView:
                 raise CasplanError(f"weight factors: expected {len(problem.terms)} values ≥ 0 "
                                    "(one per term)")
             rows = RowInfo(rows.kinds, rows.weights * factors[rows.groups], rows.groups,
-                           rows.group_names, rows.group_is_constraint)
+                           rows.group_names, rows.group_is_constraint, rows.labels)
         self.weight_factors = weight_factors
         self.rows = rows
         self.n_vars = problem.n_vars

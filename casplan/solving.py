@@ -225,6 +225,28 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
     return result
 
 
+def validate(problem: Problem) -> None:
+    """What a solve would refuse, found without solving (``casplan check``): the waypoint
+    starts' lengths, every QP backend's options (``solver.qp_options``) and, when the spec uses
+    Ipopt or sets its options, the Ipopt options (the NLP is built to ask Ipopt).
+
+    Raises:
+        SpecError: The first problem, with its spec path.
+    """
+    from casplan.qp import make_backend
+
+    starts(problem, None, problem.spec.raw.init_info.waypoints)
+    for name, options in problem.spec.raw.solver.qp_options.items():
+        try:
+            make_backend(name, **options)
+        except (ValueError, TypeError) as err:
+            raise SpecError(f"solver.qp_options.{name}", str(err)) from err
+    if problem.spec.raw.solver.type == "ipopt" or problem.spec.raw.solver.ipopt:
+        from casplan.nlp import IpoptSolver
+
+        IpoptSolver(problem, dict(problem.spec.raw.solver.ipopt))
+
+
 def _runner(problem: Problem, solver: str, qp: str | None, params: SQPParams | None,
             callback: Callback | None) -> Runner:
     if solver == "ipopt":

@@ -26,6 +26,9 @@ class Status(str, Enum):
     """An iteration callback asked to stop."""
     STALLED = "stalled"
     """Merit or violation stopped falling (stall detection)."""
+    EVALUATION_FAILED = "evaluation_failed"
+    """A term's value or Jacobian was not finite (NaN, inf); the last finite point is returned
+    and the message names the term and its row."""
     INFEASIBLE = "infeasible"
     """Ipopt found the problem locally infeasible, or its point violates a constraint."""
     SOLVER_FAILED = "solver_failed"

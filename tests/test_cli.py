@@ -5,8 +5,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
+import yaml
 
 from casplan.cli import main
 
@@ -94,3 +97,52 @@ def test_check_traj_rejects_another_robots_result(tmp_path, capsys):
     capsys.readouterr()
     assert main(["check", JOINT_SPEC, "--traj", str(out)]) == 1
     assert "the result is for panda" in capsys.readouterr().err
+
+
+def test_out_into_a_missing_folder_or_onto_a_folder_fails_before_solving(tmp_path, capsys):
+    t0 = time.perf_counter()
+    assert main(["solve", JOINT_SPEC, "--out", str(tmp_path / "no" / "r.json")]) == 1
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["solve", JOINT_SPEC, "--out", str(tmp_path)]) == 1
+    assert "is a folder" in capsys.readouterr().err
+    assert time.perf_counter() - t0 < 5.0  # no solve ran
+
+
+@pytest.mark.parametrize(("solver", "message"), [
+    ({"qp_options": {"osqp": {"max_iters": 3}}}, "solver.qp_options.osqp"),
+    ({"type": "ipopt", "ipopt": {"tolerance": 1e-6}}, "solver.ipopt.tolerance"),
+])
+def test_check_catches_what_solve_catches(tmp_path, capsys, solver, message):
+    spec = yaml.safe_load(Path(JOINT_SPEC).read_text())
+    spec["solver"] = solver
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    assert main(["check", str(path)]) == 1
+    assert message in capsys.readouterr().err
+
+
+def test_check_catches_waypoint_lengths(tmp_path, capsys):
+    spec = yaml.safe_load(Path(JOINT_SPEC).read_text())
+    spec["init_info"]["waypoints"] = [[0.0, 0.0]]
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    assert main(["check", str(path)]) == 1
+    assert "init_info.waypoints[0]: expected 7 values" in capsys.readouterr().err
+
+
+def test_solve_exits_by_success_not_by_status(tmp_path, capsys):
+    """A scene with an obstacle in the way and no collision term: the solve converges, the
+    dense check finds the collision, so it is no success — exit 3 — and result.json says so."""
+    from .test_collision import _midway_box
+
+    spec = yaml.safe_load(Path(JOINT_SPEC).read_text())
+    spec["scene"] = {"obstacles": [_midway_box()]}
+    spec["robot"]["joint_values"] = {"torso_lift_joint": 0.3}
+    path, out = tmp_path / "s.yaml", tmp_path / "r.json"
+    path.write_text(yaml.safe_dump(spec))
+    assert main(["solve", str(path), "--out", str(out)]) == 3
+    printed = capsys.readouterr()
+    assert "status      converged" in printed.out and "success     False" in printed.out
+    assert "no collision term" in printed.out + printed.err
+    saved = json.loads(out.read_text())
+    assert saved["status"] == "converged" and saved["success"] is False

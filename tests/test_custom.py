@@ -284,3 +284,20 @@ def test_a_built_problem_is_frozen(arm):
         problem.n_steps = 3  # type: ignore[misc]
     with pytest.raises(ValueError):
         problem.x_init[0, 0] = 1.0
+
+
+def test_a_symbolic_term_that_turns_nan_mid_solve_is_named(arm):
+    """√(v − 0.5) is finite at the start (v = 1 at t = 2) but not where a linear cost pulls v
+    (down, past 0.5): the solve stops, names the term and its timestep, and returns the last
+    finite trajectory."""
+    request = small_request()
+    request["init_info"] = {"type": "given_traj", "data": [[0.0] * 7] + [[1.0] + [0.0] * 6] * 3}
+    request["basic_info"]["start_fixed"] = False
+    builder = casplan.builder(request, arm)
+    builder.add_err_cost(lambda v: ca.sqrt(v - 0.5), [(2, 0)], name="wall", symbolic=True)
+    builder.add_cost(lambda v: 10 * v[0], [(2, 0)], name="pull", symbolic=True)
+    result = casplan.solve(builder.build())
+    assert result.status == "evaluation_failed"
+    assert "term 'wall' (t=2" in result.message and "not finite" in result.message
+    assert np.all(np.isfinite(result.trajectory))
+    assert result.trajectory[2, 0] > 0.5  # the last point where √ was defined

@@ -46,6 +46,7 @@ class RowInfo:
         groups: (m,) index into ``group_names`` of each row's term.
         group_names: Name of every group (term), as the user wrote it.
         group_is_constraint: (n_groups,) whether a group is a constraint (has a penalty μ).
+        labels: One label per row (``t=3 x``), for messages; may be empty.
     """
 
     kinds: np.ndarray
@@ -53,6 +54,13 @@ class RowInfo:
     groups: np.ndarray
     group_names: tuple[str, ...]
     group_is_constraint: np.ndarray
+    labels: tuple[str, ...] = ()
+
+    def describe_row(self, row: int) -> str:
+        """``term 'name' (label)`` of a row, for messages."""
+        name = self.group_names[int(self.groups[row])]
+        label = f" ({self.labels[row]})" if row < len(self.labels) else ""
+        return f"term '{name}'{label}"
 
     @property
     def n_rows(self) -> int:

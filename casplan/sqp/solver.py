@@ -108,8 +108,22 @@ class _Run:
         self._evaluated = False
 
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals and Jacobian at x; a non-finite one stops the solve, naming its row (the
+        last accepted point is what the result returns)."""
         self.n_eval += 1
-        return self.p.evaluate(x)
+        values, jac = self.p.evaluate(x)
+        if not (np.all(np.isfinite(values)) and np.all(np.isfinite(jac))):
+            bad = ~np.isfinite(values)
+            if bad.any():
+                row, what = int(np.flatnonzero(bad)[0]), f"value {values[bad][0]}"
+            else:
+                entry = int(np.flatnonzero(~np.isfinite(jac))[0])
+                row, what = int(self.p.jac_rows[entry]), f"Jacobian {jac[entry]}"
+            where = "the initial point" if self.n_eval == 1 else "a trial point"
+            raise _Stop(SQPStatus.EVALUATION_FAILED,
+                        f"{self.p.rows.describe_row(row)} is not finite at {where} ({what}); "
+                        "the last finite point is returned")
+        return values, jac
 
     def execute(self) -> SQPResult:
         status, message = SQPStatus.PENALTY_ITERATION_LIMIT, ""
