@@ -25,7 +25,6 @@ from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from casplan.errors import RobotModelError, SpecError
 from casplan.robot import Robot
@@ -91,6 +90,8 @@ def support_polygon(points: np.ndarray, path: str) -> tuple[np.ndarray, np.ndarr
         raise SpecError(
             path, f"support polygon has {distinct.shape[0]} distinct points; needs at least 3"
         )
+    from scipy.spatial import ConvexHull, QhullError  # scipy.spatial costs ~0.3 s to import
+
     try:
         hull = ConvexHull(distinct)
     except QhullError as err:
