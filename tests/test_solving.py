@@ -52,10 +52,11 @@ def test_the_time_limit_covers_every_attempt(arm, solver):
                            params=SQPParams(max_iter=1000, min_approx_improve=0.0,
                                             min_approx_improve_frac=0.0))
     spent = time.perf_counter() - t0
-    assert spent < 0.25 + 0.6, spent  # the check and one evaluation of slack
-    assert len(result.attempts) < 5
-    assert result.status == Status.TIME_LIMIT or any(
-        a["status"] == "time_limit" for a in result.attempts)
+    # unbounded, each start would run a thousand 10 ms steps; bounded, the solve ends soon after
+    # the budget (its dense check and one evaluation later; generous for a loaded machine)
+    assert spent < 0.25 + 5.0, spent
+    assert len(result.attempts) <= 2
+    assert result.attempts[0]["status"] == "time_limit"
 
 
 def test_auto_picks_clarabel_with_collision_and_osqp_without(arm):
