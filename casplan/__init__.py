@@ -43,11 +43,17 @@ _EXPORTS = {
     "SQPParams": "casplan.sqp",
     "SQPStatus": "casplan.sqp",
     "Status": "casplan.status",
+    "IKFailed": "casplan.ik_search",
+    "IKResult": "casplan.ik_search",
 }
 """Public name → the module that defines it."""
+_MODULES = {"ik": "casplan.ik"}
+"""Public modules reached as attributes; ``casplan.ik`` is callable (``casplan.ik(robot, …)``)."""
 
 __all__ = [
     "CasplanError",
+    "IKFailed",
+    "IKResult",
     "NoCollisionTermWarning",
     "Problem",
     "ProblemBuilder",
@@ -64,14 +70,17 @@ __all__ = [
     "Status",
     "builder",
     "compile",
+    "ik",
     "load_spec",
     "solve",
 ]
 
 if TYPE_CHECKING:
+    from casplan import ik
     from casplan.building import ProblemBuilder
     from casplan.compiler import builder, compile
     from casplan.errors import CasplanError, RobotModelError, SolverNotFound, SpecError
+    from casplan.ik_search import IKFailed, IKResult
     from casplan.problem import (
         NoCollisionTermWarning,
         Problem,
@@ -87,6 +96,8 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str) -> Any:
+    if name in _MODULES:
+        return importlib.import_module(_MODULES[name])
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'casplan' has no attribute '{name}'")
@@ -96,4 +107,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+    return sorted([*globals(), *_EXPORTS, *_MODULES])

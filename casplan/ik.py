@@ -1,19 +1,29 @@
-"""Numerical inverse kinematics as a one-timestep casplan problem.
+"""Inverse kinematics: ``casplan.ik(...)`` (:func:`casplan.ik_search.ik`), the ``ik`` init, and
+IK as a one-timestep casplan problem (:func:`solve_ik`).
 
-IK is trajectory optimization with n_steps = 1 and a free start: a ``pose`` constraint on the link
-and a small ``joint_pos`` cost toward the seed, solved by the same SQP. Random restarts within the
-joint limits (continuous joints clipped to [−π, π]) follow the seed when a solve fails.
+``casplan.ik(robot, target_pose, link, group, scene=..., restarts=N, seed=...)`` is the public
+IK: random restarts with the tutorial's base trick, a Levenberg–Marquardt solve per start,
+collision-free answers (:mod:`casplan.ik_search`). This module is callable so that the name
+``casplan.ik`` is both the function and the module (``from casplan.ik import IKFailed`` works).
+
+:func:`solve_ik` is trajectory optimization with n_steps = 1 and a free start: a ``pose``
+constraint on the link and a small ``joint_pos`` cost toward the seed, solved by the same SQP.
+Random restarts within the joint limits (continuous joints clipped to [−π, π]) follow the seed
+when a solve fails.
 """
 
 from __future__ import annotations
 
+import sys
+import types
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from casplan.building import ProblemBuilder
-from casplan.errors import CasplanError, SpecError
+from casplan.errors import RobotModelError, SpecError
+from casplan.ik_search import IKFailed, IKResult, ik
 from casplan.solving import solve
 from casplan.status import Status
 
@@ -23,10 +33,7 @@ if TYPE_CHECKING:
     from casplan.spec.models import InitInfo
 
 IK_FIELDS = ("link", "xyz", "wxyz", "pos_coeffs", "rot_coeffs")
-
-
-class IKFailed(CasplanError):
-    """No restart reached the target pose within tolerance."""
+__all__ = ["IKFailed", "IKResult", "ik", "ik_spec", "init_endpoint", "solve_ik"]
 
 
 def ik_spec(
@@ -134,9 +141,37 @@ def solve_ik(
 
 
 def init_endpoint(init: InitInfo, builder: ProblemBuilder) -> np.ndarray:
-    """The endpoint of a spec's ``ik`` init: the IK of its pose, seeded at the start, clear of
-    the builder's scene (see :func:`solve_ik`)."""
+    """The endpoint of a spec's ``ik`` init, seeded at the start, clear of the builder's scene.
+
+    With base DOFs in the problem (``rightarm+torso+base``) it is :func:`casplan.ik_search.ik`
+    (random restarts with the tutorial's base trick, the spec's collision options, continuous
+    joints and the base yaw unwrapped toward the start); without, the one-timestep SQP
+    :func:`solve_ik` (its joint_pos pull keeps the arm's answer near the start).
+
+    Raises:
+        SpecError: ``init_info.link`` unknown. IKFailed: no start reached the pose (the message
+            names the closest miss).
+    """
     assert init.link is not None and init.xyz is not None and init.wxyz is not None
-    return solve_ik(builder.robot, builder.spec.raw.basic_info.manip, init.link, init.xyz,
-                    init.wxyz, pos_coeffs=init.pos_coeffs, rot_coeffs=init.rot_coeffs,
-                    seed=builder.start, path="init_info", scene=builder.scene)
+    if not set(builder.robot.base.dofs) & set(builder.dofs):
+        return solve_ik(builder.robot, builder.spec.raw.basic_info.manip, init.link, init.xyz,
+                        init.wxyz, pos_coeffs=init.pos_coeffs, rot_coeffs=init.rot_coeffs,
+                        seed=builder.start, path="init_info", scene=builder.scene)
+    try:
+        return ik(builder.robot, (init.xyz, init.wxyz), init.link, list(builder.dofs),
+                  scene=builder.scene, q_seed=builder.start, pos_coeffs=init.pos_coeffs,
+                  rot_coeffs=init.rot_coeffs, collision_options=builder.collision.options).q
+    except RobotModelError as err:
+        raise SpecError("init_info.link", f"IK endpoint: {err}") from err
+    except IKFailed as err:
+        raise IKFailed(f"init_info: {err}", err.closest, err.attempts) from None
+
+
+class _CallableModule(types.ModuleType):
+    """The module type of :mod:`casplan.ik`: calling it calls :func:`casplan.ik_search.ik`."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> IKResult:
+        return ik(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

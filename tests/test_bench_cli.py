@@ -15,11 +15,13 @@ from casplan.bench import BENCHMARKS
 from casplan.bench.journal import run_digest, start
 from casplan.cli import main as cli_main
 from casplan.errors import CasplanError, SpecError
+from casplan.ik_search import IKFailed
 
 from .conftest import SPECS
 from .test_bench_faults import FIXED, PANDA, QUICK, mbm_set, problems_of
 
-CONSTRUCTED = {SpecError: ("costs[1].params.coeffs", "expected 7 values, got 3")}
+CONSTRUCTED = {SpecError: ("costs[1].params.coeffs", "expected 7 values, got 3"),
+               IKFailed: ("no IK solution for r_gripper_tool_frame", None, ())}
 """Arguments for the CasplanError subclasses whose __init__ is their own."""
 
 
