@@ -206,7 +206,7 @@ class IKSolver:
         return attempt, out
 
     def solve(self, target_pose: Any, restarts: int = 50, seed: int = 0,
-              q_seed: Sequence[float] | None = None, time_limit: float | None = None
+              q_seed: Sequence[float] | np.ndarray | None = None, time_limit: float | None = None
               ) -> IKResult:
         """The first start (seed, then random restarts) that reaches ``target_pose``.
 
@@ -289,7 +289,7 @@ def solver_for(robot: Robot, link: str, group: str | Sequence[str], scene: Scene
 
 def ik(robot: Robot, target_pose: Any, link: str, group: str | Sequence[str], *,
        scene: Scene | None = None, restarts: int = 50, seed: int = 0,
-       q_seed: Sequence[float] | None = None, options: IKOptions | None = None,
+       q_seed: Sequence[float] | np.ndarray | None = None, options: IKOptions | None = None,
        pos_coeffs: Sequence[float] | None = None, rot_coeffs: Sequence[float] | None = None,
        time_limit: float | None = None,
        collision_options: CollisionOptions | None = None) -> IKResult:

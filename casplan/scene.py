@@ -58,12 +58,14 @@ class Obstacle:
 
     Attributes:
         name: Unique name in its scene.
-        type: ``box``, ``sphere``, ``cylinder``, ``capsule`` or ``mesh``.
+        type: ``box``, ``sphere``, ``cylinder``, ``capsule``, ``mesh`` or ``point_cloud``.
         size: Box: full edge lengths (3,) [m].
         radius: Sphere, cylinder, capsule: radius [m].
         length: Cylinder, capsule: full length along the local z axis [m].
         file: Mesh: the mesh file.
         decomposition: Mesh: ``hull`` (one convex hull) or ``pieces`` (V-HACD convex pieces).
+        cloud: Point cloud: a :class:`casplan.cloud.PointCloud` (depth image or N×3 points and
+            the representation: boxes, mesh or convex pieces).
         T_world: World pose (4, 4).
         source: Where it was defined (a spec path such as ``scene.obstacles[2]``), for messages.
     """
@@ -75,6 +77,7 @@ class Obstacle:
     length: float | None = None
     file: Path | None = None
     decomposition: str = "hull"
+    cloud: Any = None
     T_world: np.ndarray = field(default_factory=lambda: np.eye(4))
     source: str = ""
 
@@ -122,6 +125,8 @@ class Obstacle:
             file = Path(os.path.expanduser(model.file))
             file = file if file.is_absolute() else Path(base_dir) / file
             _check_mesh_file(file, model.decomposition, path)
+        cloud = None if model.cloud is None else _point_cloud(model.cloud, base_dir,
+                                                               f"{path}.cloud")
         return cls(
             model.name,
             model.type,
@@ -130,9 +135,44 @@ class Obstacle:
             length=model.length,
             file=file,
             decomposition=model.decomposition,
+            cloud=cloud,
             T_world=T,
             source=path,
         )
+
+
+def _array_file(value: str, base_dir: Path, where: str) -> np.ndarray:
+    """A ``.npy`` array file of a point-cloud obstacle (relative to ``base_dir``)."""
+    file = Path(os.path.expanduser(value))
+    file = file if file.is_absolute() else Path(base_dir) / file
+    if not file.is_file():
+        raise SpecError(where, f"array file not found: {file}")
+    try:
+        return np.load(file, allow_pickle=False)
+    except (OSError, ValueError) as err:
+        raise SpecError(where, f"cannot read {file} as a .npy array ({type(err).__name__})"
+                        ) from None
+
+
+def _point_cloud(model: models.CloudSpec, base_dir: Path, where: str) -> Any:
+    """The :class:`casplan.cloud.PointCloud` of a spec's ``cloud`` section."""
+    from casplan.cloud import PointCloud
+    from casplan.cloud.camera import Intrinsics
+
+    pose: Any = model.camera_pose
+    if isinstance(pose, models.Pose):
+        try:
+            pose = pose_matrix(pose.xyz, pose.wxyz)
+        except ValueError as err:
+            raise SpecError(f"{where}.camera_pose.wxyz", str(err)) from None
+    intrinsics = None if model.intrinsics is None else Intrinsics(**dict(model.intrinsics))
+    depth = None if model.depth is None else _array_file(model.depth, base_dir,
+                                                         f"{where}.depth")
+    points = None if model.points is None else _array_file(model.points, base_dir,
+                                                           f"{where}.points")
+    settings = model.model_dump(exclude={"depth", "points", "intrinsics", "camera_pose"})
+    return PointCloud(depth=depth, intrinsics=intrinsics, camera_pose=pose, points=points,
+                      source=where, **settings)
 
 
 def _check_mesh_file(file: Path, decomposition: str, path: str) -> None:

@@ -8,6 +8,8 @@
 robot:
   model: pr2
   joint_values:      # the left arm folded at the side (the tutorial's right-arm start, mirrored)
+    head_pan_joint: 0.15       # the head camera looks at the counter (casplan bench geometry)
+    head_tilt_joint: 0.55
     l_shoulder_pan_joint: 1.832
     l_shoulder_lift_joint: -0.332
     l_upper_arm_roll_joint: 1.011
@@ -16,16 +18,16 @@ robot:
     l_wrist_flex_joint: -1.9
     l_wrist_roll_joint: -3.074
   # the right arm folded at the side, torso down, base across the kitchen facing the counter
-  start: [-1.832, -0.332, -1.011, -1.437, -1.1, -1.9, 3.074, 0.0, 2.9, 1.7, 3.1416]
+  start: [-1.832, -0.332, -1.011, -1.437, -1.1, -1.9, 3.074, 0.2, 3.5, 1.6, 3.1416]
 scene: {file: kitchen}
 basic_info:
-  n_steps: 16
+  n_steps: 24
   manip: rightarm+torso+base
 costs:
   - type: joint_vel
     params: {coeffs: [1]}
   - type: collision
-    params: {coeffs: [20], dist_pen: [0.03]}
+    params: {coeffs: [20], dist_pen: [0.05]}
 constraints:
   - type: pose
     name: reach

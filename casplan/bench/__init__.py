@@ -21,6 +21,7 @@ BENCHMARKS = {
     "pr2": "TrajOpt's PR2 scenes in parallel, problems made by casplan's IK",
     "solvers": "SQP-OSQP, SQP-Clarabel and Ipopt on every spec in specs/",
     "ik": "casplan.ik on random reachable targets: table (arm) and kitchen counter (base)",
+    "geometry": "a depth image as boxes, mesh or convex pieces: build, query, drive-and-reach",
 }
 """Benchmark name → one line on what it measures."""
 

@@ -127,7 +127,10 @@ def run_setup(setup: Setup, robot: Robot, targets: int, seed: int
     under_test = solver_for(robot, link, setup.group, scene, IKOptions())
     reference = IKSolver(robot, link, setup.group, scene, REFERENCE)
     rng = np.random.default_rng(seed)
-    times, cpu, restarts, solved, drawn = [], [], [], 0, 0
+    times: list[float] = []
+    cpu: list[float] = []
+    restarts: list[int] = []
+    solved = drawn = 0
     while len(times) < targets:
         T = draw_target(setup, rng)
         drawn += 1

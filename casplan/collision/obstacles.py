@@ -130,11 +130,15 @@ class ObstacleSet:
         if event == "add":
             for entry in self._add(obstacle):
                 self.manager.registerObject(entry.obj)
-        elif event == "remove":
-            for entry in [e for e in self.entries if e.obstacle is obstacle]:
-                self.manager.unregisterObject(entry.obj)
-                self.entries.remove(entry)
-                del self._owner[id(entry.geom)]
+        elif event == "remove":  # one pass: a point cloud may have thousands of pieces
+            kept = []
+            for entry in self.entries:
+                if entry.obstacle is obstacle:
+                    self.manager.unregisterObject(entry.obj)
+                    del self._owner[id(entry.geom)]
+                else:
+                    kept.append(entry)
+            self.entries = kept
         else:
             for row in self._rows.get(id(obstacle), []):
                 self.entries[row].obj.setTransform(fcl_transform(obstacle.T_world))

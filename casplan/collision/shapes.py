@@ -328,12 +328,20 @@ def mesh_shapes(
     return [convex_shape(V, F) for V, F in convex_sets(path, scale, mode, vhacd)]
 
 
+def _cloud_shapes(obstacle: Any) -> list[Shape]:
+    """The convex pieces of a ``point_cloud`` obstacle (:mod:`casplan.cloud`)."""
+    from casplan.cloud import cloud_shapes
+
+    return cloud_shapes(obstacle)
+
+
 OBSTACLE_SHAPES: dict[str, Callable[[Any], list[Shape]]] = {
     "box": lambda o: [box_shape(o.size)],
     "sphere": lambda o: [sphere_shape(o.radius)],
     "cylinder": lambda o: [cylinder_shape(o.radius, o.length)],
     "capsule": lambda o: [capsule_shape(o.radius, o.length)],
     "mesh": lambda o: mesh_shapes(o.file, None, o.decomposition),
+    "point_cloud": lambda o: _cloud_shapes(o),
 }
 """Obstacle type (:data:`casplan.spec.models.OBSTACLE_FIELDS`) → its convex shapes."""
 

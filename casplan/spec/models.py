@@ -23,10 +23,12 @@ from casplan.spec.numbers import (
     XYZ,
     Coeff,
     Count,
+    Distance,
     Joint,
     Length,
     Name,
     PathText,
+    Position,
     Quaternion,
     Values,
 )
@@ -131,13 +133,59 @@ class Pose(StrictModel):
     wxyz: Quaternion = Field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
 
 
-ObstacleType = Literal["box", "sphere", "cylinder", "capsule", "mesh"]
+class CameraIntrinsics(StrictModel):
+    """Pinhole intrinsics of a depth camera [pixels]; width and height must be the image's."""
+
+    width: Count
+    height: Count
+    fx: Length
+    fy: Length
+    cx: Position
+    cy: Position
+
+
+class CloudSpec(StrictModel):
+    """A ``point_cloud`` obstacle's data and representation (:class:`casplan.cloud.PointCloud`):
+    an organized depth image with intrinsics and camera pose, or an N×3 cloud."""
+
+    depth: PathText | None = None
+    """``.npy`` file of an (H, W) depth image [m] (NaN, 0 or inf: no return), relative to the
+    spec."""
+    points: PathText | None = None
+    """``.npy`` file of an N×3 cloud in the obstacle's frame [m], instead of ``depth``."""
+    intrinsics: CameraIntrinsics | None = None
+    camera_pose: Pose | Values[Values[Position]] | None = None
+    """The optical frame's pose (z forward, x right, y down) in the obstacle's frame: a pose
+    ``{xyz, wxyz}`` or a 4×4 matrix (rows), whose 3×3 block must be a rotation."""
+    representation: Literal["boxes", "mesh", "convex"] = "boxes"
+    voxel_size: Distance = 0.05
+    """``boxes``: voxel edge [m] (> 0)."""
+    floor_height: Position = 0.05
+    """Points below this height (obstacle frame) are the floor and dropped [m]."""
+    max_edge: Distance = 0.1
+    """``mesh``, ``convex``: no triangle with a longer edge (depth discontinuities) [m]."""
+    max_faces: Count = 600
+    """``mesh``, ``convex``: the mesh is decimated to at most this many triangles."""
+    min_points: Count = 2
+    """``boxes``: a voxel with fewer points is sensor noise and left empty."""
+    thickness: Distance = 0.05
+    """``mesh``, ``convex``: depth of the solid assumed behind a seen surface [m]."""
+    padding: Distance = 0.02
+    """Every representation grows by this toward the free space (sensor noise) [m]."""
+    concavity: Distance = 4.0
+    """``convex``: V-HACD's allowed volume error [percent]; lower gives more, tighter pieces."""
+    max_pieces: Count = 64
+    """``convex``: most convex pieces."""
+
+
+ObstacleType = Literal["box", "sphere", "cylinder", "capsule", "mesh", "point_cloud"]
 OBSTACLE_FIELDS: dict[str, tuple[str, ...]] = {
     "box": ("size",),
     "sphere": ("radius",),
     "cylinder": ("radius", "length"),
     "capsule": ("radius", "length"),
     "mesh": ("file",),
+    "point_cloud": ("cloud",),
 }
 """The one table of obstacle types and the fields each needs. Spec obstacles and scene files are
 validated here (:class:`Obstacle`), Python obstacles too (:class:`casplan.scene.Obstacle`); the
@@ -147,7 +195,8 @@ function and a mesh function."""
 
 
 class Obstacle(StrictModel):
-    """A scene obstacle (``casplan-scene-v1``): box, sphere, cylinder, capsule or mesh."""
+    """A scene obstacle (``casplan-scene-v1``): box, sphere, cylinder, capsule, mesh or
+    point_cloud."""
 
     name: Name
     type: ObstacleType
@@ -161,6 +210,8 @@ class Obstacle(StrictModel):
     """Mesh: path of the mesh file."""
     decomposition: Literal["hull", "pieces"] = "hull"
     """Mesh: one convex hull, or convex pieces (V-HACD; needs a watertight mesh)."""
+    cloud: CloudSpec | None = None
+    """Point cloud: the depth image (or N×3 cloud) and its representation."""
     pose: Pose = Field(default_factory=Pose)
 
     @model_validator(mode="after")

@@ -22,6 +22,8 @@ from casplan.errors import CasplanError
 
 GHOST_COLOR, GHOST_OPACITY = (90, 140, 230), 0.15
 OBSTACLE_COLOR = (170, 120, 80)
+CLOUD_COLOR = (70, 150, 210)
+"""Obstacles made from sensor data (``point_cloud``) are drawn in this colour."""
 PATH_COLOR = (230, 120, 20)
 TARGET_AXES = 0.12
 """Length of a target frame's axes [m]."""
@@ -122,12 +124,24 @@ def _mesh_file(obstacle) -> trimesh.Trimesh | None:
     return mesh if isinstance(mesh, trimesh.Trimesh) else None
 
 
+def _cloud_mesh(obstacle) -> trimesh.Trimesh:
+    """The convex pieces of a point-cloud obstacle as one mesh."""
+    from casplan.collision.shapes import obstacle_shapes
+
+    parts = [trimesh.Trimesh(s.vertices, s.faces, process=False)
+             for s in obstacle_shapes(obstacle)]
+    mesh = trimesh.util.concatenate(parts)
+    assert isinstance(mesh, trimesh.Trimesh)
+    return mesh
+
+
 OBSTACLE_MESHES = {
     "box": lambda o: trimesh.creation.box(extents=o.size),
     "sphere": lambda o: trimesh.creation.icosphere(subdivisions=3, radius=o.radius),
     "cylinder": lambda o: trimesh.creation.cylinder(radius=o.radius, height=o.length),
     "capsule": lambda o: trimesh.creation.capsule(height=o.length, radius=o.radius),
     "mesh": _mesh_file,
+    "point_cloud": _cloud_mesh,
 }
 """Obstacle type (:data:`casplan.spec.models.OBSTACLE_FIELDS`) → the mesh the viewer draws."""
 
@@ -150,7 +164,9 @@ def add_obstacles(server, scene) -> dict:
         wxyz, xyz = wxyz_xyz(obstacle.T_world)
         handles[obstacle.name] = server.scene.add_mesh_simple(
             node("scene", obstacle.name), np.asarray(mesh.vertices, np.float32),
-            np.asarray(mesh.faces, np.uint32), color=OBSTACLE_COLOR, wxyz=wxyz, position=xyz,
+            np.asarray(mesh.faces, np.uint32),
+            color=CLOUD_COLOR if obstacle.type == "point_cloud" else OBSTACLE_COLOR,
+            wxyz=wxyz, position=xyz,
             flat_shading=obstacle.type == "box")
     return handles
 

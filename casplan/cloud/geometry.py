@@ -1,0 +1,211 @@
+"""Collision geometry from a point cloud: ``boxes``, ``mesh`` or ``convex`` (the tutorial's three).
+
+All three give convex :class:`~casplan.collision.shapes.Shape` pieces in the obstacle's frame
+(FCL's signed distance to BVH meshes is wrong, the dependencies reference §5.3, so no mesh is
+ever handed to FCL as a mesh):
+
+Every representation is grown by ``padding`` [m] toward the free space, so that the sensor's
+noise (σ ≈ 1 cm at 2.5 m for a Kinect) does not put the true surface outside the pieces.
+
+- ``boxes``: the points fall into cubic voxels of edge ``voxel_size`` [m]; occupied voxels
+  (holding at least ``min_points`` points: fewer is sensor noise) are merged greedily into
+  larger boxes (runs along x, then equal runs along y, then along z), so a table top is a few
+  boxes, not thousands. Cheap to build; the normals of a contact are those of
+  a box face, poor guidance out of a collision.
+- ``mesh``: neighbouring pixels of the organized image are joined into triangles (two per pixel
+  quad, dropped where an edge is longer than ``max_edge`` — a depth discontinuity — or a vertex
+  is missing or on the floor), the mesh is decimated (quadric simplification,
+  fast-simplification) to at most ``max_faces`` triangles, and each remaining one becomes a
+  convex prism: the triangle and its copy ``thickness`` [m] farther along the camera's rays
+  (the unseen space right behind a seen surface is taken as solid), starting ``padding`` [m]
+  in front of it (the sensor's noise).
+- ``convex``: the same thick surface decomposed into convex pieces by V-HACD (vhacdx), whose
+  ``concavity`` is its allowed volume error [percent] (lower: more, tighter pieces).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from casplan.collision.shapes import Shape, convex_shape
+from casplan.errors import CasplanError
+
+BOX_FACES = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+                      [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
+"""Triangles of a box whose 8 corners are indexed 4·x + 2·y + z (x, y, z ∈ {0, 1})."""
+PRISM_FACES = np.array([[0, 2, 1], [3, 4, 5], [0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4],
+                        [2, 0, 3], [2, 3, 5]])
+"""Triangles of a prism: the near triangle (0, 1, 2), the far one (3, 4, 5), three quads."""
+
+
+def box_piece(lo: np.ndarray, hi: np.ndarray) -> Shape:
+    """A convex shape for the axis-aligned box [lo, hi] (its 8 corners, 12 triangles)."""
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    return convex_shape(corners, BOX_FACES)
+
+
+# ----------------------------------------------------------------------------- boxes
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Maximal runs of True along the last axis of a 2-D mask, as (row, start, stop, 0)."""
+    out = []
+    for row in range(mask.shape[0]):
+        line = np.concatenate([[False], mask[row], [False]])
+        edges = np.flatnonzero(np.diff(line.astype(np.int8)))
+        out += [(row, int(a), int(b), 0) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+    return out
+
+
+def merge_voxels(occupied: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Greedy boxes covering exactly the True cells of a 3-D grid: [(lo index, hi index)] with
+    hi exclusive. Runs along axis 0 are grown along axis 1 while the next row has the same run,
+    then along axis 2 while the next slice has the same rectangle."""
+    grid = np.asarray(occupied, bool)
+    _nx, _ny, nz = grid.shape
+    rects: dict[int, list[tuple[int, int, int, int]]] = {}
+    for z in range(nz):
+        found, used = [], set()
+        runs = {(y, a, b) for y, a, b, _ in _runs(grid[:, :, z].T)}
+        for y, a, b in sorted(runs):
+            if (y, a, b) in used:
+                continue
+            top = y + 1
+            while (top, a, b) in runs:
+                used.add((top, a, b))
+                top += 1
+            found.append((a, b, y, top))
+        rects[z] = found
+    boxes: list[tuple[np.ndarray, np.ndarray]] = []
+    open_: dict[tuple[int, int, int, int], int] = {}
+    for z in range(nz + 1):
+        current = set(rects.get(z, []))
+        for rect in list(open_):
+            if rect not in current:
+                a, b, y0, y1 = rect
+                boxes.append((np.array([a, y0, open_.pop(rect)]), np.array([b, y1, z])))
+        for rect in current:
+            open_.setdefault(rect, z)
+    return boxes
+
+
+def voxel_boxes(points: np.ndarray, voxel_size: float, min_points: int = 1,
+                padding: float = 0.0) -> list[Shape]:
+    """Merged voxel boxes of the points (N, 3) [m], each grown by ``padding`` [m] on every side;
+    voxels holding fewer than ``min_points`` points are left empty (module docstring)."""
+    if not voxel_size > 0:
+        raise CasplanError(f"voxel_size must be > 0, got {voxel_size}")
+    P = points[np.isfinite(points).all(axis=1)]
+    if len(P) == 0:
+        return []
+    origin = np.floor(P.min(axis=0) / voxel_size) * voxel_size
+    index = np.floor((P - origin) / voxel_size).astype(np.int64)
+    shape = index.max(axis=0) + 1
+    if int(np.prod(shape)) > 200_000_000:
+        raise CasplanError(f"voxel_size {voxel_size} m gives a grid of {shape.tolist()} cells; "
+                           "use larger voxels")
+    cells, counts = np.unique(index, axis=0, return_counts=True)
+    grid = np.zeros(tuple(shape), bool)
+    grid[tuple(cells[counts >= min_points].T)] = True
+    return [box_piece(origin + lo * voxel_size - padding, origin + hi * voxel_size + padding)
+            for lo, hi in merge_voxels(grid)]
+
+
+# ----------------------------------------------------------------------------- mesh
+
+def median_filter(depth: np.ndarray, min_valid: int = 5) -> np.ndarray:
+    """3 × 3 median of the valid neighbours of every pixel (the tutorial's smoothing before
+    meshing): removes speckle noise and fills isolated dropouts, keeps depth edges; a pixel
+    with fewer than ``min_valid`` valid neighbours is NaN."""
+    H, W = depth.shape
+    padded = np.full((H + 2, W + 2), np.nan)
+    padded[1:-1, 1:-1] = depth
+    stack = np.stack([padded[i:i + H, j:j + W] for i in range(3) for j in range(3)])
+    valid = np.isfinite(stack).sum(axis=0)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows
+        out = np.nanmedian(stack, axis=0)
+    out[valid < min_valid] = np.nan
+    return out
+
+
+def organized_mesh(points: np.ndarray, max_edge: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) and triangles (F, 3) joining neighbouring pixels of an organized cloud
+    (H, W, 3) (NaN: missing), without triangles that have an edge longer than ``max_edge``."""
+    H, W, _ = points.shape
+    flat = points.reshape(-1, 3)
+    ids = np.arange(H * W).reshape(H, W)
+    a, b, c, d = ids[:-1, :-1], ids[:-1, 1:], ids[1:, :-1], ids[1:, 1:]
+    tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
+                           np.stack([b, c, d], -1).reshape(-1, 3)])
+    corner = flat[tris]  # (F, 3, 3)
+    valid = np.isfinite(corner).all(axis=(1, 2))
+    tris, corner = tris[valid], corner[valid]
+    edges = np.linalg.norm(corner - np.roll(corner, 1, axis=1), axis=2).max(axis=1)
+    tris = tris[edges <= max_edge]
+    used, inverse = np.unique(tris, return_inverse=True)
+    return flat[used], inverse.reshape(-1, 3)
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Quadric decimation (fast-simplification) to at most ``max_faces`` triangles."""
+    if len(faces) <= max_faces:
+        return vertices, faces
+    reduction = 1.0 - max_faces / len(faces)
+    import fast_simplification
+
+    V, F = fast_simplification.simplify(np.ascontiguousarray(vertices, np.float32),
+                                        np.ascontiguousarray(faces, np.int32),
+                                        target_reduction=float(reduction))
+    return np.asarray(V, float), np.asarray(F, np.int64)
+
+
+def extrude(vertices: np.ndarray, faces: np.ndarray, eye: np.ndarray, thickness: float,
+            padding: float = 0.0) -> np.ndarray:
+    """(F, 6, 3) prisms along the rays from ``eye`` through each triangle's vertices, from
+    ``padding`` in front of the surface to ``thickness`` behind it [m]."""
+    V = np.asarray(vertices, float)
+    rays = V - eye
+    unit = rays / np.linalg.norm(rays, axis=1, keepdims=True)
+    near, far = V - padding * unit, V + thickness * unit
+    return np.concatenate([near[faces], far[faces]], axis=1)
+
+
+def prism_pieces(prisms: np.ndarray) -> list[Shape]:
+    """Convex shapes of (F, 6, 3) prisms (degenerate ones, of zero area, dropped)."""
+    near = prisms[:, :3]
+    area = np.linalg.norm(np.cross(near[:, 1] - near[:, 0], near[:, 2] - near[:, 0]), axis=1)
+    return [convex_shape(p, PRISM_FACES) for p in prisms[area > 1e-10]]
+
+
+def thick_surface(prisms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One triangle mesh (vertices, faces) of all prisms, for a convex decomposition."""
+    V = prisms.reshape(-1, 3)
+    F = (PRISM_FACES[None] + 6 * np.arange(len(prisms))[:, None, None]).reshape(-1, 3)
+    return V, F
+
+
+def convex_pieces(vertices: np.ndarray, faces: np.ndarray, concavity: float,
+                  max_pieces: int) -> list[Shape]:
+    """V-HACD (vhacdx) pieces of a mesh, ``concavity`` its volume error [percent]."""
+    import trimesh
+    from vhacdx import compute_vhacd
+
+    flat = np.column_stack([np.full(len(faces), 3), faces]).ravel().astype(np.uint32)
+    try:
+        parts = compute_vhacd(np.ascontiguousarray(vertices, float), flat,
+                              maxConvexHulls=int(max_pieces), resolution=100_000,
+                              minimumVolumePercentErrorAllowed=float(concavity),
+                              maxNumVerticesPerCH=32, fillMode="surface")
+    except Exception as err:  # vhacdx raises untyped errors
+        raise CasplanError(f"V-HACD failed on the cloud's surface ({type(err).__name__})"
+                           ) from err
+    shapes = []
+    for V, _ in parts:
+        if len(V) >= 4:
+            hull = trimesh.convex.convex_hull(np.asarray(V, float))
+            shapes.append(convex_shape(hull.vertices, hull.faces))
+    return shapes
