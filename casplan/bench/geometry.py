@@ -38,6 +38,7 @@ from casplan.check import SafetyReport, trajectory_is_safe
 from casplan.cloud import REPRESENTATIONS, PointCloud, clear_cache
 from casplan.cloud.simulate import KINECT_QVGA, camera_pose, depth_image
 from casplan.compiler import compile as compile_problem
+from casplan.errors import CasplanError
 from casplan.robot import Robot
 from casplan.scene import Obstacle, Scene
 from casplan.solving import solve
@@ -120,7 +121,7 @@ def picture(out: Path, runs: dict, robot: Robot, spec, true_scene: Scene) -> Pat
         problem = compile_problem(spec, robot, scene)
         file = out.with_name(f"{out.stem}_{name}.png")
         render(run["result"], file, problem=problem, step=run["result"].trajectory.shape[0] - 1,
-               size=(700, 560))
+               size=(700, 560), timeout=120.0)
         images.append(Image.open(file).convert("RGB"))
     width = sum(i.width for i in images)
     sheet = Image.new("RGB", (width, max(i.height for i in images)), "white")
@@ -164,10 +165,14 @@ def main(argv: list[str]) -> int:
           f"the kitchen (seed {args.seed}), the 11-DOF drive-and-reach against each "
           "representation")
     print(format_table(rows))
-    if args.picture:
-        print(f"wrote {picture(args.picture, runs, robot, spec, true_scene)}")
     if args.json:
         data = {"benchmark": "geometry", "seed": args.seed,
                 "pixels": int(depth.size), "representations": rows}
         print(f"wrote {write_json(args.json, data)}")
+    if args.picture:
+        try:
+            print(f"wrote {picture(args.picture, runs, robot, spec, true_scene)}")
+        except (CasplanError, TimeoutError, OSError) as err:  # Chromium missing or too slow
+            print(f"no picture: {type(err).__name__}: {err}")
+            return 1
     return 0
