@@ -8,7 +8,7 @@ kitchen by ray casting (``--seed`` seeds the noise). For each representation of 
 
 - ``build_s``: turning the image into convex pieces and their FCL objects [s];
 - ``query_ms``: one collision query (every link vs the pieces and self, margin + 4 cm) at a
-  waypoint of the solution, mean over its waypoints [ms];
+  waypoint of the solution, the median over its waypoints [ms];
 - ``solve_s``: the SQP of the 11-DOF drive-and-reach problem against the representation [s]
   (``check_s``: its dense check, ``compile_s``: building it, IK init included);
 - ``solved``: converged and safe by the dense check against the representation;
@@ -81,7 +81,7 @@ def _query_ms(problem, trajectory: np.ndarray) -> float:
         t0 = time.perf_counter()
         problem.collision.contacts_at(q, margin)
         times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.mean(times))
+    return 1e3 * float(np.median(times))
 
 
 def run_representation(name: str, robot: Robot, spec, depth, T_cam, true_problem) -> dict:
