@@ -7,14 +7,27 @@ Transforms are 4×4 homogeneous matrices named by frame pair, ``T_world_link``; 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import casadi as ca
 import numpy as np
 
+from casplan.errors import CasplanError
+
 if TYPE_CHECKING:
     from casplan.kinematics import Kinematics
     from casplan.robot import Robot
+
+
+def check_transform(T: Any, what: str) -> np.ndarray:
+    """``T`` as a float (4, 4) rigid transform; raises CasplanError naming ``what`` otherwise."""
+    M = np.array(T, dtype=float)
+    if M.shape != (4, 4) or not np.all(np.isfinite(M)):
+        raise CasplanError(f"{what}: expected a finite 4x4 transform, got shape {M.shape}")
+    R = M[:3, :3]
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.abs(M[3] - (0, 0, 0, 1)).max() > 1e-12:
+        raise CasplanError(f"{what}: the 4x4 matrix is not a rigid transform")
+    return M
 
 
 def quat_to_matrix(wxyz: Sequence[float]) -> np.ndarray:

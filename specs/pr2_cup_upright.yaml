@@ -13,4 +13,5 @@ constraints:
   - name: cart_vel
     type: cart_vel
     params: {max_displacement: 0.05, first_step: 0, last_step: 14, link: r_gripper_tool_frame}
-init_info: {type: ik, link: r_gripper_tool_frame, xyz: [0.6, -0.6, 1.0], wxyz: [1, 0, 0, 0]}
+init_info: {type: ik, link: r_gripper_tool_frame, xyz: [0.6, -0.6, 1.0], wxyz: [1, 0, 0, 0],
+            rot_coeffs: [0, 0, 0]}                   # position-only, as the target
