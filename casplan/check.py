@@ -1,45 +1,71 @@
-"""The dense safety check of a finished trajectory.
+"""The safety certificate of a finished trajectory: proven collision-free, not sampled.
 
-Waypoints are interpolated linearly in joint space, finely enough that between two samples no
-joint moves more than ``max_joint_step`` [rad or m] and no point of a link's collision shapes
-more than ``max_point_step`` [m]; every sample is checked against the obstacles and for
-self-collision (the ACM's pairs excepted), and every waypoint against the joint limits (a fixed
-start outside them excepted: it is the user's, and warned about when the problem is built). This
-is the check that decides success, independent of the optimizer's own linearized view (which
-only sees waypoints and swept hulls).
+The motion between waypoints is their linear interpolation in joint space. A sample at signed
+distance d ≥ 0 (per pair: a link shape against the obstacles, two link shapes the ACM does not
+allow to touch) covers the part of its segment in which no point of those shapes can move more
+than d; segments are subdivided until every interval is covered, a real contact (d < 0) is found,
+or the work passes a cap — then the trajectory is **not proven safe**, with the reason, never
+called safe. The bound on the motion comes from the kinematic chain (rigorous, with its proof, in
+:mod:`casplan.certify.motion`); the search is :mod:`casplan.certify.search`. Every waypoint is
+also checked against the joint limits (a fixed start outside them excepted: it is the user's, and
+warned about when the problem is built); interpolation keeps the path inside the limits' box.
+
+This is the check that decides success, independent of the optimizer's own linearized view
+(which only sees waypoints and swept hulls). Signed distances are FCL's (or exact closed forms),
+trusted to ``tolerance``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING
+import weakref
+from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from casplan.collision.kinematics import LinkJacobians
+from casplan.certify.clearance import PairTable
+from casplan.certify.fk import BatchFK
+from casplan.certify.motion import repeated_drivers
+from casplan.certify.search import Search, Settings
 from casplan.collision.world import CollisionWorld
+from casplan.errors import CasplanError
+from casplan.spec.numbers import MAX_JOINT
 
 if TYPE_CHECKING:
     from casplan.problem import Problem
 
 LIMIT_TOLERANCE = 1e-6
 """A waypoint beyond a joint limit by more than this is unsafe [rad or m]."""
+MAX_SAMPLES = 20_000
+"""Default cap on the samples of one trajectory's certificate (each costs ~0.1–0.5 ms)."""
+DISTANCE_TOLERANCE = 1e-6
+"""Signed distances are trusted to this [m]: it is taken off every clearance."""
+
+
+class TrajectoryError(CasplanError, ValueError):
+    """A trajectory that is not an (n, n_dof) array of finite, bounded joint values."""
 
 
 @dataclass(frozen=True)
 class SafetyReport:
-    """What the dense check found.
+    """What the certificate found.
 
     Attributes:
-        safe: No sample is in collision.
-        samples: Number of samples checked.
-        first_collision: The first colliding sample, or None: ``segment`` (waypoint index t of
-            the segment t → t+1), ``fraction`` along it, ``link``, ``other``, ``depth`` [m].
-        min_clearance: The smallest distance seen within ``clearance_query`` [m] (None when
-            nothing came that close); negative when in collision.
+        safe: Proven collision-free between and at the samples, and within the joint limits.
+        samples: Configurations evaluated.
+        first_collision: A contact found (the earliest of the round that found one), or None:
+            ``segment`` (waypoint index t of the segment t → t+1), ``fraction`` along it,
+            ``link``, ``other``, ``depth`` [m].
+        min_clearance: The smallest distance measured at a sample within the query margin [m]
+            (None when nothing came that close); negative in collision.
         joint_limit: The first waypoint beyond a joint limit, or None: ``step``, ``joint``,
             ``value``, ``limit``, ``excess`` [rad or m].
+        certified_clearance: A proven lower bound of every checked pair's distance along the
+            whole path [m] (None when not proven, or nothing can collide).
+        unproven: Why the certificate could not be closed, or None: ``reason`` (a sentence),
+            ``segment``, ``fraction``, ``to_fraction``, ``link``, ``other``, ``clearance`` [m],
+            ``motion`` [m per segment].
     """
 
     safe: bool
@@ -47,30 +73,75 @@ class SafetyReport:
     first_collision: dict | None
     min_clearance: float | None
     joint_limit: dict | None = None
+    certified_clearance: float | None = None
+    unproven: dict | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> SafetyReport:
-        return cls(**data)
+        """From :meth:`to_dict` (fields an older report lacks take their defaults)."""
+        known = {f.name for f in fields(cls)}
+        values = {k: v for k, v in data.items() if k in known}
+        values.setdefault("first_collision", None)
+        values.setdefault("min_clearance", None)
+        return cls(**values)
 
     def describe(self) -> str:
         if self.joint_limit is not None:
             j = self.joint_limit
             return (f"beyond a joint limit at waypoint {j['step']}: {j['joint']} = "
                     f"{j['value']:.4g}, limit {j['limit']:.4g} (by {j['excess']:.3g})")
-        if self.safe:
-            clear = "n/a" if self.min_clearance is None else f"{self.min_clearance * 1e3:.1f} mm"
-            return f"safe ({self.samples} samples, min clearance {clear})"
-        c = self.first_collision
-        return (f"in collision at segment {c['segment']} + {c['fraction']:.2f}: {c['link']} vs "
-                f"{c['other']}, depth {c['depth'] * 1e3:.1f} mm")
+        if self.first_collision is not None:
+            c = self.first_collision
+            return (f"in collision at segment {c['segment']} + {c['fraction']:.2f}: "
+                    f"{c['link']} vs {c['other']}, depth {c['depth'] * 1e3:.2f} mm")
+        if self.unproven is not None:
+            return f"not proven safe: {self.unproven['reason']}"
+        if not self.safe:
+            return "not proven safe"
+        clear = ("nothing to collide with" if self.certified_clearance is None
+                 else f"certified clearance {self.certified_clearance * 1e3:.2f} mm")
+        return f"proven safe ({self.samples} samples, {clear})"
 
 
 def collision_world(problem: Problem) -> CollisionWorld:
     """The problem's collision world (built on first use)."""
     return problem.collision.world
+
+
+def as_trajectory(trajectory: Any, n_dof: int, where: str = "trajectory") -> np.ndarray:
+    """``trajectory`` as an (n, n_dof) float array of finite values within ±MAX_JOINT.
+
+    A flat array of n·n_dof values (the solver's x) is accepted too.
+
+    Raises:
+        TrajectoryError: Not numbers, empty, the wrong width, NaN/inf or beyond ±MAX_JOINT,
+            with the place (``trajectory[3][2]``).
+    """
+    try:
+        traj = np.asarray(trajectory, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise TrajectoryError(f"{where}: not an array of numbers ({_short(err)})") from None
+    if traj.size == 0:
+        raise TrajectoryError(f"{where}: empty (expected rows of {n_dof} joint values)")
+    if traj.ndim == 1 and traj.size % n_dof == 0:
+        traj = traj.reshape(-1, n_dof)
+    if traj.ndim != 2 or traj.shape[1] != n_dof:
+        raise TrajectoryError(f"{where}: expected rows of {n_dof} values (one per DOF), got "
+                              f"an array of shape {traj.shape}")
+    bad = np.argwhere(~np.isfinite(traj) | (np.abs(traj) > MAX_JOINT))
+    if bad.size:
+        t, j = (int(v) for v in bad[0])
+        raise TrajectoryError(f"{where}[{t}][{j}]: {traj[t, j]!r} is not a joint value "
+                              f"(finite, |q| ≤ {MAX_JOINT:g})")
+    return traj
+
+
+def _short(err: Exception) -> str:
+    text = str(err).splitlines()[0] if str(err) else type(err).__name__
+    return text[:120]
 
 
 def joint_limit_violation(trajectory: np.ndarray, problem: Problem) -> dict | None:
@@ -82,111 +153,70 @@ def joint_limit_violation(trajectory: np.ndarray, problem: Problem) -> dict | No
     lower, upper = problem.kinematics.lower, problem.kinematics.upper
     if problem.spec.raw.basic_info.start_fixed:
         lower, upper = np.minimum(lower, problem.start), np.maximum(upper, problem.start)
-    for t in range(len(trajectory)):
-        q = trajectory[t]
-        excess = np.maximum(lower - q, q - upper)
-        j = int(np.argmax(excess))
-        if excess[j] > LIMIT_TOLERANCE:
-            limit = lower[j] if q[j] < lower[j] else upper[j]
-            return {"step": t, "joint": problem.dofs[j], "value": float(q[j]),
-                    "limit": float(limit), "excess": float(excess[j])}
-    return None
+    excess = np.maximum(lower - trajectory, trajectory - upper)  # (n, n_dof)
+    over = np.argwhere(excess > LIMIT_TOLERANCE)
+    if not over.size:
+        return None
+    t, j = (int(v) for v in over[0])
+    q = trajectory[t]
+    limit = lower[j] if q[j] < lower[j] else upper[j]
+    return {"step": t, "joint": problem.dofs[j], "value": float(q[j]),
+            "limit": float(limit), "excess": float(excess[t, j])}
 
 
-def _box_corners(points: np.ndarray, inflate: float) -> np.ndarray:
-    """The 8 corners of the axis-aligned box around ``points`` grown by ``inflate`` (link frame)."""
-    lo, hi = points.min(axis=0) - inflate, points.max(axis=0) + inflate
-    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                     for z in (lo[2], hi[2])])
+_CACHE: weakref.WeakKeyDictionary[Any, tuple[PairTable, BatchFK | None]] = (
+    weakref.WeakKeyDictionary())
 
 
-def _vertices(world: CollisionWorld, links: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Points bounding the links' collision shapes (M, 3) in their link frames, and their links.
-
-    Between two samples a link moves rigidly, and the displacement |ΔR p + Δt| of a point is
-    convex in p, so its largest value over a shape is at most its largest value over the corners
-    of a box around the shape: 8 corners per shape bound the point steps conservatively.
-    """
-    points, owner = [], []
-    for k, link in enumerate(links):
-        for shape in world.shapes[link]:
-            points.append(_box_corners(np.asarray(shape.vertices, float), shape.inflate))
-            owner.append(np.full(8, k))
-    if not points:
-        return np.zeros((0, 3)), np.zeros(0, dtype=int)
-    return np.vstack(points), np.concatenate(owner)
+def certificate_parts(problem: Problem) -> tuple[PairTable, BatchFK | None]:
+    """The problem's certificate pairs and FK (cached per collision context; the pairs are
+    rebuilt when the ACM changes). The FK is None when no link with geometry moves."""
+    context = problem.collision
+    world, links = context.world, context.poser.links
+    found = _CACHE.get(context)
+    if found is None or found[0].acm_version != world.acm.version:
+        fk = found[1] if found is not None else (
+            BatchFK(problem.kinematics, links) if links else None)
+        found = _CACHE[context] = (PairTable(world, links), fk)
+    return found
 
 
-def _max_point_step(poses: np.ndarray, verts: tuple[np.ndarray, np.ndarray]) -> float:
-    """Largest displacement of any shape point between consecutive samples [m].
-
-    poses: (S, n_links, 4, 4). Points at every sample: R[s, link(m)] v_m + t[s, link(m)].
-    """
-    v, owner = verts
-    if len(v) == 0 or len(poses) < 2:
-        return 0.0
-    chosen = poses[:, owner]  # (S, M, 4, 4)
-    R, t = chosen[..., :3, :3], chosen[..., :3, 3]
-    world = (R @ v[None, :, :, None])[..., 0] + t
-    return float(np.sqrt((np.diff(world, axis=0) ** 2).sum(axis=2)).max())
-
-
-def _sample_poses(poser: LinkJacobians, p: np.ndarray, q0, q1, fractions) -> np.ndarray:
-    """(S, n_links, 4, 4) link poses at the joint-space interpolation points, one FK call."""
-    Q = (1 - fractions)[:, None] * q0 + fractions[:, None] * q1
-    return poser.poses_many(Q, p)
-
-
-def _segment_samples(q0, q1, poser, p, verts, max_joint_step, max_point_step):
-    """(fractions, poses) of a segment sampled finely enough for both step limits."""
-    n = max(1, math.ceil(float(np.max(np.abs(q1 - q0))) / max_joint_step))
-    while True:
-        fractions = np.linspace(0.0, 1.0, n + 1)
-        poses = _sample_poses(poser, p, q0, q1, fractions)
-        worst = _max_point_step(poses, verts)
-        if worst <= max_point_step or n >= 10_000:
-            return fractions, poses
-        n = math.ceil(n * worst / max_point_step * 1.05)
-
-
-def trajectory_is_safe(trajectory: np.ndarray, problem: Problem, max_joint_step: float = 0.01,
-                       max_point_step: float = 0.01, clearance_query: float = 0.05
-                       ) -> SafetyReport:
-    """Check a trajectory densely for collisions (obstacles and self).
+def trajectory_is_safe(trajectory: Any, problem: Problem, tolerance: float = DISTANCE_TOLERANCE,
+                       max_samples: int = MAX_SAMPLES, proven_fraction: float = 0.5,
+                       proven_cap: float = 0.005) -> SafetyReport:
+    """Certify a trajectory collision-free (obstacles and self) and within the joint limits.
 
     Args:
-        trajectory: (n_steps, n_dof) waypoints of the problem's DOFs.
+        trajectory: (n_steps, n_dof) waypoints of the problem's DOFs (or n_steps·n_dof values).
         problem: The compiled problem (robot, scene, ACM and collision geometry).
-        max_joint_step: Largest joint change between samples [rad or m].
-        max_point_step: Largest displacement of a collision-shape point between samples [m].
-        clearance_query: Distances up to this are measured for ``min_clearance`` [m].
+        tolerance: Trust in the distances [m] (see :data:`DISTANCE_TOLERANCE`).
+        max_samples: Cap on the configurations evaluated; past it the report is "not proven".
+        proven_fraction: An interval counts as proven for a pair when its floor reaches this
+            share of the pair's smaller end clearance, or ``proven_cap`` [m]: the certified
+            clearance is then a fair lower bound, not just ≥ 0 (0: prove d ≥ 0 only).
+        proven_cap: See ``proven_fraction`` [m].
+
+    Raises:
+        TrajectoryError: A trajectory that is not finite numbers of the right width.
     """
-    context = problem.collision
-    world, poser, p = context.world, context.poser, context.params
-    links = poser.links
-    verts = _vertices(world, links)
-    traj = np.asarray(trajectory, float).reshape(-1, len(problem.dofs))
+    traj = as_trajectory(trajectory, len(problem.dofs))
     beyond = joint_limit_violation(traj, problem)
     if beyond is not None:
         return SafetyReport(False, 0, None, None, beyond)
-    samples, min_clear = 0, math.inf
-    segments = max(len(traj) - 1, 1)
-    for t in range(segments):
-        q0, q1 = traj[t], traj[min(t + 1, len(traj) - 1)]
-        fractions, poses = _segment_samples(q0, q1, poser, p, verts, max_joint_step,
-                                            max_point_step)
-        start = 0 if t == 0 else 1
-        for f, T in zip(fractions[start:], poses[start:], strict=True):
-            samples += 1
-            world.set_link_poses({link: T[k] for k, link in enumerate(links)})
-            found = world.contacts(clearance_query, links=links)
-            if not found:
-                continue
-            worst = min(found, key=lambda c: c.distance)
-            min_clear = min(min_clear, worst.distance)
-            if worst.distance < 0:
-                hit = {"segment": t, "fraction": float(f), "link": worst.link_a,
-                       "other": worst.name_b, "depth": float(-worst.distance)}
-                return SafetyReport(False, samples, hit, float(worst.distance))
-    clearance = None if math.isinf(min_clear) else float(min_clear)
-    return SafetyReport(True, samples, None, clearance)
+    context = problem.collision
+    links = context.poser.links
+    why = repeated_drivers(problem.robot, problem.dofs, links)
+    if why is not None:
+        unproven = {"reason": why, "segment": 0, "fraction": 0.0, "to_fraction": 1.0,
+                    "link": "", "other": "", "clearance": 0.0, "motion": math.inf}
+        return SafetyReport(False, 0, None, None, unproven=unproven)
+    table, fk = certificate_parts(problem)
+    if fk is None:
+        return SafetyReport(True, 0, None, None)
+    settings = Settings(tolerance, max_samples, proven_fraction, proven_cap)
+    found = Search(table, fk, context.params, settings).run(traj)
+    proven = found.contact is None and found.unproven is None
+    measured = None if math.isinf(found.measured) else found.measured
+    certified = found.certified if proven and math.isfinite(found.certified) else None
+    return SafetyReport(proven, found.samples, found.contact, measured, None, certified,
+                        found.unproven)

@@ -1,0 +1,208 @@
+"""The pairs a certificate keeps apart, and lower bounds of their distances at a sample.
+
+Pairs: one per moving link shape against *all* obstacle pieces (obstacles do not move), and one
+per pair of link shapes the world checks for self-collision (different links, not allowed by the
+ACM) of which at least one moves. Two static shapes never change their distance and are not the
+trajectory's business (as in the world's own queries with ``links=``).
+
+Two kinds of bound, both ≤ the true signed distance:
+
+- **cheap**, for every pair at a whole batch of samples in a few numpy operations: the AABB gap
+  to the nearest obstacle piece (the world's broadphase bound: link-frame box → world box
+  ``c ± |R| h``, obstacle pieces' world boxes) and, for pairs whose AABBs are near, the
+  separating-axis gap of the oriented boxes (the world's second stage); for two link shapes also
+  their bounding-sphere gap ``|c_a − c_b| − r_a − r_b``;
+- **exact**, for chosen pairs at one sample: FCL's signed distance (or the closed forms) of
+  :func:`casplan.collision.distance.pair_distance`; an obstacle pair takes the pieces in order of
+  their AABB gap and stops when the next gap exceeds the best distance found.
+
+The certificate asks for exact distances only where the cheap bound does not close an interval.
+The link shapes get FCL objects of their own (the world's objects move lazily with the world's
+poses, which this never changes); obstacle pieces are the world's own objects, read only.
+"""
+
+from __future__ import annotations
+
+import fcl
+import numpy as np
+
+from casplan.certify.motion import ShapePoints
+from casplan.collision.distance import pair_distance
+from casplan.collision.pairs import aabb_gap, link_boxes, obb_gap, world_boxes
+from casplan.collision.world import CollisionWorld
+
+NEAR = 0.02
+"""Pairs whose axis-aligned box gap is below this [m] also get the oriented boxes' gap."""
+
+
+class PairTable:
+    """The pairs of a world for the moving links ``links`` (see the module docstring).
+
+    Args:
+        world: The collision world (static links already posed).
+        links: The moving links, in the order of the poses given to :meth:`entry_poses`.
+    """
+
+    def __init__(self, world: CollisionWorld, links: list[str]) -> None:
+        self.world, self.links = world, list(links)
+        self.acm_version = world.acm.version
+        index = {k: i for i, k in enumerate(self.links)}
+        entries = world.entries
+        self.moving = np.array([i for i, e in enumerate(entries) if e.shape.link in index],
+                               dtype=int)
+        self.points = ShapePoints([entries[i].shape for i in self.moving], index)
+        self._self_pairs(set(self.links))
+        shapes = [e.shape for e in entries]
+        self.box_c, self.box_h = link_boxes(shapes)
+        self.centre = np.array([s.center for s in shapes]).reshape(-1, 3)
+        self.radius = np.array([s.radius for s in shapes], dtype=float)
+        self.link_row = np.array([index.get(e.shape.link, -1) for e in entries], dtype=int)
+        self.geoms = [s.make_geometry() for s in shapes]
+        self.objects = [fcl.CollisionObject(g, fcl.Transform()) for g in self.geoms]
+
+    def _self_pairs(self, moving: set[str]) -> None:
+        entries, acm = self.world.entries, self.world.acm
+        pairs = [(i, j) for i in range(len(entries)) for j in range(i + 1, len(entries))
+                 if (a := entries[i].shape.link) != (b := entries[j].shape.link)
+                 and (a in moving or b in moving) and not acm.is_allowed(a, b)]
+        arr = np.array(pairs, dtype=int).reshape(-1, 2)
+        self.self_a, self.self_b = arr[:, 0], arr[:, 1]
+
+    @property
+    def n_obstacle_pairs(self) -> int:
+        return len(self.moving) if self.world.obstacle_entries else 0
+
+    @property
+    def n_pairs(self) -> int:
+        return self.n_obstacle_pairs + len(self.self_a)
+
+    def pair_names(self, k: int, piece: int) -> tuple[str, str]:
+        """(link, other) of pair k (other: an obstacle's name, or the other link)."""
+        entries = self.world.entries
+        n_obs = self.n_obstacle_pairs
+        if k < n_obs:
+            pieces = self.world.obstacle_entries
+            name = pieces[piece].obstacle.name if 0 <= piece < len(pieces) else "obstacles"
+            return entries[self.moving[k]].shape.link, name
+        a, b = self.self_a[k - n_obs], self.self_b[k - n_obs]
+        return entries[a].shape.link, entries[b].shape.link
+
+    def entry_poses(self, T: np.ndarray, static: np.ndarray) -> np.ndarray:
+        """(n, n_entries, 4, 4) link poses of every world entry: moving ones from T (n, links),
+        the others from ``static`` (:meth:`static_poses`)."""
+        out = np.broadcast_to(static, (len(T), *static.shape)).copy()
+        moving = self.link_row >= 0
+        out[:, moving] = T[:, self.link_row[moving]]
+        return out
+
+    def _boxes(self, P: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World AABBs (lo, hi) (n, len(rows), 3) of entries ``rows`` at entry poses P (n, E)."""
+        n, m = P.shape[0], len(rows)
+        lo, hi, _ = world_boxes(P[:, rows].reshape(-1, 4, 4), np.tile(self.box_c[rows], (n, 1)),
+                                np.tile(self.box_h[rows], (n, 1)))
+        return lo.reshape(n, m, 3), hi.reshape(n, m, 3)
+
+    def cheap(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((n, K) cheap bounds, (n, K_obs) nearest piece by box gap) at entry poses P."""
+        n = P.shape[0]
+        parts, piece = [], np.full((n, 0), -1, dtype=int)
+        lo, hi = self._boxes(P, np.arange(P.shape[1]))
+        if self.n_obstacle_pairs:
+            gap = self._obstacle_gaps(P, lo, hi)
+            piece = np.argmin(gap, axis=2)
+            parts.append(_positive(np.min(gap, axis=2)))
+        a, b = self.self_a, self.self_b
+        centres = np.einsum("neij,ej->nei", P[:, :, :3, :3], self.centre) + P[:, :, :3, 3]
+        dc = centres[:, a] - centres[:, b]
+        sphere = np.sqrt((dc * dc).sum(axis=2)) - self.radius[a] - self.radius[b]
+        gap = aabb_gap(lo[:, a], hi[:, a], lo[:, b], hi[:, b])
+        near = np.nonzero((gap < NEAR) & (sphere < NEAR))
+        if near[0].size:
+            s, k = near
+            Pa, Pb = P[s, a[k]], P[s, b[k]]
+            gap[near] = np.maximum(gap[near], obb_gap(
+                Pa[:, :3, :3], _centre(Pa, self.box_c[a[k]]), self.box_h[a[k]],
+                Pb[:, :3, :3], _centre(Pb, self.box_c[b[k]]), self.box_h[b[k]]))
+        parts.append(np.maximum(sphere, _positive(gap)))
+        return np.concatenate(parts, axis=1), piece
+
+    def _obstacle_gaps(self, P: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(n, E_m, pieces) box gaps: AABB, and the oriented boxes' where the AABBs are near."""
+        obstacles = self.world.obstacles
+        m = self.moving
+        gap = aabb_gap(lo[:, m, None], hi[:, m, None], obstacles.lo[None, None],
+                       obstacles.hi[None, None])
+        near = np.nonzero(gap < NEAR)
+        if near[0].size:
+            s, e, j = near
+            Pe = P[s, m[e]]
+            gap[near] = np.maximum(gap[near], obb_gap(
+                Pe[:, :3, :3], _centre(Pe, self.box_c[m[e]]), self.box_h[m[e]],
+                obstacles.R[j], obstacles.c[j], obstacles.h[j]))
+        return gap
+
+    def static_poses(self) -> np.ndarray:
+        """(n_entries, 4, 4) the world's current link poses of every entry."""
+        return np.array([self.world.link_poses[e.shape.link] for e in self.world.entries])
+
+    def _place(self, T: np.ndarray, static: np.ndarray, entry: int, placed: set[int]
+               ) -> fcl.CollisionObject:
+        """This table's FCL object of ``entry`` at its pose (moving links: T, else static)."""
+        obj = self.objects[entry]
+        if entry not in placed:
+            row = self.link_row[entry]
+            pose = T[row] if row >= 0 else static[entry]
+            world_entry = self.world.entries[entry]
+            if world_entry.offset:
+                pose = pose @ world_entry.shape.T_link_shape
+            obj.setTransform(fcl.Transform(pose[:3, :3], pose[:3, 3]))
+            placed.add(entry)
+        return obj
+
+    def exact(self, T: np.ndarray, static: np.ndarray, pairs: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """(signed distances, nearest pieces (-1 for self pairs)) of ``pairs`` at one sample:
+        moving-link poses T (links, 4, 4), the other entries at ``static``."""
+        d = np.empty(len(pairs))
+        piece = np.full(len(pairs), -1, dtype=int)
+        n_obs, placed = self.n_obstacle_pairs, set[int]()
+        obstacle = np.flatnonzero(pairs < n_obs)
+        if obstacle.size:
+            entries = self.moving[pairs[obstacle]]
+            Pm = T[self.link_row[entries]][None]  # (1, k, 4, 4)
+            lo, hi = world_boxes(Pm[0], self.box_c[entries], self.box_h[entries])[:2]
+            w = self.world
+            gaps = aabb_gap(lo[:, None], hi[:, None], w.obstacle_lo[None], w.obstacle_hi[None])
+            for i, entry, row in zip(obstacle.tolist(), entries.tolist(), gaps, strict=True):
+                obj = self._place(T, static, entry, placed)
+                d[i], piece[i] = self._obstacle_distance(obj, entry, row)
+        for i in np.flatnonzero(pairs >= n_obs).tolist():
+            k = int(pairs[i]) - n_obs
+            a, b = int(self.self_a[k]), int(self.self_b[k])
+            d[i] = pair_distance(self._place(T, static, a, placed),
+                                 self._place(T, static, b, placed), self.geoms[a],
+                                 self.geoms[b])[0]
+        return d, piece
+
+    def _obstacle_distance(self, obj: fcl.CollisionObject, entry: int, gaps: np.ndarray
+                           ) -> tuple[float, int]:
+        """(distance, piece) of the nearest obstacle piece (by AABB ``gaps``; branch and bound)."""
+        pieces, geom = self.world.obstacle_entries, self.geoms[entry]
+        best, nearest = np.inf, -1
+        for j in np.argsort(gaps, kind="stable").tolist():
+            if gaps[j] > best:
+                break
+            dist = pair_distance(obj, pieces[j].obj, geom, pieces[j].geom)[0]
+            if dist < best:
+                best, nearest = dist, j
+        return float(best), nearest
+
+def _centre(T: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """World points (k, 3) of link-frame points ``local`` (k, 3) under poses T (k, 4, 4)."""
+    return np.einsum("kij,kj->ki", T[:, :3, :3], local) + T[:, :3, 3]
+
+
+def _positive(gap: np.ndarray) -> np.ndarray:
+    """A box gap as a signed-distance bound: −inf where the boxes touch (the gap says nothing
+    about a penetration depth), the gap elsewhere."""
+    return np.where(gap > 0.0, gap, -np.inf)

@@ -1,0 +1,73 @@
+"""Link poses and their derivatives at many configurations, evaluated into numpy buffers.
+
+One mapped CasADi function per batch size (powers of two) writes straight into preallocated numpy
+arrays through ``Function.buffer()`` (no DM → numpy conversion, which costs more than the
+evaluation for the derivative's ~10⁵ numbers). The layout: a mapped (r, c) output is stored column
+by column, so an (n, …) C-ordered numpy array receives sample s at ``[s]``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+
+if TYPE_CHECKING:
+    from casplan.kinematics import Kinematics
+
+MAX_BATCH = 1024
+"""Most configurations per call."""
+
+
+class BatchFK:
+    """World poses T (4, 4) and ∂T[:3, :]/∂q of ``links`` at batches of configurations.
+
+    Args:
+        kinematics: The group's kinematics.
+        links: The links (at least one).
+    """
+
+    def __init__(self, kinematics: Kinematics, links: list[str]) -> None:
+        q, p = kinematics.q, kinematics.p
+        flat = ca.vertcat(*[ca.vec(kinematics.link_pose(link)[:3, :]) for link in links])
+        jac = ca.densify(ca.jacobian(flat, q))
+        self._f = ca.Function("certify_fk", [q, p], [ca.densify(flat), jac])
+        self.n_links, self.n_dof, self.n_param = len(links), q.numel(), p.numel()
+        self._maps: dict[int, tuple[Any, ...]] = {}
+
+    def _mapped(self, size: int) -> tuple[Any, ...]:
+        found = self._maps.get(size)
+        if found is None:
+            k12 = 12 * self.n_links
+            arrays = (np.zeros((size, self.n_dof)), np.zeros((size, max(self.n_param, 1))),
+                      np.zeros((size, k12)), np.zeros((size, self.n_dof, k12)))
+            buf, run = self._f.map(size).buffer()
+            for i in (0, 1):  # the stubs ask for a size: SWIG takes it from the buffer
+                buf.set_arg(i, memoryview(arrays[i]))  # type: ignore[call-arg, arg-type]
+                buf.set_res(i, memoryview(arrays[2 + i]))  # type: ignore[call-arg, arg-type]
+            found = self._maps[size] = (buf, run, *arrays)
+        return found
+
+    def __call__(self, Q: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T (n, n_links, 4, 4), dT (n, n_links, 3, 4, n_dof)) at Q (n, n_dof)."""
+        Ts, dTs = [], []
+        for start in range(0, len(Q), MAX_BATCH):
+            chunk = Q[start:start + MAX_BATCH]
+            size = max(8, 1 << (len(chunk) - 1).bit_length())
+            _, run, qa, pa, flat, jac = self._mapped(size)
+            qa[:len(chunk)] = chunk
+            qa[len(chunk):] = chunk[-1]
+            pa[:, :self.n_param] = np.asarray(p, float).reshape(1, -1)
+            run()
+            Ts.append(self._poses(flat[:len(chunk)]))
+            dTs.append(jac[:len(chunk)].reshape(len(chunk), self.n_dof, self.n_links, 4, 3)
+                       .transpose(0, 2, 4, 3, 1).copy())
+        return np.concatenate(Ts), np.concatenate(dTs)
+
+    def _poses(self, flat: np.ndarray) -> np.ndarray:
+        n = len(flat)
+        T = np.zeros((n, self.n_links, 4, 4))
+        T[:, :, :3, :] = flat.reshape(n, self.n_links, 4, 3).transpose(0, 1, 3, 2)
+        T[:, :, 3, 3] = 1.0
+        return T

@@ -1,0 +1,198 @@
+r"""Rigorous bounds on how far collision shapes move along a joint-space segment.
+
+**Setting.** A segment is ``q(f) = q0 + f Δq``, ``f ∈ [0, 1]``. On the chain of every link L each
+DOF j drives one elementary motion (a URDF joint, possibly a mimic ``m q_j + o``, or an axis of
+the virtual base): a rotation about a world axis or a translation along one. A point p fixed in L
+is at ``x = R p + t`` and moves with
+
+.. math::
+
+    \frac{dx}{df} = \sum_j Δq_j J_j(p), \qquad J_j(p) = \frac{∂x}{∂q_j} = ω_j × x + v_j,
+
+where ``|J_j(p)| = |m_j| dist(x, axis_j)`` for a rotation and ``|m_j|`` for a translation,
+``|ω_j| = |m_j|`` resp. 0.
+
+**Speed.** For a set S fixed in L (a collision shape) let ``ρ_j(f) = sup_{p∈S} |J_j(p)|`` and
+``Λ(f) = Σ_j |Δq_j| ρ_j(f)``: every point of S moves at most at speed Λ(f) [m per unit f].
+J_j is affine in p, so over ``S ⊆ conv(V) ⊕ ball(r)`` (V: the corners of a box around the shape's
+core points, r: its inflation radius) ``ρ_j ≤ max_{v∈V} |J_j(v)| + |ω_j| r``
+(:meth:`ShapePoints.speeds`).
+
+**Growth (Grönwall).** The distance of x from axis j does not change under motions at or above
+joint j (they carry the point and the axis together); the joints below j move x relative to the
+axis at ``|Σ_{k below j} Δq_k J_k(p)| ≤ Λ(f)``. So ``|d|J_j(p)|/df| ≤ |ω_j| Λ(f)`` (0 for a
+translation), the suprema ρ_j obey the same bound, and ``Λ' ≤ A Λ`` with ``A = Σ_j |Δq_j| |ω_j|``.
+Hence, for ``t ≥ 0`` in either direction from a sample ``f_s``,
+
+.. math::
+
+    Λ(f_s ± t) ≤ Λ(f_s) e^{A t}, \qquad
+    |x(f_s ± t) − x(f_s)| ≤ D(t) = Λ(f_s) \frac{e^{A t} − 1}{A}  \quad (Λ(f_s) t \text{ as } A → 0).
+
+**Pairs.** A shape and a static obstacle piece at distance c at ``f_s`` stay apart while
+``D(|f − f_s|) < c``. Two link shapes a, b: their distance does not change under a common rigid
+motion, and the DOFs on both chains (above their lowest common link) move them together, so
+their relative displacement is bounded by the same formula with
+``Λ_ab = Σ_{j ∉ C_b} |Δq_j| ρ_j(a) + Σ_{j ∉ C_a} |Δq_j| ρ_j(b)`` (C: the DOFs on a chain) and
+``A_ab = max(A_a, A_b)``.
+
+**An interval** ``[f_a, f_b]`` (length L) between two samples with clearances ``c_a, c_b ≥ 0``:
+for any split s, ``d ≥ min(c_a − D_a(s), c_b − D_b(L − s))`` on it; the best split is the crossing
+of the two bounds, in closed form (:func:`interval_floor`). A floor ≥ 0 proves the pair apart on
+the interval, and is a lower bound of its distance there.
+
+The one assumption — one elementary motion per DOF on each chain — is checked by
+:func:`repeated_drivers` (a DOF driving two joints of one chain, e.g. a gripper's mimic fingers
+with a mimic tip, is refused, never bounded wrongly).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from casplan.collision.robot_geometry import LinkShape
+    from casplan.robot import Robot
+
+MAX_EXPONENT = 30.0
+"""Intervals with ``A L`` above this are not closed (split further): e^30 still fits a float."""
+TINY_SPEED = 1e-12
+"""Speeds below this [m per unit f] are raised to it (a bound may always be raised)."""
+
+
+def repeated_drivers(robot: Robot, dofs: Sequence[str], links: Sequence[str]) -> str | None:
+    """Why the motion bound does not apply (a DOF driving two joints of one chain), or None."""
+    chosen = set(dofs)
+    for link in links:
+        seen: set[str] = set()
+        for joint in robot.tree.path(link):
+            if not joint.movable:
+                continue
+            driver = joint.name if joint.mimic is None else joint.mimic[0]
+            if driver in chosen and driver in seen:
+                return (f"DOF '{driver}' drives two joints above link '{link}' (mimic joints); "
+                        "the motion bound needs one joint per DOF on each chain")
+            seen.add(str(driver))
+    return None
+
+
+def _box_corners(lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """The 8 corners of the box ``axes @ [lo, hi]`` (axes: columns) in the link frame."""
+    grid = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                     for z in (lo[2], hi[2])])
+    return grid @ axes.T
+
+
+def bounding_points(vertices: np.ndarray) -> np.ndarray:
+    """At most 8 points whose convex hull contains ``vertices`` (k, 3).
+
+    The vertices themselves when there are at most 8, else the corners of the smaller of the
+    axis-aligned box and the principal-axes box around them.
+    """
+    V = np.asarray(vertices, float).reshape(-1, 3)
+    if len(V) <= 8:
+        return V
+    boxes = []
+    for axes in (np.eye(3), np.linalg.svd(V - V.mean(axis=0), full_matrices=False)[2].T):
+        local = V @ axes
+        lo, hi = local.min(axis=0), local.max(axis=0)
+        boxes.append((float(np.prod(hi - lo)), _box_corners(lo, hi, axes)))
+    return min(boxes, key=lambda b: b[0])[1]
+
+
+class ShapePoints:
+    """The bounding points of link shapes, for the speed bounds ρ_j of the module docstring.
+
+    Args:
+        shapes: The shapes (world entry order).
+        link_index: Link name → index of its pose in the batches given to :meth:`speeds`.
+    """
+
+    def __init__(self, shapes: Sequence[LinkShape], link_index: dict[str, int]) -> None:
+        self.link_of_shape = np.array([link_index[s.link] for s in shapes], dtype=int)
+        self.inflate = np.array([s.inflate for s in shapes], dtype=float)
+        self.groups: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+        """Per link: (link index, its shapes' indices, homogeneous points (4, k), each point's
+        shape among them)."""
+        for link in sorted(set(self.link_of_shape.tolist())):
+            mine = np.flatnonzero(self.link_of_shape == link)
+            points = [bounding_points(shapes[int(i)].vertices) for i in mine]
+            owner = np.repeat(np.arange(len(mine)), [len(p) for p in points])
+            P = np.vstack(points)
+            self.groups.append((link, mine, np.vstack([P.T, np.ones(len(P))]), owner))
+
+    def speeds(self, T: np.ndarray, dT: np.ndarray) -> np.ndarray:
+        """ρ (n, n_shapes, n_dof): ``max_v |J_j(v)| + |ω_j| r`` per shape and DOF [m per rad or m].
+
+        Args:
+            T: (n, n_links, 4, 4) link poses.
+            dT: (n, n_links, 3, 4, n_dof) their derivatives (rows 0–2 of T).
+        """
+        n, n_dof = T.shape[0], dT.shape[-1]
+        rho = np.zeros((n, len(self.link_of_shape), n_dof))
+        D = dT.transpose(0, 1, 4, 2, 3)  # (n, links, n_dof, 3, 4)
+        for link, mine, P, owner in self.groups:
+            J = D[:, link] @ P  # (n, n_dof, 3, k)
+            norms = np.sqrt((J * J).sum(axis=2))  # (n, n_dof, k)
+            starts = np.flatnonzero(np.diff(owner, prepend=-1))
+            rho[:, mine] = np.maximum.reduceat(norms, starts, axis=2).transpose(0, 2, 1)
+        omega = angular_speeds(T, dT)[:, self.link_of_shape]
+        return rho + omega * self.inflate[None, :, None]
+
+
+def angular_speeds(T: np.ndarray, dT: np.ndarray) -> np.ndarray:
+    """|ω_j| (n, n_links, n_dof): ``∂R/∂q_j = [ω_j]× R``, so ω_j is the axial part of ∂R Rᵀ."""
+    W = np.einsum("nlrkj,nlck->nlrcj", dT[:, :, :, :3, :], T[:, :, :3, :3])
+    w = 0.5 * np.stack([W[:, :, 2, 1] - W[:, :, 1, 2], W[:, :, 0, 2] - W[:, :, 2, 0],
+                        W[:, :, 1, 0] - W[:, :, 0, 1]], axis=2)
+    return np.sqrt((w * w).sum(axis=2))
+
+
+def chain_masks(dT: np.ndarray) -> np.ndarray:
+    """(n_links, n_dof) True where DOF j moves link l (its pose derivative is not zero).
+
+    A DOF off the chain gives an exact zero; one on it never does (``∂R = [ω]× R ≠ 0`` for a
+    rotation, ``∂t = a ≠ 0`` for a translation). Counting a DOF as on a chain is always safe.
+    """
+    return np.any(dT != 0.0, axis=(0, 2, 3))
+
+
+def reach(c: np.ndarray, speed: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """Largest t with ``D(t) ≤ c``: ``log(1 + A c / Λ) / A`` (``c / Λ`` for A → 0); 0 for c ≤ 0."""
+    c = np.maximum(c, 0.0)
+    speed = np.maximum(speed, TINY_SPEED)
+    x = A * c / speed
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(x > 1e-9, np.log1p(x) / np.where(A > 0, A, 1.0), c / speed)
+    return out
+
+
+def interval_floor(ca: np.ndarray, cb: np.ndarray, la: np.ndarray, lb: np.ndarray,
+                   A: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """Lower bound of a pair's distance over an interval of length L between two samples [m].
+
+    ``max_s min(c_a − D_a(s), c_b − D_b(L − s))`` (module docstring). With ``u = e^{As}``,
+    ``E = e^{AL}`` the crossing solves ``Λ_a u² − B u − Λ_b E = 0``,
+    ``B = A (c_a − c_b) + Λ_a − Λ_b``; for ``AL < 1e-4`` the speeds are raised to their bound
+    ``Λ e^{AL}`` and the crossing is linear. ``AL >`` :data:`MAX_EXPONENT` gives −inf (split).
+    Broadcasts over its arguments.
+    """
+    la, lb = np.maximum(la, TINY_SPEED), np.maximum(lb, TINY_SPEED)
+    x = A * L
+    small = x < 1e-4
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        E = np.exp(np.minimum(x, MAX_EXPONENT))
+        Ap = np.where(small, 1.0, A)
+        B = Ap * (ca - cb) + la - lb
+        root = np.sqrt(B * B + 4.0 * la * lb * E)
+        u = np.where(B >= 0, (B + root) / (2.0 * la), 2.0 * lb * E / (root - B))
+        u = np.clip(u, 1.0, E)
+        curved = np.minimum(ca - la * (u - 1.0) / Ap, cb - lb * (E / u - 1.0) / Ap)
+        ga, gb = la * E, lb * E
+        s = np.clip((ca - cb + gb * L) / (ga + gb), 0.0, L)
+        straight = np.minimum(ca - ga * s, cb - gb * (L - s))
+    out = np.where(small, straight, curved)
+    return np.where(x > MAX_EXPONENT, -np.inf, out)

@@ -1,0 +1,110 @@
+"""The samples of a certificate search: configurations (poses, bounds) and their rows per segment.
+
+A configuration is evaluated once (its poses, every pair's cheap bound, exact distances added
+when asked); a waypoint is a row of two segments (the end of one, the start of the next), each
+row with its own pair speeds Λ (they depend on the segment's joint steps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from casplan.certify.motion import angular_speeds, chain_masks
+
+
+def _join(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.concatenate([a, b]) if len(a) else b.copy()
+
+
+@dataclass
+class Configs:
+    """Evaluated configurations.
+
+    Attributes:
+        T: (N, n_links, 4, 4) moving-link poses.
+        c: (N, K) lower bounds of every pair's signed distance [m] (−inf: unknown).
+        exact: (N, K) True where c is an exact distance.
+        piece: (N, K_obs) nearest obstacle piece of each obstacle pair (-1: none known).
+        seg: (N,) segment of the configuration (its first, for a waypoint).
+        f: (N,) fraction along it.
+    """
+
+    T: np.ndarray
+    c: np.ndarray
+    exact: np.ndarray
+    piece: np.ndarray
+    seg: np.ndarray
+    f: np.ndarray
+
+    def add(self, other: Configs) -> np.ndarray:
+        """Append ``other``; its indices here."""
+        start = len(self.seg)
+        for name in ("T", "c", "exact", "piece", "seg", "f"):
+            setattr(self, name, _join(getattr(self, name), getattr(other, name)))
+        return np.arange(start, start + len(other.seg))
+
+
+@dataclass
+class Rows:
+    """Samples of segments: ``seg``, ``f``, configuration ``cfg`` (indices), pair speeds ``lam``
+    (N, K) [m per unit f]."""
+
+    seg: np.ndarray
+    f: np.ndarray
+    cfg: np.ndarray
+    lam: np.ndarray
+
+    def add(self, other: Rows) -> np.ndarray:
+        """Append ``other``; its indices here."""
+        start = len(self.seg)
+        for name in ("seg", "f", "cfg", "lam"):
+            setattr(self, name, _join(getattr(self, name), getattr(other, name)))
+        return np.arange(start, start + len(other.seg))
+
+
+class PairMotion:
+    """Speeds Λ and growth rates A of every pair (see :mod:`casplan.certify.motion`).
+
+    Args:
+        moving: World entry indices of the moving shapes (E_m,).
+        n_entries: Entries of the world.
+        self_a: First entries of the self pairs (K_self,); ``self_b`` the second.
+        link_of_shape: Link index of every moving shape.
+        n_obstacle_pairs: 0, or E_m when the world has obstacles.
+        T: (n, n_links, 4, 4), dT: (n, n_links, 3, 4, n_dof) at some configurations (|ω_j| and
+            the chains do not depend on the configuration).
+    """
+
+    def __init__(self, moving: np.ndarray, n_entries: int, self_a: np.ndarray,
+                 self_b: np.ndarray, link_of_shape: np.ndarray, n_obstacle_pairs: int,
+                 T: np.ndarray, dT: np.ndarray) -> None:
+        self.omega = angular_speeds(T, dT).max(axis=0)[link_of_shape] * (1.0 + 1e-9)
+        chain = chain_masks(dT)[link_of_shape]
+        pos = np.full(n_entries, len(moving))  # the extra row: a static shape
+        pos[moving] = np.arange(len(moving))
+        self.pos_a, self.pos_b = pos[self_a], pos[self_b]
+        full = np.vstack([chain, np.zeros((1, chain.shape[1]), dtype=bool)])
+        self.off_b = (~full[self.pos_b]).astype(float)  # DOFs that move a but not b
+        self.off_a = (~full[self.pos_a]).astype(float)
+        self.obstacles = n_obstacle_pairs > 0
+        same = (full[self.pos_a] == full[self.pos_b]).all(axis=1)
+        self.rigid = n_obstacle_pairs + np.flatnonzero(same)
+        """Self pairs on the same chains: their distance never changes (pair indices)."""
+
+    def speeds(self, rho: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """(n, K) Λ per pair from ρ (n, E_m, n_dof) and joint steps |Δq| (n, n_dof)."""
+        parts = [np.einsum("nej,nj->ne", rho, dq)] if self.obstacles else []
+        full = np.concatenate([rho, np.zeros((rho.shape[0], 1, rho.shape[2]))], axis=1)
+        own_a = np.einsum("nkj,nj,kj->nk", full[:, self.pos_a], dq, self.off_b)
+        own_b = np.einsum("nkj,nj,kj->nk", full[:, self.pos_b], dq, self.off_a)
+        parts.append(own_a + own_b)
+        return np.concatenate(parts, axis=1)
+
+    def growth(self, dq: np.ndarray) -> np.ndarray:
+        """(S, K) A per pair for segment steps |Δq| (S, n_dof)."""
+        A = dq @ self.omega.T
+        full = np.concatenate([A, np.zeros((len(dq), 1))], axis=1)
+        own = np.maximum(full[:, self.pos_a], full[:, self.pos_b])
+        return np.concatenate([A, own] if self.obstacles else [own], axis=1)
