@@ -37,8 +37,9 @@ if TYPE_CHECKING:
 
 LIMIT_TOLERANCE = 1e-6
 """A waypoint beyond a joint limit by more than this is unsafe [rad or m]."""
-MAX_SAMPLES = 20_000
-"""Default cap on the samples of one trajectory's certificate (each costs ~0.1–0.5 ms)."""
+MAX_SAMPLES = 5_000
+"""Default cap on the samples of one trajectory's certificate (each costs 0.1–0.5 ms; the
+MotionBenchMaker results need 30–300)."""
 DISTANCE_TOLERANCE = 1e-6
 """Signed distances are trusted to this [m]: it is taken off every clearance."""
 
@@ -54,9 +55,10 @@ class SafetyReport:
     Attributes:
         safe: Proven collision-free between and at the samples, and within the joint limits.
         samples: Configurations evaluated.
-        first_collision: A contact found (the earliest of the round that found one), or None:
-            ``segment`` (waypoint index t of the segment t → t+1), ``fraction`` along it,
-            ``link``, ``other``, ``depth`` [m].
+        first_collision: The earliest contact found along the path, or None: ``segment``
+            (waypoint index t of the segment t → t+1), ``fraction`` along it, ``link``,
+            ``other``, ``depth`` [m] there (the search looks for an earlier one with as many
+            samples again as it took to find the first; see :mod:`casplan.certify.search`).
         min_clearance: The smallest distance measured at a sample within the query margin [m]
             (None when nothing came that close); negative in collision.
         joint_limit: The first waypoint beyond a joint limit, or None: ``step``, ``joint``,
@@ -96,7 +98,7 @@ class SafetyReport:
         if self.first_collision is not None:
             c = self.first_collision
             return (f"in collision at segment {c['segment']} + {c['fraction']:.2f}: "
-                    f"{c['link']} vs {c['other']}, depth {c['depth'] * 1e3:.2f} mm")
+                    f"{c['link']} vs {c['other']}, depth {c['depth'] * 1e3:.3g} mm")
         if self.unproven is not None:
             return f"not proven safe: {self.unproven['reason']}"
         if not self.safe:
@@ -122,8 +124,9 @@ def as_trajectory(trajectory: Any, n_dof: int, where: str = "trajectory") -> np.
     """
     try:
         traj = np.asarray(trajectory, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise TrajectoryError(f"{where}: not an array of numbers ({_short(err)})") from None
+    except (TypeError, ValueError):
+        raise TrajectoryError(f"{where}: not an array of numbers (rows of different lengths, "
+                              "or a value that is not a number)") from None
     if traj.size == 0:
         raise TrajectoryError(f"{where}: empty (expected rows of {n_dof} joint values)")
     if traj.ndim == 1 and traj.size % n_dof == 0:
@@ -134,14 +137,9 @@ def as_trajectory(trajectory: Any, n_dof: int, where: str = "trajectory") -> np.
     bad = np.argwhere(~np.isfinite(traj) | (np.abs(traj) > MAX_JOINT))
     if bad.size:
         t, j = (int(v) for v in bad[0])
-        raise TrajectoryError(f"{where}[{t}][{j}]: {traj[t, j]!r} is not a joint value "
+        raise TrajectoryError(f"{where}[{t}][{j}]: {float(traj[t, j])!r} is not a joint value "
                               f"(finite, |q| ≤ {MAX_JOINT:g})")
     return traj
-
-
-def _short(err: Exception) -> str:
-    text = str(err).splitlines()[0] if str(err) else type(err).__name__
-    return text[:120]
 
 
 def joint_limit_violation(trajectory: np.ndarray, problem: Problem) -> dict | None:
@@ -172,7 +170,8 @@ def certificate_parts(problem: Problem) -> tuple[PairTable, BatchFK | None]:
     """The problem's certificate pairs and FK (cached per collision context; the pairs are
     rebuilt when the ACM changes). The FK is None when no link with geometry moves."""
     context = problem.collision
-    world, links = context.world, context.poser.links
+    world = context.world
+    links = context.moving_links(world)
     found = _CACHE.get(context)
     if found is None or found[0].acm_version != world.acm.version:
         fk = found[1] if found is not None else (
@@ -204,8 +203,7 @@ def trajectory_is_safe(trajectory: Any, problem: Problem, tolerance: float = DIS
     if beyond is not None:
         return SafetyReport(False, 0, None, None, beyond)
     context = problem.collision
-    links = context.poser.links
-    why = repeated_drivers(problem.robot, problem.dofs, links)
+    why = repeated_drivers(problem.robot, problem.dofs, context.moving_links())
     if why is not None:
         unproven = {"reason": why, "segment": 0, "fraction": 0.0, "to_fraction": 1.0,
                     "link": "", "other": "", "clearance": 0.0, "motion": math.inf}

@@ -96,18 +96,29 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _check_trajectory(problem, path: str) -> int:
-    """Dense safety check of a result file's trajectory: exit 0 when safe, 3 when not."""
-    from casplan.check import trajectory_is_safe
-    from casplan.result import Result
+    """Safety certificate of a result file's trajectory: exit 0 when proven safe, 3 when not.
 
-    try:
-        result = Result.load(path)
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise CasplanError(f"{path}: cannot read the result: {err}") from err
-    if result.dofs != list(problem.dofs) or result.robot != problem.robot.name:
-        raise CasplanError(f"{path}: the result is for {result.robot} {result.dofs}, the spec "
-                           f"plans {problem.robot.name} {list(problem.dofs)}")
-    report = trajectory_is_safe(result.trajectory, problem)
+    Only ``format``, ``robot``, ``dofs`` and ``trajectory`` are read (a hand-edited result need
+    not be complete); the file is read by the safe document reader and the trajectory validated
+    (finite joint values within bounds, one per DOF, at least one row) before anything runs.
+    """
+    from pathlib import Path
+
+    from casplan.check import as_trajectory, trajectory_is_safe
+    from casplan.result import FORMAT
+    from casplan.spec.reader import read_document
+
+    data = read_document(Path(path), "result file")
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        found = type(data).__name__ if not isinstance(data, dict) else repr(data.get("format"))
+        raise CasplanError(f"{path}: not a casplan result (expected a JSON object with format "
+                           f"{FORMAT!r}, got {found[:60]})")
+    robot, dofs = data.get("robot"), data.get("dofs")
+    if dofs != list(problem.dofs) or robot != problem.robot.name:
+        raise CasplanError(f"{path}: the result is for {str(robot)[:60]} {str(dofs)[:200]}, the "
+                           f"spec plans {problem.robot.name} {list(problem.dofs)}")
+    trajectory = as_trajectory(data.get("trajectory"), len(problem.dofs), f"{path}: trajectory")
+    report = trajectory_is_safe(trajectory, problem)
     print(f"{path}: {report.describe()}")
     return 0 if report.safe else EXIT_FAILED
 

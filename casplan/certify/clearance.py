@@ -77,7 +77,8 @@ class PairTable:
         return self.n_obstacle_pairs + len(self.self_a)
 
     def pair_names(self, k: int, piece: int) -> tuple[str, str]:
-        """(link, other) of pair k (other: an obstacle's name, or the other link)."""
+        """(link, other) of pair k (other: an obstacle's name, or the other link; a moving
+        link comes first)."""
         entries = self.world.entries
         n_obs = self.n_obstacle_pairs
         if k < n_obs:
@@ -85,6 +86,8 @@ class PairTable:
             name = pieces[piece].obstacle.name if 0 <= piece < len(pieces) else "obstacles"
             return entries[self.moving[k]].shape.link, name
         a, b = self.self_a[k - n_obs], self.self_b[k - n_obs]
+        if self.link_row[a] < 0:  # a moving link first
+            a, b = b, a
         return entries[a].shape.link, entries[b].shape.link
 
     def entry_poses(self, T: np.ndarray, static: np.ndarray) -> np.ndarray:

@@ -14,12 +14,13 @@ Round 0 samples every waypoint. A round then takes the intervals not yet proven 
    vectorized).
 
 An exact distance below 0 is a contact; from then on only the intervals before the earliest
-contact are worked on, so the contact reported is the first along the path (everything before
-it proven, unless the cap came first). The search ends when no interval is open (safe when no
-contact: the smallest floor is the certified clearance), or when the work would pass
-``max_samples`` (counted, or estimated from the reaches): not proven, with the interval and the
-pair that need it — a huge joint jump, or a clearance that tends to 0 (touching), ends there,
-fast.
+contact are worked on, with as many samples again as were spent (at least :data:`MIN_EXTRA`),
+earliest first, skipping those that cannot close within that (the approach to a contact, where
+the clearance tends to 0): the contact reported is the earliest found. The search ends when no
+interval is open (safe when there is no contact: the smallest floor is the certified
+clearance), or when the work would pass ``max_samples`` (counted, or estimated from the
+reaches): not proven, with the interval and the pair that need it — a huge joint jump, or a
+clearance that tends to 0 (touching), ends there, fast.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ MAX_PARTS = 64
 """Most parts an interval is split into in one round."""
 MAX_ROUNDS = 200
 """A guard: every round at least halves the open intervals."""
+MIN_EXTRA = 200
+"""Samples at least that a search may spend before its first contact, looking for an earlier
+one (at most as many as it had spent when it found it, otherwise)."""
 
 
 @dataclass
@@ -57,7 +61,7 @@ class Settings:
     proof: ``fraction`` of the smaller end clearance, at most ``cap`` [m]."""
 
     tolerance: float = 1e-6
-    max_samples: int = 20_000
+    max_samples: int = 5_000
     fraction: float = 0.5
     cap: float = 0.005
 
@@ -87,6 +91,7 @@ class Search:
         self.motion: PairMotion | None = None
         self.rigid_c: np.ndarray | None = None
         self.contact_key = math.inf  # segment + fraction of the earliest contact found
+        self.budget = settings.max_samples  # lowered once a contact is found
         self.A = np.zeros((0, K))
 
     # ------------------------------------------------------------------------- evaluation
@@ -143,6 +148,9 @@ class Search:
                              float(d[k]), int(piece[k])))
         if hits:
             t, f, k, dist, nearest = min(hits)
+            if self.finding.contact is None:  # go on before it with as many samples again
+                done = self.finding.samples
+                self.budget = min(self.settings.max_samples, done + max(done, MIN_EXTRA))
             if t + f < self.contact_key:
                 link, other = self.table.pair_names(k, nearest)
                 self.contact_key = t + f
@@ -224,7 +232,8 @@ class Search:
         return ia[~proven], ib[~proven]
 
     def _parts(self, ia: np.ndarray, ib: np.ndarray) -> np.ndarray | None:
-        """Parts per open interval, or None after recording why the cap stops the search."""
+        """Parts per open interval (0: give it up), or None after recording why the cap stops
+        the search."""
         rows, c = self.rows, self.configs.c
         ca, cb = c[rows.cfg[ia]], c[rows.cfg[ib]]
         _, target = self._floors(ia, ib)
@@ -232,18 +241,31 @@ class Search:
         S = reach(ca - target, rows.lam[ia], A) + reach(cb - target, rows.lam[ib], A)
         worst = S.min(axis=1)
         L = rows.f[ib] - rows.f[ia]
-        with np.errstate(divide="ignore"):
-            need = np.where(worst > 0.0, L / worst, np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            need = np.where(worst > 0.0, L / worst, np.inf)  # 0 / 0: touching, never closes
         parts = np.clip(np.ceil(1.25 * np.minimum(need, 1e9)), 2, MAX_PARTS).astype(int)
         samples = self.finding.samples
+        if self.finding.contact is not None:
+            return self._within_budget(parts, need, rows.seg[ia] + rows.f[ia])
         estimate = samples + float(need.sum())
-        cap = self.settings.max_samples
-        if max(estimate, samples + float((parts - 1).sum())) <= cap:
+        if max(estimate, samples + float((parts - 1).sum())) <= self.settings.max_samples:
             return parts
         i = int(np.argmax(need))
         self.finding.unproven = self._why(int(ia[i]), int(ib[i]), int(np.argmin(S[i])),
                                           estimate)
         return None
+
+    def _within_budget(self, parts: np.ndarray, need: np.ndarray, key: np.ndarray
+                       ) -> np.ndarray:
+        """After a contact: the earliest intervals that fit what is left of the budget (an
+        interval approaching the contact, whose clearance tends to 0, never does)."""
+        left = self.budget - self.finding.samples
+        order = np.argsort(key, kind="stable")
+        fits = need[order] <= left
+        spend = np.cumsum(np.where(fits, parts[order] - 1, 0))
+        keep = np.zeros(len(parts), dtype=bool)
+        keep[order] = fits & (spend <= left)
+        return np.where(keep, parts, 0)
 
     def _why(self, a: int, b: int, k: int, estimate: float) -> dict:
         """The record of the interval a → b (rows) that the cap leaves unproven (pair k)."""
@@ -272,6 +294,9 @@ class Search:
         parts = self._parts(ia, ib)
         if parts is None:
             return ia[:0], ib[:0]
+        ia, ib, parts = ia[parts > 0], ib[parts > 0], parts[parts > 0]
+        if not len(ia):
+            return ia, ib
         rows = self.rows
         seg, fa, L = rows.seg[ia], rows.f[ia], rows.f[ib] - rows.f[ia]
         inner = parts - 1

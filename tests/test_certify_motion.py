@@ -1,0 +1,108 @@
+"""The certificate's motion bound on a real robot: every shape point, every self pair.
+
+On the PR2's torso (prismatic) and right arm (revolute, two continuous joints), random segments:
+the displacement of every core point of every moving shape from a sample stays within
+``D(t) = Λ (e^{At} − 1) / A`` (:mod:`casplan.certify.motion`), and the distance of the closest
+self pairs of two moving links drops by at most their relative bound.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import casplan
+from casplan.certify.motion import interval_floor
+from casplan.certify.samples import PairMotion
+from casplan.check import certificate_parts, trajectory_is_safe
+
+from .conftest import JOINT_START
+
+
+@pytest.fixture(scope="module")
+def problem(pr2_model: casplan.Robot) -> casplan.Problem:
+    spec = {"robot": {"model": "pr2", "start": [0.1, *JOINT_START]},
+            "basic_info": {"n_steps": 2, "manip": "torso+rightarm", "start_fixed": False},
+            "costs": [], "init_info": {"type": "stationary"}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return casplan.compile(spec, pr2_model)
+
+
+def _segments(problem: casplan.Problem, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    rng = np.random.default_rng(7)
+    lower = np.maximum(problem.kinematics.lower, -3.0)
+    upper = np.minimum(problem.kinematics.upper, 3.0)
+    out = []
+    for _ in range(count):
+        q0 = rng.uniform(lower, upper)
+        step = rng.normal(scale=0.4, size=len(q0))
+        step[0] = rng.uniform(-0.1, 0.1)  # the torso [m]
+        out.append((q0, np.clip(q0 + step, lower, upper)))
+    return out
+
+
+def test_every_shape_point_moves_within_the_bound(problem) -> None:
+    table, fk = certificate_parts(problem)
+    shapes = [problem.collision.world.entries[i].shape for i in table.moving]
+    t = np.linspace(0.0, 1.0, 401)
+    for q0, q1 in _segments(problem, 6):
+        dq = np.abs(q1 - q0)
+        Q = q0 + t[:, None] * (q1 - q0)
+        T, dT = fk(Q, problem.collision.params)
+        motion = PairMotion(table.moving, len(problem.collision.world.entries), table.self_a,
+                            table.self_b, table.points.link_of_shape, 0, T, dT)
+        s = 123  # the sample the bound is taken at (f = 0.3075)
+        speed = table.points.speeds(T[s:s + 1], dT[s:s + 1])[0] @ dq  # Λ per shape
+        growth = motion.omega @ dq  # A per shape
+        for e, shape in enumerate(shapes):
+            link = table.points.link_of_shape[e]
+            V = np.c_[shape.vertices, np.ones(len(shape.vertices))]
+            X = np.einsum("nij,mj->nmi", T[:, link, :3, :], V)  # (401, m, 3)
+            moved = np.linalg.norm(X - X[s], axis=2).max(axis=1)
+            gap = np.abs(t - t[s])
+            A = growth[e]
+            bound = speed[e] * (np.expm1(A * gap) / A if A > 0 else gap)
+            assert np.all(moved <= bound + 1e-9), shape.link
+            close = gap <= 0.05  # and not a vacuous bound where samples are spaced
+            assert bound[close].max() < 6 * moved[close].max() + 1e-3, shape.link
+
+
+def test_self_pairs_of_moving_links_stay_above_their_floor(problem) -> None:
+    """Exact distances of the nearest moving–moving self pairs on a fine grid never go below
+    the floor the certificate computes from the end samples of the grid's intervals."""
+    table, fk = certificate_parts(problem)
+    world = problem.collision.world
+    n_obs = table.n_obstacle_pairs
+    both = np.flatnonzero((table.link_row[table.self_a] >= 0) & (table.link_row[table.self_b] >= 0))
+    assert both.size > 10
+    for q0, q1 in _segments(problem, 3):
+        dq = np.abs(q1 - q0)
+        t = np.linspace(0.0, 1.0, 201)
+        Q = q0 + t[:, None] * (q1 - q0)
+        T, dT = fk(Q, problem.collision.params)
+        static = table.static_poses()
+        c0, _ = table.cheap(table.entry_poses(T[:1], static))
+        near = n_obs + both[np.argsort(c0[0, n_obs + both])[:5]]
+        d = np.array([table.exact(T[i], static, near)[0] for i in range(len(t))])  # (201, 5)
+        motion = PairMotion(table.moving, len(world.entries), table.self_a, table.self_b,
+                            table.points.link_of_shape, n_obs, T, dT)
+        lam = motion.speeds(table.points.speeds(T, dT), np.tile(dq, (len(t), 1)))[:, near]
+        A = motion.growth(dq[None])[0, near]
+        for a, b in ((0, 200), (40, 120), (100, 110)):  # intervals between two samples
+            floor = interval_floor(d[a], d[b], lam[a], lam[b], A, t[b] - t[a])
+            assert np.all(d[a:b + 1].min(axis=0) >= floor - 1e-7)
+
+
+def test_a_dof_driving_two_joints_of_a_chain_is_refused(pr2_model) -> None:
+    spec = {"robot": {"model": "pr2"},
+            "basic_info": {"n_steps": 2, "manip": "r_gripper_l_finger_joint", "start_fixed": False},
+            "costs": [], "init_info": {"type": "stationary"}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        problem = casplan.compile(spec, pr2_model)
+    report = trajectory_is_safe(np.array([[0.1], [0.3]]), problem)
+    assert not report.safe and "mimic" in report.unproven["reason"]
+    assert "not proven safe" in report.describe()
