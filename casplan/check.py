@@ -203,14 +203,14 @@ def trajectory_is_safe(trajectory: Any, problem: Problem, tolerance: float = DIS
     if beyond is not None:
         return SafetyReport(False, 0, None, None, beyond)
     context = problem.collision
-    why = repeated_drivers(problem.robot, problem.dofs, context.moving_links())
+    table, fk = certificate_parts(problem)
+    if fk is None or table.n_pairs == 0:
+        return SafetyReport(True, 0, None, None)  # nothing can collide
+    why = repeated_drivers(problem.robot, problem.dofs, table.links)
     if why is not None:
         unproven = {"reason": why, "segment": 0, "fraction": 0.0, "to_fraction": 1.0,
                     "link": "", "other": "", "clearance": 0.0, "motion": math.inf}
         return SafetyReport(False, 0, None, None, unproven=unproven)
-    table, fk = certificate_parts(problem)
-    if fk is None:
-        return SafetyReport(True, 0, None, None)
     settings = Settings(tolerance, max_samples, proven_fraction, proven_cap)
     found = Search(table, fk, context.params, settings).run(traj)
     proven = found.contact is None and found.unproven is None

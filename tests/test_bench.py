@@ -6,6 +6,7 @@ import copy
 import json
 import sys
 
+import numpy as np
 import pytest
 
 import casplan
@@ -101,6 +102,9 @@ def test_mbm_subset_runs_in_workers_with_partial_results(tmp_path, monkeypatch, 
     assert [r["key"] for r in rows] == [p.key for p in problems]
     assert {r["key"] for r in read_partial(tmp_path / "p.jsonl")} == {p.key for p in problems}
     assert all(r["valid"] and r["success"] for r in rows), rows
+    for r in rows:  # each row carries its trajectory, with a proven clearance
+        assert np.shape(r["trajectory"]) == (12, len(r["dofs"]))
+        assert r["certified_clearance"] > 0
     summary = summarize(rows)
     assert summary["overall"]["success"] == 2
     assert "box" in format_table(summary)

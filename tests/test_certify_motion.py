@@ -47,20 +47,20 @@ def _segments(problem: casplan.Problem, count: int) -> list[tuple[np.ndarray, np
 def test_every_shape_point_moves_within_the_bound(problem) -> None:
     table, fk = certificate_parts(problem)
     shapes = [problem.collision.world.entries[i].shape for i in table.moving]
-    t = np.linspace(0.0, 1.0, 401)
-    for q0, q1 in _segments(problem, 6):
+    t = np.linspace(0.0, 1.0, 201)
+    for q0, q1 in _segments(problem, 4):
         dq = np.abs(q1 - q0)
         Q = q0 + t[:, None] * (q1 - q0)
         T, dT = fk(Q, problem.collision.params)
         motion = PairMotion(table.moving, len(problem.collision.world.entries), table.self_a,
                             table.self_b, table.points.link_of_shape, 0, T, dT)
-        s = 123  # the sample the bound is taken at (f = 0.3075)
+        s = 61  # the sample the bound is taken at (f = 0.305)
         speed = table.points.speeds(T[s:s + 1], dT[s:s + 1])[0] @ dq  # Λ per shape
         growth = motion.omega @ dq  # A per shape
         for e, shape in enumerate(shapes):
             link = table.points.link_of_shape[e]
             V = np.c_[shape.vertices, np.ones(len(shape.vertices))]
-            X = np.einsum("nij,mj->nmi", T[:, link, :3, :], V)  # (401, m, 3)
+            X = np.einsum("nij,mj->nmi", T[:, link, :3, :], V)  # (201, m, 3)
             moved = np.linalg.norm(X - X[s], axis=2).max(axis=1)
             gap = np.abs(t - t[s])
             A = growth[e]

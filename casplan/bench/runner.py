@@ -140,6 +140,7 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
             "wall_time": time.perf_counter() - t0,
             "iterations": int(sum(a["iterations"] for a in result.attempts)),
             "min_clearance": (result.safety or {}).get("min_clearance"),
+            "certified_clearance": (result.safety or {}).get("certified_clearance"),
             "dofs": list(result.dofs), "trajectory": result.trajectory.tolist(),
             **_path_metrics(result.trajectory)}
 

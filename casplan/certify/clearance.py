@@ -57,8 +57,7 @@ class PairTable:
         self.centre = np.array([s.center for s in shapes]).reshape(-1, 3)
         self.radius = np.array([s.radius for s in shapes], dtype=float)
         self.link_row = np.array([index.get(e.shape.link, -1) for e in entries], dtype=int)
-        self.geoms = [s.make_geometry() for s in shapes]
-        self.objects = [fcl.CollisionObject(g, fcl.Transform()) for g in self.geoms]
+        self._objects: dict[int, tuple[fcl.CollisionObject, object]] = {}
 
     def _self_pairs(self, moving: set[str]) -> None:
         entries, acm = self.world.entries, self.world.acm
@@ -148,10 +147,19 @@ class PairTable:
         """(n_entries, 4, 4) the world's current link poses of every entry."""
         return np.array([self.world.link_poses[e.shape.link] for e in self.world.entries])
 
+    def _object(self, entry: int) -> tuple[fcl.CollisionObject, object]:
+        """(FCL object, its geometry) of ``entry``, made on first use (objects never share a
+        geometry: python-fcl would free it twice)."""
+        found = self._objects.get(entry)
+        if found is None:
+            geom = self.world.entries[entry].shape.make_geometry()
+            found = self._objects[entry] = (fcl.CollisionObject(geom, fcl.Transform()), geom)
+        return found
+
     def _place(self, T: np.ndarray, static: np.ndarray, entry: int, placed: set[int]
                ) -> fcl.CollisionObject:
         """This table's FCL object of ``entry`` at its pose (moving links: T, else static)."""
-        obj = self.objects[entry]
+        obj = self._object(entry)[0]
         if entry not in placed:
             row = self.link_row[entry]
             pose = T[row] if row >= 0 else static[entry]
@@ -183,14 +191,14 @@ class PairTable:
             k = int(pairs[i]) - n_obs
             a, b = int(self.self_a[k]), int(self.self_b[k])
             d[i] = pair_distance(self._place(T, static, a, placed),
-                                 self._place(T, static, b, placed), self.geoms[a],
-                                 self.geoms[b])[0]
+                                 self._place(T, static, b, placed), self._object(a)[1],
+                                 self._object(b)[1])[0]
         return d, piece
 
     def _obstacle_distance(self, obj: fcl.CollisionObject, entry: int, gaps: np.ndarray
                            ) -> tuple[float, int]:
         """(distance, piece) of the nearest obstacle piece (by AABB ``gaps``; branch and bound)."""
-        pieces, geom = self.world.obstacle_entries, self.geoms[entry]
+        pieces, geom = self.world.obstacle_entries, self._object(entry)[1]
         best, nearest = np.inf, -1
         for j in np.argsort(gaps, kind="stable").tolist():
             if gaps[j] > best:

@@ -39,7 +39,7 @@ MAX_PARTS = 64
 """Most parts an interval is split into in one round."""
 MAX_ROUNDS = 200
 """A guard: every round at least halves the open intervals."""
-MIN_EXTRA = 200
+MIN_EXTRA = 50
 """Samples at least that a search may spend before its first contact, looking for an earlier
 one (at most as many as it had spent when it found it, otherwise)."""
 
