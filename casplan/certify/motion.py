@@ -14,27 +14,30 @@ where ``|J_j(p)| = |m_j| dist(x, axis_j)`` for a rotation and ``|m_j|`` for a tr
 
 **Speed.** For a set S fixed in L (a collision shape) let ``ρ_j(f) = sup_{p∈S} |J_j(p)|`` and
 ``Λ(f) = Σ_j |Δq_j| ρ_j(f)``: every point of S moves at most at speed Λ(f) [m per unit f].
-J_j is affine in p, so over ``S ⊆ conv(V) ⊕ ball(r)`` (V: the corners of a box around the shape's
-core points, r: its inflation radius) ``ρ_j ≤ max_{v∈V} |J_j(v)| + |ω_j| r``
-(:meth:`ShapePoints.speeds`).
+J_j is affine in p and ``S ⊆ conv(V) ⊕ ball(r)`` (V: the shape's core points when at most 8,
+else the corners of a box around them; r: its inflation radius), so
+``ρ_j ≤ max_{v∈V} |J_j(v)| + |ω_j| r`` (:meth:`ShapePoints.speeds`).
 
-**Growth (Grönwall).** The distance of x from axis j does not change under motions at or above
-joint j (they carry the point and the axis together); the joints below j move x relative to the
-axis at ``|Σ_{k below j} Δq_k J_k(p)| ≤ Λ(f)``. So ``|d|J_j(p)|/df| ≤ |ω_j| Λ(f)`` (0 for a
-translation), the suprema ρ_j obey the same bound, and ``Λ' ≤ A Λ`` with ``A = Σ_j |Δq_j| |ω_j|``.
-Hence, for ``t ≥ 0`` in either direction from a sample ``f_s``,
+**Growth (Grönwall).** The distance of x from axis j does not change under the motions at or
+above joint j (they carry the point and the axis together); the joints below j move x relative
+to the axis at ``|Σ_{k below j} Δq_k J_k(p)| ≤ Λ(f)``. So ``|d|J_j(p)|/df| ≤ |ω_j| Λ(f)`` (0 for
+a translation); ρ_j, a supremum of such functions, has the same bound on its Dini derivatives,
+and ``Λ' ≤ A Λ`` with ``A = Σ_j |Δq_j| |ω_j|``. Grönwall's inequality then gives, for ``t ≥ 0``
+in either direction from a sample ``f_s``,
 
 .. math::
 
     Λ(f_s ± t) ≤ Λ(f_s) e^{A t}, \qquad
     |x(f_s ± t) − x(f_s)| ≤ D(t) = Λ(f_s) \frac{e^{A t} − 1}{A}  \quad (Λ(f_s) t \text{ as } A → 0).
 
-**Pairs.** A shape and a static obstacle piece at distance c at ``f_s`` stay apart while
-``D(|f − f_s|) < c``. Two link shapes a, b: their distance does not change under a common rigid
-motion, and the DOFs on both chains (above their lowest common link) move them together, so
-their relative displacement is bounded by the same formula with
-``Λ_ab = Σ_{j ∉ C_b} |Δq_j| ρ_j(a) + Σ_{j ∉ C_a} |Δq_j| ρ_j(b)`` (C: the DOFs on a chain) and
-``A_ab = max(A_a, A_b)``.
+**Pairs.** If every point of S moves at most δ, every point of S(f) is within δ of S(f_s), so a
+distance c ≥ 0 to a static obstacle piece at ``f_s`` is at least ``c − D(|f − f_s|)`` at f. Two
+link shapes a, b: their distance does not change under a common rigid motion, and the DOFs on
+both chains (those above their lowest common link C) move them together; in C's frame a point
+of a moves at ``|Σ_{j on a's chain, not b's} Δq_j J_j| `` — so the same bound holds for their
+relative displacement with ``Λ_ab = Σ_{j ∉ C_b} |Δq_j| ρ_j(a) + Σ_{j ∉ C_a} |Δq_j| ρ_j(b)``
+(C_x: the DOFs on x's chain) and ``A_ab = max(A_a, A_b)`` (the joints below one of a's joints
+are on a's chain only).
 
 **An interval** ``[f_a, f_b]`` (length L) between two samples with clearances ``c_a, c_b ≥ 0``:
 for any split s, ``d ≥ min(c_a − D_a(s), c_b − D_b(L − s))`` on it; the best split is the crossing
