@@ -1,7 +1,8 @@
 """Kinematic tree and CasADi forward kinematics.
 
-The tree is read once from a :class:`yourdfpy.URDF`; :class:`Kinematics` then builds symbolic
-(``casadi.SX``) world poses of links for one DOF group, every other DOF entering as a parameter.
+The tree is built from a URDF's joints (:mod:`casplan.urdf_model`); :class:`Kinematics` then
+builds symbolic (``casadi.SX``) world poses of links for one DOF group, every other DOF
+entering as a parameter.
 
 Chain math, for the path root → … → link:
 
@@ -102,8 +103,12 @@ def _limits(joint: yourdfpy.Joint) -> tuple[float, float]:
     return lower, upper
 
 
-def _joint_model(joint: yourdfpy.Joint) -> JointModel:
-    """Convert a yourdfpy joint (without mimic resolution)."""
+def joint_model(joint: yourdfpy.Joint) -> JointModel:
+    """Convert a yourdfpy joint (without mimic resolution).
+
+    Raises:
+        RobotModelError: An unsupported joint type or a zero axis (naming the joint).
+    """
     if joint.type not in (*MOVABLE_TYPES, "fixed"):
         raise RobotModelError(
             f"joint '{joint.name}' has type '{joint.type}', which casplan does not support "
@@ -147,12 +152,6 @@ class KinematicTree:
             raise RobotModelError(f"the URDF must have exactly one root link, found {roots}")
         self.root = roots[0]
         self._resolve_mimics()
-
-    @classmethod
-    def from_urdf(cls, urdf: yourdfpy.URDF) -> KinematicTree:
-        """Build the tree of a loaded URDF."""
-        links = [link.name for link in urdf.robot.links]
-        return cls(links, [_joint_model(j) for j in urdf.robot.joints])
 
     def _resolve_mimics(self) -> None:
         """Compose mimic chains so that every mimic refers to a non-mimic movable master."""

@@ -14,7 +14,7 @@ where :math:`\\bar c_L` is the origin of link L's ``<inertial>`` frame in the li
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
@@ -27,9 +27,6 @@ class LinkPoses(Protocol):
 
     def link_pose(self, link: str) -> ca.SX: ...
 
-
-if TYPE_CHECKING:
-    import yourdfpy
 
 
 
@@ -46,27 +43,6 @@ class LinkMass:
     link: str
     mass: float
     com: np.ndarray
-
-
-def link_masses(urdf: yourdfpy.URDF) -> list[LinkMass]:
-    """The links with a positive ``<inertial><mass>``, URDF order.
-
-    Raises:
-        RobotModelError: For a negative or non-finite mass.
-    """
-    out = []
-    for link in urdf.robot.links:
-        inertial = link.inertial
-        if inertial is None or inertial.mass is None:
-            continue
-        mass = float(inertial.mass)
-        if not np.isfinite(mass) or mass < 0.0:
-            raise RobotModelError(f"link '{link.name}' has mass {mass}: expected ≥ 0 [kg]")
-        if mass == 0.0:
-            continue
-        origin = np.eye(4) if inertial.origin is None else np.asarray(inertial.origin, float)
-        out.append(LinkMass(link.name, mass, origin[:3, 3].copy()))
-    return out
 
 
 def total_mass(masses: list[LinkMass]) -> float:

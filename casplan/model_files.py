@@ -11,10 +11,12 @@ import importlib.util
 import os
 import sysconfig
 from pathlib import Path
-
-import yourdfpy
+from typing import TYPE_CHECKING
 
 from casplan.errors import RobotModelError, did_you_mean
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 KNOWN_ROBOTS: dict[str, tuple[str, str]] = {
     "pr2": ("pr2_description/urdf/pr2.urdf", "pr2_description/srdf/pr2.srdf"),
@@ -86,12 +88,6 @@ class PackageResolver:
         return found
 
 
-def mesh_uris(urdf: yourdfpy.URDF) -> list[str]:
-    """Every mesh filename of the URDF's visuals and collisions."""
-    geoms = [g.geometry for link in urdf.robot.links for g in [*link.visuals, *link.collisions]]
-    return [g.mesh.filename for g in geoms if g is not None and g.mesh and g.mesh.filename]
-
-
 def locate_model(
     name_or_path: str | os.PathLike, srdf: str | os.PathLike | None
 ) -> tuple[str | None, Path, Path | None]:
@@ -131,6 +127,8 @@ def load_urdf_model(path: Path, what: str = "URDF") -> tuple[yourdfpy.URDF, Pack
     Raises:
         RobotModelError: A file yourdfpy cannot read (named with ``what``).
     """
+    import yourdfpy  # trimesh comes with it: imported only when a URDF is parsed
+
     resolver = PackageResolver(Path(path).parent)
     try:
         model = yourdfpy.URDF.load(

@@ -14,15 +14,15 @@ import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
 
 from casplan.errors import RobotModelError, did_you_mean
 from casplan.kinematics import Kinematics, KinematicTree
-from casplan.mass import LinkMass, link_masses, total_mass
+from casplan.mass import LinkMass, total_mass
 from casplan.model_files import KNOWN_ROBOTS as KNOWN_ROBOTS
-from casplan.model_files import PackageResolver, load_urdf_model, locate_model, mesh_uris
+from casplan.model_files import PackageResolver, load_urdf_model, locate_model
 from casplan.model_files import erd_robots_dir as erd_robots_dir
 from casplan.srdf import (
     SrdfGroups,
@@ -32,7 +32,11 @@ from casplan.srdf import (
     order_dofs,
     read_srdf,
 )
+from casplan.urdf_model import UrdfModel, read_urdf
 from casplan.virtual_base import PLANAR_DOFS, FloatingBase, make_base
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 _ARM = (
     "shoulder_pan",
@@ -59,8 +63,9 @@ class Robot:
         name: The short name ("pr2") or the URDF's robot name.
         urdf_path: The URDF file.
         srdf_path: The SRDF file, or None.
-        urdf: The yourdfpy model (no scene graph, no meshes); its filename handler resolves
-            ``package://`` URIs.
+        model: The URDF's planning data (:mod:`casplan.urdf_model`: joints, masses, collision
+            elements), cached after the first parse.
+        urdf: The yourdfpy model (no scene graph, no meshes), parsed when first asked for.
         filename_handler: That handler (:class:`PackageResolver`).
         unresolved_uris: Mesh URIs of the URDF that resolve to no file.
         tree: The kinematic tree.
@@ -82,23 +87,24 @@ class Robot:
 
     def __init__(
         self,
-        urdf: yourdfpy.URDF,
+        model: UrdfModel,
         urdf_path: Path,
         srdf_path: Path | None = None,
         name: str | None = None,
         resolver: PackageResolver | None = None,
         base: str | None = None,
     ) -> None:
-        self.urdf, self.urdf_path, self.srdf_path = urdf, Path(urdf_path), srdf_path
-        self.name = name or urdf.robot.name
+        self.model, self.urdf_path, self.srdf_path = model, Path(urdf_path), srdf_path
+        self._urdf: yourdfpy.URDF | None = None
+        self.name = name or model.name
         self.filename_handler = resolver or PackageResolver(self.urdf_path.parent)
-        for uri in mesh_uris(urdf):
+        for uri in model.mesh_uris:
             self.filename_handler(uri)
         self.unresolved_uris = self.filename_handler.unresolved
-        self.tree = KinematicTree.from_urdf(urdf)
+        self.tree = KinematicTree(list(model.links), list(model.joints))
         srdf_root = read_srdf(None if srdf_path is None else str(srdf_path))
         self.base = make_base(base or base_kind(srdf_root, self.tree))
-        self.masses: list[LinkMass] = link_masses(urdf)
+        self.masses: list[LinkMass] = list(model.masses)
         self.root_link, self.link_names = self.tree.root, list(self.tree.links)
         joints = self.tree.joints.values()
         self.joint_names = [j.name for j in joints if j.movable and j.mimic is None]
@@ -132,8 +138,15 @@ class Robot:
         name, urdf_path, srdf_path = locate_model(name_or_path, srdf)
         if srdf_path is not None and not srdf_path.is_file():
             raise RobotModelError(f"SRDF file not found: {srdf_path}")
-        urdf, resolver = load_urdf_model(urdf_path, "URDF")
-        return cls(urdf, urdf_path, srdf_path, name=name, resolver=resolver, base=base)
+        model = read_urdf(urdf_path, "URDF")
+        return cls(model, urdf_path, srdf_path, name=name, base=base)
+
+    @property
+    def urdf(self) -> yourdfpy.URDF:
+        """The yourdfpy model of :attr:`urdf_path` (parsed on first use; imports yourdfpy)."""
+        if self._urdf is None:
+            self._urdf, _ = load_urdf_model(self.urdf_path, "URDF")
+        return self._urdf
 
     def _load_srdf(self, root: ET.Element | None) -> None:
         """Groups, disabled collision pairs and named states (SRDF, built-ins, ``base``)."""

@@ -65,7 +65,7 @@ def _scene_obstacles(path: Path) -> list[dict]:
 
 
 def _cache_file(scene_file: Path, scene: str, seed: int, targets: list[int]) -> Path:
-    from casplan.collision.shapes import cache_dir
+    from casplan.cache import cache_dir
 
     digest = hashlib.sha256(scene_file.read_bytes() + f"{scene}{seed}{targets}v1".encode())
     return cache_dir() / "bench" / f"pr2_{scene}_{digest.hexdigest()[:16]}.json"

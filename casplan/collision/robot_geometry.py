@@ -12,7 +12,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import fcl
 import numpy as np
@@ -26,6 +26,8 @@ from casplan.collision.shapes import (
     sphere_shape,
 )
 from casplan.errors import RobotModelError, did_you_mean
+from casplan.model_files import PackageResolver
+from casplan.urdf_model import CollisionElement, read_urdf
 
 if TYPE_CHECKING:
     from casplan.robot import Robot
@@ -86,25 +88,25 @@ Resolver = Callable[[str], "str | None"]
 
 
 def _element_shapes(
-    owner: str, link: str, geometry: Any, mode: str, resolve: Resolver
+    owner: str, link: str, element: CollisionElement, mode: str, resolve: Resolver
 ) -> tuple[list[Shape], str]:
-    """Shapes of one ``<collision>`` geometry (and the mesh file, if any)."""
-    if geometry.box is not None:
-        return [box_shape(geometry.box.size)], ""
-    if geometry.sphere is not None:
-        return [sphere_shape(geometry.sphere.radius)], ""
-    if geometry.cylinder is not None:
-        return [cylinder_shape(geometry.cylinder.radius, geometry.cylinder.length)], ""
-    if geometry.mesh is None:
+    """Shapes of one ``<collision>`` element (and the mesh file, if any)."""
+    if element.kind == "box":
+        return [box_shape(element.dims)], ""
+    if element.kind == "sphere":
+        return [sphere_shape(element.dims[0])], ""
+    if element.kind == "cylinder":
+        return [cylinder_shape(element.dims[0], element.dims[1])], ""
+    if element.kind != "mesh" or element.filename is None:
         raise RobotModelError(f"link '{link}' of {owner}: a <collision> has no geometry")
-    uri = geometry.mesh.filename
+    uri = element.filename
     path = resolve(uri)
     if path is None or not Path(path).is_file():
         raise RobotModelError(f"link '{link}' of {owner}: collision mesh '{uri}' not found")
     if mode == "pieces":
         _require_watertight(owner, link, path)
     try:
-        return mesh_shapes(path, geometry.mesh.scale, mode), str(path)
+        return mesh_shapes(path, element.scale, mode), str(path)
     except MeshError as err:
         raise RobotModelError(f"link '{link}' of {owner}: {err}") from err
 
@@ -126,22 +128,20 @@ def _require_watertight(owner: str, link: str, path: str) -> None:
 
 def _collision_source(
     robot: Robot, urdf: str | os.PathLike | None
-) -> tuple[dict[str, Any], Resolver]:
-    """(link name → yourdfpy Link, URI resolver) of the robot's URDF or of ``urdf``."""
+) -> tuple[dict[str, list[CollisionElement]], Resolver]:
+    """(link name → its collision elements, URI resolver) of the robot's URDF or of ``urdf``."""
     if urdf is None:
         handler = robot.filename_handler
-        return dict(robot.urdf.link_map), getattr(handler, "resolve", handler)
-    from casplan.robot import load_urdf_model
-
+        return robot.model.collisions, getattr(handler, "resolve", handler)
     path = Path(urdf)
-    model, resolver = load_urdf_model(path, "collision URDF")
-    unknown = [name for name in model.link_map if name not in robot.link_names]
+    model = read_urdf(path, "collision URDF")
+    unknown = [name for name in model.collisions if name not in robot.link_names]
     if unknown:
         raise RobotModelError(
             f"collision URDF {path}: link '{unknown[0]}' is not a link of "
             f"{robot.name}{did_you_mean(unknown[0], robot.link_names)}"
         )
-    return dict(model.link_map), resolver.resolve
+    return model.collisions, PackageResolver(path.parent).resolve
 
 
 def _check_modes(robot: Robot, mode: str, per_link: dict[str, str] | None) -> None:
@@ -186,14 +186,11 @@ def link_shapes(
     links, resolve = _collision_source(robot, urdf)
     out: dict[str, list[LinkShape]] = {}
     for link in robot.link_names:
-        source = links.get(link)
-        if source is None:
-            continue
         shapes: list[LinkShape] = []
-        for element, collision in enumerate(source.collisions):
-            T = np.eye(4) if collision.origin is None else np.asarray(collision.origin, float)
+        for element, collision in enumerate(links.get(link, [])):
+            T = collision.origin
             geoms, file = _element_shapes(
-                robot.name, link, collision.geometry, (per_link or {}).get(link, mode), resolve
+                robot.name, link, collision, (per_link or {}).get(link, mode), resolve
             )
             shapes += [
                 _link_shape(link, len(shapes) + k, s, T, element, file) for k, s in enumerate(geoms)

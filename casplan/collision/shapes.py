@@ -27,6 +27,7 @@ from typing import Any
 import fcl
 import numpy as np
 
+from casplan.cache import cache_dir
 from casplan.errors import CasplanError
 
 SHAPE_KINDS = ("box", "sphere", "cylinder", "capsule", "convex")
@@ -192,12 +193,6 @@ def convex_shape(vertices: np.ndarray, faces: np.ndarray) -> Shape:
     V = np.asarray(vertices, dtype=float).reshape(-1, 3)
     F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     return Shape("convex", (), V, F, 0.0, float(np.linalg.norm(V, axis=1).max()))
-
-
-def cache_dir() -> Path:
-    """``$CASPLAN_CACHE_DIR``, else ``~/.cache/casplan``."""
-    env = os.environ.get("CASPLAN_CACHE_DIR")
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "casplan"
 
 
 def _scale_key(scale: Any) -> list[float]:
