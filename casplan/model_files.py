@@ -56,6 +56,7 @@ class PackageResolver:
     def __init__(self, urdf_dir: Path) -> None:
         self.urdf_dir = urdf_dir
         self.unresolved: list[str] = []
+        self._found: dict[str, str | None] = {}  # URI → file, resolved once per model
 
     def _package_roots(self, pkg: str) -> list[Path]:
         roots = []
@@ -67,7 +68,12 @@ class PackageResolver:
         return roots
 
     def resolve(self, fname: str) -> str | None:
-        """The existing file a URI names, or None."""
+        """The existing file a URI names, or None (remembered: a model resolves each URI once)."""
+        if fname not in self._found:
+            self._found[fname] = self._search(fname)
+        return self._found[fname]
+
+    def _search(self, fname: str) -> str | None:
         if fname.startswith("package://"):
             pkg, _, rest = fname[len("package://") :].partition("/")
             if pkg == "example-robot-data" and rest.startswith("robots/"):

@@ -13,6 +13,7 @@ Allowed (never checked) by default:
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
@@ -41,8 +42,21 @@ def rigid_groups(robot: Robot) -> dict[str, frozenset[str]]:
     return {link: frozenset(members[find(link)]) for link in robot.link_names}
 
 
+_ADJACENT: weakref.WeakKeyDictionary[object, frozenset[frozenset[str]]] = (
+    weakref.WeakKeyDictionary()
+)
+"""Kinematic tree → its adjacent pairs (a tree never changes; PR2: 8 ms a computation)."""
+
+
 def adjacent_pairs(robot: Robot) -> set[frozenset[str]]:
-    """Every adjacent link pair (see the module docstring)."""
+    """Every adjacent link pair (see the module docstring), a new set the caller may edit."""
+    known = _ADJACENT.get(robot.tree)
+    if known is None:
+        known = _ADJACENT[robot.tree] = frozenset(_adjacent_pairs(robot))
+    return set(known)
+
+
+def _adjacent_pairs(robot: Robot) -> set[frozenset[str]]:
     groups = rigid_groups(robot)
     pairs: set[frozenset[str]] = set()
     for group in set(groups.values()):
