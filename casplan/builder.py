@@ -295,6 +295,11 @@ def _apply_robot_state(spec: ProblemSpec, robot: Robot, dofs: list[str]) -> None
     section = spec.raw.robot
     if section is None:
         return
+    if section.named_state is not None:
+        try:
+            robot.set_named_state(section.named_state)
+        except RobotModelError as err:
+            raise SpecError("robot.named_state", str(err)) from err
     for name, value in section.joint_values.items():
         try:
             robot.set_joint_values([value], [name])
@@ -315,6 +320,11 @@ def _apply_robot_state(spec: ProblemSpec, robot: Robot, dofs: list[str]) -> None
                 "robot.start", f"expected {len(dofs)} values (one per DOF of '{manip}'), got {got}"
             )
         robot.set_joint_values(section.start, dofs)
+    if section.place_on_ground:
+        try:
+            robot.place_on_ground(section.place_on_ground)
+        except RobotModelError as err:
+            raise SpecError("robot.place_on_ground", str(err)) from err
 
 
 def _resolve_dofs(spec: ProblemSpec, robot: Robot) -> list[str]:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -114,6 +115,13 @@ class Problem:
         rows = RowInfo(stack.kinds, stack.weights, stack.groups,
                        tuple(t.name for t in self.terms), is_constraint)
         object.__setattr__(self, "rows", rows)
+
+    @cached_property
+    def solver_cache(self) -> dict[Any, Any]:
+        """Back-end objects built for this problem and reused by its later solves (the Ipopt
+        solvers of :func:`casplan.solve`, whose ``nlpsol`` takes 0.4–0.8 s to build on Talos);
+        they live and die with the problem and are no part of its state."""
+        return {}
 
     @property
     def n_dof(self) -> int:

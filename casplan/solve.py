@@ -86,11 +86,16 @@ def sqp_runner(problem: Problem, qp: str, params: SQPParams, callback: Callback 
 
 
 def ipopt_runner(problem: Problem, callback: Callback | None) -> Runner:
-    """Attempts through Ipopt (:mod:`casplan.nlp`), options from the spec's solver.ipopt."""
+    """Attempts through Ipopt (:mod:`casplan.nlp`), options from the spec's solver.ipopt.
+
+    The built solvers (one NLP per set of row weights) are kept in the problem's
+    :attr:`~casplan.problem.Problem.solver_cache`, so later solves of the same problem — new
+    term parameters, a new start — reuse them instead of building ``nlpsol`` again.
+    """
     from casplan.nlp import IpoptSolver
 
     options = dict(problem.spec.raw.solver.ipopt)
-    solvers: dict[bytes, IpoptSolver] = {}  # one NLP per set of row weights
+    solvers: dict[bytes, IpoptSolver] = problem.solver_cache.setdefault("ipopt", {})
 
     def run(view: ProblemView, x0: np.ndarray, left: float | None) -> Result:
         key = view.rows.weights.tobytes()

@@ -42,6 +42,8 @@ EXAMPLES: dict[str, dict] = {
     "zmp": {"planted_links": ["left_sole_link", "right_sole_link"], "timestep": [1, 3],
             "margin": 0.01, "coeff": 2},
     "foot_height": {"link": "right_sole_link", "clearance": 0.05, "timestep": [0, 2, 4]},
+    "sole_pose": {"link": "left_sole_link", "parameter": "foot", "xy_yaw": [0.1, 0.2, 0.7],
+                  "height": 0.05, "timestep": [1, 3], "rot_coeffs": [1, 2, 3]},
 }
 """Parameters of each term type for the PR2 right arm (collision: with the SCENE below), or for
 the robot and manip of ROBOTS.
@@ -53,6 +55,7 @@ continuously differentiable outside contact, so finite differences are meaningfu
 ROBOTS: dict[str, tuple[str, str]] = {
     "zmp": ("talos", "floating_base+all_legs"),
     "foot_height": ("talos", "floating_base+all_legs"),
+    "sole_pose": ("talos", "floating_base+all_legs"),
 }
 """Term types that need another robot: type → (fixture name, manip); default (pr2, rightarm)."""
 

@@ -68,6 +68,7 @@ class CollisionContext:
         self._world: CollisionWorld | None = None
         self._jacobians: LinkJacobians | None = None
         self._poser: LinkJacobians | None = None
+        self._subsets: dict[tuple[str, ...], LinkJacobians] = {}
 
     @property
     def world(self) -> CollisionWorld:
@@ -99,6 +100,15 @@ class CollisionContext:
         if self._jacobians is None:
             self._jacobians = LinkJacobians(self.kinematics, self.moving_links(), self.n_steps)
         return self._jacobians
+
+    def jacobians_of(self, links: tuple[str, ...]) -> LinkJacobians:
+        """Like :attr:`jacobians`, for the moving links among ``links`` only (built once per
+        selection: a collision term restricted to some links)."""
+        found = self._subsets.get(links)
+        if found is None:
+            chosen = [k for k in self.moving_links() if k in set(links)]
+            found = self._subsets[links] = LinkJacobians(self.kinematics, chosen, self.n_steps)
+        return found
 
     @property
     def poser(self) -> LinkJacobians:

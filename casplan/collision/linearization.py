@@ -118,14 +118,18 @@ class CollisionBlock:
         n_dof: DOFs per waypoint.
         query_distance: Contacts farther than this are not reported [m].
         max_sweep_step: The term's largest joint step per swept piece [rad or m].
+        pair_links: Only pairs of these links (self pairs: both of them); None: every pair of
+            a moving link.
     """
 
     source = BlockSource.COLLISION
 
     def __init__(self, world: CollisionWorld, jacobians: LinkJacobians, p_value: np.ndarray,
                  slots: list[Slots], group: int, kind: int, weights: np.ndarray, n_dof: int,
-                 query_distance: float, max_sweep_step: float = math.inf) -> None:
+                 query_distance: float, max_sweep_step: float = math.inf,
+                 pair_links: tuple[str, ...] | None = None) -> None:
         self.world, self.jacobians, self.p_value = world, jacobians, np.asarray(p_value, float)
+        self.pair_links = pair_links
         self.slots, self.n_dof, self.query = tuple(slots), n_dof, query_distance
         self.max_sweep_step = max_sweep_step
         self.n_rows = sum(s.count for s in slots)
@@ -206,8 +210,10 @@ class CollisionBlock:
     def _contacts(self, s: Slots, T: np.ndarray) -> list[Contact]:
         """Discrete contacts of a waypoint: obstacle pairs or self pairs, as the slot says."""
         self.world.set_link_poses(self._poses(T, s.step))
+        within = self.pair_links is not None
         found = self.world.contacts(self.query, self_collision=s.kind == "self",
-                                    obstacles=s.kind == "obstacle", links=self.jacobians.links)
+                                    obstacles=s.kind == "obstacle", within=within,
+                                    links=self.pair_links if within else self.jacobians.links)
         return _keep(found, s.count)
 
     def _link_jacobian(self, dT: np.ndarray, step: int, link: str, point_local) -> np.ndarray:
@@ -280,6 +286,8 @@ def build_collision_block(params: SimpleNamespace, context: CollisionContext, gr
     weights = _weights(slots, np.asarray(params.coeffs, float), params.first_step)
     margins = [s.margin for s in slots] or [0.0]
     query = params.query_distance or max(float(np.max(params.dist_pen)) + 0.04, max(margins))
-    return CollisionBlock(context.world, context.jacobians, context.params, slots, group,
+    links = None if params.links is None else tuple(params.links)
+    jacobians = context.jacobians if links is None else context.jacobians_of(links)
+    return CollisionBlock(context.world, jacobians, context.params, slots, group,
                           int(kind), weights, context.kinematics.n_dof, query,
-                          params.max_sweep_step)
+                          params.max_sweep_step, links)

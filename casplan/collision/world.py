@@ -16,8 +16,11 @@ Two broadphases give the same pairs (a test checks it):
   so many more pairs reach the narrow phase (about 3× slower on the Panda in a bookshelf).
 
 Self pairs (not allowed by the ACM) are enumerated once and pruned by the bounding-sphere
-bound ``|c_a - c_b| - r_a - r_b < margin`` before the narrow phase: a broadphase callback cannot
-tell links apart before a narrow-phase query, and adjacent links always overlap.
+bound ``|c_a - c_b| - r_a - r_b < margin``, then by the oriented-box bound, before the narrow
+phase: a broadphase callback cannot tell links apart before a narrow-phase query, and adjacent
+links always overlap. (The box bound matters for long links side by side, such as a humanoid's
+legs: their spheres overlap where their boxes are centimetres apart; on Talos walking it halves
+the narrow-phase queries.)
 """
 
 from __future__ import annotations
@@ -105,6 +108,7 @@ class CollisionWorld:
         self._swept_cores: dict[tuple[str, ...], Any] = {}  # per link list (see swept.py)
         self._selections: dict[tuple[str, ...], list[str]] = {}
         self._keep: dict[tuple[str, ...], np.ndarray] = {}
+        self._pair_sets: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _build_links(self) -> None:
         """Entries, per-link slices, link-frame boxes and pose arrays of the link shapes."""
@@ -288,6 +292,7 @@ class CollisionWorld:
         self_collision: bool = True,
         obstacles: bool = True,
         links: Sequence[str] | None = None,
+        within: bool = False,
     ) -> list[Contact]:
         """Every pair with signed distance below ``max_distance`` [m] at the current poses.
 
@@ -296,6 +301,8 @@ class CollisionWorld:
             self_collision: Include link–link pairs not allowed by the ACM.
             obstacles: Include link–obstacle pairs.
             links: Only pairs involving these links (self pairs: at least one of them).
+            within: Self pairs only between two of ``links`` (the other links' poses may then
+                be stale).
 
         Returns:
             Contacts, obstacle pairs first, each pair once.
@@ -313,7 +320,8 @@ class CollisionWorld:
             )
             out += [self._obstacle_contact(*item) for item in found]
         if self_collision:
-            out += self._self_contacts(max_distance, None if links is None else set(chosen))
+            selected = None if links is None else frozenset(chosen)
+            out += self._self_contacts(max_distance, selected, within)
         return out
 
     def _aabb_pairs(self, margin: float, links: list[str]) -> list[tuple]:
@@ -391,19 +399,39 @@ class CollisionWorld:
             self._acm_version = self.acm.version
         return self._pairs
 
-    def _self_contacts(self, margin: float, links: set[str] | None) -> list[Contact]:
+    def _pair_subset(self, links: frozenset[str] | None, within: bool
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(I, J, radius sums) of the self pairs with one (``within``: both) link in ``links``
+        (cached per selection)."""
         I, J = self._self_pairs()
+        if links is None:
+            return I, J, self._radius_sums
+        key = (links, within, self.acm.version)
+        found = self._pair_sets.get(key)
+        if found is None:
+            owner = np.array([e.shape.link in links for e in self.entries], dtype=bool)
+            keep = owner[I] & owner[J] if within else owner[I] | owner[J]
+            found = self._pair_sets[key] = (I[keep], J[keep], self._radius_sums[keep])
+        return found
+
+    def _self_contacts(self, margin: float, links: frozenset[str] | None,
+                       within: bool = False) -> list[Contact]:
+        I, J, radius_sums = self._pair_subset(links, within)
         if I.size == 0:
             return []
         c = self._centres()
         dc = c[I] - c[J]
-        reach = self._radius_sums + margin  # |c_i - c_j| - r_i - r_j < margin, squared
+        reach = radius_sums + margin  # |c_i - c_j| - r_i - r_j < margin, squared
         hits = np.flatnonzero((np.einsum("ij,ij->i", dc, dc) < reach * reach) & (reach > 0.0))
+        I, J = I[hits], J[hits]
+        if I.size > 3:  # oriented boxes: long links' spheres overlap where their boxes do not
+            T, h = self._T, self._box_h
+            box = obb_gap(T[I, :3, :3], c[I], h[I], T[J, :3, :3], c[J], h[J])
+            near = (box < margin) | (box <= 0.0)
+            I, J = I[near], J[near]
         out = []
-        for i, j in zip(I[hits].tolist(), J[hits].tolist(), strict=True):
+        for i, j in zip(I.tolist(), J.tolist(), strict=True):
             a, b = self.entries[i], self.entries[j]
-            if links is not None and a.shape.link not in links and b.shape.link not in links:
-                continue
             self._push(a)
             self._push(b)
             d, p1, p2, _, _ = pair_distance(a.obj, b.obj, a.geom, b.geom)

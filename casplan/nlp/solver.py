@@ -14,7 +14,7 @@ from casplan.blocks import EvalOptions
 from casplan.errors import SpecError, did_you_mean
 from casplan.nlp.formulation import Formulation, split_options
 from casplan.result import SolveOutcome
-from casplan.sqp.model import RowInfo, row_penalties
+from casplan.sqp.model import RowInfo, RowKind, row_penalties
 from casplan.sqp.result import IterationRecord
 from casplan.status import Status
 
@@ -40,6 +40,11 @@ STATUS = {
 small, invalid number, …) is ``solver_failed``."""
 
 Callback = Callable[[IterationRecord, np.ndarray], "bool | None"]
+
+IDLE_ROW = 1e-6
+"""A frozen inequality row at or below −this is inactive [its units: m for collision]."""
+BOX_TOL = 1e-6
+"""A variable within this of the linearization box binds it [rad or m]."""
 
 
 def make_solver(form: Formulation, options: dict, iteration_callback: ca.Function | None = None
@@ -128,6 +133,7 @@ class IpoptSolver:
         self.solver = make_solver(self.form, ipopt, self.relay)
         self.max_wall_time = float(ipopt.get("max_wall_time", np.inf))
         self.nlp_solves = 0
+        self._values = np.zeros(0)  # the rows at the outer loop's current point
 
     def _solver_for(self, time_limit: float | None) -> ca.Function:
         """The nlpsol, rebuilt with Ipopt's max_wall_time when a budget is tighter."""
@@ -173,7 +179,7 @@ class IpoptSolver:
                                      self.form.ubz, self.form.parameters(options))
             x, status, iters = z[: self.form.n], stats["return_status"], stats["iter_count"]
             note = ""
-        values = self.problem.evaluate(x, options)[0]
+        values = self._values if self.linearize else self.problem.evaluate(x, options)[0]
         return SolveOutcome(x, STATUS.get(status, Status.SOLVER_FAILED), f"Ipopt: {status}{note}",
                             int(iters), self.nlp_solves, (), time.perf_counter() - t0,
                             self.problem.spec.sqp_params.cnt_tolerance, values)
@@ -191,6 +197,7 @@ class IpoptSolver:
         f, s, p = self.form, self.settings, self.problem
         box, iters, mu, t0 = float(s["box"]), 0, 10.0, time.perf_counter()
         values, jac = p.evaluate(x, options)
+        self._values = values
         for k in range(1, int(s["max_rounds"]) + 1):
             lbx = np.concatenate([np.maximum(f.lbz[: f.n], x - box), f.lbz[f.n :]])
             ubx = np.concatenate([np.minimum(f.ubz[: f.n], x + box), f.ubz[f.n :]])
@@ -207,18 +214,44 @@ class IpoptSolver:
             values_new, jac_new = p.evaluate(x_new, options)
             merit_new = self._merit(values_new, mu)
             if merit_new <= self._merit(values, mu) + 1e-9:
+                x_old, values_old, jac_old, box_k = x, values, jac, box
                 x, values, jac, box = x_new, values_new, jac_new, min(2 * box, 1.0)
+                self._values = values
                 if callback is not None and callback(self._record(k, merit_new, box, values, t0),
                                                      x.copy()) is False:
                     return x, "User_Requested_Stop", iters, f"; stopped in round {k}"
                 if step < s["step_tol"]:
                     return x, status, iters, f"; {k} linearization rounds, last step {step:.1e}"
+                if STATUS.get(status) == Status.CONVERGED and self._frozen_rows_idle(
+                        x, x_old, box_k, values, values_old, jac_old):
+                    return x, status, iters, f"; {k} linearization rounds, frozen rows inactive"
             else:
                 box *= 0.25
                 if box < s["step_tol"]:
                     return x, status, iters, f"; {k} rounds, no lower merit within the box"
         return x, "Maximum_Iterations_Exceeded", iters, (f"; max_rounds = {s['max_rounds']} "
                                                          "linearization rounds reached")
+
+    def _frozen_rows_idle(self, x_new: np.ndarray, x_old: np.ndarray, box: float,
+                          values_new: np.ndarray, values_old: np.ndarray,
+                          jac_old: np.ndarray) -> bool:
+        """Whether the round's solution x_new solves the problem itself, so that no round is
+        needed to confirm it: every frozen row is an inequality (constraint or hinge) inactive
+        both in its linearization at x_old and at x_new (below −:data:`IDLE_ROW`), and the box
+        |x − x_old| ≤ Δ binds nowhere. x_new is then a KKT point of the round's NLP with zero
+        multipliers on the frozen rows and the box, hence of the problem: its other rows are
+        the NLP's own, and its frozen rows hold and are inactive at x_new."""
+        f, p = self.form, self.problem
+        if not np.isin(self.rows.kinds[f.lin_rows], (RowKind.INEQ, RowKind.HINGE)).all():
+            return False
+        ext, jac, dx = f.ext, jac_old[f.lin_entries], x_new - x_old
+        frozen = values_old[f.lin_rows] + np.bincount(
+            ext.jac_rows, weights=jac * dx[ext.jac_cols], minlength=ext.n_rows)
+        if max(frozen.max(initial=-1.0), values_new[f.lin_rows].max(initial=-1.0)) > -IDLE_ROW:
+            return False
+        low = (dx <= -box + BOX_TOL) & (x_old - box > p.lower)
+        high = (dx >= box - BOX_TOL) & (x_old + box < p.upper)
+        return not bool(np.any(low | high))
 
     def _record(self, k: int, merit: float, box: float, values: np.ndarray, t0: float
                 ) -> IterationRecord:

@@ -83,6 +83,9 @@ class RobotSpec(StrictModel):
     """Path to a URDF (relative to the spec file); alternative to ``model``."""
     srdf: str | None = None
     """Path to an SRDF (relative to the spec file); default: found beside the URDF."""
+    named_state: str | None = None
+    """An SRDF posture (``group_state``, e.g. Talos's ``half_sitting``) applied first; with a
+    floating base it also sets the base pose."""
     joint_values: dict[str, float] = Field(default_factory=dict)
     """Current values of any joints by name [rad or m], applied before ``start``."""
     start: list[float] | None = None
@@ -90,6 +93,9 @@ class RobotSpec(StrictModel):
     base_pose: list[float] | None = None
     """Base pose: planar (x [m], y [m], yaw [rad]) or, for a floating base, (x, y, z [m], yaw,
     pitch, roll [rad])."""
+    place_on_ground: list[str] = Field(default_factory=list)
+    """Frames (e.g. the sole links) put on the ground z = 0 last, by moving a floating base
+    vertically until the lowest of them touches it."""
     collision_mode: Literal["hull", "pieces"] = "hull"
     """Collision geometry of mesh links: one convex hull, or convex pieces (a decomposition)."""
     collision_per_link: dict[str, Literal["hull", "pieces"]] = Field(default_factory=dict)

@@ -107,13 +107,19 @@ class JointPosParams(TermParams):
 
 
 class JointTargetParams(TermParams):
-    """``joint``: x[t, j] = valsⱼ, a hard linear equality."""
+    """``joint``: x[t, j] = valsⱼ, a hard linear equality (a smooth row with ``parameter``)."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof_exact"}
-    vals: list[float]
-    """Target DOF values [rad or m], one per DOF."""
+    vals: list[float] | None = None
+    """Target DOF values [rad or m], one per DOF; required without ``parameter``."""
     timestep: int | None = None
     """Waypoint index; default the last."""
+    parameter: str | None = None
+    """Name of a term parameter holding the target (n_dof values, default ``vals`` or else the
+    robot's current DOF values), so that a solve may change it
+    (``casplan.solve(problem, parameters={name: values})``): e.g. a free first waypoint pinned
+    to a per-solve start, to chain problems without rebuilding them. The rows then stay smooth
+    equality rows (penalized by the SQP, kept by Ipopt) instead of hard linear ones."""
 
 
 class JointVelLimitsParams(TermParams):
@@ -214,6 +220,11 @@ class CollisionParams(TermParams):
     escalation turns it on."""
     query_distance: float | None = Field(default=None, gt=0)
     """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04."""
+    links: list[str] | None = Field(default=None, min_length=1)
+    """Only these links make rows: obstacle pairs of them, self pairs of two of them; default
+    every link that moves with the DOFs. The dense check still checks every pair. For a legged
+    robot whose arms are fixed, the legs (and the pelvis) are the links whose pairs change: the
+    upper body moves rigidly with the floating base."""
 
 
 declare(TermKind("collision", CollisionParams, frozenset({"cost", "constraint"}), "hinge",
@@ -236,6 +247,13 @@ class ZmpParams(TermParams):
     (``casplan.terms.balance.SOLE_RECTANGLES``)."""
     coeff: NonNegative = 1.0
     """Weight of every row (as a cost: of the hinge, per m)."""
+    parameter: str | None = None
+    """Name of a term parameter holding the polygon, so that a solve may change it: 3 ·
+    ``max_edges`` values, (a_x, a_y, c) per edge, unused edges padded with (0, 0, −1) (see
+    ``casplan.terms.balance.polygon_parameter``); its default is the polygon of
+    ``planted_links`` at build time."""
+    max_edges: int = Field(default=8, ge=3, le=64)
+    """With ``parameter``: rows per timestep (the hull of two rectangles has at most 8 edges)."""
 
 
 class FootHeightParams(TermParams):
@@ -253,7 +271,34 @@ class FootHeightParams(TermParams):
     """Weight of every row."""
 
 
+class SolePoseParams(TermParams):
+    """``sole_pose``: a sole frame flat on the ground at a per-solve pose (x, y, yaw).
+
+    The target is T = [Rz(yaw) | (x, y, height)], the error is ``pose``'s
+    E = T⁻¹·T_link → [vec(quat(E)) ∘ rot, E.t ∘ pos], with (x, y, yaw) a term parameter.
+    """
+
+    expand: ClassVar[dict[str, str]] = {"pos_coeffs": "xyz", "rot_coeffs": "xyz"}
+    link: str
+    """The sole link."""
+    parameter: str
+    """Name of the term parameter holding (x [m], y [m], yaw [rad]) of the target."""
+    xy_yaw: list[float] | None = Field(default=None, min_length=3, max_length=3)
+    """Default of the parameter; default the link's ground pose at build time."""
+    height: float = 0.0
+    """World z of the sole frame at the target [m]."""
+    timestep: int | list[int] | None = None
+    """Waypoint index, or a list of them (a planted foot held at every step); default the
+    last."""
+    pos_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
+    """Weights of the position error rows [per m]."""
+    rot_coeffs: list[NonNegative] = [1.0, 1.0, 1.0]
+    """Weights of the rotation error rows (quaternion vector part)."""
+
+
 declare(TermKind("zmp", ZmpParams, frozenset({"cost", "constraint"}), "hinge",
                  "centre of mass over the planted feet's support polygon, A·c_xy + c + margin ≤ 0"))
 declare(TermKind("foot_height", FootHeightParams, frozenset({"cost", "constraint"}), "hinge",
                  "the four corners of a sole at or above a clearance, clearance − z ≤ 0"))
+declare(TermKind("sole_pose", SolePoseParams, frozenset({"cost", "constraint"}), "abs",
+                 "a sole flat on the ground at a per-solve (x, y, yaw), pose's error"))

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 
 from casplan.blocks import RowBlock
 from casplan.collision.linearization import build_collision_block
-from casplan.errors import SpecError
+from casplan.errors import SpecError, did_you_mean
 from casplan.sqp.model import RowKind
 from casplan.terms.base import BuildContext, TermOutput
 from casplan.terms.registry import register
@@ -25,9 +25,14 @@ class CollisionTerm:
     :class:`~casplan.terms.base.ExternalTerm`); ``make_block`` builds its rows."""
 
     def __init__(self, params: SimpleNamespace, ctx: BuildContext) -> None:
-        self.params, self.context = params, ctx.collision
+        self.params, self.context, self.path = params, ctx.collision, ctx.path
 
     def make_block(self, group: int, kind: RowKind, fixed_steps: frozenset[int]) -> RowBlock:
+        shaped = self.context.world.links if self.params.links else []
+        for i, link in enumerate(self.params.links or []):
+            if link not in shaped:
+                raise SpecError(f"{self.path}.params.links[{i}]",
+                                f"link '{link}' has no collision geometry")
         return build_collision_block(self.params, self.context, group, kind, fixed_steps)
 
 
@@ -38,6 +43,10 @@ def build_collision(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutp
     if last < first:
         raise SpecError(f"{ctx.path}.params.last_step", f"expected ≥ first_step ({first})")
     params.last_step = last
+    for i, link in enumerate(params.links or []):
+        if link not in ctx.robot.link_names:
+            raise SpecError(f"{ctx.path}.params.links[{i}]", f"unknown link '{link}' of "
+                            f"{ctx.robot.name}{did_you_mean(link, ctx.robot.link_names)}")
     return [CollisionTerm(params, ctx)]
 
 

@@ -69,10 +69,22 @@ def _check_within_limits(vals: np.ndarray, ctx: BuildContext) -> None:
 
 
 def build_joint_target(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
+    """x[t] = vals; with ``parameter``, x[t] = p (a term parameter, default vals or the robot's
+    current DOF values): the rows then stay smooth, so a solve may change the target."""
+    from casplan.errors import SpecError
+
     t = ctx.check_step(ctx.n_steps - 1 if params.timestep is None else params.timestep, "timestep")
-    _check_within_limits(np.asarray(params.vals), ctx)
-    expr = ctx.q(t) - ca.DM(params.vals)
-    return [Residual(expr, np.ones(ctx.n_dof), "eq", _dof_labels(ctx, t))]
+    target: ca.SX | ca.DM
+    if params.parameter is not None:
+        default = ctx.robot.joint_values(list(ctx.dofs)) if params.vals is None else params.vals
+        target = ctx.parameter(params.parameter, default)
+    elif params.vals is None:
+        raise SpecError(f"{ctx.path}.params.vals", "expected the target values (one per DOF), "
+                        "or a parameter name giving them per solve")
+    else:
+        _check_within_limits(np.asarray(params.vals), ctx)
+        target = ca.DM(params.vals)
+    return [Residual(ctx.q(t) - target, np.ones(ctx.n_dof), "eq", _dof_labels(ctx, t))]
 
 
 def build_joint_vel_limits(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
