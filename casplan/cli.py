@@ -1,4 +1,4 @@
-"""The casplan command: solve, check, schema, bench, view and render.
+"""The casplan command: solve, check, schema, bench, view, render and walk.
 
 Exit status: 0 success (constraints hold and, with a scene or a collision term, the motion is
 proved collision-free); 1 bad input (a one-line message, no traceback); 3 a solve or check that
@@ -45,9 +45,11 @@ def _parser() -> argparse.ArgumentParser:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     bench.add_argument("name", nargs="?", help="the benchmark (none: list them)")
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="the benchmark's own options")
+    from casplan.humanoid.cli import add_parser as add_walk
     from casplan.viewer.cli import add_parsers
 
     add_parsers(sub, solve)
+    add_walk(sub)
     return parser
 
 
@@ -130,10 +132,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             print(json.dumps(json_schema(), indent=2))
             return 0
+        from casplan.humanoid.cli import cmd_walk
         from casplan.viewer.cli import cmd_render, cmd_view
 
         handler = {"solve": _cmd_solve, "check": _cmd_check, "bench": _cmd_bench,
-                   "view": cmd_view, "render": cmd_render}[args.command]
+                   "view": cmd_view, "render": cmd_render, "walk": cmd_walk}[args.command]
         return handler(args)
     except CasplanError as err:
         print(f"error: {err}", file=sys.stderr)

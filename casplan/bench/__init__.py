@@ -20,6 +20,7 @@ BENCHMARKS = {
     "mbm": "a MotionBenchMaker problem set in parallel (default: the Panda dev set)",
     "pr2": "TrajOpt's PR2 scenes in parallel, problems made by casplan's IK",
     "solvers": "SQP-OSQP, SQP-Clarabel and Ipopt on every spec in specs/",
+    "humanoid": "Talos walks four steps (eight phase solves of three problems built once)",
 }
 """Benchmark name → one line on what it measures."""
 

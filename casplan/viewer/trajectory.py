@@ -105,7 +105,7 @@ def targets(problem) -> list[Target]:
         params = term.params
         if term.type == "pose":
             out.append(Target(name, pose_matrix(params.xyz, params.wxyz)))
-        elif term.type == "joint" and len(getattr(params, "vals", [])) == problem.n_dof:
+        elif term.type == "joint" and len(getattr(params, "vals", None) or []) == problem.n_dof:
             out.append(Target(name, kin.link_transform_numeric(ee, params.vals)))
     return out
 
