@@ -11,7 +11,14 @@ from scipy.spatial.transform import Rotation
 import casplan
 from casplan.errors import SpecError
 from casplan.terms import BuildContext
-from casplan.terms.balance import TALOS_SOLE, planted_polygon, support_polygon, zmp_rows
+from casplan.terms.balance import (
+    TALOS_SOLE,
+    planted_polygon,
+    polygon_from_parameter,
+    polygon_parameter,
+    support_polygon,
+    zmp_rows,
+)
 
 from .conftest import FEET
 
@@ -314,3 +321,106 @@ def test_a_given_sole_makes_zmp_work_on_any_robot(pr2) -> None:
     problem = casplan.compile(_single(term), pr2)
     assert problem.rows.n_rows == 4
     assert np.all(problem.evaluate(problem.x_init.ravel())[0] < 0)  # the PR2 stands on its base
+
+
+# ---------------------------------------------------------------- per-solve parameters
+
+
+def _parametric_spec(robot: casplan.Robot) -> dict:
+    """Two waypoints: t=0 pinned to the parameter 'start', the left sole at 'foot' at t=1, the
+    COM over the polygon 'support' at t=1."""
+    return {
+        "basic_info": {"n_steps": 2, "manip": MANIP, "start_fixed": False},
+        "constraints": [
+            {"type": "joint", "params": {"timestep": 0, "parameter": "start"}},
+            {"type": "sole_pose", "params": {"link": "left_sole_link", "parameter": "foot",
+                                             "timestep": 1}},
+            {"type": "zmp", "params": {"planted_links": list(FEET), "parameter": "support",
+                                       "timestep": 1, "margin": MARGIN, "max_edges": 8}},
+        ],
+        "init_info": {"type": "stationary"},
+    }
+
+
+def _sole_error(robot: casplan.Robot, pose: np.ndarray) -> np.ndarray:
+    """pose's error of the left sole against the flat ground pose (x, y, yaw), numerically:
+    E = T⁻¹·T_link → [quaternion vector part (w ≥ 0), E's translation]."""
+    T_link = robot.kinematics(MANIP).link_transform_numeric(
+        "left_sole_link", robot.joint_values(robot.resolve_group(MANIP)))
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", pose[2]).as_matrix()
+    T[:2, 3] = pose[:2]
+    E = np.linalg.solve(T, T_link)
+    x, y, z, w = Rotation.from_matrix(E[:3, :3]).as_quat()
+    return np.r_[np.sign(w) * np.array([x, y, z]), E[:3, 3]]
+
+
+def _groups(problem, x, parameters=None) -> dict[str, np.ndarray]:
+    rows = problem.view(parameters).evaluate(x)[0]
+    return {t.type: rows[problem.rows.groups == i] for i, t in enumerate(problem.terms)}
+
+
+def test_parameters_change_the_rows_without_rebuilding(talos) -> None:
+    problem = casplan.compile(_parametric_spec(talos), talos)
+    assert problem.parameters.names == ["start", "foot", "support"]
+    assert problem.linear_A.shape[0] == 0  # the parametric joint target stays smooth rows
+    x = problem.x_init.ravel()
+    rows = _groups(problem, x)
+    np.testing.assert_allclose(rows["joint"], 0, atol=1e-12)
+    default = problem.parameters.by_name["foot"].default
+    np.testing.assert_allclose(rows["sole_pose"], _sole_error(talos, default), atol=1e-12)
+    assert np.abs(rows["sole_pose"]).max() < 1e-3  # where it stands, flattened (roll 0.0017)
+    A, c = planted_polygon(_context(talos), list(FEET), None)
+    kin = talos.kinematics(MANIP)
+    com = np.asarray(kin.com_function()(x[: problem.n_dof], kin.parameter_values()))[:2].ravel()
+    np.testing.assert_allclose(rows["zmp"][: A.shape[0]], _rows_at(A, c, com, MARGIN), atol=1e-12)
+    np.testing.assert_allclose(rows["zmp"][A.shape[0]:], -1 + MARGIN)  # padding rows
+    foot = problem.parameters.by_name["foot"].default + np.array([0.05, -0.02, 0.3])
+    A_far, c_far = support_polygon(np.array([[5, 5], [6, 5], [6, 6], [5, 6]], float), "s")
+    moved = _groups(problem, x, {"start": x[: problem.n_dof] + 0.1, "foot": foot,
+                                 "support": polygon_parameter(A_far, c_far, 8, "s")})
+    np.testing.assert_allclose(moved["joint"], -0.1, atol=1e-12)
+    np.testing.assert_allclose(moved["sole_pose"], _sole_error(talos, foot), atol=1e-12)
+    assert abs(moved["sole_pose"][2]) == pytest.approx(np.sin(0.15), abs=1e-3)  # yaw/2
+    np.testing.assert_allclose(moved["zmp"][:4], _rows_at(A_far, c_far, com, MARGIN), atol=1e-12)
+    assert moved["zmp"][:4].max() > 5  # the COM is 5 m from that polygon
+
+
+def test_polygon_parameter_round_trip_and_errors() -> None:
+    A, c = support_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float), "p")
+    values = polygon_parameter(A, c, 6, "p")
+    assert values.shape == (18,) and values[12:].tolist() == [0, 0, -1] * 2
+    back = polygon_from_parameter(values)
+    np.testing.assert_allclose(back[0], A) and np.testing.assert_allclose(back[1], c)
+    with pytest.raises(SpecError, match="p: support polygon has 4 edges; max_edges is 3"):
+        polygon_parameter(A, c, 3, "p")
+
+
+def test_a_joint_target_needs_values_or_a_parameter(talos) -> None:
+    spec = _parametric_spec(talos)
+    spec["constraints"][0]["params"].pop("parameter")
+    with pytest.raises(SpecError, match=r"constraints\[0\]\.params\.vals: expected the target"):
+        casplan.compile(spec, talos)
+
+
+def test_collision_rows_of_some_links_only(talos) -> None:
+    legs = [f"leg_{s}_{i}_link" for s in ("left", "right") for i in range(1, 7)]
+    term = {"type": "collision", "params": {"coeffs": [1], "dist_pen": [0.005],
+                                            "continuous": False, "query_distance": 0.05,
+                                            "links": legs}}
+    spec = {"basic_info": {"n_steps": 2, "manip": MANIP, "start_fixed": True},
+            "constraints": [term], "init_info": {"type": "stationary"}}
+    problem = casplan.compile(spec, talos)
+    block = next(b for b in problem.blocks if b.source == "collision")
+    assert block.jacobians.links == [k for k in problem.collision.moving_links() if k in legs]
+    problem.evaluate(problem.x_init.ravel())
+    found = [c for run in block.last_contacts for c in run]
+    assert found and all(c.link_a in legs and c.name_b in legs for c in found)
+    unrestricted = problem.collision.contacts_at(problem.start, 0.05)
+    assert any(c.name_b not in legs for c in unrestricted)  # torso–arm pairs, left out above
+    for links, message in ((["leg_left_1_lnk"], r"links\[0\]: unknown link 'leg_left_1_lnk'"),
+                           (["left_sole_link"], r"links\[0\]: link 'left_sole_link' has no "
+                                                r"collision geometry")):
+        term["params"]["links"] = links
+        with pytest.raises(SpecError, match=message):
+            casplan.compile(spec, talos)

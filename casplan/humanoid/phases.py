@@ -80,7 +80,7 @@ def stateless(spec: ProblemSpec) -> ProblemSpec:
     section = spec.raw.robot
     if section is None:
         return spec
-    cleared = section.model_copy(update={k: section.model_fields[k].get_default(
+    cleared = section.model_copy(update={k: type(section).model_fields[k].get_default(
         call_default_factory=True) for k in STATE_FIELDS})
     return dataclasses.replace(spec, raw=spec.raw.model_copy(update={"robot": cleared}))
 

@@ -101,10 +101,10 @@ def support_polygon(points: np.ndarray, path: str) -> tuple[np.ndarray, np.ndarr
         SpecError: Fewer than 3 distinct points, or all on one line.
     """
     distinct = np.unique(np.round(np.asarray(points, float), 9), axis=0)
-    if distinct.shape[0] < 3:
-        raise SpecError(
-            path, f"support polygon has {distinct.shape[0]} distinct points; needs at least 3"
-        )
+    n = distinct.shape[0]
+    if n < 3:
+        raise SpecError(path, f"support polygon has {n} distinct point{'s' if n != 1 else ''}; "
+                              "needs at least 3 (a sole rectangle of zero size?)")
     try:
         hull = ConvexHull(distinct)
     except QhullError as err:

@@ -10,7 +10,7 @@ rectangle. The cost is ``joint_vel`` (self-collision is not part of this problem
 
 It prints the compile time, each solver's solve time (median over ``--runs``; Ipopt's includes
 building its NLP), and the centre of mass's lateral position along the trajectory.
-Run: ``python examples/07_talos_weight_shift.py [--steps 10] [--solver sqp|ipopt|both]``.
+Run: ``python examples/10_talos_weight_shift.py [--steps 10] [--solver sqp|ipopt|both]``.
 """
 
 import argparse
