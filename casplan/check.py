@@ -12,6 +12,7 @@ only sees waypoints and swept hulls).
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING
 
@@ -100,21 +101,30 @@ def _box_corners(points: np.ndarray, inflate: float) -> np.ndarray:
                      for z in (lo[2], hi[2])])
 
 
+_VERTICES: weakref.WeakKeyDictionary[CollisionWorld, dict] = weakref.WeakKeyDictionary()
+"""Per world and link list, the points of :func:`_vertices` (its shapes never change)."""
+
+
 def _vertices(world: CollisionWorld, links: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Points bounding the links' collision shapes (M, 3) in their link frames, and their links.
+    """Points bounding the links' collision shapes (M, 3) in their link frames, and their links
+    (computed once per world and link list).
 
     Between two samples a link moves rigidly, and the displacement |ΔR p + Δt| of a point is
     convex in p, so its largest value over a shape is at most its largest value over the corners
     of a box around the shape: 8 corners per shape bound the point steps conservatively.
     """
+    known = _VERTICES.setdefault(world, {})
+    if tuple(links) in known:
+        return known[tuple(links)]
     points, owner = [], []
     for k, link in enumerate(links):
         for shape in world.shapes[link]:
             points.append(_box_corners(np.asarray(shape.vertices, float), shape.inflate))
             owner.append(np.full(8, k))
-    if not points:
-        return np.zeros((0, 3)), np.zeros(0, dtype=int)
-    return np.vstack(points), np.concatenate(owner)
+    found = ((np.vstack(points), np.concatenate(owner)) if points else
+             (np.zeros((0, 3)), np.zeros(0, dtype=int)))
+    known[tuple(links)] = found
+    return found
 
 
 def _max_point_step(poses: np.ndarray, verts: tuple[np.ndarray, np.ndarray]) -> float:

@@ -37,7 +37,8 @@ constraints:
               leg_left_5_link, leg_left_6_link, leg_right_1_link, leg_right_2_link,
               leg_right_3_link, leg_right_4_link, leg_right_5_link, leg_right_6_link]
 init_info: {type: stationary}
-solver:
+solver:                          # plan_walk picks the back end; these are the SQP's settings
   type: sqp
   qp: osqp
-  qp_options: {osqp: {eps_abs: 1.0e-4, eps_rel: 1.0e-4}}
+  qp_options: {osqp: {eps_abs: 1.0e-4, eps_rel: 1.0e-4}}   # loose ADMM tolerances (warm-started)
+  params: {trust_box_size: 0.3}  # the weight shift moves the pelvis ~9 cm: fewer trust steps

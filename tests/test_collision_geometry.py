@@ -890,3 +890,46 @@ def test_world_errors(panda: Robot) -> None:
     with pytest.raises(RobotModelError, match="unknown link"):
         world.set_link_poses({"nolink": np.eye(4)})
     assert math.isfinite(len(world.contacts(0.1, links=["panda_link3"])))
+
+
+def _self_contacts(world: CollisionWorld, poses: dict, margin: float) -> dict:
+    world.set_link_poses(poses)
+    return {(c.link_a, c.name_b, c.shape_a, c.shape_b): c
+            for c in world.contacts(margin, obstacles=False)}
+
+
+def test_self_pairs_of_unchanged_relative_pose_reuse_their_query(talos, monkeypatch):
+    """Talos's arms and torso move rigidly with the base: a second query after moving the base
+    and the legs reuses their results, and every contact equals a fresh world's."""
+    import casplan.collision.world as world_module
+
+    legs = [f"leg_{s}_{i}_joint" for s in ("left", "right") for i in range(1, 7)]
+    dofs = list(talos.base.dofs) + legs
+    kin = talos.kinematics(dofs)
+    q0 = talos.joint_values(dofs)
+    q1 = q0 + np.r_[0.2, -0.1, 0.05, 0.3, 0.02, -0.03, np.linspace(-0.2, 0.2, 12)]
+    poses = [{k: kin.link_transform_numeric(k, q) for k in kin.moving_links()} for q in (q0, q1)]
+    calls = []
+
+    def counted(*args):
+        calls.append(1)
+        return pair_distance(*args)
+
+    monkeypatch.setattr(world_module, "pair_distance", counted)
+    reused = CollisionWorld(talos)
+    _self_contacts(reused, poses[0], 0.05)
+    calls.clear()
+    second = _self_contacts(reused, poses[1], 0.05)
+    queried = len(calls)
+    calls.clear()
+    fresh = _self_contacts(CollisionWorld(talos), poses[1], 0.05)
+    assert 0 < queried < len(calls)  # the leg pairs were queried again, the torso–arm ones not
+    narrow = CollisionWorld(talos)  # a first query with a narrower margin: points come later
+    _self_contacts(narrow, poses[0], 0.001)
+    for found in (second, _self_contacts(narrow, poses[1], 0.05)):
+        assert found.keys() == fresh.keys() and len(fresh) > 10
+        for key, c in fresh.items():
+            assert found[key].distance == pytest.approx(c.distance, abs=1e-9)
+            for field in ("point_a", "point_b", "normal", "point_a_local", "point_b_local"):
+                np.testing.assert_allclose(getattr(found[key], field), getattr(c, field),
+                                           atol=1e-9)

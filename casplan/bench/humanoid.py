@@ -8,7 +8,8 @@ check. Figures are medians over the runs.
 
 ``--json FILE``: ``{"benchmark": "humanoid", "runs": N, "steps": S, "step_length": L,
 "compile_s": …, "load": [1, 5, 15 min load averages], "backends": {NAME: {...}}}``, per back end
-(``ipopt``, ``sqp``) ``total_s`` (median walk [s]), ``first_walk_s``, ``solve_s`` and
+(``ipopt``, ``sqp``) ``total_s`` (median walk [s]), ``cpu_s`` (median CPU time of a walk
+[s]: steadier than wall time on a shared machine), ``first_walk_s``, ``solve_s`` and
 ``check_s`` (medians of the phases' solve and dense-check sums), ``success`` (every phase of
 every run), ``same_problems`` (every phase re-solved one of the three compiled problems) and
 ``phases``: per phase of the median run ``name``, ``status``, ``max_violation``,
@@ -59,14 +60,18 @@ def run_backend(robot: Robot, problems: WalkProblems, solver: str, runs: int, st
     """One back end: a first walk, then ``runs`` timed walks (medians, the median run's
     phases)."""
     first = plan_walk(robot, steps, step_length, solver=solver, phases=problems)
-    walks = [plan_walk(robot, steps, step_length, solver=solver, phases=problems)
-             for _ in range(runs)]
+    walks, cpu = [], []
+    for _ in range(runs):
+        c0 = time.process_time()
+        walks.append(plan_walk(robot, steps, step_length, solver=solver, phases=problems))
+        cpu.append(time.process_time() - c0)
     ordered = sorted(walks, key=lambda w: w.timings["total"])
     median = ordered[len(ordered) // 2]
     splits = [_split(w) for w in walks]
     built = {id(p) for p in problems.problems.values()}
     return {
         "total_s": statistics.median(w.timings["total"] for w in walks),
+        "cpu_s": statistics.median(cpu),
         "first_walk_s": first.timings["total"],
         "solve_s": statistics.median(s for s, _ in splits),
         "check_s": statistics.median(c for _, c in splits),
@@ -82,8 +87,9 @@ def format_report(data: dict) -> str:
              f"({2 * data['steps']} phases), medians of {data['runs']} walks; compile "
              f"{data['compile_s']:.2f} s once; load {data['load']}"]
     for name, b in data["backends"].items():
-        lines.append(f"\n{name}: total {b['total_s']:.3f} s (solve {b['solve_s']:.3f} s, dense "
-                     f"check {b['check_s']:.3f} s; first walk {b['first_walk_s']:.3f} s), "
+        lines.append(f"\n{name}: total {b['total_s']:.3f} s, CPU {b['cpu_s']:.3f} s (solve "
+                     f"{b['solve_s']:.3f} s, dense check {b['check_s']:.3f} s; first walk "
+                     f"{b['first_walk_s']:.3f} s), "
                      f"{'all phases converged' if b['success'] else b['message']}")
         lines.append(f"  {'phase':<38} {'status':<10} {'violation':>9} {'margin mm':>9} "
                      f"{'iter':>4} {'ms':>6}")

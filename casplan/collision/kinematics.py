@@ -15,6 +15,34 @@ import casadi as ca
 import numpy as np
 
 
+class BufferedCall:
+    """A CasADi Function evaluated straight into numpy arrays (``Function.buffer``).
+
+    Converting its dense outputs from DM to numpy costs ten times the evaluation itself (Talos's
+    13 leg links at 7 waypoints: 1.5 ms against 0.14 ms); a function buffer writes them into
+    preallocated arrays instead. Inputs and outputs are the flat column-major nonzeros, so a
+    (rows, n) matrix argument is the C-order (n, rows) array.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self.buffer, self.trigger = function.buffer()
+        self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        for i, out in enumerate(self.outputs):
+            self.buffer.set_res(i, memoryview(out))
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        """The outputs (copies) for flat C-order inputs of the right sizes."""
+        kept = [np.ascontiguousarray(a, dtype=float).reshape(-1) for a in args]
+        for i, a in enumerate(kept):
+            if a.size != self.function.nnz_in(i):
+                raise ValueError(f"{self.function.name()}: input {i} has {a.size} values, "
+                                 f"expected {self.function.nnz_in(i)}")
+            self.buffer.set_arg(i, memoryview(a))
+        self.trigger()
+        return [out.copy() for out in self.outputs]
+
+
 class LinkJacobians:
     """World poses (4×4) and pose derivatives of a fixed list of links at many waypoints.
 
@@ -38,8 +66,8 @@ class LinkJacobians:
         self._single = single
         self._mapped = single.map(n_steps) if n_steps > 1 else single
         self._pose_fn = ca.Function("collision_poses", [q, p], [ca.densify(flat)])
-        self._pose_maps: dict[int, ca.Function] = {}
-        self._jac_maps: dict[int, ca.Function] = {}
+        self._pose_maps: dict[int, BufferedCall] = {}
+        self._jac_maps: dict[int, BufferedCall] = {}
 
     def evaluate(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Poses and derivatives at every waypoint.
@@ -60,35 +88,36 @@ class LinkJacobians:
         if n == 0:
             k = len(self.links)
             return np.zeros((0, k, 4, 4)), np.zeros((0, k, 3, 4, self.n_dof))
-        mapped = self._mapped if n == self.n_steps else self._jac_maps.get(n)
+        mapped = self._jac_maps.get(n)
         if mapped is None:
-            mapped = self._single.map(n)
+            mapped = BufferedCall(self._mapped if n == self.n_steps else self._single.map(n))
             if len(self._jac_maps) < 64:
                 self._jac_maps[n] = mapped
-        return self._unpack(*mapped(X.T, np.repeat(np.asarray(p, float).reshape(-1, 1), n,
-                                                   axis=1)), n)
+        flat, jac = mapped(X, np.tile(np.asarray(p, float).reshape(-1), n))
+        return self._unpack(flat, jac, n)
 
-    def _unpack(self, flat, jac, n: int) -> tuple[np.ndarray, np.ndarray]:
+    def _unpack(self, flat: np.ndarray, jac: np.ndarray, n: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """T (n, k, 4, 4) and dT (n, k, 3, 4, n_dof) from the column-major outputs: flat[t]
+        holds vec(T_L[:3, :]) of every link L, jac[t, j] its derivative along DOF j."""
         k = len(self.links)
-        top = np.asarray(flat).reshape(k, 4, 3, n)
         T = np.zeros((n, k, 4, 4))
-        T[:, :, :3, :] = np.transpose(top, (3, 0, 2, 1))
+        T[:, :, :3, :] = flat.reshape(n, k, 4, 3).transpose(0, 1, 3, 2)
         T[:, :, 3, 3] = 1.0
-        J = np.asarray(jac).reshape(k, 4, 3, n, self.n_dof)
-        return T, np.transpose(J, (3, 0, 2, 1, 4))
+        J = jac.reshape(n, self.n_dof, k, 4, 3)
+        return T, J.transpose(0, 2, 4, 3, 1)
 
     def poses_many(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(n, n_links, 4, 4) world poses of any number of waypoints (no derivatives), one call."""
         n, k = X.shape[0], len(self.links)
         mapped = self._pose_maps.get(n)
         if mapped is None:
-            mapped = self._pose_fn.map(n)
+            mapped = BufferedCall(self._pose_fn.map(n))
             if len(self._pose_maps) < 64:
                 self._pose_maps[n] = mapped
-        P = np.repeat(np.asarray(p, float).reshape(-1, 1), n, axis=1)
-        top = np.asarray(mapped(X.T, P)).reshape(k, 4, 3, n)
+        (flat,) = mapped(X, np.tile(np.asarray(p, float).reshape(-1), n))
         T = np.zeros((n, k, 4, 4))
-        T[:, :, :3, :] = np.transpose(top, (3, 0, 2, 1))
+        T[:, :, :3, :] = flat.reshape(n, k, 4, 3).transpose(0, 1, 3, 2)
         T[:, :, 3, 3] = 1.0
         return T
 

@@ -35,6 +35,7 @@ import numpy as np
 from casplan.collision.acm import AllowedCollisionMatrix
 from casplan.collision.distance import pair_distance
 from casplan.collision.obstacles import ObstacleSet
+from casplan.collision.pair_memo import PairMemo, relative_poses
 from casplan.collision.pairs import (
     Contact,
     LinkEntry,
@@ -103,6 +104,7 @@ class CollisionWorld:
         self._build_links()
         self._acm_version = -1
         self._pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
+        self._memo = PairMemo(0)
         self._obstacles = ObstacleSet(self.scene, self._owner)
         self._swept_cache: Any = None  # the last swept query's second poses (see swept.py)
         self._swept_cores: dict[tuple[str, ...], Any] = {}  # per link list (see swept.py)
@@ -396,51 +398,82 @@ class CollisionWorld:
             arr = np.array(pairs, dtype=int).reshape(-1, 2)
             self._pairs = (arr[:, 0], arr[:, 1])
             self._radius_sums = self.radii[arr[:, 0]] + self.radii[arr[:, 1]]
+            self._memo = PairMemo(len(arr))
             self._acm_version = self.acm.version
         return self._pairs
 
     def _pair_subset(self, links: frozenset[str] | None, within: bool
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(I, J, radius sums) of the self pairs with one (``within``: both) link in ``links``
-        (cached per selection)."""
+        """(indices into the pair list, their radius sums) of the self pairs with one
+        (``within``: both) link in ``links`` (cached per selection)."""
         I, J = self._self_pairs()
         if links is None:
-            return I, J, self._radius_sums
+            return np.arange(I.size), self._radius_sums
         key = (links, within, self.acm.version)
         found = self._pair_sets.get(key)
         if found is None:
             owner = np.array([e.shape.link in links for e in self.entries], dtype=bool)
-            keep = owner[I] & owner[J] if within else owner[I] | owner[J]
-            found = self._pair_sets[key] = (I[keep], J[keep], self._radius_sums[keep])
+            keep = np.flatnonzero(owner[I] & owner[J] if within else owner[I] | owner[J])
+            found = self._pair_sets[key] = (keep, self._radius_sums[keep])
         return found
 
-    def _self_contacts(self, margin: float, links: frozenset[str] | None,
-                       within: bool = False) -> list[Contact]:
-        I, J, radius_sums = self._pair_subset(links, within)
-        if I.size == 0:
-            return []
+    def _near_pairs(self, margin: float, links: frozenset[str] | None, within: bool
+                    ) -> np.ndarray:
+        """Indices of the self pairs that the sphere and oriented-box bounds cannot rule out."""
+        P, radius_sums = self._pair_subset(links, within)
+        I, J = self._pairs[0][P], self._pairs[1][P]
         c = self._centres()
         dc = c[I] - c[J]
         reach = radius_sums + margin  # |c_i - c_j| - r_i - r_j < margin, squared
-        hits = np.flatnonzero((np.einsum("ij,ij->i", dc, dc) < reach * reach) & (reach > 0.0))
-        I, J = I[hits], J[hits]
-        if I.size > 3:  # oriented boxes: long links' spheres overlap where their boxes do not
+        hits = (np.einsum("ij,ij->i", dc, dc) < reach * reach) & (reach > 0.0)
+        P, I, J = P[hits], I[hits], J[hits]
+        if P.size > 3:  # oriented boxes: long links' spheres overlap where their boxes do not
             T, h = self._T, self._box_h
             box = obb_gap(T[I, :3, :3], c[I], h[I], T[J, :3, :3], c[J], h[J])
-            near = (box < margin) | (box <= 0.0)
-            I, J = I[near], J[near]
+            P = P[(box < margin) | (box <= 0.0)]
+        return P
+
+    def _self_contacts(self, margin: float, links: frozenset[str] | None,
+                       within: bool = False) -> list[Contact]:
+        """Self pairs closer than ``margin``; a pair whose relative pose has not changed since
+        its last narrow-phase query reuses that query (:mod:`casplan.collision.pair_memo`)."""
+        self._self_pairs()
+        P = self._near_pairs(margin, links, within)
+        if P.size == 0:
+            return []
+        I, J = self._pairs[0][P], self._pairs[1][P]
+        relative = relative_poses(self._T[I], self._T[J])
+        memo = self._memo
+        known = memo.unchanged(P, relative)
         out = []
-        for i, j in zip(I.tolist(), J.tolist(), strict=True):
+        for k, (p, i, j) in enumerate(zip(P.tolist(), I.tolist(), J.tolist(), strict=True)):
             a, b = self.entries[i], self.entries[j]
-            self._push(a)
-            self._push(b)
-            d, p1, p2, _, _ = pair_distance(a.obj, b.obj, a.geom, b.geom)
-            if d < margin:
-                n = normal_of(d, p1, p2, lambda a=a, b=b: fallback_normal(a.obj, b.obj))
-                Ta, Tb = self.link_poses[a.shape.link], self.link_poses[b.shape.link]
-                head = (a.shape.link, b.shape.link, True, a.shape.index, b.shape.index)
-                out.append(Contact(*head, d, p1, p2, n, to_local(Ta, p1), to_local(Tb, p2)))
+            Ta, Tb = self.link_poses[a.shape.link], self.link_poses[b.shape.link]
+            if known[k] and (memo.distance[p] >= margin or np.isfinite(memo.normal_a[p, 0])):
+                d = float(memo.distance[p])
+                if d >= margin:
+                    continue
+                la, lb = memo.local_a[p], memo.local_b[p]
+                p1, p2 = Ta[:3, :3] @ la + Ta[:3, 3], Tb[:3, :3] @ lb + Tb[:3, 3]
+                n = Ta[:3, :3] @ memo.normal_a[p]
+            else:
+                self._push(a)
+                self._push(b)
+                d, p1, p2, _, _ = pair_distance(a.obj, b.obj, a.geom, b.geom)
+                if d >= margin:
+                    memo.store(p, relative[k], d)
+                    continue
+                n = normal_of(d, p1, p2, lambda a=a, b=b: self._fallback(a, b))
+                la, lb = to_local(Ta, p1), to_local(Tb, p2)
+                memo.store(p, relative[k], d, la, lb, n @ Ta[:3, :3])
+            head = (a.shape.link, b.shape.link, True, a.shape.index, b.shape.index)
+            out.append(Contact(*head, d, p1, p2, n, la, lb))
         return out
+
+    def _fallback(self, a: LinkEntry, b: LinkEntry) -> np.ndarray:
+        self._push(a)
+        self._push(b)
+        return fallback_normal(a.obj, b.obj)
 
     def swept_contacts(
         self,
