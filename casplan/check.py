@@ -113,7 +113,7 @@ def _vertices(world: CollisionWorld, links: list[str]) -> tuple[np.ndarray, np.n
     convex in p, so its largest value over a shape is at most its largest value over the corners
     of a box around the shape: 8 corners per shape bound the point steps conservatively.
     """
-    known = _VERTICES.setdefault(world, {})
+    known: dict = _VERTICES.setdefault(world, {})
     if tuple(links) in known:
         return known[tuple(links)]
     points, owner = [], []

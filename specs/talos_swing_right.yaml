@@ -40,7 +40,8 @@ constraints:
               leg_left_5_link, leg_left_6_link, leg_right_1_link, leg_right_2_link,
               leg_right_3_link, leg_right_4_link, leg_right_5_link, leg_right_6_link]
 init_info: {type: stationary}
-solver:                          # plan_walk picks the back end; these are the SQP's settings
+solver:                          # plan_walk picks the back end (sqp or ipopt)
   type: sqp
   qp: osqp
   qp_options: {osqp: {eps_abs: 1.0e-4, eps_rel: 1.0e-4}}   # loose ADMM tolerances (warm-started)
+  ipopt: {mu_strategy: adaptive} # exact Hessian; 11 iterations per swing instead of 16

@@ -901,7 +901,7 @@ def _self_contacts(world: CollisionWorld, poses: dict, margin: float) -> dict:
 def test_self_pairs_of_unchanged_relative_pose_reuse_their_query(talos, monkeypatch):
     """Talos's arms and torso move rigidly with the base: a second query after moving the base
     and the legs reuses their results, and every contact equals a fresh world's."""
-    import casplan.collision.world as world_module
+    import casplan.collision.self_pairs as self_pairs
 
     legs = [f"leg_{s}_{i}_joint" for s in ("left", "right") for i in range(1, 7)]
     dofs = list(talos.base.dofs) + legs
@@ -915,7 +915,7 @@ def test_self_pairs_of_unchanged_relative_pose_reuse_their_query(talos, monkeypa
         calls.append(1)
         return pair_distance(*args)
 
-    monkeypatch.setattr(world_module, "pair_distance", counted)
+    monkeypatch.setattr(self_pairs, "pair_distance", counted)
     reused = CollisionWorld(talos)
     _self_contacts(reused, poses[0], 0.05)
     calls.clear()

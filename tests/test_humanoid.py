@@ -109,9 +109,8 @@ def test_phases_reuse_the_three_problems(standing, problems, walk):
         assert phase.problem is problems.problems[phase.kind]
     again = plan_walk(standing, steps=1, solver="sqp", phases=problems)
     assert again.phases[0].problem is walk.phases[0].problem is walk.phases[2].problem
-    if walk.solver == "ipopt":  # one nlpsol per problem, built by the first solve, kept
-        assert all(len(p.solver_cache["ipopt"]) == 1 for p in problems.problems.values()
-                   if p is not problems.problems["swing_right"] or STEPS > 1)
+    if walk.solver == "ipopt":  # one nlpsol per problem, built by its first solve, kept
+        assert all(len(p.solver_cache["ipopt"]) == 1 for p in problems.problems.values())
 
 
 def test_com_is_over_the_support_polygon_with_the_margin(walk, problems):

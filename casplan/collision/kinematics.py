@@ -21,7 +21,8 @@ class BufferedCall:
     Converting its dense outputs from DM to numpy costs ten times the evaluation itself (Talos's
     13 leg links at 7 waypoints: 1.5 ms against 0.14 ms); a function buffer writes them into
     preallocated arrays instead. Inputs and outputs are the flat column-major nonzeros, so a
-    (rows, n) matrix argument is the C-order (n, rows) array.
+    (rows, n) matrix argument is the C-order (n, rows) array. (CasADi's type stubs ask for a
+    byte count beside each buffer; its SWIG wrapper takes it from the memoryview.)
     """
 
     def __init__(self, function: ca.Function) -> None:
@@ -29,7 +30,7 @@ class BufferedCall:
         self.buffer, self.trigger = function.buffer()
         self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         for i, out in enumerate(self.outputs):
-            self.buffer.set_res(i, memoryview(out))
+            self.buffer.set_res(i, memoryview(out))  # type: ignore[arg-type, call-arg]
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         """The outputs (copies) for flat C-order inputs of the right sizes."""
@@ -38,7 +39,7 @@ class BufferedCall:
             if a.size != self.function.nnz_in(i):
                 raise ValueError(f"{self.function.name()}: input {i} has {a.size} values, "
                                  f"expected {self.function.nnz_in(i)}")
-            self.buffer.set_arg(i, memoryview(a))
+            self.buffer.set_arg(i, memoryview(a))  # type: ignore[arg-type, call-arg]
         self.trigger()
         return [out.copy() for out in self.outputs]
 

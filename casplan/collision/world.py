@@ -15,12 +15,8 @@ Two broadphases give the same pairs (a test checks it):
   own geometry instance). FCL's AABB of a rotated object is the cube around its bounding sphere,
   so many more pairs reach the narrow phase (about 3× slower on the Panda in a bookshelf).
 
-Self pairs (not allowed by the ACM) are enumerated once and pruned by the bounding-sphere
-bound ``|c_a - c_b| - r_a - r_b < margin``, then by the oriented-box bound, before the narrow
-phase: a broadphase callback cannot tell links apart before a narrow-phase query, and adjacent
-links always overlap. (The box bound matters for long links side by side, such as a humanoid's
-legs: their spheres overlap where their boxes are centimetres apart; on Talos walking it halves
-the narrow-phase queries.)
+Self pairs (not allowed by the ACM) are enumerated once, pruned by bounds and remembered while
+their relative pose does not change: see :mod:`casplan.collision.self_pairs`.
 """
 
 from __future__ import annotations
@@ -35,7 +31,6 @@ import numpy as np
 from casplan.collision.acm import AllowedCollisionMatrix
 from casplan.collision.distance import pair_distance
 from casplan.collision.obstacles import ObstacleSet
-from casplan.collision.pair_memo import PairMemo, relative_poses
 from casplan.collision.pairs import (
     Contact,
     LinkEntry,
@@ -50,6 +45,7 @@ from casplan.collision.pairs import (
     world_boxes,
 )
 from casplan.collision.robot_geometry import LinkShape, link_shapes
+from casplan.collision.self_pairs import SelfPairs
 from casplan.errors import CasplanError, RobotModelError, did_you_mean
 from casplan.scene import Scene
 
@@ -102,15 +98,12 @@ class CollisionWorld:
         self.links = list(self.shapes)
         self._owner: dict[int, LinkEntry | ObstacleEntry] = {}
         self._build_links()
-        self._acm_version = -1
-        self._pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
-        self._memo = PairMemo(0)
+        self._self = SelfPairs(self)
         self._obstacles = ObstacleSet(self.scene, self._owner)
         self._swept_cache: Any = None  # the last swept query's second poses (see swept.py)
         self._swept_cores: dict[tuple[str, ...], Any] = {}  # per link list (see swept.py)
         self._selections: dict[tuple[str, ...], list[str]] = {}
         self._keep: dict[tuple[str, ...], np.ndarray] = {}
-        self._pair_sets: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _build_links(self) -> None:
         """Entries, per-link slices, link-frame boxes and pose arrays of the link shapes."""
@@ -323,7 +316,7 @@ class CollisionWorld:
             out += [self._obstacle_contact(*item) for item in found]
         if self_collision:
             selected = None if links is None else frozenset(chosen)
-            out += self._self_contacts(max_distance, selected, within)
+            out += self._self.contacts(max_distance, selected, within)
         return out
 
     def _aabb_pairs(self, margin: float, links: list[str]) -> list[tuple]:
@@ -384,96 +377,6 @@ class CollisionWorld:
         local = to_local(self.link_poses[a.shape.link], p1)
         head = (a.shape.link, b.obstacle.name, False, a.shape.index, b.index)
         return Contact(*head, d, p1, p2, n, local, None)
-
-    def _self_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Entry index pairs (i < j) of different links not allowed by the ACM (cached)."""
-        if self._acm_version != self.acm.version:
-            links = [e.shape.link for e in self.entries]
-            pairs = [
-                (i, j)
-                for i in range(len(links))
-                for j in range(i + 1, len(links))
-                if links[i] != links[j] and not self.acm.is_allowed(links[i], links[j])
-            ]
-            arr = np.array(pairs, dtype=int).reshape(-1, 2)
-            self._pairs = (arr[:, 0], arr[:, 1])
-            self._radius_sums = self.radii[arr[:, 0]] + self.radii[arr[:, 1]]
-            self._memo = PairMemo(len(arr))
-            self._acm_version = self.acm.version
-        return self._pairs
-
-    def _pair_subset(self, links: frozenset[str] | None, within: bool
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(indices into the pair list, their radius sums) of the self pairs with one
-        (``within``: both) link in ``links`` (cached per selection)."""
-        I, J = self._self_pairs()
-        if links is None:
-            return np.arange(I.size), self._radius_sums
-        key = (links, within, self.acm.version)
-        found = self._pair_sets.get(key)
-        if found is None:
-            owner = np.array([e.shape.link in links for e in self.entries], dtype=bool)
-            keep = np.flatnonzero(owner[I] & owner[J] if within else owner[I] | owner[J])
-            found = self._pair_sets[key] = (keep, self._radius_sums[keep])
-        return found
-
-    def _near_pairs(self, margin: float, links: frozenset[str] | None, within: bool
-                    ) -> np.ndarray:
-        """Indices of the self pairs that the sphere and oriented-box bounds cannot rule out."""
-        P, radius_sums = self._pair_subset(links, within)
-        I, J = self._pairs[0][P], self._pairs[1][P]
-        c = self._centres()
-        dc = c[I] - c[J]
-        reach = radius_sums + margin  # |c_i - c_j| - r_i - r_j < margin, squared
-        hits = (np.einsum("ij,ij->i", dc, dc) < reach * reach) & (reach > 0.0)
-        P, I, J = P[hits], I[hits], J[hits]
-        if P.size > 3:  # oriented boxes: long links' spheres overlap where their boxes do not
-            T, h = self._T, self._box_h
-            box = obb_gap(T[I, :3, :3], c[I], h[I], T[J, :3, :3], c[J], h[J])
-            P = P[(box < margin) | (box <= 0.0)]
-        return P
-
-    def _self_contacts(self, margin: float, links: frozenset[str] | None,
-                       within: bool = False) -> list[Contact]:
-        """Self pairs closer than ``margin``; a pair whose relative pose has not changed since
-        its last narrow-phase query reuses that query (:mod:`casplan.collision.pair_memo`)."""
-        self._self_pairs()
-        P = self._near_pairs(margin, links, within)
-        if P.size == 0:
-            return []
-        I, J = self._pairs[0][P], self._pairs[1][P]
-        relative = relative_poses(self._T[I], self._T[J])
-        memo = self._memo
-        known = memo.unchanged(P, relative)
-        out = []
-        for k, (p, i, j) in enumerate(zip(P.tolist(), I.tolist(), J.tolist(), strict=True)):
-            a, b = self.entries[i], self.entries[j]
-            Ta, Tb = self.link_poses[a.shape.link], self.link_poses[b.shape.link]
-            if known[k] and (memo.distance[p] >= margin or np.isfinite(memo.normal_a[p, 0])):
-                d = float(memo.distance[p])
-                if d >= margin:
-                    continue
-                la, lb = memo.local_a[p], memo.local_b[p]
-                p1, p2 = Ta[:3, :3] @ la + Ta[:3, 3], Tb[:3, :3] @ lb + Tb[:3, 3]
-                n = Ta[:3, :3] @ memo.normal_a[p]
-            else:
-                self._push(a)
-                self._push(b)
-                d, p1, p2, _, _ = pair_distance(a.obj, b.obj, a.geom, b.geom)
-                if d >= margin:
-                    memo.store(p, relative[k], d)
-                    continue
-                n = normal_of(d, p1, p2, lambda a=a, b=b: self._fallback(a, b))
-                la, lb = to_local(Ta, p1), to_local(Tb, p2)
-                memo.store(p, relative[k], d, la, lb, n @ Ta[:3, :3])
-            head = (a.shape.link, b.shape.link, True, a.shape.index, b.shape.index)
-            out.append(Contact(*head, d, p1, p2, n, la, lb))
-        return out
-
-    def _fallback(self, a: LinkEntry, b: LinkEntry) -> np.ndarray:
-        self._push(a)
-        self._push(b)
-        return fallback_normal(a.obj, b.obj)
 
     def swept_contacts(
         self,
