@@ -169,3 +169,16 @@ def test_bench_solvers_table(tmp_path, capsys):
                                      "--solvers", "sqp/osqp,ipopt"])
     out = capsys.readouterr().out
     assert code == 0 and "s.yaml" in out and "ipopt" in out and "converged" in out
+
+
+def test_the_outer_loop_stops_when_its_frozen_rows_are_inactive():
+    """A Talos weight shift keeps its legs > 5 mm apart without trying: one linearization round,
+    and the same solution as the exact rows by callback."""
+    problem = casplan.compile(SPECS / "talos_shift_weight.yaml")
+    auto = IpoptSolver(problem, {}).solve(problem.x_init)
+    exact = IpoptSolver(problem, {"external": "callback"}).solve(problem.x_init)
+    assert "1 linearization rounds, frozen rows inactive" in auto.message
+    assert auto.qp_solves == 1 and auto.status == exact.status == casplan.Status.CONVERGED
+    np.testing.assert_allclose(auto.x, exact.x, atol=1e-5)
+    collision = problem.rows.groups == problem.rows.group_names.index("self-collision")
+    assert auto.values[collision].max() < -1e-3  # inactive, not merely satisfied
