@@ -20,7 +20,6 @@ import dataclasses
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -155,7 +154,3 @@ class WalkProblems:
         given = self.supports["shift"]["support"].sole
         return {side: sole_rectangle(self.robot.name, link, given, f"feet.{side}")
                 for side, link in self.feet.items()}
-
-    def term(self, kind: str, parameter: str) -> SimpleNamespace:
-        """The support term of a phase by parameter name (margin, max_edges, timesteps)."""
-        return SimpleNamespace(**dataclasses.asdict(self.supports[kind][parameter]))

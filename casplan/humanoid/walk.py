@@ -16,6 +16,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from casplan.check import SafetyReport
 from casplan.errors import CasplanError
 from casplan.humanoid.footsteps import (
     SIDES,
@@ -25,7 +26,7 @@ from casplan.humanoid.footsteps import (
     plan_footsteps,
     support_values,
 )
-from casplan.humanoid.phases import PhaseSpecs, WalkProblems
+from casplan.humanoid.phases import PhaseSpecs, SupportTerm, WalkProblems
 from casplan.humanoid.result import PhaseReport, WalkResult
 from casplan.problem import Problem
 from casplan.robot import Robot
@@ -176,7 +177,7 @@ class _Walk:
         report = PhaseReport(
             f"step {step.index}: {name}", kind, step.index, str(result.status), result.success,
             result.max_violation, worst if result.violations.get(worst, 0.0) > 0 else "",
-            support_margin(problem, traj, parameters, self.problems), first,
+            support_margin(problem, self.problems.supports[kind], traj, parameters), first,
             self.n_waypoints - 1, parameters, hull_vertices(feet_points(self.rects, feet, sides)),
             seconds, problem, result)
         self.reports.append(report)
@@ -192,7 +193,7 @@ class _Walk:
             return "the walk ended early"
         result = bad.result
         why = bad.status if result is None or result.safe is not False else (
-            f"{bad.status} but not collision-free ({result.safety})")
+            f"{bad.status} but {SafetyReport.from_dict(result.safety or {}).describe()}")
         where = f" in '{bad.worst_constraint}'" if bad.worst_constraint else ""
         return (f"{bad.name} ({bad.kind} phase) failed: {why}, max violation "
                 f"{bad.max_violation:.3g}{where}")
@@ -218,13 +219,13 @@ def phase_setup(kind: str, step: Step, q: np.ndarray, rects: dict[str, np.ndarra
     return params, (stance,), f"swing the {swing} foot"
 
 
-def support_margin(problem: Problem, trajectory: np.ndarray, parameters: dict,
-                   problems: WalkProblems) -> float:
+def support_margin(problem: Problem, supports: Mapping[str, SupportTerm],
+                   trajectory: np.ndarray, parameters: Mapping[str, np.ndarray]) -> float:
     """The smallest distance of the COM's ground projection inside the polygon of any
-    polygon-parameter ``zmp`` term at its waypoints [m] (negative: outside)."""
+    polygon-parameter ``zmp`` term (``supports``) at its waypoints [m] (negative: outside)."""
     com = com_path(problem, trajectory)
     margins = [np.inf]
-    for name, term in problems.supports[_kind(problems, problem)].items():
+    for name, term in supports.items():
         A, c = polygon_from_parameter(parameters[name])
         margins += [float(-(A @ com[t, :2] + c).max()) for t in term.timesteps]
     return float(min(margins))
@@ -236,7 +237,3 @@ def com_path(problem: Problem, trajectory: np.ndarray) -> np.ndarray:
     f = problem.kinematics.com_function().map(len(traj))
     p = np.repeat(problem.robot_p.reshape(-1, 1), len(traj), axis=1)
     return np.asarray(f(traj.T, p)).T
-
-
-def _kind(problems: WalkProblems, problem: Problem) -> str:
-    return next(k for k, p in problems.problems.items() if p is problem)
