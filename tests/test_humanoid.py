@@ -246,7 +246,7 @@ def test_casplan_walk_writes_the_walk(tmp_path, capsys):
     code = main(["walk", str(specs_dir() / "walks" / "talos_four_steps.yaml"), "--steps", "1",
                  "--solver", "sqp", "--out", str(out)])
     text = capsys.readouterr().out
-    assert code == 0 and "planned 1 steps in 2 phases" in text and "step 1: swing the left" in text
+    assert code == 0 and "planned 1 step in 2 phases" in text and "step 1: swing the left" in text
     data = json.loads(out.read_text())
     assert data["format"] == "casplan-walk-v1" and data["success"] and len(data["phases"]) == 2
     assert len(data["trajectory"]) == data["phases"][-1]["last"] + 1
@@ -268,7 +268,9 @@ def test_the_walk_viewer_draws_polygons_com_and_phases(walks):
         assert {f"/walk/support/{i}" for i in range(len(walk.phases))} <= names
         assert {"/walk/com", "/walk/com_path", "/walk/support/current"} <= names
         assert viewer.slider.max == len(walk.trajectory) - 1
-        assert [m[0] for m in viewer.slider.marks] == [p.first for p in walk.phases]
+        marks = viewer.slider._marks  # viser keeps the slider's marks in a private field
+        assert [(m.value, m.label) for m in marks] == [(p.first, str(i + 1))
+                                                       for i, p in enumerate(walk.phases)]
         swing = walk.phases[1]
         viewer.set_step(swing.first + 2)
         assert viewer.phase_text.content.startswith(f"**{swing.name}**")

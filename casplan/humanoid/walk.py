@@ -87,7 +87,8 @@ def plan_walk(robot: Robot, steps: int = 4, step_length: float = 0.1, *, first: 
     total = time.perf_counter() - t0
     timings = {"compile": compile_s, "solve": walk.solve_s, "total": total}
     ok = len(walk.reports) == 2 * steps and all(r.success for r in walk.reports)
-    message = f"planned {steps} steps in {2 * steps} phases" if ok else walk.failure()
+    plural = "s" if steps != 1 else ""
+    message = f"planned {steps} step{plural} in {2 * steps} phases" if ok else walk.failure()
     return WalkResult(np.vstack(walk.parts), list(problems.dofs), walk.reports, walk.solver_name,
                       timings, ok, message)
 

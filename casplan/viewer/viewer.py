@@ -76,11 +76,17 @@ class Viewer:
 
     # ------------------------------------------------------------------------- GUI
 
+    def _timeline(self) -> tuple[int, tuple | None]:
+        """(waypoints on the timeline, marks below it: values or (value, label) pairs); a
+        viewer of several problems in a row (a walk) shows more."""
+        return self.problem.n_steps, None
+
     def _gui(self) -> None:
-        gui, n = self.server.gui, self.problem.n_steps
+        gui = self.server.gui
+        n, marks = self._timeline()
         with gui.add_folder("Trajectory"):
             self.slider = gui.add_slider("waypoint", min=0, max=max(n - 1, 1), step=1,
-                                         initial_value=0)
+                                         initial_value=0, marks=marks)
             self.play_button = gui.add_button("Play")
             self.speed = gui.add_slider("speed [waypoints/s]", min=0.5, max=20.0, step=0.5,
                                         initial_value=4.0)

@@ -26,6 +26,8 @@ GROUND_Z = 0.002
 them [m]."""
 POLYGON_COLOR, CURRENT_COLOR = (120, 160, 120), (20, 200, 60)
 COM_COLOR = (200, 30, 160)
+CAMERA_OFFSET = np.array([1.1, -1.5, 0.8])
+"""Camera position from the point it looks at, the walk's middle [m]."""
 
 
 def polygon_segments(vertices: np.ndarray, z: float = GROUND_Z) -> np.ndarray:
@@ -61,13 +63,24 @@ class WalkViewer(Viewer):
         self.walk = walk
         self.com = com_path(problem, walk.trajectory)
         super().__init__(problem, server, host, port, out)
-        self.slider.max = len(walk.trajectory) - 1
-        self.slider.marks = tuple((p.first, f"{i + 1}") for i, p in enumerate(walk.phases))
         with self.server.gui.add_folder("Walk phase", order=0.5):
             self.phase_text = self.server.gui.add_markdown(phase_text(walk, 0))
         self._walk_nodes()
         violations = {p.name: p.max_violation for p in walk.phases}
         self.show(walk.trajectory, {}, violations, status=walk.message, step=0)
+
+    def _frame_camera(self, view) -> None:
+        """From the front right, closer than a trajectory's framing: the feet, the polygons
+        and the COM's path on the ground matter here."""
+        ground = self.com[:, :2]
+        centre = np.array([*(ground.min(0) + ground.max(0)) / 2, 0.35])
+        self.server.initial_camera.look_at = tuple(centre)
+        self.server.initial_camera.position = tuple(centre + CAMERA_OFFSET)
+
+    def _timeline(self) -> tuple[int, tuple | None]:
+        """Every waypoint of the walk, marked with the phase numbers where each phase starts."""
+        marks = tuple((p.first, str(i + 1)) for i, p in enumerate(self.walk.phases))
+        return len(self.walk.trajectory), marks
 
     def _walk_nodes(self) -> None:
         scene = self.server.scene
