@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from casplan.bench import positive_int
 from casplan.viewer.server import DEFAULT_HOST, DEFAULT_PORT
 
 EXIT_FAILED = 3
@@ -18,7 +20,7 @@ def add_parser(sub) -> None:
     walk.add_argument("spec", help="a walk file, e.g. specs/walks/talos_four_steps.yaml")
     walk.add_argument("--solver", choices=["ipopt", "sqp"], help="default: the file's solver")
     walk.add_argument("--qp", choices=["osqp", "clarabel"], help="QP backend of the SQP")
-    walk.add_argument("--steps", type=int, help="number of steps (default: the file's)")
+    walk.add_argument("--steps", type=positive_int, help="number of steps (default: the file's)")
     walk.add_argument("--out", help="write the walk (trajectory and phases) as JSON")
     walk.add_argument("--view", action="store_true",
                       help="show the walk in the browser (casplan[viewer])")
@@ -36,10 +38,9 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
         import_viser()  # fail before planning when the extra is missing
     walk, phases = load_walk(args.spec)
-    from pathlib import Path
-
     robot = walk_robot(walk.robot, Path(args.spec).parent)
-    result = plan_walk(robot, steps=args.steps or walk.steps, step_length=walk.step_length,
+    steps = walk.steps if args.steps is None else args.steps
+    result = plan_walk(robot, steps=steps, step_length=walk.step_length,
                        first=walk.first, solver=args.solver or walk.solver, qp=args.qp,
                        phases=phases, feet=walk.feet)
     print(result.summary())
