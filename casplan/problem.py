@@ -120,8 +120,7 @@ class Problem:
     def solver_cache(self) -> dict[Any, Any]:
         """Back-end objects built for this problem and reused by its later solves (the Ipopt
         solvers of :func:`casplan.solve`, whose ``nlpsol`` takes 0.3–0.8 s to build for a Talos
-        walk phase);
-        they live and die with the problem and are no part of its state."""
+        walk phase); they live and die with the problem and are no part of its state."""
         return {}
 
     @property
