@@ -26,7 +26,7 @@ GROUND_Z = 0.002
 them [m]."""
 POLYGON_COLOR, CURRENT_COLOR = (120, 160, 120), (20, 200, 60)
 COM_COLOR = (200, 30, 160)
-CAMERA_OFFSET = np.array([1.1, -1.5, 0.8])
+CAMERA_OFFSET = np.array([1.0, -2.2, 1.6])
 """Camera position from the point it looks at, the walk's middle [m]."""
 
 
@@ -73,7 +73,7 @@ class WalkViewer(Viewer):
         """From the front right, closer than a trajectory's framing: the feet, the polygons
         and the COM's path on the ground matter here."""
         ground = self.com[:, :2]
-        centre = np.array([*(ground.min(0) + ground.max(0)) / 2, 0.35])
+        centre = np.array([*(ground.min(0) + ground.max(0)) / 2, 0.45])
         self.server.initial_camera.look_at = tuple(centre)
         self.server.initial_camera.position = tuple(centre + CAMERA_OFFSET)
 
