@@ -12,6 +12,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 
+from casplan import data
 from casplan.spec import load_spec
 from casplan.spec.schema import json_schema
 
@@ -137,8 +138,11 @@ def test_nothing_is_told_apart_by_hasattr():
         assert not calls, f"{module} line {calls[0].lineno} uses hasattr"
 
 
-SPEC_FILES = sorted(p for p in SPECS.rglob("*") if p.suffix in (".yaml", ".yml", ".json")
-                    and "scenes" not in p.parts)
+SPEC_FILES = sorted(p for folder in (SPECS, data.data_path("humanoid")) for p in folder.rglob("*")
+                    if p.suffix in (".yaml", ".yml", ".json")
+                    and "scenes" not in p.parts and "walks" not in p.parts)
+"""Problem specs (scene files and walk files have formats of their own; test_humanoid runs the
+walks)."""
 
 
 @pytest.mark.parametrize("path", SPEC_FILES, ids=lambda p: p.name)

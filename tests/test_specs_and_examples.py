@@ -9,10 +9,15 @@ import numpy as np
 import pytest
 
 import casplan
+from casplan import data
 
 from .conftest import EXAMPLES, SPECS
 
-SPEC_FILES = sorted(p for p in SPECS.iterdir() if p.suffix in (".yaml", ".yml", ".json"))
+SPEC_FILES = sorted(
+    p for folder in (SPECS, data.data_path("humanoid")) for p in folder.iterdir()
+    if p.suffix in (".yaml", ".yml", ".json")
+)
+"""The specs of specs/ and the humanoid phases casplan ships (casplan/data/humanoid/)."""
 EXAMPLE_FILES = sorted(EXAMPLES.glob("[0-9][0-9]_*.py"))
 
 

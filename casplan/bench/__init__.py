@@ -22,6 +22,7 @@ BENCHMARKS = {
     "solvers": "SQP-OSQP, SQP-Clarabel and Ipopt on every spec in specs/",
     "ik": "casplan.ik on random reachable targets: table (arm) and kitchen counter (base)",
     "geometry": "a depth image as boxes, mesh or convex pieces: build, query, drive-and-reach",
+    "humanoid": "Talos walks four steps (eight phase solves of three problems built once)",
 }
 """Benchmark name → one line on what it measures."""
 

@@ -15,9 +15,8 @@ Two broadphases give the same pairs (a test checks it):
   own geometry instance). FCL's AABB of a rotated object is the cube around its bounding sphere,
   so many more pairs reach the narrow phase (about 3× slower on the Panda in a bookshelf).
 
-Self pairs (not allowed by the ACM) are enumerated once and pruned by the bounding-sphere
-bound ``|c_a - c_b| - r_a - r_b < margin`` before the narrow phase: a broadphase callback cannot
-tell links apart before a narrow-phase query, and adjacent links always overlap.
+Self pairs (not allowed by the ACM) are enumerated once, pruned by bounds and remembered while
+their relative pose does not change: see :mod:`casplan.collision.self_pairs`.
 """
 
 from __future__ import annotations
@@ -46,6 +45,7 @@ from casplan.collision.pairs import (
     world_boxes,
 )
 from casplan.collision.robot_geometry import LinkShape, link_shapes
+from casplan.collision.self_pairs import SelfPairs
 from casplan.collision.swept import SweptContact, SweptState, swept_contacts
 from casplan.errors import CasplanError, RobotModelError, did_you_mean
 from casplan.scene import Scene
@@ -98,8 +98,7 @@ class CollisionWorld:
         self.links = list(self.shapes)
         self._owner: dict[int, LinkEntry | ObstacleEntry] = {}
         self._build_links()
-        self._acm_version = -1
-        self._pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
+        self._self = SelfPairs(self)
         self.obstacles = ObstacleSet(self.scene, self._owner)
         """The obstacle pieces: FCL objects, world boxes and frames, a version per change."""
         self.swept = SweptState()
@@ -131,6 +130,16 @@ class CollisionWorld:
         self._robot_manager = fcl.DynamicAABBTreeCollisionManager()
         self._robot_manager.registerObjects([e.obj for e in self.entries])
         self._robot_manager.setup()
+
+    @property
+    def entry_poses(self) -> np.ndarray:
+        """(n_shapes, 4, 4) world pose of each link shape's link, in entry order [m]."""
+        return self._T
+
+    @property
+    def box_half_extents(self) -> np.ndarray:
+        """(n_shapes, 3) half extents of each link shape's box in its link frame [m]."""
+        return self._box_h
 
     def link_entries(self, link: str) -> list[LinkEntry]:
         """The entries (FCL object and shape) of a link's collision shapes."""
@@ -256,7 +265,7 @@ class CollisionWorld:
         kin = self.robot.kinematics(self.robot.active_dofs if dofs is None else dofs)
         return {link: kin.link_transform_numeric(link, q) for link in self.links}
 
-    def _push(self, entry: LinkEntry) -> None:
+    def push(self, entry: LinkEntry) -> None:
         """Move a link shape's FCL object to its current pose, if it is stale."""
         if entry.slot in self._stale:
             T = self._T[entry.slot]
@@ -270,7 +279,7 @@ class CollisionWorld:
         if missing:
             raise CasplanError(f"link poses were never set for {missing}; call set_link_poses")
 
-    def _centres(self) -> np.ndarray:
+    def centres(self) -> np.ndarray:
         """(n_shapes, 3) world centres of the link shapes' boxes (their bounding spheres')."""
         if self._bounds is not None:
             return self._bounds[2]
@@ -293,6 +302,7 @@ class CollisionWorld:
         self_collision: bool = True,
         obstacles: bool = True,
         links: Sequence[str] | None = None,
+        within: bool = False,
     ) -> list[Contact]:
         """Every pair with signed distance below ``max_distance`` [m] at the current poses.
 
@@ -301,6 +311,8 @@ class CollisionWorld:
             self_collision: Include link–link pairs not allowed by the ACM.
             obstacles: Include link–obstacle pairs.
             links: Only pairs involving these links (self pairs: at least one of them).
+            within: Self pairs only between two of ``links`` (the other links' poses may then
+                be stale).
 
         Returns:
             Contacts, obstacle pairs first, each pair once.
@@ -318,7 +330,8 @@ class CollisionWorld:
             )
             out += [self._obstacle_contact(*item) for item in found]
         if self_collision:
-            out += self._self_contacts(max_distance, None if links is None else set(chosen))
+            selected = None if links is None else frozenset(chosen)
+            out += self._self.contacts(max_distance, selected, within)
         return out
 
     def _aabb_pairs(self, margin: float, links: list[str]) -> list[tuple]:
@@ -351,7 +364,7 @@ class CollisionWorld:
         found = []
         for i, j in zip(I.tolist(), J.tolist(), strict=True):
             entry, other = self.entries[i], self.obstacle_entries[j]
-            self._push(entry)
+            self.push(entry)
             d, p1, p2, g1, g2 = pair_distance(entry.obj, other.obj, entry.geom, other.geom)
             if d < margin:
                 found.append((g1, g2, d, p1, p2))
@@ -360,7 +373,7 @@ class CollisionWorld:
     def _fcl_pairs(self, margin: float, links: list[str], every: bool) -> list[tuple]:
         """Narrow-phase results of the FCL broadphase (managers and a collecting callback)."""
         for entry in self.entries:
-            self._push(entry)
+            self.push(entry)
         self._robot_manager.update()
         obstacles = self.obstacles.manager_ready()
         found: list[tuple] = []
@@ -379,45 +392,6 @@ class CollisionWorld:
         local = to_local(self.link_poses[a.shape.link], p1)
         head = (a.shape.link, b.obstacle.name, False, a.shape.index, b.index)
         return Contact(*head, d, p1, p2, n, local, None)
-
-    def _self_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Entry index pairs (i < j) of different links not allowed by the ACM (cached)."""
-        if self._acm_version != self.acm.version:
-            links = [e.shape.link for e in self.entries]
-            pairs = [
-                (i, j)
-                for i in range(len(links))
-                for j in range(i + 1, len(links))
-                if links[i] != links[j] and not self.acm.is_allowed(links[i], links[j])
-            ]
-            arr = np.array(pairs, dtype=int).reshape(-1, 2)
-            self._pairs = (arr[:, 0], arr[:, 1])
-            self._radius_sums = self.radii[arr[:, 0]] + self.radii[arr[:, 1]]
-            self._acm_version = self.acm.version
-        return self._pairs
-
-    def _self_contacts(self, margin: float, links: set[str] | None) -> list[Contact]:
-        I, J = self._self_pairs()
-        if I.size == 0:
-            return []
-        c = self._centres()
-        dc = c[I] - c[J]
-        reach = self._radius_sums + margin  # |c_i - c_j| - r_i - r_j < margin, squared
-        hits = np.flatnonzero((np.einsum("ij,ij->i", dc, dc) < reach * reach) & (reach > 0.0))
-        out = []
-        for i, j in zip(I[hits].tolist(), J[hits].tolist(), strict=True):
-            a, b = self.entries[i], self.entries[j]
-            if links is not None and a.shape.link not in links and b.shape.link not in links:
-                continue
-            self._push(a)
-            self._push(b)
-            d, p1, p2, _, _ = pair_distance(a.obj, b.obj, a.geom, b.geom)
-            if d < margin:
-                n = normal_of(d, p1, p2, lambda a=a, b=b: fallback_normal(a.obj, b.obj))
-                Ta, Tb = self.link_poses[a.shape.link], self.link_poses[b.shape.link]
-                head = (a.shape.link, b.shape.link, True, a.shape.index, b.shape.index)
-                out.append(Contact(*head, d, p1, p2, n, to_local(Ta, p1), to_local(Tb, p2)))
-        return out
 
     def swept_contacts(
         self,
