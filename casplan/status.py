@@ -32,6 +32,9 @@ class Status(str, Enum):
     """Ipopt failed otherwise (restoration failed, invalid numbers, …)."""
     BLOCKED = "blocked"
     """Online replanning: clearance could only be kept by giving up the goal constraint."""
+    INVALID_INPUT = "invalid_input"
+    """Online replanning: an input (obstacle, pose, current state) was rejected; the last good
+    trajectory is kept."""
 
     def __str__(self) -> str:
         return self.value

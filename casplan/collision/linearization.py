@@ -234,7 +234,7 @@ class CollisionBlock:
 
 def _slots(params: SimpleNamespace, fixed: frozenset[int]) -> list[Slots]:
     """The slot runs of a collision term: swept segments or discrete waypoints, then self pairs
-    at the free waypoints."""
+    at the free waypoints; with ``stride`` s only every s-th of them from ``first_step``."""
     first, last, K = params.first_step, params.last_step, params.max_contacts
     margins = np.asarray(params.dist_pen, float)
     self_margin = (min(DEFAULT_SELF_MARGIN, float(margins.min()))
@@ -246,9 +246,9 @@ def _slots(params: SimpleNamespace, fixed: frozenset[int]) -> list[Slots]:
         first_row = sum(s.count for s in slots)
         slots.append(Slots(kind, t, t1, float(margin), K, first_row, **flags))
 
-    steps = [t for t in range(first, last + 1) if t not in fixed]
+    steps = [t for t in range(first, last + 1, params.stride) if t not in fixed]
     if params.continuous:
-        for t in range(first, last - params.gap + 1):
+        for t in range(first, last - params.gap + 1, params.stride):
             t1 = t + params.gap
             if t in fixed and t1 in fixed:
                 continue

@@ -95,7 +95,8 @@ class CoeffsParams(TermParams):
 
 
 class JointPosParams(TermParams):
-    """``joint_pos``: Σⱼ cⱼ (x[t, j] − valsⱼ)² at one timestep."""
+    """``joint_pos``: Σⱼ cⱼ (x[t, j] − valsⱼ)² at one timestep; as a constraint x[t] = vals
+    (a hard linear row, or with ``parameter`` an equality penalized by cⱼ)."""
 
     expand: ClassVar[dict[str, str]] = {"vals": "dof_exact", "coeffs": "dof"}
     vals: list[float]
@@ -104,6 +105,9 @@ class JointPosParams(TermParams):
     """Weight per DOF (1 value expands to every DOF)."""
     timestep: int | None = None
     """Waypoint index; default the last."""
+    parameter: str | None = None
+    """Name of a term parameter holding the target (default ``vals``): a solve, or an online
+    replanner's current state, changes it without rebuilding (``parameters={name: values}``)."""
 
 
 class JointTargetParams(TermParams):
@@ -133,8 +137,8 @@ for _name, _summary in (
     ("joint_jerk", "joint jerk cost Σ c (third difference)²"),
 ):
     declare(TermKind(_name, CoeffsParams, frozenset({"cost"}), "squared", _summary))
-declare(TermKind("joint_pos", JointPosParams, frozenset({"cost"}), "squared",
-                 "joint position cost Σ c (x[t] − vals)² at one timestep"))
+declare(TermKind("joint_pos", JointPosParams, frozenset({"cost", "constraint"}), "squared",
+                 "joint position Σ c (x[t] − vals)² at one timestep (or x[t] = vals)"))
 declare(TermKind("joint", JointTargetParams, frozenset({"constraint"}), "squared",
                  "joint target x[t] = vals (hard linear equality)"))
 declare(TermKind("joint_vel_limits", JointVelLimitsParams, frozenset({"constraint"}), "squared",
@@ -201,6 +205,10 @@ class CollisionParams(TermParams):
     """Last waypoint (inclusive); default the last."""
     gap: int = Field(default=1, ge=1)
     """Continuous: sweep from waypoint t to t + gap."""
+    stride: int = Field(default=1, ge=1)
+    """Check every stride-th waypoint only: waypoints (discrete) or segments starting at
+    first_step, first_step + stride, … (self pairs likewise). Fewer rows, faster, but the
+    skipped waypoints and segments are not checked (online replanning's tuning knob)."""
     self_collision: bool = True
     """Check link–link pairs (not allowed by the ACM) at the waypoints."""
     self_dist_pen: float | None = None

@@ -51,7 +51,9 @@ def _keep_weighted(expr: ca.SX, weights: np.ndarray, sense, labels) -> list[Resi
 
 def build_joint_pos(params: SimpleNamespace, ctx: BuildContext) -> list[Residual]:
     t = ctx.check_step(ctx.n_steps - 1 if params.timestep is None else params.timestep, "timestep")
-    expr = ctx.q(t) - ca.DM(params.vals)
+    target = ca.DM(params.vals) if params.parameter is None else ctx.parameter(params.parameter,
+                                                                                params.vals)
+    expr = ctx.q(t) - target
     return _keep_weighted(expr, np.asarray(params.coeffs), "eq", _dof_labels(ctx, t))
 
 
