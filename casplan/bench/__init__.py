@@ -20,6 +20,7 @@ BENCHMARKS = {
     "mbm": "a MotionBenchMaker problem set in parallel (default: the Panda dev set)",
     "pr2": "TrajOpt's PR2 scenes in parallel, problems made by casplan's IK",
     "solvers": "SQP-OSQP, SQP-Clarabel and Ipopt on every spec in specs/",
+    "online": "tesseract's online-planning benchmark: replans against a moving human",
 }
 """Benchmark name → one line on what it measures."""
 

@@ -6,13 +6,15 @@ replanner raises penalties sparingly — in penalty rounds of a full solve, for 
 a tenth of its tolerance, goal terms up to ``goal_mu_max`` —, since QPs with large weights are
 slow and inaccurate for ADMM.
 
-When clearance and the goal conflict, safety wins: a tick that ends with both a collision term
-and a goal term violated beyond tolerance, or that converged with the goal violated at its
-largest penalty while clearance holds, marks the goal *blocked*. A blocked goal's penalties get
-the factor ``goal_relax`` (:attr:`casplan.sqp.incremental.IncrementalSQP.factors`, the
-weight-factor view of :class:`casplan.problem.ProblemView` without a new QP): a weak, cost-like
-pull, so clearance wins; the tick goes on until clearance holds. The goal is unblocked once it is
-reached again, and every :data:`UNBLOCK_EVERY`-th blocked tick tries its full penalties.
+When clearance and the goal conflict, safety wins: iterations (or a penalty round of a full
+solve) that end with a collision term still violated beyond tolerance mark the goal *blocked*
+before any collision penalty is raised, and so does a tick that converged with the goal violated
+at its largest penalty while clearance holds. A blocked goal's penalties get the factor
+``goal_relax`` (:attr:`casplan.sqp.incremental.IncrementalSQP.factors`, the weight-factor view of
+:class:`casplan.problem.ProblemView` without a new QP): a weak, cost-like pull, so clearance
+wins; the tick goes on until clearance holds. The goal is unblocked once it is reached again, and
+after every :data:`UNBLOCK_EVERY`-th blocked tick the next tick tries it in full (an ordinary
+tick: a conflict blocks it again within that tick).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from casplan.online.settings import OnlineSettings
 from casplan.problem import Problem
 from casplan.sqp.incremental import IncrementalSQP, StepOutcome
 
-MU_CAP = 1e4
+MU_CAP = 1e3
 """Largest penalty μ a replanner reaches (QPs with huge weights solve slowly and badly)."""
 UNBLOCK_EVERY = 10
 """Blocked ticks between two tries of the goal's full penalties."""
@@ -99,26 +101,22 @@ class Penalties:
         m = self.masks.goal
         return bool(np.all(self.sqp.mu[m] >= self.settings.goal_mu_max * (1 - 1e-9)))
 
-    def conflict(self, goal: float, collision: float) -> bool:
-        """Both the goal and clearance violated beyond tolerance: safety must win."""
-        tol = self.settings.tolerance
-        return goal > tol and collision > tol
+    def conflict(self, collision: float) -> bool:
+        """Clearance violated beyond tolerance while a goal could be what prevents it."""
+        return collision > self.settings.tolerance and bool(self.masks.goal.any()) and \
+            not self.blocked
 
     def after_tick(self, goal: float, collision: float, outcome: StepOutcome) -> None:
         """Update the blocked state after a tick's iterations (see the module docstring)."""
         tol = self.settings.tolerance
         if self.blocked:
             self.blocked_ticks += 1
-            if goal <= tol:
-                self._set(False)
-            elif self.blocked_ticks % UNBLOCK_EVERY == 0:
-                self.sqp.factors = np.ones_like(self.sqp.factors)  # try the goal in full
-            else:
-                self._set(True)
+            if goal <= tol or self.blocked_ticks % UNBLOCK_EVERY == 0:
+                self._set(False)  # reached, or try the goal in full again (a conflict blocks)
             return
         stuck = (outcome.outcome == "converged" and goal > tol and collision <= tol
                  and self.goal_capped())
-        if self.conflict(goal, collision) or stuck:
+        if self.conflict(collision) or stuck:
             self._set(True)
 
     def block(self) -> None:

@@ -22,12 +22,14 @@ trajectory and says so in :attr:`Replanner.status`.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, NoReturn
 
 import numpy as np
 
 from casplan.errors import CasplanError
+from casplan.online.anchors import Anchors
 from casplan.online.policy import Penalties, term_masks
 from casplan.online.rows import OnlineRows
 from casplan.online.settings import OnlineInputError, OnlineSettings, Tick
@@ -61,12 +63,14 @@ class Replanner:
                                   fallback=make_backend("clarabel"))
         self.masks = term_masks(problem, self.settings.start_parameter)
         self.penalties = Penalties(self.sqp, self.masks, self.settings)
+        self.anchors = Anchors(self.sqp, self.settings.tolerance)
         self.context = problem.collision
         self.trajectory = np.array(problem.x_init, dtype=float)
         self.status: Status | None = None
         self.message = "not started"
         self.ticks = 0
         self.last: Tick | None = None
+        self._carry: float | None = None
         self.sqp.reset(self.trajectory.ravel())
 
     # ------------------------------------------------------------------------- the scene
@@ -129,9 +133,14 @@ class Replanner:
         before = self._counters()
         good = self.trajectory.copy()
         self._prepare(state)
-        viol = self.sqp.violations()
-        full = self.ticks == 0 or viol.max(initial=0.0) > self.settings.resolve_above
+        full = self.ticks == 0 or self._violation() > self.settings.resolve_above
         outcome = self._converge(deadline) if full else self._iterate(deadline)
+        quiet = outcome.outcome in ("rejected", "converged") and not self.penalties.blocked
+        if full and outcome.outcome == "converged" and self._violation() <= self.settings.tolerance:
+            self.anchors.add(self.sqp.x)
+        elif not full and quiet and self.settings.recall and \
+                self._violation() <= self.settings.tolerance:
+            self.anchors.recall(slice(0, self.problem.n_dof))
         return self._finish(outcome, full, good, start, before)
 
     def _check_state(self, state: Any) -> np.ndarray:
@@ -160,26 +169,45 @@ class Replanner:
         name = self.settings.start_parameter
         if name is not None and name in self.problem.parameters.by_name:
             self.rows.set_parameter(name, X[0])
-        self.sqp.x = np.clip(X.ravel(), self.rows.lower, self.rows.upper)
-        self.sqp.refresh()
+        self.sqp.move_to(np.clip(X.ravel(), self.rows.lower, self.rows.upper))
 
     def _iterate(self, deadline: float | None) -> StepOutcome:
         """The ordinary tick: ``iterations`` steps, more while violations exceed tolerance; a
         conflict of clearance and goal blocks the goal and goes on until clearance holds."""
         s = self.settings
-        outcome = self._steps(s.trust_box, s.max_iterations, s.iterations, deadline)
-        if self._conflict() and not self.penalties.blocked:
+        feasible = self._violation() <= s.tolerance
+        box = self._carry if feasible and self._carry is not None else s.trust_box
+        outcome = self._steps(box, s.max_iterations, s.iterations, deadline)
+        self._carry = self._next_box(outcome, box) if feasible else None
+        if self._conflict():
             self.penalties.block()
             outcome = self._steps(s.trust_box, s.max_iterations, 1, deadline)
         if outcome.outcome == "converged" and self.penalties.raise_round():
             outcome = self._steps(s.trust_box, s.max_iterations, 1, deadline)
         return outcome
 
+    def _next_box(self, outcome: StepOutcome, box: float) -> float | None:
+        """The box the next feasible tick starts from: the trust region carried over quiet
+        ticks (shrunk after a rejection, kept after convergence, grown after a step)."""
+        s = self.settings
+        if outcome.outcome == "rejected":
+            shrunk = outcome.trust_box
+            return shrunk if shrunk >= s.sqp.min_trust_box_size else None
+        if outcome.outcome == "converged":
+            return box
+        if outcome.outcome == "accepted":
+            grown = outcome.trust_box * s.sqp.trust_expand_ratio
+            return None if grown >= s.trust_box else grown
+        return None
+
     def _steps(self, box: float, most: int, least: int, deadline: float | None) -> StepOutcome:
         """SQP steps from box Δ: at least ``least`` (unless one fails to move), then on while
-        a constraint (the goal excepted while blocked) is violated beyond tolerance."""
+        a constraint (the goal excepted while blocked) is violated beyond tolerance. From a
+        feasible plan a step solves one model only: a rejected one ends the tick, and the next
+        feasible tick goes on from the shrunk box (the trust-region loop spread over quiet
+        ticks); a tick whose warm start violates a constraint starts from the full box."""
         s = self.settings
-        outcome = StepOutcome("converged", self.sqp.merit(), 0.0, 0.0, box, 0)
+        outcome = StepOutcome("converged", math.nan, 0.0, 0.0, box, 0)
         for k in range(most):
             feasible = self._violation() <= s.tolerance
             outcome = self.sqp.step(box, deadline, 1 if feasible and k + 1 >= least else None)
@@ -193,32 +221,28 @@ class Replanner:
         return outcome
 
     def _converge(self, deadline: float | None) -> StepOutcome:
-        """Solve to convergence: penalty rounds of trust-region iterations; a conflict of
-        clearance and goal at the end blocks the goal and solves once more."""
-        outcome = self._rounds(deadline)
-        if self._conflict() and not self.penalties.blocked:
-            self.penalties.block()
-            outcome = self._rounds(deadline)
-        return outcome
-
-    def _rounds(self, deadline: float | None) -> StepOutcome:
+        """Solve to convergence: penalty rounds of trust-region iterations. Clearance still
+        violated after a round blocks the goal (safety first) before any penalty rises."""
         pr = self.settings.sqp
-        outcome = StepOutcome("converged", self.sqp.merit(), 0.0, 0.0, pr.trust_box_size, 0)
-        for _ in range(pr.max_merit_coeff_increases):
+        outcome = StepOutcome("converged", math.nan, 0.0, 0.0, pr.trust_box_size, 0)
+        for _ in range(pr.max_merit_coeff_increases + 1):
             box = pr.trust_box_size
             for _ in range(pr.max_iter):
                 outcome = self.sqp.step(box, deadline)
                 if outcome.outcome != "accepted":
                     break
                 box = outcome.trust_box * pr.trust_expand_ratio
-            if outcome.outcome in ("time_limit", "qp_failed") or not self.penalties.raise_round():
+            if outcome.outcome in ("time_limit", "qp_failed"):
+                break
+            if self._conflict():
+                self.penalties.block()
+            elif not self.penalties.raise_round():
                 break
         return outcome
 
     def _conflict(self) -> bool:
-        viol, m = self.sqp.violations(), self.masks
-        return self.penalties.conflict(float(viol[m.goal].max(initial=0.0)),
-                                       float(viol[m.collision].max(initial=0.0)))
+        viol = self.sqp.violations()
+        return self.penalties.conflict(float(viol[self.masks.collision].max(initial=0.0)))
 
     def _violation(self) -> float:
         viol = self.sqp.violations()
@@ -243,8 +267,7 @@ class Replanner:
         worst = float(viol.max(initial=0.0))
         kept = outcome.outcome == "qp_failed"
         if kept:
-            self.sqp.x = good.ravel().copy()
-            self.sqp.refresh()
+            self.sqp.move_to(good.ravel())
         self.trajectory = self.sqp.x.reshape(self.trajectory.shape).copy()
         status, message = self._status(outcome, goal, collision, worst, full)
         self.status, self.message = status, message

@@ -94,8 +94,10 @@ class OnlineRows:
             names = self.problem.parameters.names
             raise CasplanError(f"parameter '{name}': unknown{did_you_mean(name, names)}; the "
                                f"problem has: {', '.join(names) or 'none'}")
-        window = slice(entry.offset, entry.offset + entry.size)
-        self.term_p[window] = self.problem.parameters.values({name: value})[window]
+        values = np.asarray(value, dtype=float).reshape(-1)
+        if values.size != entry.size or not np.all(np.isfinite(values)):
+            self.problem.parameters.values({name: value})  # raises, naming what is wrong
+        self.term_p[entry.offset:entry.offset + entry.size] = values
 
     def parameter(self, name: str) -> np.ndarray:
         """The current values of term parameter ``name`` (a copy)."""

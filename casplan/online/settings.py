@@ -49,6 +49,8 @@ class OnlineSettings:
             a weak, cost-like pull and clearance wins.
         goal_mu_max: Largest penalty μ of a goal term; a goal still violated there (clearance
             kept, no more progress) is blocked.
+        recall: Return to the plan of a converged full solve when it is feasible and better
+            again (:mod:`casplan.online.anchors`): one extra evaluation on quiet ticks.
         start_parameter: The term parameter holding the trajectory's start (see the ``parameter``
             option of ``joint_pos``); None when the problem has none.
         sqp: SQP parameters (trust region, thresholds, μ₀, penalty rounds of full solves).
@@ -64,6 +66,7 @@ class OnlineSettings:
     shift: bool = False
     goal_relax: float = 0.1
     goal_mu_max: float = 100.0
+    recall: bool = True
     start_parameter: str | None = "start"
     sqp: SQPParams = DEFAULT_SQP
     qp_options: dict = field(default_factory=lambda: dict(DEFAULT_QP))

@@ -190,10 +190,15 @@ class IncrementalSQP:
         self.qp_seconds = 0.0
         """Time spent building, updating and solving model QPs [s] (accumulated)."""
         kinds = rows.kinds
-        self._sq = np.flatnonzero(kinds == RowKind.SQUARED)
-        self._one = np.flatnonzero(np.isin(kinds, (RowKind.ABS, RowKind.EQ)))
-        self._plus = np.flatnonzero(np.isin(kinds, (RowKind.HINGE, RowKind.INEQ)))
-        self._lin = np.flatnonzero(kinds == RowKind.LINEAR)
+        sq = np.flatnonzero(kinds == RowKind.SQUARED)
+        one = np.flatnonzero(np.isin(kinds, (RowKind.ABS, RowKind.EQ)))
+        plus = np.flatnonzero(np.isin(kinds, (RowKind.HINGE, RowKind.INEQ)))
+        lin = np.flatnonzero(kinds == RowKind.LINEAR)
+        self._perm = np.concatenate([sq, one, plus, lin])  # rows by merit kind
+        self._cuts = np.cumsum([len(sq), len(one), len(plus)])
+        self._w_key: bytes = b""
+        self._w_perm = np.zeros(len(self._perm))
+        self._merit: tuple[np.ndarray, bytes, float] | None = None
         self._eq = np.flatnonzero(kinds == RowKind.EQ)
         self._ineq = np.flatnonzero(kinds == RowKind.INEQ)
         cons = np.concatenate([self._eq, self._ineq])
@@ -224,6 +229,16 @@ class IncrementalSQP:
         self.values, self.jac = self.problem.evaluate(self.x)
         self.evaluations += 1
 
+    def move_to(self, x: np.ndarray, values: np.ndarray | None = None,
+                jac: np.ndarray | None = None) -> None:
+        """Go to the point x (within the bounds; not projected), with its residuals and
+        Jacobian values when the caller has them (else x is evaluated)."""
+        self.x = np.asarray(x, float).reshape(self.problem.n_vars).copy()
+        if values is None or jac is None:
+            self.refresh()
+        else:
+            self.values, self.jac = values, jac
+
     # ------------------------------------------------------------------------- merit
 
     def effective_mu(self) -> np.ndarray:
@@ -232,12 +247,26 @@ class IncrementalSQP:
 
     def merit(self, values: np.ndarray | None = None, mu: np.ndarray | None = None) -> float:
         """Σ of the rows' merit contributions (see :mod:`casplan.sqp.model`) at ``values``
-        (default: the current point's), with penalties ``mu`` (default: :meth:`effective_mu`)."""
-        v = self.values if values is None else values
-        w = self.model.weights(self.effective_mu() if mu is None else mu)
-        total = float(w[self._sq] @ (v[self._sq] ** 2)) + float(w[self._one] @ np.abs(
-            v[self._one])) + float(w[self._plus] @ np.maximum(v[self._plus], 0.0))
-        return total + float(w[self._lin] @ v[self._lin]) if self._lin.size else total
+        (default: the current point's, kept until it changes), with penalties ``mu`` (default:
+        :meth:`effective_mu`)."""
+        mu = self.effective_mu() if mu is None else mu
+        key = mu.tobytes()
+        if values is None:
+            cached = self._merit
+            if cached is not None and cached[0] is self.values and cached[1] == key:
+                return cached[2]
+        if key != self._w_key:
+            self._w_perm = self.model.weights(mu)[self._perm]
+            self._w_key = key
+        v = (self.values if values is None else values)[self._perm]
+        w, (a, b, c) = self._w_perm, self._cuts
+        total = float(w[:a] @ (v[:a] * v[:a])) + float(w[a:b] @ np.abs(v[a:b]))
+        total += float(w[b:c] @ np.maximum(v[b:c], 0.0))
+        if c < len(v):
+            total += float(w[c:] @ v[c:])
+        if values is None:
+            self._merit = (self.values, key, total)
+        return total
 
     def violations(self, values: np.ndarray | None = None) -> np.ndarray:
         """(n_groups,) largest constraint violation of each group [row units] (0 for costs);
