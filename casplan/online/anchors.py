@@ -2,11 +2,11 @@
 
 An obstacle that passes and leaves pushes a replanned trajectory into another local optimum
 (the gantry, say, parked farther along its rail), and single SQP steps per tick do not bring it
-back. A replanner therefore keeps the plans of its converged full solves ("anchors", with the
-start they were solved from) and, on every :data:`EVERY`-th quiet tick (the plan feasible, the step finding
-nothing better), evaluates one of them in the scene as it is now — one evaluation of the rows, taking
-turns —: an anchor with the same start, feasible within tolerance and with a merit lower by more
-than :data:`GAIN` replaces the plan.
+back. A replanner therefore keeps the plans of its converged full solves ("anchors") and, on
+every :data:`EVERY`-th quiet tick (the plan feasible, the step finding nothing better),
+evaluates one of them in the scene as it is now — one evaluation of the rows, taking turns —:
+an anchor with the plan's start, feasible within tolerance and with a merit lower by more than
+:data:`GAIN`, replaces the plan.
 """
 
 from __future__ import annotations
