@@ -180,3 +180,61 @@ def test_joint_pos_constraint_follows_its_parameter(workcell):
     assert changed.size == 8 and np.allclose(after[changed] - before[changed], -0.1)
     with pytest.raises(Exception, match="expected 8 values"):
         rows.set_parameter("start", [1.0])
+
+
+def test_bench_online_writes_every_mode_figure(workcell, tmp_path, capsys):
+    import json
+
+    from casplan.bench.online import main
+
+    out = tmp_path / "online.json"
+    assert main(["--ticks", "3", "--modes", "continuous,none", "--settle", "2", "--json",
+                 str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["benchmark"] == "online" and data["ticks"] == 3
+    for mode in ("continuous", "none"):
+        row = data["modes"][mode]
+        for key in ("median_ms", "p95_ms", "hz", "min_dense_clearance_m", "max_violation",
+                    "sum_dq2"):
+            assert isinstance(row[key], float), (mode, key)
+        assert row["hz"] == pytest.approx(1000.0 / row["mean_ms"])
+    assert data["modes"]["continuous"]["min_dense_clearance_m"] >= 0.0
+    assert data["modes"]["none"]["min_dense_clearance_m"] < 0.0  # no collision term
+    printed = capsys.readouterr().out
+    assert "continuous" in printed and "tesseract" in printed
+
+
+def test_bench_online_refuses_an_unsafe_law(capsys):
+    from casplan.bench.online import main
+    from casplan.online.laws import LawError
+
+    with pytest.raises(LawError, match="--human-law"):
+        main(["--human-law", "x: __import__('os')"])
+
+
+def test_live_view_follows_the_replanner(workcell):
+    pytest.importorskip("viser")
+    from casplan.viewer.online import LiveView
+
+    problem = benchmark_problem("continuous", workcell=workcell)
+    replanner = Replanner(problem)
+    view = LiveView(replanner, port=0, out=None)
+    try:
+        view.update(replanner.step())
+        for i in range(3):
+            _human(replanner, LAW.offset(i))
+            tick = replanner.step()
+            view.update(tick, tick.trajectory[i], clearance=0.1)
+        names = set(view.node_names())
+        for name in ("/robot/link_6", "/scene/human", "/trajectory/ee_path",
+                     "/trajectory/ghosts/robot_estop_zone/visual_0", "/contacts/points"):
+            assert name in names, name
+        human = view.server.scene.get_handle_by_name("/scene/human")
+        np.testing.assert_allclose(human.position, problem.scene[HUMAN].T_world[:3, 3])
+        ghosts = view.server.scene.get_handle_by_name(
+            "/trajectory/ghosts/robot_estop_zone/visual_0")
+        assert len(ghosts.batched_positions) == problem.n_steps
+        assert "tick 3" in view.status.content and "robot_estop_zone" in view.status.content
+        assert len(view.plot.data[0]) == 4
+    finally:
+        view.close()
