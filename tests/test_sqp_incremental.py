@@ -8,6 +8,7 @@ import pytest
 from casplan.qp import QP, make_backend
 from casplan.qp.inplace import InPlaceOSQP
 from casplan.sqp import SQP, SQPParams
+from casplan.sqp.convexify import ConvexModel
 from casplan.sqp.incremental import IncrementalSQP, InPlaceBackend, InPlaceModel
 from casplan.sqp.model import group_max, row_penalties, row_violations
 from tests.test_sqp import TIGHT, circle_eq_problem, disk_problem, squares_to
@@ -73,20 +74,31 @@ def test_a_changed_problem_is_re_evaluated_without_a_new_model():
     np.testing.assert_allclose(state.x, [-0.4, 0.2], atol=1e-5)
 
 
-def test_data_equals_the_built_qp():
-    problem = disk_problem()
-    model = InPlaceModel(problem)
+@pytest.mark.parametrize("name", ["disk", "circle"])
+def test_data_is_the_sco_model_plus_the_proximal_term(name):
+    problem = PROBLEMS[name]()
+    reference = ConvexModel(problem)
     rng = np.random.default_rng(3)
-    for _ in range(4):
-        x = rng.uniform(-2, 2, 2)
-        values, jac = problem.evaluate(x)
-        mu = rng.uniform(1, 50, len(problem.rows.group_names))
-        qp = model.build(x, values, jac, mu, 0.3)
-        P, q, A, l, u = model.data(x, values, jac, mu, 0.3)
-        np.testing.assert_array_equal(P, qp.P.data)
-        np.testing.assert_array_equal(A, qp.A.data)
-        for got, want in ((q, qp.q), (l, qp.l), (u, qp.u)):
-            np.testing.assert_array_equal(got, want)
+    for prox in (0.0, 0.3):
+        model = InPlaceModel(problem, prox)
+        for _ in range(3):
+            x = rng.uniform(-2, 2, 2)
+            values, jac = problem.evaluate(x)
+            mu = rng.uniform(1, 50, len(problem.rows.group_names))
+            want = reference.build(x, values, jac, mu, 0.3)
+            P, q, A, l, u = model.data(x, values, jac, mu, 0.3)
+            got = model.build(x, values, jac, mu, 0.3)
+            np.testing.assert_array_equal(P, got.P.data)
+            np.testing.assert_array_equal(A, got.A.data)
+            rows = problem.rows
+            penalized = rows.group_is_constraint[rows.groups]
+            rho = prox * max(1.0, float((rows.weights * mu[rows.groups])[penalized].max()))
+            x_block = np.diag(np.r_[np.full(2, rho), np.zeros(want.n - 2)])
+            np.testing.assert_allclose(got.P.toarray(), want.P.toarray() + x_block, atol=1e-12)
+            np.testing.assert_allclose(got.A.toarray(), want.A.toarray())
+            np.testing.assert_allclose(q, want.q - np.r_[rho * x, np.zeros(want.n - 2)])
+            for a, b in ((l, want.l), (u, want.u)):
+                np.testing.assert_array_equal(a, b)
 
 
 def test_merit_and_violations_match_the_sqp_model():
@@ -139,3 +151,19 @@ def test_in_place_osqp_matches_osqp_and_scales_its_objective():
     np.testing.assert_allclose(got.x, want.x, atol=1e-5)
     again = backend.solve(QP(qp.P, qp.q * 2.0, qp.A, qp.l, qp.u))  # same pattern: no setup
     assert again.found and backend.setups == 1
+
+
+def test_an_unchanged_converged_model_is_not_solved_again():
+    target = np.array([0.3, -0.7])
+    problem = squares_to(target)
+    state = IncrementalSQP(problem, TIGHT, InPlaceOSQP(eps_abs=1e-9, eps_rel=1e-9))
+    state.reset([0.0, 0.0])
+    _converge(state)
+    out = state.step()
+    assert out.outcome == "converged"
+    solves = state.qp_solves
+    state.refresh()  # new arrays, the same values
+    assert state.step() == out and state.qp_solves == solves
+    target[:] = [0.2, -0.6]
+    state.refresh()
+    assert state.step().outcome == "accepted" and state.qp_solves > solves

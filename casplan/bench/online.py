@@ -39,7 +39,7 @@ import numpy as np
 
 from casplan.bench import bench_parser, positive_int
 from casplan.bench.report import write_json
-from casplan.online import OnlineSettings, Replanner
+from casplan.online import OnlineSettings, Replanner, Tick
 from casplan.online.laws import MotionLaw
 from casplan.online.quality import dense_clearance, sum_dq2
 from casplan.online.scenes import HUMAN, MODES, benchmark_problem, load_workcell, translation
@@ -66,7 +66,7 @@ class Run:
 
 
 def _tick(replanner: Replanner, base: np.ndarray, offset: np.ndarray, run: Run | None,
-          check: bool) -> object:
+          check: bool) -> Tick:
     replanner.update_obstacle(HUMAN, translation(base + offset))
     cpu = time.process_time()
     tick = replanner.step()

@@ -11,6 +11,7 @@ input and output is then a plain column-major array.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -33,8 +34,8 @@ class Buffered:
                 raise ValueError(f"Buffered: input {function.name_in(i)} of "
                                  f"{function.name()} is sparse")
         kind = ca.SX if function.is_a("SXFunction") else ca.MX
-        symbols = [kind.sym(function.name_in(i), function.sparsity_in(i))
-                   for i in range(function.n_in())]
+        symbols: list[Any] = [kind.sym(function.name_in(i), function.sparsity_in(i))
+                              for i in range(function.n_in())]
         outs = function.call(symbols)
         self.function = ca.Function(f"{function.name()}_dense", symbols,
                                     [ca.densify(o) for o in outs])
@@ -42,10 +43,10 @@ class Buffered:
         self.outputs = [np.zeros(self.function.nnz_out(i))
                         for i in range(self.function.n_out())]
         self._buffer, self._eval = self.function.buffer()
-        for i, a in enumerate(self.inputs):
-            self._buffer.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.inputs):  # casadi's stubs ask for a size it does not take
+            self._buffer.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for i, a in enumerate(self.outputs):
-            self._buffer.set_res(i, memoryview(a))
+            self._buffer.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
 
     def __call__(self, *args: np.ndarray | None) -> list[np.ndarray]:
         """Evaluate with ``args`` copied into the inputs (None: keep what is there).

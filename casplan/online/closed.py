@@ -5,9 +5,9 @@ arithmetic done for every pair at every waypoint is compiled into CasADi SX Func
 through buffers:
 
 - :func:`bounds_extra`: outputs of the trajectory's pose Function
-  (:class:`casplan.online.kinematics.TrajectoryPoses`) — each shape's world AABB at every
-  waypoint from its link-frame box (centre c, half extents h: ``R c + t ± |R| h``), and the
-  self pairs' distance lower bound ``max(|c_a − c_b| − r_a − r_b, AABB gap)``;
+  (:class:`casplan.online.kinematics.TrajectoryPoses`) — a box around each shape's bounding
+  spheres over each obstacle run, and the self pairs' distance lower bound, the larger of
+  ``|c_a − c_b| − r_a − r_b`` and the gap of their world AABBs (``R c + t ± |R| h``);
 - :class:`CylinderPair`: the closed form of :mod:`casplan.online.cylinders` for one cylinder on a
   translating link against a cylinder obstacle given as an input, at every obstacle run, with
   its distances at both ends and the rows' gradients [(1 − f) nᵀ J_t, f nᵀ J_t1].
@@ -36,39 +36,48 @@ def _world_box(T: ca.SX, c: np.ndarray, h: np.ndarray) -> tuple[ca.SX, ca.SX]:
 def bounds_extra(shapes: Sequence, link_of: np.ndarray, static: Sequence,
                  static_T: Sequence[np.ndarray], pairs: Sequence[tuple[int, int]],
                  steps: Sequence[int], t0: Sequence[int], t1: Sequence[int]) -> Extra:
-    """Output: lo and hi (R, E, 3) of every moving shape's box over each obstacle run (t0, t1)
-    — the AABB around its world AABBs at both ends —, then the (len(steps), P) lower bounds of
-    the self pairs at ``steps`` (pair (a, b): b ≥ E is static shape b − E)."""
+    """Output: lo and hi (R, E, 3) of a box around every moving shape over each obstacle run
+    (t0, t1) — the box around its bounding spheres at both ends —, then the (len(steps), P)
+    lower bounds of the self pairs at ``steps`` (pair (a, b): b ≥ E is static shape b − E):
+    ``max(|c_a − c_b| − r_a − r_b, gap of the shapes' world AABBs)``, the AABBs from the
+    link-frame boxes ``R c + t ± |R| h``."""
     c, h = link_boxes(list(shapes))
     cs, hs = link_boxes(list(static))
+    radius = [float(s.radius) for s in shapes] + [float(s.radius) for s in static]
     fixed = []
     for k, shape in enumerate(static):
         T = ca.SX(ca.DM(static_T[k]))
-        lo, hi = _world_box(T, cs[k], hs[k])
-        fixed.append((lo, hi, ca.mtimes(T[:3, :3], ca.DM(shape.center)) + T[:3, 3]))
-    radius = [float(s.radius) for s in shapes] + [float(s.radius) for s in static]
+        fixed.append((*_world_box(T, cs[k], hs[k]),
+                      ca.mtimes(T[:3, :3], ca.DM(shape.center)) + T[:3, 3]))
 
     def extra(poses: list[list[ca.SX]]) -> ca.SX:
-        boxes: dict[int, list] = {}
+        centres: dict[tuple[int, int], ca.SX] = {}
+        boxes: dict[tuple[int, int], tuple] = {}
 
-        def at(t: int) -> list:
-            if t not in boxes:
-                row = poses[t]
-                boxes[t] = [(*_world_box(row[int(link_of[e])], c[e], h[e]),
-                             ca.mtimes(row[int(link_of[e])][:3, :3], ca.DM(shapes[e].center))
-                             + row[int(link_of[e])][:3, 3]) for e in range(len(shapes))]
-            return boxes[t]
+        def centre(t: int, e: int) -> ca.SX:
+            if (t, e) not in centres:
+                T = poses[t][int(link_of[e])]
+                centres[t, e] = ca.mtimes(T[:3, :3], ca.DM(shapes[e].center)) + T[:3, 3]
+            return centres[t, e]
+
+        def body(t: int, e: int) -> tuple:
+            if e >= len(shapes):
+                return fixed[e - len(shapes)]
+            if (t, e) not in boxes:
+                boxes[t, e] = (*_world_box(poses[t][int(link_of[e])], c[e], h[e]),
+                               centre(t, e))
+            return boxes[t, e]
 
         lo, hi = [], []
         for a, b in zip(t0, t1, strict=True):
-            for ea, eb in zip(at(a), at(b), strict=True):
-                lo.append(ca.fmin(ea[0], eb[0]))
-                hi.append(ca.fmax(ea[1], eb[1]))
+            for e in range(len(shapes)):
+                ca_, cb_ = centre(a, e), centre(b, e)
+                lo.append(ca.fmin(ca_, cb_) - radius[e])
+                hi.append(ca.fmax(ca_, cb_) + radius[e])
         bounds = []
         for t in steps:
-            every = at(t) + fixed
             for a, b in pairs:
-                (lo_a, hi_a, c_a), (lo_b, hi_b, c_b) = every[a], every[b]
+                (lo_a, hi_a, c_a), (lo_b, hi_b, c_b) = body(t, a), body(t, b)
                 gap = ca.fmax(ca.fmax(lo_b - hi_a, lo_a - hi_b), 0)
                 sphere = ca.norm_2(c_a - c_b) - radius[a] - radius[b]
                 bounds.append(ca.fmax(sphere, ca.norm_2(gap)))

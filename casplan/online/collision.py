@@ -7,12 +7,12 @@ What it does differently, per evaluation of a whole trajectory:
 
 1. **Poses** of every collision link at every waypoint in one buffered CasADi call
    (:class:`casplan.online.kinematics.TrajectoryPoses`); Jacobians only where a contact is.
-2. **Exact cheap bounds, all pairs at once.** Each link shape's link-frame box (around its core
-   points) gives world AABBs at every waypoint; a segment's swept core lies in the box around
-   both ends' AABBs. The gap of that box to an obstacle piece's exact AABB, and for self pairs
-   the larger of the AABB gap and the bounding-sphere bound ``|c_a − c_b| − r_a − r_b``, are
-   lower bounds of the distance: a pair whose bound reaches the query distance is skipped
-   without any FCL object.
+2. **Exact cheap bounds, all pairs at once** (compiled with the poses,
+   :func:`casplan.online.closed.bounds_extra`). Each link shape's bounding sphere (around its
+   core points) at both ends of a segment lies in one box; its gap to an obstacle piece's exact
+   AABB, and for self pairs the larger of the bounding-sphere bound ``|c_a − c_b| − r_a − r_b``
+   and the gap of the shapes' world AABBs, are lower bounds of the distance: a pair whose bound
+   reaches the query distance is skipped without any FCL object.
 3. **Closed forms where shapes allow**: a cylinder on a link that only translates (its rotation
    does not depend on q) against a cylinder obstacle with a parallel axis, moving across it —
    the gantry's estop zone against the human — is exact in closed form, swept or not
@@ -142,24 +142,25 @@ class FastCollisionRows:
         """Hinge residuals and their Jacobian entries at the trajectory x (as the block's)."""
         start = time.perf_counter()
         x = np.asarray(x, float)
-        T = self.poses.update(x)
+        self.poses.update(x)
         extra = self.poses.extra[0]
         R, E = len(self._obstacle_runs), len(self.shapes.shapes)
         self._obstacles()
         found = Found(2 * self.n_dof)
         if self._pieces and R:
             boxes = extra[: 6 * R * E].reshape(2, R, E, 3)
-            self._obstacle_pairs(found, x, T, boxes[0], boxes[1])
+            self._obstacle_pairs(found, x, boxes[0], boxes[1])
         if self._self_steps.size:
             bound = extra[6 * R * E:].reshape(len(self._self_steps), len(self._pairs))
             for k, p in zip(*np.nonzero((bound < self.query) | (bound <= 0.0)), strict=True):
-                fallback.self_pair(self, found, int(self._self[k]), self._pairs[int(p)], T)
+                fallback.self_pair(self, found, int(self._self[k]), self._pairs[int(p)],
+                                   self.poses.T)
         values, jac, self.last = self.filler.fill(found)
         self.seconds += time.perf_counter() - start
         return values, jac
 
-    def _obstacle_pairs(self, found: Found, x: np.ndarray, T: np.ndarray, lo: np.ndarray,
-                        hi: np.ndarray) -> None:
+    def _obstacle_pairs(self, found: Found, x: np.ndarray, lo: np.ndarray, hi: np.ndarray
+                        ) -> None:
         """The obstacle runs (swept or discrete; their shapes' boxes lo, hi (R, E, 3)) against
         the obstacle pieces."""
         runs = self._obstacle_runs
@@ -171,7 +172,7 @@ class FastCollisionRows:
                 piece = self._pieces[int(m)]
                 pair = fallback.swept_pair if self._swept.size else fallback.discrete_pair
                 for k in np.flatnonzero(near[:, e, m]).tolist():
-                    pair(self, found, int(runs[k]), int(e), piece, T)
+                    pair(self, found, int(runs[k]), int(e), piece, self.poses.T)
 
     def _closed_form(self, found: Found, x: np.ndarray, e: int, m: int) -> bool:
         """Every obstacle run of shape e vs piece m in closed form; False when the pair does

@@ -38,9 +38,7 @@ class TrajectoryPoses:
         extras: More outputs computed from the poses in the same call (:data:`Extra`).
 
     Attributes:
-        T: (n_steps, n_links, 4, 4) poses at the last :meth:`update`.
         translating: Links whose rotation does not depend on q.
-        shift: (n_steps, n_translating, 3, n_dof) their translation Jacobians.
         extra: The extra outputs at the last update (flat arrays, overwritten by each update).
     """
 
@@ -67,23 +65,44 @@ class TrajectoryPoses:
         self._x = np.zeros(n_steps * self.n_dof)
         self._point_fns: dict[str, Buffered] = {}
         self._cache: dict[tuple[int, str], np.ndarray] = {}
-        self.T = np.zeros((n_steps, len(self.links), 4, 4))
-        self.T[:, :, 3, 3] = 1.0
-        self.shift = np.zeros((n_steps, len(self.translating), 3, self.n_dof))
+        self._T = np.zeros((n_steps, len(self.links), 4, 4))
+        self._T[:, :, 3, 3] = 1.0
+        self._shift = np.zeros((n_steps, len(self.translating), 3, self.n_dof))
+        self._fresh = False
         self.extra: list[np.ndarray] = []
 
-    def update(self, x: np.ndarray) -> np.ndarray:
-        """Poses (n_steps, n_links, 4, 4) at the trajectory x (row-major (T, n_dof), flat)."""
+    def update(self, x: np.ndarray) -> None:
+        """Evaluate at the trajectory x (row-major (T, n_dof), flat): :attr:`extra` now, the
+        poses and translation Jacobians when first read."""
         self._x[:] = x
         self._cache.clear()
         out = self._fn(self._x)
+        self._fresh = False
+        self.extra = out[2:]
+
+    def _unpack(self) -> None:
+        if self._fresh:
+            return
+        out = self._fn.outputs
         L, K = len(self.links), len(self.translating)
-        self.T[:, :, :3, :] = out[0].reshape(self.n_steps, L, 4, 3).transpose(0, 1, 3, 2)
+        self._T[:, :, :3, :] = out[0].reshape(self.n_steps, L, 4, 3).transpose(0, 1, 3, 2)
         if K:
             # (T·K·3, n_dof) column-major: row t·3K + 3k + r of column d at d·T·3K + …
-            self.shift[:] = out[1].reshape(self.n_dof, self.n_steps, K, 3).transpose(1, 2, 3, 0)
-        self.extra = out[2:]
-        return self.T
+            self._shift[:] = out[1].reshape(self.n_dof, self.n_steps, K, 3).transpose(1, 2, 3,
+                                                                                      0)
+        self._fresh = True
+
+    @property
+    def T(self) -> np.ndarray:
+        """(n_steps, n_links, 4, 4) poses at the last :meth:`update`."""
+        self._unpack()
+        return self._T
+
+    @property
+    def shift(self) -> np.ndarray:
+        """(n_steps, n_translating, 3, n_dof) translation Jacobians at the last update."""
+        self._unpack()
+        return self._shift
 
     def translation_row(self, link: str) -> int | None:
         """The row of ``link`` in :attr:`shift`, or None when its rotation varies."""

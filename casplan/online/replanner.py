@@ -60,7 +60,7 @@ class Replanner:
         self.rows = OnlineRows(problem)
         self.backend = InPlaceOSQP(**self.settings.qp_options)
         self.sqp = IncrementalSQP(self.rows, self.settings.sqp, self.backend,
-                                  fallback=make_backend("clarabel"))
+                                  fallback=make_backend("clarabel"), prox=self.settings.prox)
         self.masks = term_masks(problem, self.settings.start_parameter)
         self.penalties = Penalties(self.sqp, self.masks, self.settings)
         self.anchors = Anchors(self.sqp, self.settings.tolerance)
@@ -134,6 +134,7 @@ class Replanner:
         good = self.trajectory.copy()
         self._prepare(state)
         full = self.ticks == 0 or self._violation() > self.settings.resolve_above
+        self.sqp.model.prox = 0.0 if full else self.settings.prox  # full solves: the sco model
         outcome = self._converge(deadline) if full else self._iterate(deadline)
         quiet = outcome.outcome in ("rejected", "converged") and not self.penalties.blocked
         if full and outcome.outcome == "converged" and self._violation() <= self.settings.tolerance:

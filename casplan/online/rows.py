@@ -30,7 +30,8 @@ class _Smooth:
         self.block, self.n_rows = block, block.n_rows
         x = ca.SX.sym("x", block.function.sparsity_in(0))
         p = ca.SX.sym("p", block.function.sparsity_in(1))
-        self._fn = Buffered(ca.Function("rows", [x, p], block.function(x, p)))
+        outputs = list(block.function(x, p))
+        self._fn = Buffered(ca.Function("rows", [x, p], outputs))
         self._n_robot = block.robot_p.size
         self._fn.inputs[1][: self._n_robot] = block.robot_p
         self._term_p = term_p

@@ -17,8 +17,11 @@ DEFAULT_SQP = SQPParams(trust_box_size=0.1, merit_error_coeff=10.0,
 0.1 instead of 0.01, which is too small to regain clearance against an obstacle moving up to
 9 cm per tick."""
 
-DEFAULT_QP = {"eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": True, "max_iter": 4000}
-"""OSQP settings of a tick: tolerances 1e-4 (tighter ones cost more than they bring)."""
+DEFAULT_QP = {"eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False, "check_termination": 5,
+              "max_iter": 4000}
+"""OSQP settings of a tick: tolerances 1e-4 (tighter ones cost more than they bring), no
+polishing (it mostly fails or is not needed on these QPs, at 60 µs), convergence checked every
+5 ADMM iterations (a warm-started QP that barely changed stops early)."""
 
 
 class OnlineInputError(CasplanError, ValueError):
@@ -53,6 +56,11 @@ class OnlineSettings:
             again (:mod:`casplan.online.anchors`): one extra evaluation on quiet ticks.
         start_parameter: The term parameter holding the trajectory's start (see the ``parameter``
             option of ``joint_pos``); None when the problem has none.
+        prox: Proximal weight ρ of the SQP's model in ordinary ticks
+            (:class:`casplan.sqp.incremental.InPlaceModel`: ½ ρ s ‖x − x₀‖² added to each QP, s
+            the largest penalty weight): damped steps that the linear model predicts well, and
+            QPs that ADMM solves in far fewer iterations. Full solves use the plain sco model
+            (damped steps would need many more iterations there).
         sqp: SQP parameters (trust region, thresholds, μ₀, penalty rounds of full solves).
         qp_options: OSQP settings of the in-place backend.
     """
@@ -60,13 +68,14 @@ class OnlineSettings:
     iterations: int = 1
     trust_box: float = 0.1
     tolerance: float = 0.01
-    resolve_above: float = 0.05
+    resolve_above: float = 0.25
     max_iterations: int = 50
     budget: float | None = None
     shift: bool = False
     goal_relax: float = 0.1
     goal_mu_max: float = 100.0
     recall: bool = True
+    prox: float = 0.3
     start_parameter: str | None = "start"
     sqp: SQPParams = DEFAULT_SQP
     qp_options: dict = field(default_factory=lambda: dict(DEFAULT_QP))
@@ -76,7 +85,8 @@ class OnlineSettings:
                   ("tolerance", self.tolerance > 0), ("resolve_above", self.resolve_above > 0),
                   ("max_iterations", self.max_iterations >= self.iterations),
                   ("budget", self.budget is None or self.budget > 0),
-                  ("goal_relax", 0 < self.goal_relax <= 1), ("goal_mu_max", self.goal_mu_max > 0)]
+                  ("goal_relax", 0 < self.goal_relax <= 1), ("goal_mu_max", self.goal_mu_max > 0),
+                  ("prox", self.prox >= 0)]
         for name, ok in checks:
             if not ok:
                 raise CasplanError(f"OnlineSettings.{name}: invalid value "

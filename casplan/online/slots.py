@@ -9,6 +9,7 @@ default — the choice is one vectorized arg-min per run.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,7 +94,7 @@ class SlotFiller:
         if not found.slot:
             empty = np.zeros((0, 3))
             return values, jac, Chosen(np.zeros(0, np.int64), np.zeros(0), empty, empty, ())
-        if self.single and len(found.slot) == 1:  # one pair, one contact per run at most
+        if len(found.slot) == 1:  # one pair (a batch's runs are distinct): no choice to make
             s, d, grad = found.slot[0], found.distance[0], found.grad[0]
             values[self.first_row[s]] = found.margin[0] - d
             w = int(self.width[s[0]])
@@ -102,11 +103,15 @@ class SlotFiller:
                                        tuple(found.names))
         slot = np.concatenate(found.slot)
         d = np.concatenate(found.distance)
-        picks = self._pick(slot, d, found.keys)
+        direct = self._direct(found, slot)
+        if direct is None:
+            picks = self._pick(slot, d, found.keys)
+            rank = np.zeros(len(picks), np.int64) if self.single else self._rank(slot[picks])
+        else:
+            picks, rank = direct
         pa, pb = np.concatenate(found.point_a)[picks], np.concatenate(found.point_b)[picks]
         grad, margin = np.concatenate(found.grad)[picks], np.concatenate(found.margin)[picks]
         s, dd = slot[picks], d[picks]
-        rank = np.zeros(len(s), np.int64) if self.single else self._rank(s)
         values[self.first_row[s] + rank] = margin - dd
         for w in np.unique(self.width[s]):
             rows = np.flatnonzero(self.width[s] == w)
@@ -114,6 +119,21 @@ class SlotFiller:
             jac[start[:, None] + np.arange(w)] = grad[rows, :w]
         names = tuple(found.names[i] for i in picks.tolist())
         return values, jac, Chosen(s, dd, pa, pb, names)
+
+    def _direct(self, found: Found, slot: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(picks, ranks) without a choice when no run has more contacts than rows and the
+        batches were added in pair order (None otherwise)."""
+        starts = np.cumsum([0] + [len(s) for s in found.slot])
+        batch_keys = [found.keys[i] for i in starts[:-1].tolist()]
+        if any(a >= b for a, b in itertools.pairwise(batch_keys)):
+            return None
+        counts = np.bincount(slot, minlength=len(self.count))
+        if np.any(counts > self.count):
+            return None
+        batch = np.repeat(np.arange(len(found.slot)), np.diff(starts))
+        order = np.lexsort((batch, slot))
+        ordered = slot[order]
+        return order, np.arange(len(order)) - np.searchsorted(ordered, ordered)
 
     def _pick(self, slot: np.ndarray, d: np.ndarray, keys: list[tuple]) -> np.ndarray:
         """Indices of the contacts kept: per run its ``count`` closest, in pair order."""

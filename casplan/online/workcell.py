@@ -120,7 +120,7 @@ def scene() -> Scene:
                        T_world=pose_matrix([x, 1.0, 0.75], [1, 0, 0, 0]))
               for k, x in ((1, 0.7), (2, 2.3))]
     person = Obstacle(PERSON, "cylinder", radius=0.3, length=1.8,
-                      T_world=pose_matrix(person_position(0), [1, 0, 0, 0]))
+                      T_world=pose_matrix(person_position(0).tolist(), [1, 0, 0, 0]))
     return Scene([*tables, person])
 
 

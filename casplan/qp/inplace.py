@@ -25,6 +25,7 @@ the pattern differs), so it can stand wherever a backend is expected.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from typing import Any
 
@@ -54,6 +55,9 @@ class InPlaceOSQP:
 
     def __init__(self, **settings: Any) -> None:
         self.settings: dict[str, Any] = {**_DEFAULTS, **_normalize_settings(settings)}
+        self._noisy = bool(self.settings.get("polishing")) or bool(self.settings.get("verbose"))
+        """OSQP prints from its polishing step even when not verbose: only then is C-level
+        stdout silenced around a solve (two dup2 calls)."""
         self._inf = float(osqp.constant("OSQP_INFTY"))
         self.reset()
 
@@ -104,7 +108,8 @@ class InPlaceOSQP:
     def update(self, P_data: np.ndarray | None, q: np.ndarray, A_data: np.ndarray | None,
                l: np.ndarray, u: np.ndarray) -> None:
         """Push new values in the setup's pattern (P's upper-triangle data and A's data in CSC
-        order, or None for unchanged); arrays equal to the current ones are not pushed.
+        order, or None for unchanged); arrays equal to the current ones are not pushed. ``l``
+        and ``u`` are clipped to OSQP's infinity in place.
 
         Raises:
             QPSolverError: Without a setup, or when OSQP rejects the values.
@@ -112,8 +117,8 @@ class InPlaceOSQP:
         if self._solver is None:
             raise QPSolverError("InPlaceOSQP.update before setup")
         scale = _scale(q)
-        changes: dict[str, np.ndarray] = {"q": q / scale, "l": np.maximum(l, -self._inf),
-                                          "u": np.minimum(u, self._inf)}
+        changes: dict[str, np.ndarray] = {"q": q / scale, "l": np.maximum(l, -self._inf, out=l),
+                                          "u": np.minimum(u, self._inf, out=u)}
         if scale != self._scale or (P_data is not None and not np.array_equal(P_data,
                                                                                self._Px)):
             if P_data is not None:
@@ -143,7 +148,7 @@ class InPlaceOSQP:
         if self._failed and self._last is not None:
             self._solver.warm_start(x=self._last[0], y=self._last[1])
         start = time.perf_counter()
-        with _quiet_stdout():
+        with _quiet_stdout() if self._noisy else contextlib.nullcontext():
             if self._direct is None:
                 res = self._solver.solve(raise_error=False)
                 info, solution = res.info, res
@@ -156,7 +161,7 @@ class InPlaceOSQP:
         found = x is not None and status in ("solved", "solved_inaccurate") and bool(
             np.isfinite(x).all())
         self._failed = not found
-        if found:
+        if found and x is not None:
             self._last = (x, np.array(solution.y))
         y = self._last[1] * self._scale if found and self._last is not None else None
         return QPSolution(x if found else None, y, status,

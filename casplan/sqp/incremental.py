@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Protocol, cast, runtime_checkable
 
 import numpy as np
+import scipy.sparse as sp
 
 from casplan.qp import QP, QPBackend, QPSolution, make_backend
 from casplan.sqp.convexify import ConvexModel
@@ -89,13 +90,27 @@ class StepOutcome:
 
 
 class InPlaceModel(ConvexModel):
-    """A :class:`ConvexModel` that also gives its QP's data arrays without building matrices.
+    """A :class:`ConvexModel` that gives its QP's data arrays without building matrices, and
+    may add a proximal term.
 
-    :meth:`data` returns (P data, q, A data, l, u) in the CSC order of :meth:`build`'s matrices,
-    equal to theirs entry by entry (a test checks it).
+    :meth:`data` returns (P data, q, A data, l, u) in the CSC order of :meth:`build`'s matrices
+    (the same QP; a test checks both against :class:`ConvexModel`). P's pattern holds the
+    diagonal of every x variable, so that a proximal weight ρ > 0 adds
+
+        ½ ρ s ‖x − x₀‖²,   s = max(1, the largest μ·w of the constraint rows),
+
+    to the QP's objective (P += ρ s I, q −= ρ s x₀ on the x block): a damped (Levenberg–
+    Marquardt) step. The model merit that decides acceptance does not contain it. With ℓ1 slack
+    costs of 100–1000 against a quadratic of order 1 the QP is nearly an LP, which ADMM solves
+    slowly; ρ = 0.1 takes OSQP from about 130 to 40 iterations on the online benchmark.
+
+    Args:
+        problem: The problem.
+        prox: The proximal weight ρ (0: none; :meth:`data` and :meth:`build` give the sco model).
     """
 
-    def __init__(self, problem: NLProblem) -> None:
+    def __init__(self, problem: NLProblem, prox: float = 0.0) -> None:
+        self.prox = float(prox)
         super().__init__(problem)
         rows = problem.rows
         self._penalized = np.isin(rows.kinds, (RowKind.EQ, RowKind.INEQ))
@@ -114,6 +129,29 @@ class InPlaceModel(ConvexModel):
         self._abs_at, self._hinge_at = slice(k, k + na), slice(k + na, k + na + nh)
         self._box_at = slice(k + na + nh, k + na + nh + n)
         self._n_j = len(self.jac_in_A)
+        k0, k1 = self._n_lin_nz, self._n_lin_nz + self._n_j
+        coo = self._A_coo
+        coo[:k0], coo[k0:k1], coo[k1:] = self._A_const[:k0], 0.0, self._A_const[k0:]
+        self._A_base = coo[self._A_perm]  # the constant entries, in CSC order
+        where = np.empty(len(self._A_perm), np.int64)
+        where[self._A_perm] = np.arange(len(self._A_perm))
+        self._A_jac_at = where[k0:k1]  # CSC positions of the Jacobian entries
+    def _build_P(self) -> None:
+        """:meth:`ConvexModel._build_P` with every x variable's diagonal in the pattern."""
+        super()._build_P()
+        n = self.n
+        ca, cb = self.problem.jac_cols[self._pair_a], self.problem.jac_cols[self._pair_b]
+        keys = np.minimum(ca, cb) * self.n_z + np.maximum(ca, cb)
+        diag_keys = np.arange(n) * self.n_z + np.arange(n)
+        uniq, inverse = np.unique(np.concatenate([keys, diag_keys]), return_inverse=True)
+        self.P = sp.csc_matrix((np.zeros(len(uniq)), (uniq // self.n_z, uniq % self.n_z)),
+                               shape=(self.n_z, self.n_z))
+        self.P.sort_indices()
+        order = np.lexsort((uniq // self.n_z, uniq % self.n_z))  # CSC order: by column, row
+        position = np.empty(len(uniq), np.int64)
+        position[order] = np.arange(len(uniq))
+        self._P_slot = position[inverse[: len(keys)]]
+        self._P_diag = position[inverse[len(keys):]]
 
     def weights(self, mu: np.ndarray) -> np.ndarray:
         """ŵ of every row: w, times μ of its group for constraint rows."""
@@ -126,22 +164,22 @@ class InPlaceModel(ConvexModel):
         p, n = self.problem, self.n
         c = values - np.bincount(p.jac_rows, weights=jac * x0[p.jac_cols],
                                  minlength=values.shape[0])
-        coo = self._A_coo
-        k0, k1 = self._n_lin_nz, self._n_lin_nz + self._n_j
-        coo[:k0] = self._A_const[:k0]
-        coo[k0:k1] = jac[self.jac_in_A]
-        coo[k1:] = self._A_const[k0:]
-        A_data = coo[self._A_perm]
+        A_data = self._A_base.copy()
+        A_data[self._A_jac_at] = jac[self.jac_in_A]
         pvals = self._pair_w * jac[self._pair_a] * jac[self._pair_b]
-        P_data = np.bincount(self._P_slot, weights=pvals, minlength=self.P.nnz)
+        P_data = np.bincount(self._P_slot, weights=pvals, minlength=self.P.nnz).astype(float)
         q = np.zeros(self.n_z)
+        w_eff = self.weights(mu)
+        if self.prox > 0.0:
+            rho = self.prox * max(1.0, float(w_eff[self._penalized].max(initial=0.0)))
+            P_data[self._P_diag] += rho
+            q[:n] -= rho * x0
         e = self._sq_entries
-        q[:n] = np.bincount(self._sq_cols, weights=self._sq_w2 * c[self._sq_rows] * jac[e],
-                            minlength=n)
+        q[:n] += np.bincount(self._sq_cols, weights=self._sq_w2 * c[self._sq_rows] * jac[e],
+                             minlength=n)
         if self._lin_entries.size:
             q[:n] += np.bincount(self._lin_cols, weights=self._lin_w * jac[self._lin_entries],
                                  minlength=n)
-        w_eff = self.weights(mu)
         na = len(self.abs_rows)
         q[n : n + na] = q[n + na : n + 2 * na] = w_eff[self.abs_rows]
         q[n + 2 * na :] = w_eff[self.hinge_rows]
@@ -151,6 +189,13 @@ class InPlaceModel(ConvexModel):
         l[self._box_at] = np.minimum(np.maximum(x0 - box, p.lower), p.upper)
         u[self._box_at] = np.maximum(np.minimum(x0 + box, p.upper), p.lower)
         return P_data, q, A_data, l, u
+
+    def build(self, x0, values, jac, mu, box: float) -> QP:
+        """The model QP at x0 (see :meth:`ConvexModel.build`), proximal term included."""
+        P_data, q, A_data, l, u = self.data(x0, values, jac, mu, box)
+        P = sp.csc_matrix((P_data, self.P.indices, self.P.indptr), self.P.shape)
+        A = sp.csc_matrix((A_data, self.A.indices, self.A.indptr), self.A.shape)
+        return QP(P, q, A, l, u)
 
 
 class IncrementalSQP:
@@ -162,6 +207,7 @@ class IncrementalSQP:
         backend: The QP backend, kept for the state's life (default: OSQP with casplan's
             settings); an :class:`InPlaceBackend` takes the model's data in place.
         fallback: A backend given the whole QP once when ``backend`` fails on it (None: none).
+        prox: Proximal weight ρ of the model (see :class:`InPlaceModel`; 0: the sco model).
 
     Attributes:
         x: The current point (n,); values, jac: its residuals and Jacobian values.
@@ -173,10 +219,11 @@ class IncrementalSQP:
     """
 
     def __init__(self, problem: NLProblem, params: SQPParams | None = None,
-                 backend: QPBackend | None = None, fallback: QPBackend | None = None) -> None:
+                 backend: QPBackend | None = None, fallback: QPBackend | None = None,
+                 prox: float = 0.0) -> None:
         self.problem = problem
         self.params = params or SQPParams()
-        self.model = InPlaceModel(problem)
+        self.model = InPlaceModel(problem, prox)
         self.backend: QPBackend = backend if backend is not None else make_backend("osqp")
         self.fallback = fallback
         self._in_place = isinstance(self.backend, InPlaceBackend)  # a Protocol check is slow
@@ -210,6 +257,7 @@ class IncrementalSQP:
             0, np.int64)
         self._starts_group = g[self._starts]
         self._viol: tuple[np.ndarray, np.ndarray] | None = None
+        self._converged: tuple | None = None  # the inputs and outcome of a converged step
 
     # ------------------------------------------------------------------------- point
 
@@ -300,10 +348,27 @@ class IncrementalSQP:
             deadline: ``time.perf_counter()`` value after which no further model is solved.
             models: Solve at most this many models; a step still rejected then ends with
                 outcome ``rejected`` (x unchanged).
+
+        A step whose model is the one of the last step, and that one converged (same point,
+        residuals, Jacobian, penalties, box and proximal weight), returns that outcome again
+        without solving a QP.
         """
         pr = self.params
         box = pr.trust_box_size if box is None else box
         mu = self.effective_mu()
+        key = (box, self.model.prox, mu.tobytes())
+        last = self._converged
+        if last is not None and last[0] == key and np.array_equal(last[1], self.x) and \
+                np.array_equal(last[2], self.values) and np.array_equal(last[3], self.jac):
+            return last[4]  # the same model converged already: no QP to solve
+        outcome = self._step(box, mu, deadline, models)
+        self._converged = (key, self.x, self.values, self.jac, outcome) \
+            if outcome.outcome == "converged" else None
+        return outcome
+
+    def _step(self, box: float, mu: np.ndarray, deadline: float | None,
+              models: int | None) -> StepOutcome:
+        pr = self.params
         merit = self.merit(mu=mu)
         solves, approx = 0, 0.0
         while box >= pr.min_trust_box_size:
@@ -315,6 +380,7 @@ class IncrementalSQP:
             if not sol.found:
                 return StepOutcome("qp_failed", merit, approx, 0.0, box, solves,
                                    f"QP backend {self.backend.name}: {sol.status}")
+            assert sol.x is not None  # found
             x_new = sol.x[: self.problem.n_vars]
             approx = merit - self.merit(self._model_values(x_new), mu)
             if approx < pr.min_approx_improve or approx < pr.min_approx_improve_frac * abs(merit):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +46,8 @@ def closest_contact(replanner) -> ShownContact | None:
         gap = b - a
         normal = gap / d if abs(d) > 1e-9 else np.array([0.0, 0.0, 1.0])
         margin = float(rows.filler.margin[chosen.slot[k]])
-        best = ShownContact(*chosen.names[k], d, margin, a.copy(), b.copy(), normal)
+        link, other = chosen.names[k]
+        best = ShownContact(link, other, d, margin, a.copy(), b.copy(), normal)
     return best
 
 
@@ -78,6 +80,7 @@ class LiveView:
                  port: int = DEFAULT_PORT, out: Out = "stdout", history: int = 300) -> None:
         problem = replanner.problem
         self.replanner = replanner
+        self.server: Any
         self.server, self.url = (server, "") if server is not None else start_server(host, port,
                                                                                      out)
         robot, kin = problem.robot, problem.kinematics
@@ -98,7 +101,8 @@ class LiveView:
         scene.add_grid("/grid", width=10.0, height=10.0, cell_size=0.5, section_size=1.0)
         self.obstacles = nodes.add_obstacles(self.server, problem.scene)
         nodes.add_targets(self.server, targets(problem))
-        T = self._state.update(problem.x_init[0])[0]
+        self._state.update(problem.x_init[0])
+        T = self._state.T[0]
         self.frames = nodes.add_robot(self.server, self.visuals, self.links, T)
         gui = self.server.gui
         with gui.add_folder("Replanning"):
@@ -107,7 +111,8 @@ class LiveView:
             self.plot = gui.add_uplot(data=(np.zeros(1), np.zeros(1), np.zeros(1)),
                                       title="tick [ms] and clearance [m]", aspect=1.4,
                                       **_plot_config())
-        points = [self._plan.update(problem.x_init.ravel())[:, :, :3, 3].reshape(-1, 3),
+        self._plan.update(problem.x_init.ravel())
+        points = [self._plan.T[:, :, :3, 3].reshape(-1, 3),
                   *[o.T_world[:3, 3][None] for o in problem.scene]]
         pts = np.concatenate(points)
         centre = (pts.min(0) + pts.max(0)) / 2
@@ -122,8 +127,9 @@ class LiveView:
         the obstacles, the closest contact, and the tick in the plot."""
         plan = tick.trajectory
         q = plan[0] if state is None else np.asarray(state, float)
-        T_state = self._state.update(q)[0]
-        T_plan = self._plan.update(plan.ravel())
+        self._state.update(q)
+        self._plan.update(plan.ravel())
+        T_state, T_plan = self._state.T[0], self._plan.T
         contact = closest_contact(self.replanner)
         self._times.append((tick.index, tick.seconds * 1e3,
                             np.nan if clearance is None else clearance))
