@@ -9,7 +9,8 @@ from casplan.qp import QP, make_backend
 from casplan.qp.inplace import InPlaceOSQP
 from casplan.sqp import SQP, SQPParams
 from casplan.sqp.convexify import ConvexModel
-from casplan.sqp.incremental import IncrementalSQP, InPlaceBackend, InPlaceModel
+from casplan.sqp.incremental import IncrementalSQP, InPlaceBackend
+from casplan.sqp.inplace_model import InPlaceModel
 from casplan.sqp.model import group_max, row_penalties, row_violations
 from tests.test_sqp import TIGHT, circle_eq_problem, disk_problem, squares_to
 

@@ -10,9 +10,10 @@ What it does differently, per evaluation of a whole trajectory:
 2. **Exact cheap bounds, all pairs at once** (compiled with the poses,
    :func:`casplan.online.closed.bounds_extra`). Each link shape's bounding sphere (around its
    core points) at both ends of a segment lies in one box; its gap to an obstacle piece's exact
-   AABB, and for self pairs the larger of the bounding-sphere bound ``|c_a − c_b| − r_a − r_b``
-   and the gap of the shapes' world AABBs, are lower bounds of the distance: a pair whose bound
-   reaches the query distance is skipped without any FCL object.
+   AABB (tested per axis, which the Euclidean gap implies), and for self pairs the larger of
+   the bounding-sphere bound ``|c_a − c_b| − r_a − r_b`` and the gap of the shapes' world AABBs,
+   are lower bounds of the distance: a pair whose bound reaches the query distance is skipped
+   without any FCL object.
 3. **Closed forms where shapes allow**: a cylinder on a link that only translates (its rotation
    does not depend on q) against a cylinder obstacle with a parallel axis, moving across it —
    the gantry's estop zone against the human — is exact in closed form, swept or not
@@ -37,7 +38,6 @@ import numpy as np
 
 from casplan.blocks import DEFAULT_OPTIONS, BlockSource, EvalOptions
 from casplan.collision.linearization import CollisionBlock
-from casplan.collision.pairs import aabb_gap
 from casplan.online import fallback
 from casplan.online.closed import CylinderPair, bounds_extra
 from casplan.online.cylinders import AXIAL_TOL, PARALLEL_TOL
@@ -94,6 +94,7 @@ class FastCollisionRows:
                            np.zeros((0, 3)), ())
         self.seconds = 0.0
         self._version = -1
+        self._found = Found(2 * self.n_dof)
 
     @staticmethod
     def supports(block: object) -> bool:
@@ -126,7 +127,8 @@ class FastCollisionRows:
         if self._version == world.obstacle_version:
             return
         self._pieces = list(world.obstacle_entries)
-        self._olo, self._ohi = world.obstacle_lo.copy(), world.obstacle_hi.copy()
+        q = self.query  # boxes grown by the query distance: an L∞ test, implied by the gap
+        self._olo, self._ohi = world.obstacle_lo[None, None] - q, world.obstacle_hi[None, None] + q
         self._cyl: dict[int, np.ndarray] = {}
         for m, entry in enumerate(self._pieces):
             if entry.shape.kind == "cylinder":
@@ -146,7 +148,8 @@ class FastCollisionRows:
         extra = self.poses.extra[0]
         R, E = len(self._obstacle_runs), len(self.shapes.shapes)
         self._obstacles()
-        found = Found(2 * self.n_dof)
+        found = self._found
+        found.clear()
         if self._pieces and R:
             boxes = extra[: 6 * R * E].reshape(2, R, E, 3)
             self._obstacle_pairs(found, x, boxes[0], boxes[1])
@@ -164,9 +167,7 @@ class FastCollisionRows:
         """The obstacle runs (swept or discrete; their shapes' boxes lo, hi (R, E, 3)) against
         the obstacle pieces."""
         runs = self._obstacle_runs
-        gap = aabb_gap(lo[:, :, None], hi[:, :, None], self._olo[None, None],
-                       self._ohi[None, None])
-        near = (gap < self.query) | (gap <= 0.0)
+        near = ((lo[:, :, None] < self._ohi) & (hi[:, :, None] > self._olo)).all(axis=3)
         for e, m in zip(*np.nonzero(near.any(axis=0)), strict=True):
             if not self._closed_form(found, x, int(e), int(m)):
                 piece = self._pieces[int(m)]

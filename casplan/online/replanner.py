@@ -12,10 +12,13 @@ The first :meth:`Replanner.step` solves to convergence. Every later one re-evalu
 the last plan (the obstacles moved), resets the trust box and runs ``iterations`` SQP iterations
 — more while a constraint is violated beyond ``tolerance``, within ``max_iterations`` and the
 time budget; a warm start violating a constraint by more than ``resolve_above`` (an obstacle that
-jumped) is solved to convergence again. With ``shift`` the plan is time-shifted first (receding
-horizon). When clearance and the goal conflict, safety wins: the goal terms' penalties are held
-below the collision terms' (``goal_ratio``), and once the goal cannot be reached they are
-relaxed towards a cost (``goal_relax``) and the tick says ``blocked``. Bad input raises
+jumped) is solved to convergence again. A tick whose plan is already feasible solves one damped
+model (a proximal term, ``prox``) and carries its trust box over to the next quiet tick. With
+``shift`` the plan is time-shifted first (receding horizon). When clearance and the goal
+conflict, safety wins (:mod:`casplan.online.policy`): clearance still violated after the
+iterations relaxes the goal's penalties towards a cost (``goal_relax``) before any collision
+penalty is raised, the tick goes on until clearance holds and says ``blocked``. Converged full
+solves are kept as anchors to return to (:mod:`casplan.online.anchors`). Bad input raises
 :class:`~casplan.online.settings.OnlineInputError`; the replanner keeps its last good
 trajectory and says so in :attr:`Replanner.status`.
 """

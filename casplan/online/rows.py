@@ -35,10 +35,18 @@ class _Smooth:
         self._n_robot = block.robot_p.size
         self._fn.inputs[1][: self._n_robot] = block.robot_p
         self._term_p = term_p
+        self._done = False
 
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        self._fn.inputs[1][self._n_robot:] = self._term_p
+        """Residuals and Jacobian nonzeros (the buffer's arrays: copy to keep them); the same
+        x and parameters as the last call return the last outputs without evaluating."""
+        inputs = self._fn.inputs
+        if np.array_equal(inputs[0], x) and np.array_equal(inputs[1][self._n_robot:],
+                                                           self._term_p) and self._done:
+            return self._fn.outputs[0], self._fn.outputs[1]
+        inputs[1][self._n_robot:] = self._term_p
         r, jac = self._fn(x)
+        self._done = True
         return r, jac
 
 

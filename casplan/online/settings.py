@@ -57,7 +57,7 @@ class OnlineSettings:
         start_parameter: The term parameter holding the trajectory's start (see the ``parameter``
             option of ``joint_pos``); None when the problem has none.
         prox: Proximal weight ρ of the SQP's model in ordinary ticks
-            (:class:`casplan.sqp.incremental.InPlaceModel`: ½ ρ s ‖x − x₀‖² added to each QP, s
+            (:class:`casplan.sqp.inplace_model.InPlaceModel`: ½ ρ s ‖x − x₀‖² added to each QP, s
             the largest penalty weight): damped steps that the linear model predicts well, and
             QPs that ADMM solves in far fewer iterations. Full solves use the plain sco model
             (damped steps would need many more iterations there).

@@ -10,30 +10,37 @@ default — the choice is one vectorized arg-min per run.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from casplan.collision.linearization import UNUSED, Slots
 
 
-@dataclass
 class Found:
     """Contacts found in one evaluation, appended in batches (arrays) or one at a time.
 
-    Attributes:
+    Args:
         width: Largest gradient width (2 n_dof: a segment's two waypoints).
     """
 
-    width: int
-    slot: list[np.ndarray] = field(default_factory=list)
-    distance: list[np.ndarray] = field(default_factory=list)
-    margin: list[np.ndarray] = field(default_factory=list)
-    grad: list[np.ndarray] = field(default_factory=list)
-    point_a: list[np.ndarray] = field(default_factory=list)
-    point_b: list[np.ndarray] = field(default_factory=list)
-    keys: list[tuple] = field(default_factory=list)
-    names: list[tuple[str, str]] = field(default_factory=list)
+    __slots__ = ("distance", "grad", "keys", "margin", "names", "point_a", "point_b", "slot",
+                 "width")
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget every contact (the object is reused from one evaluation to the next)."""
+        self.slot: list[np.ndarray] = []
+        self.distance: list[np.ndarray] = []
+        self.margin: list[np.ndarray] = []
+        self.grad: list[np.ndarray] = []
+        self.point_a: list[np.ndarray] = []
+        self.point_b: list[np.ndarray] = []
+        self.keys: list[tuple] = []
+        self.names: list[tuple[str, str]] = []
 
     def add(self, slot: np.ndarray, distance: np.ndarray, margin: np.ndarray, grad: np.ndarray,
             point_a: np.ndarray, point_b: np.ndarray, key: tuple, names: tuple[str, str]
