@@ -20,7 +20,7 @@ waypoints, SQP iterations per tick — as a table of speed against clearance. ``
 continuous run live in the viewer.
 
 ``--json FILE``: ``{"benchmark": "online", "ticks", "runs", "law", "load", "modes": {mode:
-{"median_ms", "p95_ms", "mean_ms", "hz", "cpu_median_ms", "first_solve_ms",
+{"median_ms", "p95_ms", "mean_ms", "hz", "cpu_median_ms", "cpu_p95_ms", "first_solve_ms",
 "min_dense_clearance_m" (over every tick after the first solve), "max_violation",
 "median_violation", "sum_dq2" (the last tick's), "sum_dq2_first", "sum_dq2_settled",
 "statuses"}}, "knobs": [{"knob", "mode", "median_ms", "p95_ms", "hz",
@@ -65,8 +65,7 @@ class Run:
     sum_dq2_settled: float = 0.0
 
 
-def _tick(replanner: Replanner, base: np.ndarray, offset: np.ndarray, run: Run | None,
-          check: bool) -> Tick:
+def _tick(replanner: Replanner, base: np.ndarray, offset: np.ndarray, run: Run | None) -> Tick:
     replanner.update_obstacle(HUMAN, translation(base + offset))
     cpu = time.process_time()
     tick = replanner.step()
@@ -75,31 +74,32 @@ def _tick(replanner: Replanner, base: np.ndarray, offset: np.ndarray, run: Run |
         run.wall.append(tick.seconds)
         run.violation.append(tick.max_violation)
         run.statuses[tick.status.value] = run.statuses.get(tick.status.value, 0) + 1
-        if check:
-            run.clearance.append(dense_clearance(replanner.problem, tick.trajectory,
-                                                 [HUMAN]).distance)
     return tick
 
 
 def run_mode(mode: str, law: MotionLaw, ticks: int, settle: int, workcell,
              settings: OnlineSettings | None = None, n_steps: int = 12, stride: int = 1,
-             check: bool = True, on_tick=None) -> Run:
-    """The benchmark loop of one mode (see the module docstring)."""
+             check: bool = True) -> Run:
+    """The benchmark loop of one mode (see the module docstring). The dense checks run after
+    the timed loop, each plan against the human where it was planned (so that they do not
+    disturb the ticks' timing)."""
     problem = benchmark_problem(mode, n_steps=n_steps, stride=stride, workcell=workcell)
     base = problem.scene[HUMAN].T_world[:3, 3].copy()
     replanner = Replanner(problem, settings)
     run = Run()
-    first = replanner.step()
-    run.first_solve = first.seconds
+    run.first_solve = replanner.step().seconds
+    plans = []
     for i in range(ticks):
-        tick = _tick(replanner, base, law.offset(i), run, check)
+        tick = _tick(replanner, base, law.offset(i), run)
+        plans.append((tick.trajectory, law.offset(i)))
         if i == 0:
             run.sum_dq2_first = sum_dq2(tick.trajectory)
-        if on_tick is not None:
-            on_tick(i, replanner, tick, run)
     run.sum_dq2 = sum_dq2(replanner.trajectory)
+    for trajectory, offset in plans if check else []:
+        problem.collision.move_obstacle(HUMAN, translation(base + offset))
+        run.clearance.append(dense_clearance(problem, trajectory, [HUMAN]).distance)
     for _ in range(settle):
-        _tick(replanner, base, law.offset(0), None, False)
+        _tick(replanner, base, law.offset(0), None)
     run.sum_dq2_settled = sum_dq2(replanner.trajectory)
     return run
 
@@ -115,6 +115,7 @@ def summarize(runs: list[Run]) -> dict:
            "p95_ms": med([float(np.percentile(r.wall, 95)) * 1e3 for r in runs]),
            "mean_ms": med(means), "hz": 1000.0 / med(means),
            "cpu_median_ms": med([statistics.median(r.cpu) * 1e3 for r in runs]),
+           "cpu_p95_ms": med([float(np.percentile(r.cpu, 95)) * 1e3 for r in runs]),
            "first_solve_ms": med([r.first_solve * 1e3 for r in runs]),
            "min_dense_clearance_m": min(clear) if clear else None,
            "max_violation": max(max(r.violation) for r in runs),
@@ -129,8 +130,9 @@ def summarize(runs: list[Run]) -> dict:
 def _print_modes(rows: dict[str, dict], ticks: int, runs: int, law: str) -> None:
     print(f"casplan bench online: {ticks} replans after the full solve, {runs} run(s), "
           f"law '{law}', load {_load()}")
-    head = (f"{'mode':<11} {'mean':>6} {'median':>7} {'p95':>6} {'Hz':>7} {'cpu':>6} "
-            f"{'clear m':>8} {'viol':>8} {'Σdq²':>6} {'first':>6} {'settled':>7}  tesseract")
+    head = (f"{'mode':<11} {'mean':>6} {'median':>7} {'p95':>6} {'Hz':>7} {'cpu':>5} "
+            f"{'cpu95':>5} {'clear m':>8} {'viol':>8} {'Σdq²':>6} {'first':>6} {'settled':>7}"
+            "  tesseract")
     print(head)
     for mode, r in rows.items():
         t = TESSERACT.get(mode)
@@ -138,9 +140,11 @@ def _print_modes(rows: dict[str, dict], ticks: int, runs: int, law: str) -> None
         clear = "n/a" if r["min_dense_clearance_m"] is None else \
             f"{r['min_dense_clearance_m']:.3f}"
         print(f"{mode:<11} {r['mean_ms']:6.2f} {r['median_ms']:7.2f} {r['p95_ms']:6.2f} "
-              f"{r['hz']:7.0f} {r['cpu_median_ms']:6.2f} {clear:>8} {r['max_violation']:8.2g} "
-              f"{r['sum_dq2']:6.2f} {r['sum_dq2_first']:6.2f} {r['sum_dq2_settled']:7.2f}  {ref}")
-    print("times in ms per replan (cpu: process time); clear: the smallest dense clearance "
+              f"{r['hz']:7.0f} {r['cpu_median_ms']:5.2f} {r['cpu_p95_ms']:5.2f} {clear:>8} "
+              f"{r['max_violation']:8.2g} {r['sum_dq2']:6.2f} {r['sum_dq2_first']:6.2f} "
+              f"{r['sum_dq2_settled']:7.2f}  {ref}")
+    print("times in ms per replan (cpu, cpu95: process time, median and p95); clear: the "
+          "smallest dense clearance "
           "robot–human over every replan; viol: the largest constraint violation; Σdq²: the last "
           "replan's, the first replan's (a full solve) and after the human settled back")
 
