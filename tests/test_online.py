@@ -238,3 +238,24 @@ def test_live_view_follows_the_replanner(workcell):
         assert len(view.plot.data[0]) == 4
     finally:
         view.close()
+
+
+def test_a_fixed_start_follows_the_current_state(workcell):
+    import copy
+
+    from casplan.compiler import compile as compile_problem
+    from casplan.online.scenes import benchmark_spec
+
+    robot, human = workcell
+    robot.set_joint_values(START, "manipulator")
+    spec = benchmark_spec(robot, "continuous")
+    spec["basic_info"]["start_fixed"] = True
+    spec["constraints"] = [c for c in spec["constraints"] if c["type"] != "joint_pos"]
+    from casplan.scene import Scene
+
+    problem = compile_problem(spec, robot, Scene([copy.deepcopy(human)]))
+    replanner = Replanner(problem, OnlineSettings(shift=True))
+    plan = replanner.step().trajectory
+    tick = replanner.step(current_state=plan[1])
+    np.testing.assert_array_equal(tick.trajectory[0], plan[1])
+    assert tick.feasible

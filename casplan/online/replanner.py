@@ -170,6 +170,10 @@ class Replanner:
             X = np.vstack([X[1:], X[-1:]])
         if state is not None:
             X[0] = state
+            if self.rows.start_pinned:  # start_fixed: the bounds follow the robot
+                self.rows.pin_start(state)
+        elif self.rows.start_pinned:
+            X[0] = self.rows.lower[: self.problem.n_dof]
         name = self.settings.start_parameter
         if name is not None and name in self.problem.parameters.by_name:
             self.rows.set_parameter(name, X[0])

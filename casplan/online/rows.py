@@ -65,7 +65,10 @@ class OnlineRows:
     def __init__(self, problem: Problem) -> None:
         self.problem = problem
         self.n_vars = problem.n_vars
-        self.lower, self.upper = problem.lower, problem.upper
+        self.lower, self.upper = problem.lower.copy(), problem.upper.copy()
+        n = problem.n_dof
+        self.start_pinned = bool(np.all(self.lower[:n] == self.upper[:n]))
+        """Whether bounds pin the first waypoint (``start_fixed``): :meth:`pin_start` moves it."""
         self.linear_A, self.linear_l, self.linear_u = (problem.linear_A, problem.linear_l,
                                                        problem.linear_u)
         self.rows, self.jac_rows, self.jac_cols = problem.rows, problem.jac_rows, problem.jac_cols
@@ -107,6 +110,11 @@ class OnlineRows:
         if values.size != entry.size or not np.all(np.isfinite(values)):
             self.problem.parameters.values({name: value})  # raises, naming what is wrong
         self.term_p[entry.offset:entry.offset + entry.size] = values
+
+    def pin_start(self, q: np.ndarray) -> None:
+        """Pin the first waypoint at q by its bounds (a problem whose start is fixed)."""
+        n = self.problem.n_dof
+        self.lower[:n] = self.upper[:n] = q
 
     def parameter(self, name: str) -> np.ndarray:
         """The current values of term parameter ``name`` (a copy)."""

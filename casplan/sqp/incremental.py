@@ -12,7 +12,8 @@ merit m and model merit m̂,
     approx = m(x) − m̂(x'),  exact = m(x) − m(x'),
 
 the step converges when approx < min_approx_improve or approx < min_approx_improve_frac·|m(x)|,
-is accepted when exact > 0 and exact / approx ≥ improve_ratio_threshold, and is otherwise
+is accepted when exact > 0 and exact / approx ≥ improve_ratio_threshold (the QP's point is
+clipped to the variable bounds first: ADMM meets them to its tolerance only), and is otherwise
 rejected (Δ ← trust_shrink_ratio·Δ, the next model solved) until Δ < min_trust_box_size. The
 penalties μ are the caller's (:meth:`~IncrementalSQP.raise_penalties`), and per-group factors on
 them (:attr:`~IncrementalSQP.factors`) relax a constraint group towards a cost without a new QP.
@@ -271,7 +272,7 @@ class IncrementalSQP:
                 return StepOutcome("qp_failed", merit, approx, 0.0, box, solves,
                                    f"QP backend {self.backend.name}: {sol.status}")
             assert sol.x is not None  # found
-            x_new = sol.x[: self.problem.n_vars]
+            x_new = np.clip(sol.x[: self.problem.n_vars], self.problem.lower, self.problem.upper)
             approx = merit - self.merit(self._model_values(x_new), mu)
             if approx < pr.min_approx_improve or approx < pr.min_approx_improve_frac * abs(merit):
                 return StepOutcome("converged", merit, approx, 0.0, box, solves,
