@@ -5,8 +5,9 @@ for the problem's life) and one QP backend (its setup and warm start) — alive 
 caller that changes its problem between iterations (an obstacle moved, a term parameter set)
 calls :meth:`~IncrementalSQP.refresh` and steps again; nothing is rebuilt.
 
-One :meth:`~IncrementalSQP.step` is one convexification and its trust-region loop, exactly as
-in :class:`casplan.sqp.SQP`: at x the model QP inside a box of half-width Δ gives x'; with the
+One :meth:`~IncrementalSQP.step` is one convexification and its trust-region loop, as in
+:class:`casplan.sqp.SQP` (with an optional proximal term in the model, see
+:class:`~casplan.sqp.inplace_model.InPlaceModel`): at x the model QP inside a box of half-width Δ gives x'; with the
 merit m and model merit m̂,
 
     approx = m(x) − m̂(x'),  exact = m(x) − m(x'),
