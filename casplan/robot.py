@@ -32,7 +32,7 @@ from casplan.srdf import (
     order_dofs,
     read_srdf,
 )
-from casplan.urdf_model import UrdfModel, read_urdf
+from casplan.urdf_model import UrdfModel, from_yourdfpy, read_urdf
 from casplan.virtual_base import PLANAR_DOFS, FloatingBase, make_base
 
 if TYPE_CHECKING:
@@ -140,6 +140,26 @@ class Robot:
             raise RobotModelError(f"SRDF file not found: {srdf_path}")
         model = read_urdf(urdf_path, "URDF")
         return cls(model, urdf_path, srdf_path, name=name, base=base)
+
+    @classmethod
+    def from_yourdfpy(
+        cls,
+        urdf: yourdfpy.URDF,
+        urdf_path: Path,
+        srdf_path: Path | None = None,
+        name: str | None = None,
+        resolver: PackageResolver | None = None,
+        base: str | None = None,
+    ) -> Robot:
+        """A robot from a yourdfpy model already parsed (e.g. a URDF edited in memory, whose
+        ``urdf_path`` only locates its meshes and names it in messages; not cached).
+
+        Raises:
+            RobotModelError: A model casplan cannot plan with (naming the joint or link).
+        """
+        robot = cls(from_yourdfpy(urdf), urdf_path, srdf_path, name, resolver, base)
+        robot._urdf = urdf
+        return robot
 
     @property
     def urdf(self) -> yourdfpy.URDF:

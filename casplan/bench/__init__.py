@@ -23,6 +23,7 @@ BENCHMARKS = {
     "ik": "casplan.ik on random reachable targets: table (arm) and kitchen counter (base)",
     "geometry": "a depth image as boxes, mesh or convex pieces: build, query, drive-and-reach",
     "humanoid": "Talos walks four steps (eight phase solves of three problems built once)",
+    "online": "tesseract's online-planning benchmark: replans against a moving human",
 }
 """Benchmark name → one line on what it measures."""
 
