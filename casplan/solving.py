@@ -15,6 +15,9 @@ the check proved it collision-free; otherwise the check's finding is a warning i
   the attempt, never changes to the problem.
 - **Budget.** ``time_limit`` covers all attempts: each gets what is left, and none starts once
   it is spent.
+- **Time split.** Each SQP attempt's record (``result.attempts[i]["split"]``) holds its seconds
+  in the collision rows (``collision``), the model QPs (``qp``), the rest of each evaluation —
+  the compiled CasADi rows and their assembly (``casadi``) — and the dense check (``check``).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import numpy as np
 from casplan.errors import SolverNotFound, SpecError, did_you_mean
 from casplan.initial import waypoint_path
 from casplan.problem import Problem, ProblemView
+from casplan.qp import QP, QPBackend, QPSolution
 from casplan.result import Result, SolveOutcome, build_result
 from casplan.sqp import SQP, IterationRecord, SQPParams
 from casplan.sqp.result import SQPResult
@@ -69,18 +73,68 @@ def sqp_outcome(res: SQPResult) -> SolveOutcome:
                         tuple(res.log), res.solve_time, res.cnt_tolerance, res.values)
 
 
+class _TimedBackend:
+    """A QP backend whose solves are timed (``seconds``); implements ``casplan.qp.QPBackend``."""
+
+    def __init__(self, backend: QPBackend) -> None:
+        self.backend, self.name, self.seconds = backend, backend.name, 0.0
+
+    def solve(self, qp: QP) -> QPSolution:
+        t0 = time.perf_counter()
+        try:
+            return self.backend.solve(qp)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def reset(self) -> None:
+        self.backend.reset()
+
+
+class _TimedView:
+    """A problem view whose evaluations are timed (``seconds``); implements NLProblem."""
+
+    def __init__(self, view: ProblemView) -> None:
+        self.view, self.seconds = view, 0.0
+        self.n_vars, self.rows = view.n_vars, view.rows
+        self.lower, self.upper = view.lower, view.upper
+        self.linear_A, self.linear_l, self.linear_u = view.linear_A, view.linear_l, view.linear_u
+        self.jac_rows, self.jac_cols = view.jac_rows, view.jac_cols
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t0 = time.perf_counter()
+        try:
+            return self.view.evaluate(x)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+def collision_seconds(problem: Problem) -> float:
+    """Seconds the problem's collision blocks have spent evaluating so far."""
+    from casplan.collision.linearization import CollisionBlock
+
+    return sum(b.seconds for b in problem.blocks if isinstance(b, CollisionBlock))
+
+
 def sqp_runner(problem: Problem, qp: str, params: SQPParams, callback: Callback | None
                ) -> Runner:
-    """Attempts through the SQP (a new SQP per attempt: its view differs)."""
+    """Attempts through the SQP (a new SQP per attempt: its view differs); each result's
+    timings get its ``collision``, ``qp`` and ``casadi`` seconds."""
     options = problem.spec.raw.solver.qp_options.get(qp, {})
 
     def run(view: ProblemView, x0: np.ndarray, left: float | None) -> Result:
+        timed = _TimedView(view)
         try:
-            sqp = SQP(view, params, qp=qp, qp_options=options)
+            sqp = SQP(timed, params, qp=qp, qp_options=options)
         except ValueError as err:
             raise SpecError(f"solver.qp_options.{qp}", str(err)) from err
+        sqp.backend = backend = _TimedBackend(sqp.backend)
+        before = collision_seconds(problem)
         res = sqp.solve(x0, callback=callback, time_limit=left)
-        return build_result(problem, sqp_outcome(res), f"sqp/{qp}")
+        result = build_result(problem, sqp_outcome(res), f"sqp/{qp}")
+        collision = collision_seconds(problem) - before
+        result.timings.update(collision=collision, qp=backend.seconds,
+                              casadi=max(timed.seconds - collision, 0.0))
+        return result
 
     return run
 
@@ -152,7 +206,10 @@ class _Attempts:
         view = self.problem.view(self.parameters, factors, sweep_step, reference)
         result = check_result(self.problem, self.run(view, start.reshape(-1), self.budget.left()))
         result.init = label
-        self.record.append(result.attempt_summary())
+        summary = result.attempt_summary()
+        summary["split"] = {k: result.timings.get(k, 0.0)
+                            for k in ("collision", "qp", "casadi", "check")}
+        self.record.append(summary)
         return result
 
     def escalate(self, label: str, result: Result, start: np.ndarray) -> Result:

@@ -5,8 +5,10 @@ A scene's statistics (:func:`summarize`; the keys of ``--json`` and of results.j
 the first start, from any start), ``first_rate`` and ``success_rate`` (over valid problems),
 ``median_time`` and ``p95_time`` [s] (over valid problems, failed ones included),
 ``median_path_length`` [rad] (solved ones), ``timed_out``, ``crashed`` and ``errors`` (valid
-problems that did not return: cut at the deadline, their worker died, a Python error). A
-statistic without problems is ``null`` in JSON.
+problems that did not return: cut at the deadline, their worker died, a Python error), and
+``split``: the mean seconds per valid problem in the collision rows, the QPs, the CasADi rows, the
+dense check and the rest (``collision``, ``qp``, ``casadi``, ``check``, ``other``; rows without a
+split — lost problems — count as zero). A statistic without problems is ``null`` in JSON.
 """
 
 from __future__ import annotations
@@ -17,6 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+SPLIT = ("collision", "qp", "casadi", "check", "other")
+"""Parts of the time split (:func:`casplan.bench.runner.time_split`)."""
 
 
 def _stats(rows: list[dict]) -> dict:
@@ -40,6 +45,8 @@ def _stats(rows: list[dict]) -> dict:
         "p95_time": float(np.percentile(times, 95)) if times else float("nan"),
         "median_path_length": float(np.median([r["path_length"] for r in solved]))
         if solved else float("nan"),
+        "split": {k: float(np.mean([r.get("split", {}).get(k, 0.0) for r in valid]))
+                  if valid else float("nan") for k in SPLIT},
     }
 
 
@@ -65,6 +72,22 @@ def format_table(summary: dict) -> str:
             f"{name:<18} {s['valid']:>4}/{s['problems']:<4} {100 * s['first_rate']:>6.1f}% "
             f"{100 * s['success_rate']:>6.1f}% {s['median_time']:>9.3f} {s['p95_time']:>7.2f} "
             f"{s['median_path_length']:>6.2f} {s['timed_out'] + s['crashed'] + s['errors']:>5}")
+    return "\n".join(lines)
+
+
+def format_split(summary: dict) -> str:
+    """The time split per scene: mean seconds per valid problem in each part, and shares."""
+    head = f"{'time split, mean s':<18} " + " ".join(f"{k:>9}" for k in SPLIT)
+    lines = [head, "-" * len(head)]
+    items = [*summary["scenes"].items(), ("overall", summary["overall"])]
+    for name, s in items:
+        split = s.get("split") or {}
+        lines.append(f"{name:<18} " + " ".join(f"{split.get(k, math.nan):>9.3f}" for k in SPLIT))
+    total = sum(summary["overall"].get("split", {}).get(k, 0.0) for k in SPLIT)
+    if total > 0:
+        shares = summary["overall"]["split"]
+        lines.append(f"{'overall share':<18} " + " ".join(
+            f"{100 * shares[k] / total:>8.1f}%" for k in SPLIT))
     return "\n".join(lines)
 
 

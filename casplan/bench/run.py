@@ -17,7 +17,13 @@ from pathlib import Path
 from casplan.bench import add_json_argument, describe, positive_int
 from casplan.bench.journal import ResumeMode, run_digest, start
 from casplan.bench.problems import BenchProblem
-from casplan.bench.report import format_table, summarize, write_json, write_outputs
+from casplan.bench.report import (
+    format_split,
+    format_table,
+    summarize,
+    write_json,
+    write_outputs,
+)
 from casplan.bench.runner import BenchInterrupted, run_all
 from casplan.bench.settings import BenchSettings, load_settings
 
@@ -123,6 +129,7 @@ def _report(rows: list[dict], summary: dict, title: str, total: int, interrupted
     done = f"{len(rows)} of {total}" if interrupted else f"{len(rows)}"
     print(f"{title}: {done} problems in {summary['wall_time']:.1f} s")
     print(format_table(summary))
+    print(format_split(summary))
     invalid = [r for r in rows if not r.get("valid")]
     lost = [r for r in rows if r.get("status") in LOST]
     for label, items in (("invalid", invalid), ("lost", lost)):

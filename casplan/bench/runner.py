@@ -112,6 +112,18 @@ def _path_metrics(traj: np.ndarray) -> dict:
             "max_joint_step": float(steps.max(initial=0.0))}
 
 
+SPLIT = ("collision", "qp", "casadi", "check")
+"""Parts of a problem's solve time (see :mod:`casplan.solving`); the rest is ``other``."""
+
+
+def time_split(result, total: float) -> dict[str, float]:
+    """Seconds per part of the solve, summed over its attempts, and ``other`` (the rest of
+    ``total``: building the views and QPs, bookkeeping)."""
+    split = {k: sum(a.get("split", {}).get(k, 0.0) for a in result.attempts) for k in SPLIT}
+    split["other"] = max(total - sum(split.values()), 0.0)
+    return split
+
+
 def run_problem(problem_data: dict, settings_data: dict) -> dict:
     """Solve one problem; returns its metrics (plain data, picklable)."""
     from casplan.compiler import compile as compile_problem
@@ -140,6 +152,7 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
             "wall_time": time.perf_counter() - t0,
             "iterations": int(sum(a["iterations"] for a in result.attempts)),
             "min_clearance": (result.safety or {}).get("min_clearance"),
+            "split": time_split(result, result.timings["total"]),
             **_path_metrics(result.trajectory)}
 
 

@@ -23,6 +23,7 @@ jumps where the count would change.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import TYPE_CHECKING
@@ -138,6 +139,8 @@ class CollisionBlock:
         self.jac_rows, self.jac_cols = self._pattern()
         self.last_contacts: list[list] = [[] for _ in slots]
         """The contacts of every slot run at the last evaluation (for reports and the viewer)."""
+        self.seconds = 0.0
+        """Seconds spent in :meth:`evaluate` so far (the solve's time split reads it)."""
 
     def _pattern(self) -> tuple[np.ndarray, np.ndarray]:
         n, rows, cols = self.n_dof, [], []
@@ -160,6 +163,13 @@ class CollisionBlock:
     def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Hinge residuals and their Jacobian entries at the trajectory x."""
+        t0 = time.perf_counter()
+        try:
+            return self._evaluate(x, options)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def _evaluate(self, x: np.ndarray, options: EvalOptions) -> tuple[np.ndarray, np.ndarray]:
         X = np.asarray(x, float).reshape(-1, self.n_dof)
         T, dT = self.jacobians.evaluate(X, self.p_value)
         runs = [i for i, s in enumerate(self.slots) if s.kind == "swept"]
