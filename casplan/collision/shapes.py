@@ -6,7 +6,9 @@ capsules (2 axis end points, r) and convex hulls (hull vertices, 0); for cylinde
 circumscribed 16-gon prism, which *contains* the cylinder (conservative for swept hulls and
 bounds). The core points are what swept hulls and the exact swept prefilter are built from.
 
-Mesh hulls and V-HACD pieces are cached on disk (``$CASPLAN_CACHE_DIR`` or ``~/.cache/casplan``)
+A hull of more than a few hundred vertices (a finely tessellated mesh) is replaced by a polytope
+containing it within 1 mm (:mod:`casplan.collision.simplify`). Mesh hulls and V-HACD pieces are
+cached on disk (``$CASPLAN_CACHE_DIR`` or ``~/.cache/casplan``)
 as ``.npz`` files keyed by the sha256 of the mesh file's bytes, the scale, the mode and the
 decomposition settings, and in memory for the process.
 """
@@ -27,6 +29,7 @@ from typing import Any
 import fcl
 import numpy as np
 
+from casplan.collision.simplify import SIMPLIFY_ABOVE, SIMPLIFY_TOLERANCE, simplify_hull
 from casplan.errors import CasplanError
 
 SHAPE_KINDS = ("box", "sphere", "cylinder", "capsule", "convex")
@@ -38,7 +41,7 @@ DEFAULT_VHACD: dict[str, Any] = {
     "maxNumVerticesPerCH": 64,
 }
 """V-HACD settings for ``pieces`` (trimesh/vhacdx keyword names); part of the cache key."""
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 CACHE_STATS = {"computed": 0, "disk_hits": 0, "memory_hits": 0}
 """Counters of hull computations and cache hits (for diagnostics and tests)."""
 _MEMORY: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
@@ -210,6 +213,7 @@ def cache_key(file_bytes: bytes, scale: Any, mode: str, vhacd: dict[str, Any] | 
     """sha256 of the mesh bytes, the scale, the mode and (for pieces) the V-HACD settings."""
     meta = {
         "v": CACHE_VERSION,
+        "simplify": [SIMPLIFY_ABOVE, SIMPLIFY_TOLERANCE],
         "scale": _scale_key(scale),
         "mode": mode,
         "vhacd": dict(sorted((vhacd or {}).items())) if mode == "pieces" else None,
@@ -246,9 +250,8 @@ def compute_convex_sets(
     hulls = [trimesh.convex.convex_hull(np.asarray(v, dtype=float)) for v in parts if len(v) >= 4]
     if not hulls:
         raise MeshError(f"mesh file {path} gave no convex piece")
-    return [
-        (np.asarray(h.vertices, dtype=float), np.asarray(h.faces, dtype=np.int64)) for h in hulls
-    ]
+    return [simplify_hull(np.asarray(h.vertices, dtype=float), np.asarray(h.faces, dtype=np.int64))
+            for h in hulls]
 
 
 def _read_cache(file: Path) -> list[tuple[np.ndarray, np.ndarray]] | None:
