@@ -23,7 +23,7 @@ the check proved it collision-free; otherwise the check's finding is a warning i
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -157,22 +157,26 @@ def ipopt_runner(problem: Problem, callback: Callback | None) -> Runner:
     return run
 
 
-def starts(problem: Problem, x_init: np.ndarray | None, waypoints: list
-           ) -> list[tuple[str, np.ndarray]]:
-    """(label, initial trajectory) of every attempt, in order."""
+Waypoints = Sequence[Any] | Callable[[], Sequence[Any]]
+"""Waypoint postures, or a function that finds them (called only when the first start fails)."""
+
+
+def starts(problem: Problem, x_init: np.ndarray | None, waypoints: Waypoints
+           ) -> Iterator[tuple[str, np.ndarray]]:
+    """(label, initial trajectory) of every attempt, in order; the waypoints (a callable is
+    called then) only after the first attempt."""
     first = problem.x_init if x_init is None else np.asarray(x_init, float)
     if first.size != problem.n_vars:
         raise SpecError("x_init", f"expected {problem.n_steps} × {problem.n_dof} values, got "
                         f"shape {first.shape}")
     first = first.reshape(problem.n_steps, problem.n_dof)
-    out = [(problem.spec.raw.init_info.type if x_init is None else "given", first)]
-    for i, wp in enumerate(waypoints):
+    yield (problem.spec.raw.init_info.type if x_init is None else "given", first)
+    for i, wp in enumerate(waypoints() if callable(waypoints) else waypoints):
         wp = np.asarray(wp, float)
         if wp.shape != (problem.n_dof,):
             raise SpecError(f"init_info.waypoints[{i}]",
                             f"expected {problem.n_dof} values (one per DOF), got {wp.size}")
-        out.append((f"waypoint {i}", waypoint_path(first[0], wp, first[-1], problem.n_steps)))
-    return out
+        yield (f"waypoint {i}", waypoint_path(first[0], wp, first[-1], problem.n_steps))
 
 
 def check_result(problem: Problem, result: Result) -> Result:
@@ -232,7 +236,7 @@ class _Attempts:
 
 def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
           params: SQPParams | None = None, x_init: np.ndarray | None = None,
-          callback: Callback | None = None, waypoints: list | None = None,
+          callback: Callback | None = None, waypoints: Waypoints | None = None,
           time_limit: float | None = None, escalate: int | None = None,
           parameters: Mapping[str, Any] | None = None) -> Result:
     """Solve a built problem (see the module docstring).
@@ -248,7 +252,8 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
         callback: Called after each accepted step with (record, x); returning False stops.
             The viewer's interactive mode is such a callback
             (:func:`casplan.viewer.interactive_callback`).
-        waypoints: Postures (n_dof each) for further starts (default: ``init_info.waypoints``).
+        waypoints: Postures (n_dof each) for further starts (default: ``init_info.waypoints``),
+            or a function returning them, called only if the first start fails.
         time_limit: Seconds for all attempts together; each attempt gets what is left, and no
             attempt starts once it is spent.
         escalate: Collision escalations per start (default: ``solver.collision_escalation``).

@@ -245,3 +245,89 @@ def test_margin_is_clipped_to_a_fixed_endpoints_clearance(panda):
     assert used.size >= 1
     assert used.max() == pytest.approx(0.0, abs=1e-6)  # clipped: d_start − d_swept = 0
 
+
+
+# --------------------------------------------------------------------------- swept self pairs
+
+
+def _self_swept_case(panda, spheres: bool, sweep_step: float = math.inf) -> tuple:
+    """The folded posture and two neighbours: the hand sweeps past the upper arm and base."""
+    spec = _spec([], continuous=True, self_collision=True, spheres=spheres,
+                 sweep_step=sweep_step)
+    spec["costs"][0]["params"]["self_continuous"] = True
+    problem = casplan.compile(spec, panda)
+    X = np.array([FOLDED, FOLDED + 0.1, FOLDED - 0.15])
+    return problem, X
+
+
+def _self_rows(block: CollisionBlock, keep=lambda c: True) -> np.ndarray:
+    rows, r = [], 0
+    for slots, found in zip(block.slots, block.last_contacts, strict=True):
+        if slots.kind == "self_swept":
+            rows += [r + k for k, c in enumerate(found) if keep(c)]
+        r += slots.count
+    return np.array(rows, dtype=int)
+
+
+def test_swept_self_sphere_rows_are_exact(panda):
+    """Swept self pairs of the sphere model (a sphere's motion relative to the other link is a
+    capsule there): every row nᵀ(J_a(p) − J_b(p)), split by α, is exact, α interior or not."""
+    problem, X = _self_swept_case(panda, spheres=True)
+    block = _block(problem)
+    assert {s.kind for s in block.slots} == {"swept", "self_swept"}  # no discrete self rows
+    block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    rows = _self_rows(block)
+    alphas = [c.contact.alpha for s, found in zip(block.slots, block.last_contacts, strict=True)
+              if s.kind == "self_swept" for c in found]
+    assert len(rows) >= 6 and any(0.05 < a < 0.95 for a in alphas)
+    assert check_gradients(problem, X, 1e-6, 1e-6, rows) > 6 * 7
+
+
+def test_swept_self_hull_rows_are_exact_where_one_pose_supports(panda):
+    problem, X = _self_swept_case(panda, spheres=False)
+    block = _block(problem)
+    block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    rows = _self_rows(block, lambda c: c.contact.alpha in (0.0, 1.0))
+    assert len(rows) >= 3
+    assert check_gradients(problem, X, 1e-4, 2e-3, rows) > 3 * 7
+
+
+def test_swept_self_pieces_are_exact(panda):
+    problem, X = _self_swept_case(panda, spheres=True, sweep_step=0.05)
+    block = _block(problem)
+    block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    assert max(c.j for s, found in zip(block.slots, block.last_contacts, strict=True)
+               if s.kind == "self_swept" for c in found) >= 1
+    assert check_gradients(problem, X, 1e-6, 1e-6, _self_rows(block)) > 6 * 7
+
+
+def test_self_sweeps_default_on_when_the_start_is_near_itself(panda):
+    """The folded start has links within 5 cm of each other: self pairs are swept by default;
+    with self_continuous: false they are checked at the waypoints."""
+    spec = _spec([], continuous=True, self_collision=True, spheres=False)
+    spec["robot"]["start"] = FOLDED.tolist()
+    kinds = {s.kind for s in _block(casplan.compile(spec, panda)).slots}
+    assert "self_swept" in kinds and "self" not in kinds
+    spec["costs"][0]["params"]["self_continuous"] = False
+    kinds = {s.kind for s in _block(casplan.compile(spec, panda)).slots}
+    assert "self" in kinds and "self_swept" not in kinds
+
+
+# --------------------------------------------------------------------------- arcs
+
+
+def test_arc_pieces_split_a_turning_segment_and_stay_exact(panda):
+    """A 1.2 rad turn of joint 1 moves the hand along an arc far off its chord: the sagitta rule
+    splits the segment (counted on the reference) and the pieces' rows are exact."""
+    q1 = READY + np.array([1.2, 0, 0, 0, 0, 0, 0])
+    X = np.array([READY, q1, q1])
+    ball = _ball("ball", _near(panda, READY + (q1 - READY) * 0.5, "panda_hand", (0, 0, -0.12)))
+    spec = _spec([ball], continuous=True, self_collision=False, spheres=True)
+    spec["costs"][0]["params"]["max_sweep_deviation"] = 0.005
+    problem = casplan.compile(spec, panda)
+    block = _block(problem)
+    pieces = block.arc_pieces(X, [(0, 1), (1, 2)])
+    assert pieces is not None and pieces[0] >= 3 and pieces[1] == 1
+    block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
+    assert max(c.j for found in block.last_contacts for c in found) >= 1
+    assert check_gradients(problem, X, 1e-6, 1e-6) > 20

@@ -6,8 +6,9 @@ A set holds joint-space start/goal pairs per scene with world-frame boxes and cy
 casplan ships three sets (:func:`casplan.data.mbm_file`: panda, ur5, fetch) and the models they
 were made with. :func:`fit_to_robot` meets real data's quirks with warnings (fixed joints the
 model lacks, values a rounding error past a joint limit); :func:`problem_spec` turns one problem
-into a casplan spec dict: a joint-velocity cost, swept and self collision, a joint goal, a
-straight-line init and waypoint postures for further starts.
+into a casplan spec dict: a joint-velocity cost, swept and self collision, a joint goal and a
+straight-line init (the benchmark derives the multi-start's waypoints from the robot and the
+scene, :mod:`casplan.waypoints`).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from casplan.errors import SpecError
 FORMAT = "casplan-mbm-v1"
 
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
-"""The Panda's "ready" posture, the first waypoint of the multi-start."""
+"""The Panda's "ready" posture (an SRDF group state; the multi-start now derives its waypoints
+from the robot and the scene, :mod:`casplan.waypoints`)."""
 
 LIMIT_TOL = 1e-5
 """Start/goal values at most this far past a joint limit [rad or m] are clipped to it."""
@@ -241,7 +243,7 @@ def mbm_problems(mbm: MBMSet, robot_source: dict, scenes: list[str] | None = Non
         for p in mbm.problems[scene][:limit]:
             out.append(BenchProblem(f"mbm_{mbm.robot}", scene, p.index, robot_source,
                                     "+".join(mbm.joints), p.fixed_joints, p.start, p.goal,
-                                    p.obstacles, [READY] if mbm.robot == "panda" else []))
+                                    p.obstacles, []))
     return out
 
 
@@ -259,7 +261,7 @@ def problem_spec(problem: MBMProblem, mbm: MBMSet, urdf: str | Path, robot=None,
              if robot is None or k in robot.dof_names}
     bench = BenchProblem(f"mbm_{mbm.robot}", problem.scene, problem.index,
                          {"urdf": str(Path(urdf).resolve())}, "+".join(mbm.joints), fixed,
-                         problem.start, problem.goal, problem.obstacles, [READY])
+                         problem.start, problem.goal, problem.obstacles, [])
     settings = BenchSettings(n_steps=n_steps, coeff=coeff, dist_pen=dist_pen)
     return bench_spec(bench, settings)
 

@@ -73,6 +73,7 @@ def problem_spec(problem: BenchProblem, settings: BenchSettings) -> dict:
                  "max_contacts": settings.max_contacts}
     if settings.self_dist_pen is not None:
         collision["self_dist_pen"] = settings.self_dist_pen
+    collision.update(settings.collision_params)
     waypoints = waypoint_variants(problem, settings) if settings.multi_init else []
     return {
         "robot": {**problem.robot, "joint_values": dict(problem.joint_values),

@@ -106,6 +106,28 @@ def random_waypoints(problem, key: str, count: int, tries: int = 50) -> list[lis
     return found
 
 
+def _waypoints(compiled, problem: BenchProblem, settings: BenchSettings, sources: list[str]):
+    """The multi-start's waypoints: the set's own (or the settings'), else a function deriving
+    them from the robot and the scene (:mod:`casplan.waypoints`; it records their sources)."""
+    from casplan.waypoints import derived_waypoints, problem_seed
+
+    own = list(compiled.spec.raw.init_info.waypoints)
+    if not settings.multi_init:
+        return own
+    extra = functools.partial(random_waypoints, compiled, problem.key, settings.random_waypoints)
+    if own or not settings.derived_waypoints:
+        return own + extra()
+
+    def find() -> list:
+        found = derived_waypoints(compiled, np.asarray(problem.goal, float),
+                                  settings.derived_waypoints, settings.waypoint_samples,
+                                  problem_seed(problem.key))
+        sources.extend(c.source for c in found)
+        return [c.q for c in found] + extra()
+
+    return find
+
+
 def _path_metrics(traj: np.ndarray) -> dict:
     steps = np.abs(np.diff(traj, axis=0))
     return {"path_length": float(np.linalg.norm(np.diff(traj, axis=0), axis=1).sum()),
@@ -134,14 +156,13 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
     settings = BenchSettings(**settings_data)
     out = {"key": problem.key, "set": problem.set, "scene": problem.scene,
            "index": problem.index}
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     compiled = compile_problem(problem_spec(problem, settings), _robot(problem.robot))
     reason = _validity(compiled, problem)
     if reason is not None:
         return {**out, "valid": False, "status": "invalid", "invalid_reason": reason}
-    waypoints = list(compiled.spec.raw.init_info.waypoints)
-    if settings.multi_init:
-        waypoints += random_waypoints(compiled, problem.key, settings.random_waypoints)
+    sources: list[str] = []
+    waypoints = _waypoints(compiled, problem, settings, sources)
     result = solve(compiled, time_limit=settings.time_limit, waypoints=waypoints)
     first = result.attempts[0]
     return {**out, "valid": True, "success": result.success,
@@ -149,10 +170,11 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
             "status": result.status, "safe": result.safe,
             "sqp_status_per_attempt": [a["status"] for a in result.attempts],
             "attempts": len(result.attempts), "time": result.timings["total"],
-            "wall_time": time.perf_counter() - t0,
+            "wall_time": time.perf_counter() - t0, "cpu_time": time.process_time() - cpu0,
             "iterations": int(sum(a["iterations"] for a in result.attempts)),
             "min_clearance": (result.safety or {}).get("min_clearance"),
             "split": time_split(result, result.timings["total"]),
+            "waypoint_sources": sources,
             **_path_metrics(result.trajectory)}
 
 

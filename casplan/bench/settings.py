@@ -46,6 +46,9 @@ class BenchSettings(BaseModel):
     """Self-collision margin [m] (default min(0.01, dist_pen))."""
     max_contacts: int = Field(default=8, ge=1)
     """Collision rows per waypoint or segment."""
+    collision_params: dict[str, Any] = Field(default_factory=dict)
+    """Further parameters of the collision term (``casplan schema``: e.g. ``self_continuous``,
+    ``max_sweep_deviation``), over the ones above."""
     waypoints: list[list[float]] | None = None
     """Waypoint postures of the multi-start (default: the problem set's own)."""
     waypoint_first_joint: list[FirstJoint] = Field(
@@ -53,9 +56,15 @@ class BenchSettings(BaseModel):
     """Variants of each waypoint with its first joint replaced (mean of start and goal …)."""
     multi_init: bool = True
     """Try waypoint starts after the straight line (else the straight line only)."""
+    derived_waypoints: int = Field(default=4, ge=0)
+    """Waypoint postures derived from the robot and the scene (:mod:`casplan.waypoints`: SRDF
+    postures and random samples, chosen by clearance and by how little their paths collide),
+    for problems whose set has none of its own; found only when the first start fails."""
+    waypoint_samples: int = Field(default=32, ge=0)
+    """Random postures drawn for the derived waypoints (seeded by the problem's key)."""
     random_waypoints: int = Field(default=0, ge=0)
     """Collision-free random postures tried last (seeded by the problem's key); they did not
-    lift success on the MotionBenchMaker dev set, so none by default."""
+    lift success on the MotionBenchMaker Panda dev set, so none by default."""
     qp: Literal["osqp", "clarabel", "auto"] = "auto"
     """QP backend of the SQP."""
     sqp: dict[str, Any] = Field(

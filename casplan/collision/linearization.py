@@ -7,6 +7,8 @@ with d linearized at the current trajectory:
 - discrete, link a vs link b:     ∂r/∂q_t = nᵀ (J_a(p_a) − J_b(p_b))
 - swept over (t, t+gap):          ∂r/∂q_t = (1 − α) nᵀ J_a,t(p₀)
                                   ∂r/∂q_{t+gap} = α nᵀ J_a,t+gap(p₁)
+- swept self pair (a in b's frame, :mod:`casplan.collision.swept_self`):
+                                  ∂r/∂q_t = (1 − α) nᵀ (J_a,t(p₀) − J_b,t(p₀)), likewise at t+gap
 
 Rows live in slots of fixed size (``max_contacts`` per step or segment: the closest contacts,
 ordered by pair so a row keeps its pair while the set is unchanged), so the Jacobian pattern
@@ -32,9 +34,16 @@ import numpy as np
 
 from casplan.blocks import DEFAULT_OPTIONS, BlockSource, EvalOptions
 from casplan.collision.kinematics import LinkJacobians, point_jacobian
-from casplan.collision.pairs import Contact
-from casplan.collision.segments import SegmentPoses, combine_gradient
+from casplan.collision.pairs import Contact, link_boxes
+from casplan.collision.segments import (
+    SegmentPoses,
+    arc_pieces,
+    combine_gradient,
+    sagittas,
+    shape_corners,
+)
 from casplan.collision.swept import SweptContact
+from casplan.collision.swept_self import SweptSelfContact
 
 if TYPE_CHECKING:
     from casplan.collision.context import CollisionContext
@@ -52,7 +61,7 @@ UNUSED = -1.0
 class Slots:
     """A run of slots: ``count`` rows for one waypoint (discrete) or one segment (swept)."""
 
-    kind: str  # "obstacle", "self" or "swept"
+    kind: str  # "obstacle", "self" (discrete), "swept" or "self_swept" (segments)
     step: int
     step1: int  # the segment's second waypoint (== step for discrete)
     margin: float
@@ -61,12 +70,20 @@ class Slots:
     fixed0: bool = False
     fixed1: bool = False
 
+    @property
+    def swept(self) -> bool:
+        """Whether the run's rows belong to a segment (two waypoints) rather than a waypoint."""
+        return self.kind in SWEPT_KINDS
+
+
+SWEPT_KINDS = ("swept", "self_swept")
+
 
 @dataclass(frozen=True)
 class Piece:
-    """A swept contact of sub-segment j (fractions f0 → f1) of a segment."""
+    """A swept contact (obstacle or self pair) of sub-segment j (fractions f0 → f1)."""
 
-    contact: SweptContact
+    contact: SweptContact | SweptSelfContact
     j: int
     f0: float
     f1: float
@@ -85,10 +102,11 @@ def _margin(s: Slots, found: Found) -> float:
     """The slot's margin, clipped next to a fixed endpoint to that endpoint's clearance."""
     margin = s.margin
     if isinstance(found, Piece):
-        if s.fixed0 and found.j == 0:
-            margin = min(margin, found.contact.distance0)
-        if s.fixed1 and found.last:
-            margin = min(margin, found.contact.distance1)
+        d0, d1 = found.contact.distance0, found.contact.distance1
+        if s.fixed0 and found.j == 0 and d0 is not None:
+            margin = min(margin, d0)
+        if s.fixed1 and found.last and d1 is not None:
+            margin = min(margin, d1)
     return margin
 
 
@@ -96,6 +114,8 @@ def _pair_key(c: Found) -> tuple:
     """A stable order of contacts by pair, so a row keeps its pair while the set is unchanged."""
     if isinstance(c, Piece):
         x = c.contact
+        if isinstance(x, SweptSelfContact):
+            return (x.link, x.shape, x.other, x.other_shape, c.j)
         return (x.link, x.shape, x.obstacle, x.obstacle_shape, c.j)
     return (c.link_a, c.shape_a, c.name_b, c.shape_b)
 
@@ -119,22 +139,26 @@ class CollisionBlock:
         n_dof: DOFs per waypoint.
         query_distance: Contacts farther than this are not reported [m].
         max_sweep_step: The term's largest joint step per swept piece [rad or m].
+        max_sweep_deviation: The term's largest sagitta per swept piece [m] (see
+            :mod:`casplan.collision.segments`).
     """
 
     source = BlockSource.COLLISION
 
     def __init__(self, world: CollisionWorld, jacobians: LinkJacobians, p_value: np.ndarray,
                  slots: list[Slots], group: int, kind: int, weights: np.ndarray, n_dof: int,
-                 query_distance: float, max_sweep_step: float = math.inf) -> None:
+                 query_distance: float, max_sweep_step: float = math.inf,
+                 max_sweep_deviation: float = math.inf) -> None:
         self.world, self.jacobians, self.p_value = world, jacobians, np.asarray(p_value, float)
         self.slots, self.n_dof, self.query = tuple(slots), n_dof, query_distance
-        self.max_sweep_step = max_sweep_step
+        self.max_sweep_step, self.max_sweep_deviation = max_sweep_step, max_sweep_deviation
+        self._arcs: tuple[bytes, list[int]] | None = None
         self.n_rows = sum(s.count for s in slots)
         self.kinds = np.full(self.n_rows, kind, dtype=np.int64)
         self.groups = np.full(self.n_rows, group, dtype=np.int64)
         self.weights = np.asarray(weights, float)
         self.labels = tuple(
-            f"t={s.step}{'' if s.kind != 'swept' else f'-{s.step1}'} {s.kind} {k}"
+            f"t={s.step}{f'-{s.step1}' if s.swept else ''} {s.kind} {k}"
             for s in slots for k in range(s.count))
         self.jac_rows, self.jac_cols = self._pattern()
         self.last_contacts: list[list] = [[] for _ in slots]
@@ -145,7 +169,7 @@ class CollisionBlock:
     def _pattern(self) -> tuple[np.ndarray, np.ndarray]:
         n, rows, cols = self.n_dof, [], []
         for s in self.slots:
-            steps = [s.step] if s.kind != "swept" else [s.step, s.step1]
+            steps = [s.step, s.step1] if s.swept else [s.step]
             block_cols = np.concatenate([np.arange(t * n, (t + 1) * n) for t in steps])
             for k in range(s.count):
                 rows.append(np.full(block_cols.size, s.first_row + k))
@@ -160,6 +184,28 @@ class CollisionBlock:
             return self.max_sweep_step
         return min(self.max_sweep_step, options.max_sweep_step)
 
+    def arc_pieces(self, reference: np.ndarray, segments: list[tuple[int, int]]
+                   ) -> list[int] | None:
+        """The least pieces per segment by the sagitta rule on the reference (cached for it)."""
+        if not math.isfinite(self.max_sweep_deviation) or not self.jacobians.links:
+            return None
+        key = reference.tobytes() + np.array(segments, dtype=np.int64).tobytes()
+        if self._arcs is not None and self._arcs[0] == key:
+            return self._arcs[1]
+        corners = self._corners()
+        middle = np.array([(reference[t] + reference[t1]) / 2.0 for t, t1 in segments])
+        poses = self.jacobians.poses_many(reference, self.p_value)
+        mid_poses = self.jacobians.poses_many(middle, self.p_value)
+        pieces = arc_pieces(sagittas(poses, mid_poses, segments, corners),
+                            self.max_sweep_deviation)
+        self._arcs = (key, pieces)
+        return pieces
+
+    def _corners(self) -> np.ndarray:
+        """Corners of the moving links' shape boxes in their link frames (for the sagitta)."""
+        boxes = [link_boxes(self.world.shapes[link]) for link in self.jacobians.links]
+        return shape_corners(boxes)
+
     def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Hinge residuals and their Jacobian entries at the trajectory x."""
@@ -172,21 +218,23 @@ class CollisionBlock:
     def _evaluate(self, x: np.ndarray, options: EvalOptions) -> tuple[np.ndarray, np.ndarray]:
         X = np.asarray(x, float).reshape(-1, self.n_dof)
         T, dT = self.jacobians.evaluate(X, self.p_value)
-        runs = [i for i, s in enumerate(self.slots) if s.kind == "swept"]
+        pairs = list(dict.fromkeys((s.step, s.step1) for s in self.slots if s.swept))
+        run_of = {i: pairs.index((s.step, s.step1)) for i, s in enumerate(self.slots)
+                  if s.swept}
         reference = X if options.sweep_reference is None else np.asarray(
             options.sweep_reference, float).reshape(X.shape)
-        segments = SegmentPoses(self.jacobians, X, T, dT,
-                                [(self.slots[i].step, self.slots[i].step1) for i in runs],
-                                self.p_value, self.sweep_step(options), reference
-                                ) if runs else None
-        run_of = {i: k for k, i in enumerate(runs)}
+        segments = SegmentPoses(self.jacobians, X, T, dT, pairs, self.p_value,
+                                self.sweep_step(options), reference,
+                                self.arc_pieces(reference, pairs)) if pairs else None
         values = np.full(self.n_rows, UNUSED)
         jac = np.zeros(self.jac_rows.size)
         entry = 0
         for i, s in enumerate(self.slots):
-            width = self.n_dof * (2 if s.kind == "swept" else 1)
+            width = self.n_dof * (2 if s.swept else 1)
             if s.kind == "swept":
                 found = self._swept_pieces(s, segments, run_of[i])
+            elif s.kind == "self_swept":
+                found = self._self_pieces(s, segments, run_of[i])
             else:
                 found = self._contacts(s, T)
             self.last_contacts[i] = found
@@ -207,6 +255,18 @@ class CollisionBlock:
                 {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
                 self.query, links)
             last = j == len(fs) - 2
+            found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
+        return _keep(found, s.count)
+
+    def _self_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
+        """Swept self contacts of every sub-segment of a segment: the closest, ordered by pair."""
+        fs, links, found = segments.fractions[run], self.jacobians.links, []
+        for j in range(len(fs) - 1):
+            T0, T1 = segments.at(run, j)[0], segments.at(run, j + 1)[0]
+            last = j == len(fs) - 2
+            pieces = self.world.swept_self_contacts(
+                {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
+                self.query, links, (s.fixed0 and j == 0, s.fixed1 and last))
             found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
         return _keep(found, s.count)
 
@@ -231,15 +291,30 @@ class CollisionBlock:
         if isinstance(c, Piece):
             assert segments is not None and run is not None
             x = c.contact
-            dT0 = segments.at(run, c.j)[1]
-            dT1 = segments.at(run, c.j + 1)[1]
-            g0 = x.normal @ self._link_jacobian(dT0[None], 0, x.link, x.p0_local)
-            g1 = x.normal @ self._link_jacobian(dT1[None], 0, x.link, x.p1_local)
+            T0, dT0 = segments.at(run, c.j)
+            T1, dT1 = segments.at(run, c.j + 1)
+            if isinstance(x, SweptSelfContact):
+                g0 = self._relative_row(x, T0, dT0, x.p0_a, x.p0_b)
+                g1 = self._relative_row(x, T1, dT1, x.p1_a, x.p1_b)
+            else:
+                g0 = x.normal @ self._link_jacobian(dT0[None], 0, x.link, x.p0_local)
+                g1 = x.normal @ self._link_jacobian(dT1[None], 0, x.link, x.p1_local)
             return combine_gradient(x.alpha, c.f0, c.f1, g0, g1)
         grad = c.normal @ self._link_jacobian(dT, s.step, c.link_a, c.point_a_local)
         if c.is_self:
             grad = grad - c.normal @ self._link_jacobian(dT, s.step, c.name_b, c.point_b_local)
         return grad
+
+
+    def _relative_row(self, x: SweptSelfContact, T: np.ndarray, dT: np.ndarray,
+                      p_a: np.ndarray, p_b: np.ndarray) -> np.ndarray:
+        """``(B n)ᵀ (J_a(p) − J_b(p))`` of a swept self contact at one pose (T, dT of the moving
+        links; a link that does not move keeps the world's pose)."""
+        index = self.jacobians.index.get(x.other)
+        R_b = (T[index] if index is not None else self.world.link_poses[x.other])[:3, :3]
+        n = R_b @ x.normal
+        J = self._link_jacobian(dT[None], 0, x.link, p_a)
+        return n @ (J - self._link_jacobian(dT[None], 0, x.other, p_b))
 
 
 def _slots(params: SimpleNamespace, fixed: frozenset[int]) -> list[Slots]:
@@ -266,7 +341,13 @@ def _slots(params: SimpleNamespace, fixed: frozenset[int]) -> list[Slots]:
     else:
         for t in steps:
             add("obstacle", t, t, margins[t - first])
-    if params.self_collision:
+    if params.self_collision and params.continuous and params.self_continuous:
+        for t in range(first, last - params.gap + 1):
+            t1 = t + params.gap
+            if t in fixed and t1 in fixed:
+                continue
+            add("self_swept", t, t1, self_margin, fixed0=t in fixed, fixed1=t1 in fixed)
+    elif params.self_collision:
         for t in steps:
             add("self", t, t, self_margin)
     return slots
@@ -292,4 +373,4 @@ def build_collision_block(params: SimpleNamespace, context: CollisionContext, gr
     query = params.query_distance or max(float(np.max(params.dist_pen)) + 0.04, max(margins))
     return CollisionBlock(context.world, context.jacobians, context.params, slots, group,
                           int(kind), weights, context.kinematics.n_dof, query,
-                          params.max_sweep_step)
+                          params.max_sweep_step, params.max_sweep_deviation)

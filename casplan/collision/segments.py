@@ -12,6 +12,20 @@ and gradient rows g(f) = nᵀ J(q(f)) at its support points, the row's gradient 
 (with no split, f_j = 0 and f_{j+1} = 1: the original's two-pose gradient). The rows of a segment
 share its slots, so the pattern does not change with the number of pieces.
 
+**Arcs.** Two rules split a segment, and the larger count wins:
+
+- the joint step: ``ceil(max_j |Δq_j| / max_sweep_step)`` pieces (the collision escalation's);
+- the sagitta: with ``s`` the largest distance, over every moving link's shapes, between a
+  point's place at the segment's midpoint and the midpoint of its chord,
+
+      s = max_p |T(q_½) p − (T(q_t) p + T(q_{t+1}) p) / 2|,
+
+  ``ceil(sqrt(s / max_sweep_deviation))`` pieces: a piece of a fraction h of the segment has a
+  sagitta of about s·h² (exact for a rotation about one axis, where s = r(1 − cos θ/2)). The
+  deviation is affine in the point, so its maximum over a shape is at a corner of a box around
+  it (8 corners per shape). This is the midpoint's deviation, not a worst-case bound over the
+  whole segment: it refines the optimizer's model; the dense check decides safety.
+
 The number of pieces of a segment is counted on a *reference* trajectory fixed for a solve (its
 initial trajectory), not on the point evaluated: counted on x itself it would jump by one
 inside a small perturbation and the rows with it.
@@ -24,12 +38,47 @@ import math
 import numpy as np
 
 
-def fractions(q0: np.ndarray, q1: np.ndarray, max_step: float) -> np.ndarray:
-    """Sub-segment boundaries 0 = f_0 < … < f_S = 1 with joint steps ≤ max_step."""
-    if not max_step or not math.isfinite(max_step):
-        return np.array([0.0, 1.0])
-    pieces = max(1, math.ceil(float(np.max(np.abs(q1 - q0))) / max_step))
-    return np.linspace(0.0, 1.0, pieces + 1)
+def fractions(q0: np.ndarray, q1: np.ndarray, max_step: float, pieces: int = 1) -> np.ndarray:
+    """Sub-segment boundaries 0 = f_0 < … < f_S = 1 with joint steps ≤ max_step and at least
+    ``pieces`` pieces."""
+    if max_step and math.isfinite(max_step):
+        pieces = max(pieces, math.ceil(float(np.max(np.abs(q1 - q0))) / max_step))
+    return np.linspace(0.0, 1.0, max(1, pieces) + 1)
+
+
+def shape_corners(boxes: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """(n_links, 8 k, 3) corners of each link's shape boxes (link frame); ``boxes`` holds, per
+    link, the (k, 3) centres and half extents of its shapes' boxes (padded by repetition)."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    per_link = [(c[:, None, :] + signs[None] * h[:, None, :]).reshape(-1, 3) for c, h in boxes]
+    width = max(len(c) for c in per_link)
+    return np.array([np.vstack([c, np.repeat(c[:1], width - len(c), axis=0)])
+                     for c in per_link])
+
+
+def sagittas(poses: np.ndarray, middle: np.ndarray, segments: list[tuple[int, int]],
+             corners: np.ndarray) -> np.ndarray:
+    """(n_segments,) largest midpoint deviation from the chord [m] (see the module docstring).
+
+    Args:
+        poses: (n_steps, n_links, 4, 4) link poses at the waypoints.
+        middle: (n_segments, n_links, 4, 4) link poses at the segments' midpoints.
+        segments: (t, t1) of every segment.
+        corners: (n_links, m, 3) link-frame points whose deviation bounds the shapes'.
+    """
+    t0 = np.array([t for t, _ in segments], dtype=np.int64)
+    t1 = np.array([t for _, t in segments], dtype=np.int64)
+    chord = (poses[t0] + poses[t1]) / 2.0
+    M = middle - chord  # the deviation is (R_½ − R̄) p + (t_½ − t̄)
+    D = np.einsum("slij,lmj->slmi", M[:, :, :3, :3], corners) + M[:, :, None, :3, 3]
+    return np.sqrt((D * D).sum(axis=3)).max(axis=(1, 2))
+
+
+def arc_pieces(sagitta: np.ndarray, max_deviation: float) -> list[int]:
+    """Pieces per segment so that each piece's sagitta is at most ``max_deviation`` [m]."""
+    if not max_deviation or not math.isfinite(max_deviation):
+        return [1] * len(sagitta)
+    return [max(1, math.ceil(math.sqrt(max(float(s), 0.0) / max_deviation))) for s in sagitta]
 
 
 class SegmentPoses:
@@ -42,12 +91,14 @@ class SegmentPoses:
         p: Kinematic parameters.
         max_step: Largest joint step per sub-segment [rad or m].
         reference: (n_steps, n_dof) trajectory on which the pieces are counted.
+        pieces: The least number of pieces per segment (the arcs' count on the reference).
     """
 
     def __init__(self, jacobians, X, T, dT, segments, p, max_step: float,
-                 reference: np.ndarray) -> None:
-        self.fractions = [fractions(reference[t], reference[t1], max_step)
-                          for t, t1 in segments]
+                 reference: np.ndarray, pieces: list[int] | None = None) -> None:
+        least = pieces or [1] * len(segments)
+        self.fractions = [fractions(reference[t], reference[t1], max_step, k)
+                          for (t, t1), k in zip(segments, least, strict=True)]
         inner = [(i, f) for i, fs in enumerate(self.fractions) for f in fs[1:-1]]
         Q = np.array([(1 - f) * X[segments[i][0]] + f * X[segments[i][1]] for i, f in inner])
         Ti, dTi = jacobians.evaluate_many(Q.reshape(-1, X.shape[1]), p)

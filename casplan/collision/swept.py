@@ -53,8 +53,9 @@ contact in the middle of a face into the face's centre. With ``s_k = n·p_k``: `
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
@@ -312,7 +313,7 @@ def _lowest(world: SweptWorld, row: int, n: np.ndarray) -> float:
     return -target.shape.support(target.obstacle.T_world, -n)
 
 
-class _Cloud:
+class Cloud:
     """The swept core points of one link shape between two poses, and its queries."""
 
     __slots__ = ("P0", "P1", "_A", "_delta", "_full", "excess", "inflate")
@@ -347,27 +348,25 @@ class _Cloud:
         """``max n·p`` over the cloud."""
         return max(float((n @ self.P0).max()), float((n @ self.P1).max()))
 
-    def _whole(self, target: ObstacleEntry) -> tuple:
+    def _whole(self, target: Target) -> tuple:
         obj, _ = self.full()
         d, pl, po, _, _ = pair_distance(obj, target.obj)
         n = contact_normal(d, pl, po, lambda: fallback_normal(obj, target.obj))
         return d, pl, po, n, None
 
     def distance(
-        self, world: SweptWorld, row: int, dirs: list[np.ndarray]
+        self, target: Target, dirs: list[np.ndarray]
     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """(d, point on the swept core, point on piece ``row``, normal, ``n·A`` or None)."""
-        target = world.obstacle_entries[row]
+        """(d, point on the swept core, point on the target, normal, ``n·A`` or None)."""
         if dirs and self.A.shape[1] > REDUCE_MIN and (self.inflate == 0.0 or self.P0.shape[1] > 1):
-            found = self._reduced(world, row, dirs)
+            found = self._reduced(target, dirs)
             if found is not None:
                 return found
-        world.swept.stats["full"] += 1
+        target.stats["full"] += 1
         return self._whole(target)
 
-    def _reduced(self, world: SweptWorld, row: int, dirs: list[np.ndarray]) -> tuple | None:
+    def _reduced(self, target: Target, dirs: list[np.ndarray]) -> tuple | None:
         """The query through a reduced cloud (see the module docstring); None to use all."""
-        target = world.obstacle_entries[row]
         A = self.A
         S = np.array(dirs) @ A
         keep = S[0] >= S[0].max() - SUPPORT_BAND
@@ -386,19 +385,19 @@ class _Cloud:
             s = n @ A
             top = float(s.max())
             if top > float(s[idx].max()) + SUPPORT_EXACT:  # a point beyond: add the new support
-                world.swept.stats["retry"] += 1
+                target.stats["retry"] += 1
                 idx = np.union1d(idx, np.flatnonzero(s >= top - SUPPORT_BAND))
                 continue
-            if d - (_lowest(world, row, n) - top) <= CERTIFY_TOL:
-                world.swept.stats["reduced"] += 1
+            if d - (target.lowest(n) - top) <= CERTIFY_TOL:
+                target.stats["reduced"] += 1
                 return d, pl, po, n, s
-            world.swept.stats["uncertified"] += 1  # FCL stopped short: also ask the whole cloud
+            target.stats["uncertified"] += 1  # FCL stopped short: also ask the whole cloud
             whole = self._whole(target)
             return whole if whole[0] < d else (d, pl, po, n, s)
         return None
 
 
-def _support_from(
+def support_from(
     P: np.ndarray, s: np.ndarray, top: float, n: np.ndarray, inflate: float
 ) -> tuple[np.ndarray, float]:
     """:func:`support_point` of points (3, N) with known projections ``s = n·P`` (largest
@@ -417,7 +416,7 @@ def _support_from(
 
 def _swept_contact(
     shape: LinkShape,
-    cloud: _Cloud,
+    cloud: Cloud,
     target: ObstacleEntry,
     T: tuple[np.ndarray, np.ndarray],
     result: tuple,
@@ -425,8 +424,8 @@ def _swept_contact(
 ) -> SweptContact:
     """The swept contact of one pair from its (d, p_link, p_obstacle, n, projections)."""
     d, pl, po, n, (s0, s1, top0, top1) = result
-    p0, level0 = _support_from(cloud.P0, s0, top0, n, shape.inflate)
-    p1, level1 = _support_from(cloud.P1, s1, top1, n, shape.inflate)
+    p0, level0 = support_from(cloud.P0, s0, top0, n, shape.inflate)
+    p1, level1 = support_from(cloud.P1, s1, top1, n, shape.inflate)
     if level0 - level1 > ALPHA_GAP:  # swept_alpha with the supports' projections known
         alpha, p0 = 0.0, pl  # pose 0 alone supports: the witness lies on it, exactly
     elif level1 - level0 > ALPHA_GAP:
@@ -439,11 +438,26 @@ def _swept_contact(
     return SweptContact(*head, d, pl, po, n, local0, local1, alpha, *discrete)
 
 
-def _pair_result(
-    world: SweptWorld,
-    row: int,
+@dataclass(frozen=True, slots=True)
+class Target:
+    """What a swept pair is measured against: an FCL object, its exact lowest projection
+    ``lowest(n) = min n·z`` over it, and the counters to update."""
+
+    obj: fcl.CollisionObject
+    lowest: Callable[[np.ndarray], float]
+    stats: dict[str, int]
+
+
+def obstacle_target(world: SweptWorld, row: int) -> Target:
+    """Obstacle piece ``row`` as a swept pair's target."""
+    return Target(world.obstacle_entries[row].obj, functools.partial(_lowest, world, row),
+                  world.swept.stats)
+
+
+def pair_result(
+    target: Target,
     shape: LinkShape,
-    cloud: _Cloud,
+    cloud: Cloud,
     probes: tuple[tuple, tuple],
     max_distance: float,
 ) -> tuple | None:
@@ -464,14 +478,14 @@ def _pair_result(
         s0, s1 = n_near @ cloud.P0, n_near @ cloud.P1
         top0, top1 = float(s0.max()), float(s1.max())
         top = max(top0, top1)
-        low = _lowest(world, row, n_near) - top  # the plane bound on the swept core's distance
+        low = target.lowest(n_near) - top  # the plane bound on the swept core's distance
         if low - reach >= max_distance:
             return None
         discrete = near[0], near[1], near[2], n_near, (s0, s1, top0, top1)
         if (top0 if k == 0 else top1) + SUPPORT_EXACT >= top and (
             near[0] - (low - shape.inflate) <= CERTIFY_TOL
         ):
-            world.swept.stats["discrete"] += 1
+            target.stats["discrete"] += 1
             return discrete
     if max(d0, d1) - cloud.delta() >= max_distance:
         return None
@@ -479,11 +493,11 @@ def _pair_result(
     if (
         n_far is not None
         and min(d0, d1) >= max_distance  # else the hull, holding both poses, is near
-        and _lowest(world, row, n_far) - cloud.top(n_far) - reach >= max_distance
+        and target.lowest(n_far) - cloud.top(n_far) - reach >= max_distance
     ):
         return None
     dirs = [n for n in (n_near, n_far) if n is not None]
-    d, pl, po, n, s = cloud.distance(world, row, dirs)
+    d, pl, po, n, s = cloud.distance(target, dirs)
     if shape.inflate > 0.0 and cloud.P0.shape[1] > 1:  # an inflated cloud (capsule core)
         d, pl = d - shape.inflate, pl + shape.inflate * n
     if discrete is not None and discrete[0] < d:  # FCL stopped short; pose k is closer
@@ -509,9 +523,9 @@ def _entry_contacts(
     r0s = _probes(entry, T[0], rows, world, caches[0])
     r1s = _probes(entry, T[1], rows, world, caches[1])
     out: list[SweptContact] = []
-    cloud = _Cloud(P[0], P[1], shape.inflate, shape.shape.excess)
+    cloud = Cloud(P[0], P[1], shape.inflate, shape.shape.excess)
     for row, r0, r1 in zip(rows, r0s, r1s, strict=True):
-        result = _pair_result(world, row, shape, cloud, (r0, r1), max_distance)
+        result = pair_result(obstacle_target(world, row), shape, cloud, (r0, r1), max_distance)
         if result is not None and result[0] < max_distance:
             target = world.obstacle_entries[row]
             out.append(_swept_contact(shape, cloud, target, T, result, (r0[0], r1[0])))

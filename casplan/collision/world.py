@@ -47,6 +47,7 @@ from casplan.collision.pairs import (
 )
 from casplan.collision.robot_geometry import LinkShape, link_shapes
 from casplan.collision.swept import SweptContact, SweptState, swept_contacts
+from casplan.collision.swept_self import SelfSweepCache, SweptSelfContact, swept_self_contacts
 from casplan.errors import CasplanError, RobotModelError, did_you_mean
 from casplan.scene import Scene
 
@@ -104,6 +105,9 @@ class CollisionWorld:
         """The obstacle pieces: FCL objects, world boxes and frames, a version per change."""
         self.swept = SweptState()
         """The swept queries' caches and counters (see :mod:`casplan.collision.swept`)."""
+        self.self_sweeps = SelfSweepCache()
+        """Link shapes in their own frames for swept self queries
+        (:mod:`casplan.collision.swept_self`)."""
         self._selections: dict[tuple[str, ...], list[str]] = {}
         self._keep: dict[tuple[str, ...], np.ndarray] = {}
 
@@ -380,7 +384,7 @@ class CollisionWorld:
         head = (a.shape.link, b.obstacle.name, False, a.shape.index, b.index)
         return Contact(*head, d, p1, p2, n, local, None)
 
-    def _self_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+    def self_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """Entry index pairs (i < j) of different links not allowed by the ACM (cached)."""
         if self._acm_version != self.acm.version:
             links = [e.shape.link for e in self.entries]
@@ -397,7 +401,7 @@ class CollisionWorld:
         return self._pairs
 
     def _self_contacts(self, margin: float, links: set[str] | None) -> list[Contact]:
-        I, J = self._self_pairs()
+        I, J = self.self_pairs()
         if I.size == 0:
             return []
         c = self._centres()
@@ -432,6 +436,22 @@ class CollisionWorld:
         changed).
         """
         return swept_contacts(self, poses0, poses1, max_distance, links)
+
+    def swept_self_contacts(
+        self,
+        poses0: Poses,
+        poses1: Poses,
+        max_distance: float,
+        links: Sequence[str],
+        need: tuple[bool, bool] = (False, False),
+    ) -> list[SweptSelfContact]:
+        """Self pairs whose relative swept hull between two poses is within ``max_distance``.
+
+        See :func:`casplan.collision.swept_self.swept_self_contacts` (the world's poses of the
+        links in ``poses0``/``poses1`` are not changed; other links keep theirs).
+        """
+        return swept_self_contacts(self, self.self_sweeps, poses0, poses1, max_distance,
+                                   list(links), need)
 
     def first_collision(
         self,

@@ -215,6 +215,10 @@ class CollisionParams(TermParams):
     """Check link–link pairs (not allowed by the ACM) at the waypoints."""
     self_dist_pen: Margin | None = None
     """Margin of self pairs [m]; default min(0.01, dist_pen) (fixed endpoints sit close)."""
+    self_continuous: bool | None = None
+    """Continuous: sweep self pairs between waypoints too (each link's motion relative to the
+    other link, casplan.collision.swept_self) instead of checking them at the waypoints. Default:
+    on when some checked self pair is within 5 cm at the start (casplan.terms.collision)."""
     max_contacts: Count = Field(default=8, ge=1, le=1000)
     """Rows (slots) per waypoint or segment; the closest contacts fill them."""
     max_sweep_step: Float = Field(default=math.inf, gt=0, le=MAX_JOINT)
@@ -222,6 +226,10 @@ class CollisionParams(TermParams):
     m], since the arc a link draws leaves the hull of its end poses (see
     casplan.collision.segments). Off by default (the original's two-pose hull); a collision
     escalation turns it on."""
+    max_sweep_deviation: Float = Field(default=0.01, gt=0, le=MAX_JOINT)
+    """Continuous: a segment is also split until each piece's sagitta — how far a link's
+    midpoint leaves its chord — is at most this [m] (casplan.collision.segments), so that
+    long links turning through large angles are swept along their arcs."""
     query_distance: Float | None = Field(default=None, gt=0, le=2 * MAX_MARGIN)
     """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04."""
 

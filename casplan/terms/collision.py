@@ -2,9 +2,10 @@
 
 Cost: Σ coeff · max(0, dist_pen − d) over the contact pairs of each step; as a constraint,
 d ≥ dist_pen for every pair. ``continuous: true`` (the original's default) sweeps each link's
-convex shapes between waypoints t and t+gap against the obstacles; self-collision is checked at
-the waypoints (discrete) in both modes unless ``self_collision: false``. Distances are computed by
-FCL outside the CasADi graph and linearized at each iterate
+convex shapes between waypoints t and t+gap against the obstacles; self pairs are swept too
+(``self_continuous``, by default when the start has links within 5 cm of each other, as most
+arm starts do), else checked at the waypoints, unless ``self_collision: false``. Distances are
+computed by FCL outside the CasADi graph and linearized at each iterate
 (:mod:`casplan.collision.linearization`).
 """
 
@@ -31,6 +32,20 @@ class CollisionTerm:
         return build_collision_block(self.params, self.context, group, kind, fixed_steps)
 
 
+AUTO_SELF_SWEEP = 0.05
+"""``self_continuous`` defaults to on when a checked self pair is this close at the start [m]."""
+
+
+def start_near_itself(ctx: BuildContext, distance: float = AUTO_SELF_SWEEP) -> bool:
+    """Whether some checked self pair (not allowed by the ACM) is within ``distance`` [m] at the
+    start (the robot's state when the problem is built)."""
+    context = ctx.collision
+    q = ctx.robot.joint_values(list(ctx.dofs))
+    context.world.set_link_poses(context.link_poses(q))
+    return bool(context.world.contacts(distance, self_collision=True, obstacles=False,
+                                       links=context.poser.links))
+
+
 def build_collision(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutput]:
     first = ctx.check_step(params.first_step, "first_step")
     last = ctx.n_steps - 1 if params.last_step is None else params.last_step
@@ -38,6 +53,9 @@ def build_collision(params: SimpleNamespace, ctx: BuildContext) -> list[TermOutp
     if last < first:
         raise SpecError(f"{ctx.path}.params.last_step", f"expected ≥ first_step ({first})")
     params.last_step = last
+    if params.self_continuous is None:
+        params.self_continuous = bool(params.continuous and params.self_collision
+                                      and start_near_itself(ctx))
     return [CollisionTerm(params, ctx)]
 
 

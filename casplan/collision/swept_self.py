@@ -1,0 +1,278 @@
+"""Swept self-collision: a link's motion between two poses seen from the other link of a pair.
+
+For a checked pair (link a, link b) moving from poses (A₀, B₀) to (A₁, B₁), a's motion relative
+to b is R_k = B_k⁻¹ A_k. The swept hull of a's core points V in b's frame,
+
+    conv(R₀ V ∪ R₁ V),
+
+against b's shape (fixed in its own frame) is the relative-motion version of the original
+TrajOpt's cast-cast hulls: exact where the relative motion is a translation, and — unlike two
+independent casts — it does not flag a link passing through where the other link *was*. A
+sphere core sweeps a capsule. ``n`` is the unit normal from a's hull to b in b's frame, the
+support points and TrajOpt's α come from the core points at both poses as for obstacles
+(:mod:`casplan.collision.swept`), so the row ``r = margin − d`` linearizes as
+
+    ∂r/∂q_t     = (1 − α) (B₀ n)ᵀ (J_a,t(p₀) − J_b,t(p₀))
+    ∂r/∂q_{t+1} = α (B₁ n)ᵀ (J_a,t+1(p₁) − J_b,t+1(p₁))
+
+with p_k the support point at pose k and J_b(p) the Jacobian of the point of b at the same
+place (a point of a minus the point of b under it: the relative velocity, seen along n). It is
+exact where one pose supports the hull (α ∈ {0, 1}; envelope theorem) and for spheres.
+
+Pairs are the world's self pairs (not allowed by the ACM) with at least one link that moves,
+pruned by the bound ``dist(c_b, [c'₀, c'₁]) − r_a − r_b`` of the bounding spheres (c'_k: a's
+centre in b's frame at pose k), which holds for the swept hull since it lies in the capsule of
+a's bounding sphere, then by the gap between b's link-frame box and the box (in b's frame)
+around a's box corners at both poses. A pair that passes is answered as an obstacle pair is
+(:func:`casplan.collision.swept.pair_result`): by the nearer pose's discrete result when the
+plane bound along its normal certifies it, else by a (reduced) point-cloud query; each pair's
+discrete result at a pose is reused by the next piece that starts there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import fcl
+import numpy as np
+
+from casplan.collision.distance import pair_distance
+from casplan.collision.pairs import aabb_gap, link_boxes
+from casplan.collision.swept import (
+    ALPHA_GAP,
+    Cloud,
+    Target,
+    pair_result,
+    support_from,
+    swept_alpha,
+)
+
+if TYPE_CHECKING:
+    from casplan.collision.pairs import LinkEntry
+
+
+class SelfSweptWorld(Protocol):
+    """What swept self queries need of a collision world."""
+
+    entries: list[LinkEntry]
+    link_poses: dict[str, np.ndarray]
+
+    def self_pairs(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True, slots=True)
+class SweptSelfContact:
+    """Link a's swept hull, in link b's frame, closer than the margin to b's shape.
+
+    Attributes:
+        link: Link a (the one swept).
+        shape: Index of a's shape.
+        other: Link b.
+        other_shape: Index of b's shape.
+        distance: Signed distance of the swept hull to b's shape [m].
+        normal: Unit normal from a's hull to b, in b's frame (3,).
+        p0_a: Support point at pose 0 in a's frame (3,) [m]; ``p0_b`` the same point in b's.
+        p1_a: Support point at pose 1 in a's frame (3,) [m]; ``p1_b`` the same point in b's.
+        alpha: Weight of pose 1 in the gradient.
+        distance0: Discrete distance of the pair at pose 0 [m] (None when not asked for).
+        distance1: Discrete distance of the pair at pose 1 [m] (None when not asked for).
+    """
+
+    link: str
+    shape: int
+    other: str
+    other_shape: int
+    distance: float
+    normal: np.ndarray
+    p0_a: np.ndarray
+    p0_b: np.ndarray
+    p1_a: np.ndarray
+    p1_b: np.ndarray
+    alpha: float
+    distance0: float | None
+    distance1: float | None
+
+
+class SelfSweepCache:
+    """FCL objects of link shapes placed in link frames, and the last discrete results.
+
+    Consecutive pieces share a pose: each pair's discrete result at the second pose of one
+    call is kept and reused when the next call's first pose is the same (byte for byte).
+    """
+
+    def __init__(self) -> None:
+        self._fixed: dict[int, tuple[Target, object]] = {}
+        self._moving: dict[int, tuple[fcl.CollisionObject, object]] = {}
+        self._last: dict[tuple[int, int], tuple[bytes, tuple]] = {}
+        self.table: _PairTable | None = None
+        self.stats = {"discrete": 0, "reduced": 0, "retry": 0, "uncertified": 0, "full": 0}
+        """Counts of the swept answers, as :class:`casplan.collision.swept.SweptState`'s."""
+
+    def target(self, entry: LinkEntry) -> tuple[Target, object]:
+        """Entry's shape at its pose in its own link frame, as a swept pair's target (and its
+        geometry)."""
+        found = self._fixed.get(entry.slot)
+        if found is None:
+            T = entry.shape.T_link_shape
+            geom = entry.shape.make_geometry()
+            obj = fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3]))
+            shape = entry.shape.shape
+
+            def lowest(n: np.ndarray) -> float:
+                return -shape.support(T, -n)
+
+            found = (Target(obj, lowest, self.stats), geom)
+            self._fixed[entry.slot] = found
+        return found
+
+    def probe(self, a: LinkEntry, b: LinkEntry, rel: np.ndarray) -> tuple:
+        """(d, point on a, point on b) in b's frame with a at pose ``rel`` there."""
+        key = rel.tobytes()
+        last = self._last.get((a.slot, b.slot))
+        if last is not None and last[0] == key:
+            return last[1]
+        found = self._moving.get(a.slot)
+        if found is None:
+            geom = a.shape.make_geometry()
+            found = (fcl.CollisionObject(geom, fcl.Transform()), geom)
+            self._moving[a.slot] = found
+        obj, geom = found
+        Tw = rel @ a.shape.T_link_shape
+        obj.setRotation(Tw[:3, :3])
+        obj.setTranslation(Tw[:3, 3])
+        target, target_geom = self.target(b)
+        result = pair_distance(obj, target.obj, geom, target_geom)[:3]
+        self._last[(a.slot, b.slot)] = (key, result)
+        return result
+
+
+def _inverse(T: np.ndarray) -> np.ndarray:
+    """Inverses of rigid transforms (..., 4, 4)."""
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -(Rt @ T[..., :3, 3:4])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _segment_gap(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances (K,) of points c from segments [a, b] (all (K, 3))."""
+    ab = b - a
+    den = np.einsum("ij,ij->i", ab, ab)
+    s = np.where(den > 1e-18, np.einsum("ij,ij->i", c - a, ab) / np.maximum(den, 1e-18), 0.0)
+    closest = a + np.clip(s, 0.0, 1.0)[:, None] * ab
+    return np.linalg.norm(c - closest, axis=1)
+
+
+def _box_gap(rel0: np.ndarray, rel1: np.ndarray, corners: np.ndarray, lo: np.ndarray,
+             hi: np.ndarray) -> np.ndarray:
+    """Lower bounds (K,) of the swept distance: the gap between the box in b's frame around
+    a's box corners (K, 8, 3) at both poses and b's link-frame box (lo, hi) (K, 3)."""
+    P = np.concatenate([corners @ rel0[:, :3, :3].transpose(0, 2, 1) + rel0[:, None, :3, 3],
+                        corners @ rel1[:, :3, :3].transpose(0, 2, 1) + rel1[:, None, :3, 3]],
+                       axis=1)
+    return aabb_gap(P.min(axis=1), P.max(axis=1), lo, hi)
+
+
+@dataclass(frozen=True)
+class _Pair:
+    a: LinkEntry
+    b: LinkEntry
+    rel0: np.ndarray  # pose of a in b's frame at pose 0
+    rel1: np.ndarray
+
+
+class _PairTable:
+    """Per-world constants of the self pairs: bounding spheres and link-frame boxes."""
+
+    def __init__(self, entries: list[LinkEntry]) -> None:
+        self.links = [e.shape.link for e in entries]
+        self.size = np.array([len(e.shape.vertices) for e in entries])
+        self.centre = np.array([e.shape.center for e in entries])
+        self.radius = np.array([e.shape.radius for e in entries])
+        c, h = link_boxes([e.shape for e in entries])
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+        self.corners = c[:, None, :] + signs[None] * h[:, None, :]
+        self.lo, self.hi = c - h, c + h
+
+
+def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, np.ndarray],
+                poses1: Mapping[str, np.ndarray], moving: set[str], max_distance: float
+                ) -> list[_Pair]:
+    """Self pairs with a moving link that the sphere and box bounds do not rule out."""
+    I, J = world.self_pairs()
+    links = table.links
+    use = np.array([links[i] in moving or links[j] in moving for i, j in zip(I, J, strict=True)],
+                   dtype=bool)
+    I, J = I[use], J[use]
+    if I.size == 0:
+        return []
+    swap = table.size[I] > table.size[J]  # sweep the shape with fewer core points
+    A, B = np.where(swap, J, I), np.where(swap, I, J)
+    T0 = np.array([poses0[k] if k in poses0 else world.link_poses[k] for k in links])
+    T1 = np.array([poses1[k] if k in poses1 else world.link_poses[k] for k in links])
+    rel0, rel1 = _inverse(T0[B]) @ T0[A], _inverse(T1[B]) @ T1[A]
+    ca = table.centre[A]
+    c0 = (rel0[:, :3, :3] @ ca[:, :, None])[:, :, 0] + rel0[:, :3, 3]
+    c1 = (rel1[:, :3, :3] @ ca[:, :, None])[:, :, 0] + rel1[:, :3, 3]
+    gap = _segment_gap(table.centre[B], c0, c1) - table.radius[A] - table.radius[B]
+    keep = np.flatnonzero(gap < max_distance)
+    box = _box_gap(rel0[keep], rel1[keep], table.corners[A[keep]], table.lo[B[keep]],
+                   table.hi[B[keep]])
+    keep = keep[(box < max_distance) | (box <= 0.0)]
+    entries = world.entries
+    return [_Pair(entries[A[k]], entries[B[k]], rel0[k], rel1[k]) for k in keep.tolist()]
+
+
+def _pair_contact(pair: _Pair, cache: SelfSweepCache, max_distance: float,
+                  need: tuple[bool, bool]) -> SweptSelfContact | None:
+    """The swept contact of one pair, None when farther than ``max_distance``."""
+    shape_a = pair.a.shape
+    V = shape_a.vertices.T
+    P0 = pair.rel0[:3, :3] @ V + pair.rel0[:3, 3:4]
+    P1 = pair.rel1[:3, :3] @ V + pair.rel1[:3, 3:4]
+    cloud = Cloud(P0, P1, shape_a.inflate, shape_a.shape.excess)
+    probes = (cache.probe(pair.a, pair.b, pair.rel0), cache.probe(pair.a, pair.b, pair.rel1))
+    result = pair_result(cache.target(pair.b)[0], shape_a, cloud, probes, max_distance)
+    if result is None or result[0] >= max_distance:
+        return None
+    d, pl, _, n, (s0, s1, top0, top1) = result
+    p0, level0 = support_from(P0, s0, top0, n, shape_a.inflate)
+    p1, level1 = support_from(P1, s1, top1, n, shape_a.inflate)
+    if level0 - level1 > ALPHA_GAP:
+        alpha, p0 = 0.0, pl
+    elif level1 - level0 > ALPHA_GAP:
+        alpha, p1 = 1.0, pl
+    else:
+        alpha = swept_alpha(p0, p1, pl, n)
+    local0 = (p0 - pair.rel0[:3, 3]) @ pair.rel0[:3, :3]
+    local1 = (p1 - pair.rel1[:3, 3]) @ pair.rel1[:3, :3]
+    ends = (float(probes[0][0]) if need[0] else None, float(probes[1][0]) if need[1] else None)
+    head = (shape_a.link, shape_a.index, pair.b.shape.link, pair.b.shape.index)
+    return SweptSelfContact(*head, float(d), n, local0, p0, local1, p1, alpha, *ends)
+
+
+def swept_self_contacts(world: SelfSweptWorld, cache: SelfSweepCache,
+                        poses0: Mapping[str, np.ndarray], poses1: Mapping[str, np.ndarray],
+                        max_distance: float, links: Sequence[str],
+                        need: tuple[bool, bool] = (False, False)) -> list[SweptSelfContact]:
+    """Every checked self pair whose relative swept hull is within ``max_distance`` [m].
+
+    Args:
+        world: The collision world (its pairs, entries and the poses of links not given).
+        cache: Objects of link shapes in their own frames (one per world).
+        poses0: World poses (4, 4) of the moving links at the first pose.
+        poses1: The same at the second pose.
+        max_distance: Pairs with swept distance below this are returned [m].
+        links: The links that move (pairs of two other links are skipped).
+        need: Also measure the discrete distances at pose 0 / pose 1 (for margins clipped
+            at a fixed endpoint).
+    """
+    if cache.table is None:
+        cache.table = _PairTable(world.entries)
+    pairs = _candidates(world, cache.table, poses0, poses1, set(links), max_distance)
+    found = (_pair_contact(p, cache, max_distance, need) for p in pairs)
+    return [c for c in found if c is not None]

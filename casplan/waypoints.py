@@ -1,0 +1,183 @@
+"""Waypoint postures for the multi-start, derived from the robot and the scene.
+
+A start → waypoint → goal initial trajectory (:func:`casplan.initial.waypoint_path`) gets the
+optimizer out of the local minimum of a straight line through an obstacle. The postures are
+found for any robot, not read from a table:
+
+1. **Candidates.** The SRDF's ``group_state`` postures that set at least half of the problem's
+   DOFs (the others at the mean of start and goal), and ``samples`` postures drawn uniformly
+   within the joint limits (continuous joints in [−π, π]), seeded so runs repeat. Each comes
+   with its *yaw* joint — the first revolute DOF whose axis is vertical (turning it moves no
+   point up or down: the Panda's joint 1, the UR5's and the Fetch's shoulder pan) — also set to
+   the mean of the start's and goal's values, as the original benchmark's "ready" variants do.
+2. **Clearance.** A candidate must be free of collision (obstacles and self, the ACM's pairs
+   excepted); its clearance is its smallest distance to an obstacle, capped at
+   :data:`CLEARANCE_CAP`.
+3. **The path.** The :data:`SCORED` clearest candidates are scored by the straight segments
+   start → waypoint → goal, sampled at :data:`PATH_SAMPLES` interior points each: the sum of
+   the penetration depths found there [m] (a path the optimizer has little to repair first),
+   ties broken by clearance.
+
+The best ``count`` postures, no two within 0.2 rad of each other (max norm), are returned in
+that order. Measured on the MotionBenchMaker dev sets: see :mod:`casplan.bench.settings`.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from casplan.initial import waypoint_path
+
+if TYPE_CHECKING:
+    from casplan.problem import Problem
+
+CLEARANCE_CAP = 0.15
+"""Clearance beyond this [m] counts as this (a posture in free space is as good as another)."""
+SCORED = 12
+"""Candidates whose paths are scored (the clearest ones)."""
+PATH_SAMPLES = 5
+"""Interior samples per straight segment of a candidate's path."""
+DISTINCT = 0.2
+"""Returned postures differ from each other by more than this in some joint [rad or m]."""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A waypoint posture and what it was scored by."""
+
+    q: np.ndarray
+    source: str
+    clearance: float = 0.0
+    penetration: float = 0.0
+
+
+def yaw_joint(problem: Problem) -> int | None:
+    """Index of the first revolute DOF whose axis is vertical at the start, or None.
+
+    Turning a vertical axis moves no point up or down, so the moving links' heights do not
+    change when that DOF alone moves by 0.3 rad (and some point moves sideways).
+    """
+    poser, p = problem.collision.poser, problem.collision.params
+    if not poser.links:
+        return None
+    q0 = np.asarray(problem.start, float)
+    joints = problem.robot.tree.joints
+    base = poser.poses_many(q0[None], p)[0][:, :3, 3]
+    for j, name in enumerate(problem.dofs):
+        joint = joints.get(name)
+        if joint is None or joint.type not in ("revolute", "continuous"):
+            continue
+        q = q0.copy()
+        q[j] += 0.3
+        moved = poser.poses_many(q[None], p)[0][:, :3, 3]
+        if np.abs(moved[:, 2] - base[:, 2]).max() < 1e-6 and np.abs(moved - base).max() > 1e-4:
+            return j
+    return None
+
+
+def _srdf_postures(problem: Problem, fill: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """The SRDF postures that set at least half of the DOFs; the others at ``fill``."""
+    out = []
+    dofs = list(problem.dofs)
+    for name, state in problem.robot.named_states.items():
+        known = [j for j, d in enumerate(dofs) if d in state]
+        if 2 * len(known) < len(dofs):
+            continue
+        q = fill.copy()
+        for j in known:
+            q[j] = state[dofs[j]]
+        out.append((f"srdf {name}", q))
+    return out
+
+
+def _random_postures(problem: Problem, count: int, seed: int) -> list[tuple[str, np.ndarray]]:
+    lower, upper = problem.kinematics.lower, problem.kinematics.upper
+    lower, upper = np.clip(lower, -np.pi, np.pi), np.clip(upper, -np.pi, np.pi)
+    rng = np.random.default_rng(seed)
+    return [(f"random {k}", rng.uniform(lower, upper)) for k in range(count)]
+
+
+def candidates(problem: Problem, goal: np.ndarray, samples: int, seed: int
+               ) -> list[tuple[str, np.ndarray]]:
+    """(source, posture) of every candidate, with its yaw variant (see the module docstring)."""
+    start = np.asarray(problem.start, float)
+    middle = (start + goal) / 2.0
+    base = _srdf_postures(problem, middle) + _random_postures(problem, samples, seed)
+    yaw = yaw_joint(problem)
+    out = []
+    for source, q in base:
+        out.append((source, q))
+        if yaw is not None and abs(q[yaw] - middle[yaw]) > 1e-9:
+            turned = q.copy()
+            turned[yaw] = middle[yaw]
+            out.append((f"{source}, yaw at the mean", turned))
+    lower, upper = problem.kinematics.lower, problem.kinematics.upper
+    return [(s, np.clip(q, lower, upper)) for s, q in out]
+
+
+def _clearances(problem: Problem, Q: np.ndarray, cap: float) -> np.ndarray:
+    """(len(Q),) at each posture: the smallest obstacle distance, capped at ``cap`` [m], or
+    the deepest self penetration when that is smaller (negative) [m]."""
+    context = problem.collision
+    poses = context.poser.poses_many(Q, context.params)
+    links = context.poser.links
+    out = np.full(len(Q), cap)
+    for k, T in enumerate(poses):
+        context.world.set_link_poses({link: T[i] for i, link in enumerate(links)})
+        found = context.world.contacts(cap, self_collision=False, links=links)
+        found += [c for c in context.world.contacts(0.0, obstacles=False, links=links)
+                  if c.distance < 0.0]
+        if found:
+            out[k] = min(cap, min(c.distance for c in found))
+    return out
+
+
+def path_penetration(problem: Problem, waypoint: np.ndarray, goal: np.ndarray,
+                     samples: int = PATH_SAMPLES) -> float:
+    """Σ of the penetration depths [m] at ``samples`` interior points of each straight segment
+    start → waypoint → goal."""
+    start = np.asarray(problem.start, float)
+    path = waypoint_path(start, waypoint, goal, 2 * samples + 3, samples + 1)
+    inner = np.vstack([path[1 : samples + 1], path[samples + 2 : -1]])
+    depth = -np.minimum(_clearances(problem, inner, 0.0), 0.0)
+    return float(depth.sum())
+
+
+def derived_waypoints(problem: Problem, goal: np.ndarray, count: int = 4, samples: int = 32,
+                      seed: int = 0) -> list[Candidate]:
+    """The multi-start's waypoint postures for a problem (see the module docstring).
+
+    Args:
+        problem: The compiled problem (its start, robot, scene and collision model).
+        goal: The goal posture (n_dof,).
+        count: Postures at most.
+        samples: Random postures drawn.
+        seed: Seed of the draw.
+    """
+    goal = np.asarray(goal, float)
+    found = candidates(problem, goal, samples, seed)
+    if not found:
+        return []
+    Q = np.array([q for _, q in found])
+    clear = _clearances(problem, Q, CLEARANCE_CAP)
+    free = [Candidate(q, s, float(c)) for (s, q), c in zip(found, clear, strict=True) if c > 0.0]
+    free.sort(key=lambda c: -c.clearance)
+    scored = [Candidate(c.q, c.source, c.clearance, path_penetration(problem, c.q, goal))
+              for c in free[:SCORED]]
+    scored.sort(key=lambda c: (c.penetration, -c.clearance))
+    chosen: list[Candidate] = []
+    for c in scored:
+        if all(np.abs(c.q - other.q).max() > DISTINCT for other in chosen):
+            chosen.append(c)
+        if len(chosen) == count:
+            break
+    return chosen
+
+
+def problem_seed(key: str) -> int:
+    """A seed from a problem's key (so that a problem's draw repeats across runs)."""
+    return zlib.crc32(key.encode())
