@@ -9,10 +9,12 @@ the check proved it collision-free; otherwise the check's finding is a warning i
 - **Starts.** With waypoint postures (``init_info.waypoints`` or ``waypoints=``), a failed first
   attempt is followed by start → waypoint → goal starts, as the original benchmark does, until
   one succeeds; the result records every attempt and which one won.
-- **Escalation.** A start whose result fails the dense check is re-solved from that result with
-  the collision terms' weights ×10 (a per-group weight factor of the view, as tesseract's
+- **Escalation.** A start whose result fails the dense check but lacks little clearance in the
+  model (:data:`ESCALATION_MAX_DEFICIT`) is re-solved from that result with the collision
+  terms' weights ×10 (a per-group weight factor of the view, as tesseract's
   ``setConstraintMeritCoeff``) and swept segments in pieces of at most 0.25 rad — arguments of
-  the attempt, never changes to the problem.
+  the attempt, never changes to the problem. A result deep in collision (a local minimum) goes
+  to the next start instead.
 - **Budget.** ``time_limit`` covers all attempts: each gets what is left, and none starts once
   it is spent.
 - **Time split.** Each SQP attempt's record (``result.attempts[i]["split"]``) holds its seconds
@@ -43,6 +45,12 @@ ESCALATION_FACTOR = 10.0
 """Factor on the collision weights per escalation."""
 ESCALATION_SWEEP_STEP = 0.25
 """Largest joint step [rad] of a swept piece once escalated (see casplan.collision.segments)."""
+ESCALATION_MAX_DEFICIT = 0.15
+"""An unsafe result is escalated only when its collision rows lack at most this much clearance
+in all [m] (Σ max(0, margin − d) over the rows of cost terms; the largest violation of
+constraint terms). Measured on the MotionBenchMaker Panda, UR5 and Fetch dev sets (3 problems
+per scene): escalations succeeded from deficits of 0.04 and 0.10 m, never from 0.19 m or more
+(34 tries), and an escalation costs as much as a new start."""
 
 Callback = Callable[[IterationRecord, np.ndarray], "bool | None"]
 """Called after each accepted step with (record, x); returning False stops the solve."""
@@ -179,6 +187,21 @@ def starts(problem: Problem, x_init: np.ndarray | None, waypoints: Waypoints
         yield (f"waypoint {i}", waypoint_path(first[0], wp, first[-1], problem.n_steps))
 
 
+def collision_deficit(problem: Problem, result: Result) -> float:
+    """The clearance a result's collision rows lack [m]: per collision cost term its cost over
+    its largest row weight (Σ max(0, margin − d)), per constraint term its largest violation."""
+    rows, total = problem.rows, 0.0
+    for g, term in enumerate(problem.terms):
+        if term.type != "collision":
+            continue
+        if term.role == "cost":
+            weight = float(rows.weights[rows.groups == g].max(initial=0.0))
+            total += result.costs.get(term.name, 0.0) / weight if weight > 0 else 0.0
+        else:
+            total += result.violations.get(term.name, 0.0)
+    return total
+
+
 def check_result(problem: Problem, result: Result) -> Result:
     """Run the dense check on a result and record it (a warning when success does not need it)."""
     from casplan.check import trajectory_is_safe
@@ -213,6 +236,7 @@ class _Attempts:
         summary = result.attempt_summary()
         summary["split"] = {k: result.timings.get(k, 0.0)
                             for k in ("collision", "qp", "casadi", "check")}
+        summary["costs"] = dict(result.costs)
         self.record.append(summary)
         return result
 
@@ -227,6 +251,8 @@ class _Attempts:
         factor = 1.0
         for _ in range(self.escalations):
             if result.success or result.safe is not False or self.budget.spent():
+                break
+            if collision_deficit(self.problem, result) > ESCALATION_MAX_DEFICIT:
                 break
             factor *= ESCALATION_FACTOR
             result = self.attempt(f"{label} (collision ×{factor:g})", result.trajectory,

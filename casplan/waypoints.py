@@ -11,12 +11,14 @@ found for any robot, not read from a table:
    point up or down: the Panda's joint 1, the UR5's and the Fetch's shoulder pan) — also set to
    the mean of the start's and goal's values, as the original benchmark's "ready" variants do.
 2. **Clearance.** A candidate must be free of collision (obstacles and self, the ACM's pairs
-   excepted); its clearance is its smallest distance to an obstacle, capped at
-   :data:`CLEARANCE_CAP`.
-3. **The path.** The :data:`SCORED` clearest candidates are scored by the straight segments
-   start → waypoint → goal, sampled at :data:`PATH_SAMPLES` interior points each: the sum of
-   the penetration depths found there [m] (a path the optimizer has little to repair first),
-   ties broken by clearance.
+   excepted).
+3. **The path.** Each free candidate's straight segments start → waypoint → goal are sampled at
+   :data:`PATH_SAMPLES` interior points each and scored by the clearance they lack,
+   ``Σ max(0, m − d)`` over the samples with m = :data:`PATH_MARGIN` and d the smallest
+   obstacle distance there (a self penetration counts as its depth below zero): a path the
+   optimizer has little to repair first. Ties (several free paths) go to the shorter path in
+   joint space. A candidate is abandoned as soon as its partial score exceeds the
+   ``count``-th best so far.
 
 The best ``count`` postures, no two within 0.2 rad of each other (max norm), are returned in
 that order. Measured on the MotionBenchMaker dev sets: see :mod:`casplan.bench.settings`.
@@ -35,11 +37,9 @@ from casplan.initial import waypoint_path
 if TYPE_CHECKING:
     from casplan.problem import Problem
 
-CLEARANCE_CAP = 0.15
-"""Clearance beyond this [m] counts as this (a posture in free space is as good as another)."""
-SCORED = 12
-"""Candidates whose paths are scored (the clearest ones)."""
-PATH_SAMPLES = 5
+PATH_MARGIN = 0.05
+"""Clearance a path sample should have [m]; what it lacks is its score."""
+PATH_SAMPLES = 8
 """Interior samples per straight segment of a candidate's path."""
 DISTINCT = 0.2
 """Returned postures differ from each other by more than this in some joint [rad or m]."""
@@ -47,12 +47,13 @@ DISTINCT = 0.2
 
 @dataclass(frozen=True)
 class Candidate:
-    """A waypoint posture and what it was scored by."""
+    """A waypoint posture and its path's score: ``deficit`` (clearance lacking along the path,
+    Σ over the samples [m]) and ``length`` (joint-space length start → q → goal [rad or m])."""
 
     q: np.ndarray
     source: str
-    clearance: float = 0.0
-    penetration: float = 0.0
+    deficit: float = 0.0
+    length: float = 0.0
 
 
 def yaw_joint(problem: Problem) -> int | None:
@@ -119,32 +120,48 @@ def candidates(problem: Problem, goal: np.ndarray, samples: int, seed: int
     return [(s, np.clip(q, lower, upper)) for s, q in out]
 
 
-def _clearances(problem: Problem, Q: np.ndarray, cap: float) -> np.ndarray:
-    """(len(Q),) at each posture: the smallest obstacle distance, capped at ``cap`` [m], or
-    the deepest self penetration when that is smaller (negative) [m]."""
+def _distance(problem: Problem, T: np.ndarray, cap: float) -> float:
+    """At link poses T (n_links, 4, 4): the smallest obstacle distance, capped at ``cap`` [m],
+    or the deepest self penetration when that is smaller (negative) [m]."""
     context = problem.collision
-    poses = context.poser.poses_many(Q, context.params)
     links = context.poser.links
-    out = np.full(len(Q), cap)
-    for k, T in enumerate(poses):
-        context.world.set_link_poses({link: T[i] for i, link in enumerate(links)})
-        found = context.world.contacts(cap, self_collision=False, links=links)
-        found += [c for c in context.world.contacts(0.0, obstacles=False, links=links)
-                  if c.distance < 0.0]
-        if found:
-            out[k] = min(cap, min(c.distance for c in found))
-    return out
+    context.world.set_link_poses({link: T[i] for i, link in enumerate(links)})
+    found = context.world.contacts(cap, self_collision=False, links=links)
+    found += [c for c in context.world.contacts(0.0, obstacles=False, links=links)
+              if c.distance < 0.0]
+    return min([cap] + [c.distance for c in found])
 
 
-def path_penetration(problem: Problem, waypoint: np.ndarray, goal: np.ndarray,
-                     samples: int = PATH_SAMPLES) -> float:
-    """Σ of the penetration depths [m] at ``samples`` interior points of each straight segment
-    start → waypoint → goal."""
+def _poses(problem: Problem, Q: np.ndarray) -> np.ndarray:
+    return problem.collision.poser.poses_many(Q, problem.collision.params)
+
+
+def _path(problem: Problem, q: np.ndarray, goal: np.ndarray, samples: int) -> np.ndarray:
+    """The interior samples (2 samples, n_dof) of start → q → goal."""
     start = np.asarray(problem.start, float)
-    path = waypoint_path(start, waypoint, goal, 2 * samples + 3, samples + 1)
-    inner = np.vstack([path[1 : samples + 1], path[samples + 2 : -1]])
-    depth = -np.minimum(_clearances(problem, inner, 0.0), 0.0)
-    return float(depth.sum())
+    path = waypoint_path(start, q, goal, 2 * samples + 3, samples + 1)
+    return np.vstack([path[1 : samples + 1], path[samples + 2 : -1]])
+
+
+def path_deficit(problem: Problem, waypoint: np.ndarray, goal: np.ndarray,
+                 samples: int = PATH_SAMPLES, give_up: float = np.inf) -> float:
+    """Σ max(0, PATH_MARGIN − d) [m] over ``samples`` interior points of each straight segment
+    start → waypoint → goal (checked in order of distance from the ends' midpoints; inf once
+    the sum passes ``give_up``)."""
+    poses = _poses(problem, _path(problem, waypoint, goal, samples))
+    total = 0.0
+    for k in _order(samples):
+        total += max(0.0, PATH_MARGIN - _distance(problem, poses[k], PATH_MARGIN))
+        if total > give_up:
+            return np.inf
+    return total
+
+
+def _order(samples: int) -> list[int]:
+    """Sample indices, the middle of each segment first (where a straight path hits most)."""
+    half = list(range(samples))
+    half.sort(key=lambda k: abs(k - (samples - 1) / 2))
+    return [k for pair in zip(half, [k + samples for k in half], strict=True) for k in pair]
 
 
 def derived_waypoints(problem: Problem, goal: np.ndarray, count: int = 4, samples: int = 32,
@@ -159,16 +176,21 @@ def derived_waypoints(problem: Problem, goal: np.ndarray, count: int = 4, sample
         seed: Seed of the draw.
     """
     goal = np.asarray(goal, float)
+    start = np.asarray(problem.start, float)
     found = candidates(problem, goal, samples, seed)
-    if not found:
+    if not found or count <= 0:
         return []
     Q = np.array([q for _, q in found])
-    clear = _clearances(problem, Q, CLEARANCE_CAP)
-    free = [Candidate(q, s, float(c)) for (s, q), c in zip(found, clear, strict=True) if c > 0.0]
-    free.sort(key=lambda c: -c.clearance)
-    scored = [Candidate(c.q, c.source, c.clearance, path_penetration(problem, c.q, goal))
-              for c in free[:SCORED]]
-    scored.sort(key=lambda c: (c.penetration, -c.clearance))
+    free = [(s, q) for (s, q), T in zip(found, _poses(problem, Q), strict=True)
+            if _distance(problem, T, 0.0) >= 0.0]
+    scored: list[Candidate] = []
+    for source, q in free:
+        bar = sorted(c.deficit for c in scored)[count - 1] if len(scored) >= count else np.inf
+        deficit = path_deficit(problem, q, goal, give_up=bar)
+        if np.isfinite(deficit):
+            length = float(np.linalg.norm(q - start) + np.linalg.norm(goal - q))
+            scored.append(Candidate(q, source, deficit, length))
+    scored.sort(key=lambda c: (round(c.deficit, 6), c.length))
     chosen: list[Candidate] = []
     for c in scored:
         if all(np.abs(c.q - other.q).max() > DISTINCT for other in chosen):

@@ -9,7 +9,7 @@ import pytest
 import casplan
 from casplan import data
 from casplan.initial import waypoint_path
-from casplan.waypoints import derived_waypoints, path_penetration, yaw_joint
+from casplan.waypoints import derived_waypoints, path_deficit, yaw_joint
 
 PANDA_ARM = "+".join(f"panda_joint{i}" for i in range(1, 8))
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
@@ -54,9 +54,9 @@ def test_the_yaw_joint_is_the_first_vertical_revolute_dof(name, manip, expected)
 
 
 def test_derived_waypoints_are_free_distinct_and_ranked_by_their_paths(panda):
-    """Through the block the straight line collides; the derived postures are collision-free, within
-    the limits, pairwise distinct, ordered by the penetration along their paths, and the best
-    path collides less than the straight line."""
+    """Through the block the straight line collides; the derived postures are collision-free,
+    within the limits, pairwise distinct, ordered by the clearance their paths lack (then
+    length), and the best path lacks less than the straight line."""
     problem = _problem(panda, PANDA_ARM, READY, GOAL, [WALL])
     goal = np.array(GOAL)
     found = derived_waypoints(problem, goal, count=4, samples=24, seed=3)
@@ -64,14 +64,15 @@ def test_derived_waypoints_are_free_distinct_and_ranked_by_their_paths(panda):
     lower, upper = problem.kinematics.lower, problem.kinematics.upper
     for c in found:
         assert np.all(c.q >= lower - 1e-12) and np.all(c.q <= upper + 1e-12)
-        assert c.clearance > 0.0 and problem.collision.first_collision(c.q) is None
-        assert c.penetration == pytest.approx(path_penetration(problem, c.q, goal))
-    assert [c.penetration for c in found] == sorted(c.penetration for c in found)
+        assert problem.collision.first_collision(c.q) is None
+        assert c.deficit == pytest.approx(path_deficit(problem, c.q, goal))
+    keys = [(round(c.deficit, 6), c.length) for c in found]
+    assert keys == sorted(keys)
     for i, a in enumerate(found):
         for b in found[i + 1 :]:
             assert np.abs(a.q - b.q).max() > 0.2
-    straight = path_penetration(problem, (np.array(READY) + goal) / 2, goal)
-    assert straight > 0.0 and found[0].penetration < straight
+    straight = path_deficit(problem, (np.array(READY) + goal) / 2, goal)
+    assert straight > 0.05 and found[0].deficit < straight
 
 
 def test_srdf_postures_and_their_yaw_variants_are_candidates(panda):

@@ -169,6 +169,8 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
             "first_init_success": bool(first["success"]), "init": result.init,
             "status": result.status, "safe": result.safe,
             "sqp_status_per_attempt": [a["status"] for a in result.attempts],
+            "attempt_records": [{k: a.get(k) for k in ("init", "success", "iterations", "time",
+                                                       "costs")} for a in result.attempts],
             "attempts": len(result.attempts), "time": result.timings["total"],
             "wall_time": time.perf_counter() - t0, "cpu_time": time.process_time() - cpu0,
             "iterations": int(sum(a["iterations"] for a in result.attempts)),

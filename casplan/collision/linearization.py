@@ -53,6 +53,10 @@ if TYPE_CHECKING:
 DEFAULT_SELF_MARGIN = 0.01
 """Self-collision margin cap [m]: fixed start/goal postures often have links ~2 cm apart."""
 
+SELF_QUERY_EXTRA = 0.03
+"""Self pairs farther than their margin plus this [m] are not reported (the obstacles' query
+reaches 4 cm past their margin): self pairs sit close, and most are far from mattering.
+Measured: see :mod:`casplan.bench.settings`."""
 UNUSED = -1.0
 """Residual of an unused slot [m]: far from active, so its hinge stays at zero."""
 
@@ -148,9 +152,10 @@ class CollisionBlock:
     def __init__(self, world: CollisionWorld, jacobians: LinkJacobians, p_value: np.ndarray,
                  slots: list[Slots], group: int, kind: int, weights: np.ndarray, n_dof: int,
                  query_distance: float, max_sweep_step: float = math.inf,
-                 max_sweep_deviation: float = math.inf) -> None:
+                 max_sweep_deviation: float = math.inf, self_query: float | None = None) -> None:
         self.world, self.jacobians, self.p_value = world, jacobians, np.asarray(p_value, float)
         self.slots, self.n_dof, self.query = tuple(slots), n_dof, query_distance
+        self.self_query = query_distance if self_query is None else self_query
         self.max_sweep_step, self.max_sweep_deviation = max_sweep_step, max_sweep_deviation
         self._arcs: tuple[bytes, list[int]] | None = None
         self.n_rows = sum(s.count for s in slots)
@@ -266,7 +271,7 @@ class CollisionBlock:
             last = j == len(fs) - 2
             pieces = self.world.swept_self_contacts(
                 {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
-                self.query, links, (s.fixed0 and j == 0, s.fixed1 and last))
+                self.self_query, links, (s.fixed0 and j == 0, s.fixed1 and last))
             found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
         return _keep(found, s.count)
 
@@ -276,7 +281,8 @@ class CollisionBlock:
     def _contacts(self, s: Slots, T: np.ndarray) -> list[Contact]:
         """Discrete contacts of a waypoint: obstacle pairs or self pairs, as the slot says."""
         self.world.set_link_poses(self._poses(T, s.step))
-        found = self.world.contacts(self.query, self_collision=s.kind == "self",
+        query = self.self_query if s.kind == "self" else self.query
+        found = self.world.contacts(query, self_collision=s.kind == "self",
                                     obstacles=s.kind == "obstacle", links=self.jacobians.links)
         return _keep(found, s.count)
 
@@ -371,6 +377,8 @@ def build_collision_block(params: SimpleNamespace, context: CollisionContext, gr
     weights = _weights(slots, np.asarray(params.coeffs, float), params.first_step)
     margins = [s.margin for s in slots] or [0.0]
     query = params.query_distance or max(float(np.max(params.dist_pen)) + 0.04, max(margins))
+    selfs = [s.margin for s in slots if s.kind in ("self", "self_swept")]
+    self_query = params.query_distance or (max(selfs) + SELF_QUERY_EXTRA if selfs else query)
     return CollisionBlock(context.world, context.jacobians, context.params, slots, group,
                           int(kind), weights, context.kinematics.n_dof, query,
-                          params.max_sweep_step, params.max_sweep_deviation)
+                          params.max_sweep_step, params.max_sweep_deviation, self_query)

@@ -1,9 +1,13 @@
 """Collision shapes of a robot's links from the URDF ``<collision>`` elements.
 
-Boxes, spheres and cylinders stay FCL primitives; meshes become one convex hull (``hull``) or
-V-HACD convex pieces (``pieces``), per link if asked. A sphere model (e.g. a spherized Panda)
-therefore gives sphere shapes. Every shape keeps its core points in the **link** frame (for
-swept hulls and the swept prefilter) and a bounding sphere (for the self-collision prefilter).
+Boxes, spheres and cylinders stay FCL primitives; meshes become one convex hull (``hull``),
+convex pieces that cover the mesh (``pieces``), or — ``auto`` — where a hull over-fills a
+watertight mesh (:func:`casplan.collision.decompose.needs_pieces`) both: the hull against
+obstacles (one shape, as cheap as before) and the pieces against the robot's other links (where
+the over-fill makes fixed postures collide), else the hull; per link if asked. A sphere model
+(e.g. a spherized Panda) therefore gives sphere shapes. Every shape keeps its core points in the
+**link** frame (for swept hulls and the swept prefilter) and a bounding sphere (for the
+self-collision prefilter).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from casplan.collision.shapes import (
     Shape,
     box_shape,
     cylinder_shape,
+    mesh_needs_pieces,
     mesh_shapes,
     sphere_shape,
 )
@@ -30,7 +35,7 @@ from casplan.errors import RobotModelError, did_you_mean
 if TYPE_CHECKING:
     from casplan.robot import Robot
 
-MODES = ("hull", "pieces")
+MODES = ("hull", "pieces", "auto")
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +54,9 @@ class LinkShape:
         center: Bounding-sphere centre in the link frame (3,) [m].
         element: Index of the URDF ``<collision>`` element it comes from.
         source: The mesh file, or "" for primitives.
+        role: ``both``; or, for a mesh the ``auto`` mode splits, ``obstacles`` (its hull,
+            checked against obstacles) and ``self`` (its covering pieces, checked against the
+            robot's other links, where a hull's over-fill makes fixed postures collide).
     """
 
     link: str
@@ -61,6 +69,7 @@ class LinkShape:
     center: np.ndarray
     element: int = 0
     source: str = ""
+    role: str = "both"
 
     @property
     def inflate(self) -> float:
@@ -73,13 +82,14 @@ class LinkShape:
 
 
 def _link_shape(
-    link: str, index: int, shape: Shape, T: np.ndarray, element: int, source: str = ""
+    link: str, index: int, shape: Shape, T: np.ndarray, element: int, source: str = "",
+    role: str = "both",
 ) -> LinkShape:
     """A LinkShape with link-frame core points and a bounding sphere about their box centre."""
     V = shape.vertices @ T[:3, :3].T + T[:3, 3]
     center = (V.min(axis=0) + V.max(axis=0)) / 2.0
     radius = float(np.linalg.norm(V - center, axis=1).max()) + shape.inflate + shape.excess
-    return LinkShape(link, index, shape.kind, shape, T, V, radius, center, element, source)
+    return LinkShape(link, index, shape.kind, shape, T, V, radius, center, element, source, role)
 
 
 Resolver = Callable[[str], "str | None"]
@@ -87,14 +97,14 @@ Resolver = Callable[[str], "str | None"]
 
 def _element_shapes(
     owner: str, link: str, geometry: Any, mode: str, resolve: Resolver
-) -> tuple[list[Shape], str]:
-    """Shapes of one ``<collision>`` geometry (and the mesh file, if any)."""
+) -> tuple[list[tuple[Shape, str]], str]:
+    """(shape, role) of one ``<collision>`` geometry (and the mesh file, if any)."""
     if geometry.box is not None:
-        return [box_shape(geometry.box.size)], ""
+        return [(box_shape(geometry.box.size), "both")], ""
     if geometry.sphere is not None:
-        return [sphere_shape(geometry.sphere.radius)], ""
+        return [(sphere_shape(geometry.sphere.radius), "both")], ""
     if geometry.cylinder is not None:
-        return [cylinder_shape(geometry.cylinder.radius, geometry.cylinder.length)], ""
+        return [(cylinder_shape(geometry.cylinder.radius, geometry.cylinder.length), "both")], ""
     if geometry.mesh is None:
         raise RobotModelError(f"link '{link}' of {owner}: a <collision> has no geometry")
     uri = geometry.mesh.filename
@@ -103,8 +113,14 @@ def _element_shapes(
         raise RobotModelError(f"link '{link}' of {owner}: collision mesh '{uri}' not found")
     if mode == "pieces":
         _require_watertight(owner, link, path)
+    scale = geometry.mesh.scale
     try:
-        return mesh_shapes(path, geometry.mesh.scale, mode), str(path)
+        if mode == "auto":
+            if not mesh_needs_pieces(path, scale):
+                return [(s, "both") for s in mesh_shapes(path, scale, "hull")], str(path)
+            return ([(s, "obstacles") for s in mesh_shapes(path, scale, "hull")]
+                    + [(s, "self") for s in mesh_shapes(path, scale, "pieces")]), str(path)
+        return [(s, "both") for s in mesh_shapes(path, scale, mode)], str(path)
     except MeshError as err:
         raise RobotModelError(f"link '{link}' of {owner}: {err}") from err
 
@@ -171,7 +187,8 @@ def link_shapes(
 
     Args:
         robot: The robot (its ``filename_handler`` resolves ``package://`` URIs).
-        mode: ``hull`` (one convex hull per mesh) or ``pieces`` (V-HACD pieces per mesh).
+        mode: ``hull`` (one convex hull per mesh), ``pieces`` (covering V-HACD pieces per
+            mesh) or ``auto`` (pieces where the hull over-fills a watertight mesh).
         per_link: Link → mode overrides.
         urdf: Another URDF with the same link names whose collision elements are used instead
             (e.g. a spherized model); its meshes resolve relative to its own folder.
@@ -196,7 +213,8 @@ def link_shapes(
                 robot.name, link, collision.geometry, (per_link or {}).get(link, mode), resolve
             )
             shapes += [
-                _link_shape(link, len(shapes) + k, s, T, element, file) for k, s in enumerate(geoms)
+                _link_shape(link, len(shapes) + k, s, T, element, file, role)
+                for k, (s, role) in enumerate(geoms)
             ]
         if shapes:
             out[link] = shapes

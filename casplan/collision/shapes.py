@@ -29,6 +29,7 @@ from typing import Any
 import fcl
 import numpy as np
 
+from casplan.collision.decompose import covering_pieces, needs_pieces
 from casplan.collision.simplify import SIMPLIFY_ABOVE, SIMPLIFY_TOLERANCE, simplify_hull
 from casplan.errors import CasplanError
 
@@ -37,11 +38,11 @@ CYLINDER_SIDES = 16
 """Sides of the circumscribed polygon prism used as a cylinder's core points."""
 DEFAULT_VHACD: dict[str, Any] = {
     "maxConvexHulls": 16,
-    "resolution": 100_000,
+    "resolution": 400_000,
     "maxNumVerticesPerCH": 64,
 }
 """V-HACD settings for ``pieces`` (trimesh/vhacdx keyword names); part of the cache key."""
-CACHE_VERSION = 2
+CACHE_VERSION = 4
 CACHE_STATS = {"computed": 0, "disk_hits": 0, "memory_hits": 0}
 """Counters of hull computations and cache hits (for diagnostics and tests)."""
 _MEMORY: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
@@ -244,9 +245,10 @@ def compute_convex_sets(
         parts = [mesh.vertices]
     else:
         try:
-            parts = [p.vertices for p in mesh.convex_decomposition(**(vhacd or {}))]
+            pieces = [p.vertices for p in mesh.convex_decomposition(**(vhacd or {}))]
         except Exception as err:  # vhacdx errors are not typed
             raise MeshError(f"V-HACD failed on {path}: {err}") from err
+        parts = covering_pieces(mesh, pieces)
     hulls = [trimesh.convex.convex_hull(np.asarray(v, dtype=float)) for v in parts if len(v) >= 4]
     if not hulls:
         raise MeshError(f"mesh file {path} gave no convex piece")
@@ -314,6 +316,29 @@ def convex_sets(
         _write_cache(stored, sets)
     _MEMORY[key] = sets
     return sets
+
+
+_NEEDS: dict[tuple[str, tuple[float, ...]], bool] = {}
+
+
+def mesh_needs_pieces(path: str | os.PathLike, scale: Any = None) -> bool:
+    """Whether a mesh file's hull over-fills it (:func:`casplan.collision.decompose.needs_pieces`;
+    cached per file and scale for the process).
+
+    Raises:
+        MeshError: An unreadable mesh.
+    """
+    import trimesh
+
+    key = (str(path), tuple(_scale_key(scale)))
+    if key not in _NEEDS:
+        try:
+            mesh = trimesh.load(str(path), force="mesh")
+        except Exception as err:  # trimesh raises many types on unreadable files
+            raise MeshError(f"cannot read mesh file {path}: {err}") from err
+        mesh.apply_scale(np.asarray(_scale_key(scale)))
+        _NEEDS[key] = needs_pieces(mesh)
+    return _NEEDS[key]
 
 
 def clear_memory_cache() -> None:

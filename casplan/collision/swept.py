@@ -123,7 +123,7 @@ class SweptWorld(Protocol):
     @property
     def obstacle_hi(self) -> np.ndarray: ...
 
-    def link_entries(self, link: str) -> list[LinkEntry]: ...
+    def link_entries(self, link: str, against: str = "all") -> list[LinkEntry]: ...
 
     def selected(self, links: Iterable[str]) -> list[str]: ...
 
@@ -227,7 +227,7 @@ def _selection(world: SweptWorld, links: list[str]) -> tuple:
     key = tuple(links)
     found = world.swept.cores.get(key)
     if found is None:
-        entries = [e for k in links for e in world.link_entries(k)]
+        entries = [e for k in links for e in world.link_entries(k, "obstacles")]
         names = [e.shape.link for e in entries]
         tag = bytes(np.array([e.slot for e in entries], dtype=np.int64))
         found = (entries, names, tag, _cores(entries) if entries else None)

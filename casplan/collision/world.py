@@ -132,13 +132,22 @@ class CollisionWorld:
         self._pose_plans: dict[tuple[str, ...], tuple] = {}
         self._last_plan: tuple | None = None  # the last applied plan and poses' bytes
         self._last_stamp = b""
+        self._against_obstacles = np.array([e.shape.role != "self" for e in self.entries],
+                                           dtype=bool)
         self._robot_manager = fcl.DynamicAABBTreeCollisionManager()
-        self._robot_manager.registerObjects([e.obj for e in self.entries])
+        self._robot_manager.registerObjects([e.obj for e in self.entries
+                                             if e.shape.role != "self"])
         self._robot_manager.setup()
 
-    def link_entries(self, link: str) -> list[LinkEntry]:
-        """The entries (FCL object and shape) of a link's collision shapes."""
-        return self._by_link[link]
+    def link_entries(self, link: str, against: str = "all") -> list[LinkEntry]:
+        """The entries (FCL object and shape) of a link's collision shapes: ``all``, or those
+        checked ``obstacles`` or ``self`` pairs (a split mesh's hull and pieces,
+        :attr:`LinkShape.role`)."""
+        entries = self._by_link[link]
+        if against == "all":
+            return entries
+        skip = "self" if against == "obstacles" else "obstacles"
+        return [e for e in entries if e.shape.role != skip]
 
     def selected(self, links: Iterable[str]) -> list[str]:
         """The world's links among ``links`` (validated; cached per tuple of names)."""
@@ -331,7 +340,7 @@ class CollisionWorld:
         bound = aabb_gap(
             lo[:, None, :], hi[:, None, :], self.obstacle_lo[None], self.obstacle_hi[None]
         )
-        hits = (bound < margin) | (bound <= 0.0)
+        hits = ((bound < margin) | (bound <= 0.0)) & self._against_obstacles[:, None]
         if len(links) != len(self.links):
             keep = self._keep.get(tuple(links))
             if keep is None:
@@ -364,14 +373,15 @@ class CollisionWorld:
     def _fcl_pairs(self, margin: float, links: list[str], every: bool) -> list[tuple]:
         """Narrow-phase results of the FCL broadphase (managers and a collecting callback)."""
         for entry in self.entries:
-            self._push(entry)
+            if entry.shape.role != "self":
+                self._push(entry)
         self._robot_manager.update()
         obstacles = self.obstacles.manager_ready()
         found: list[tuple] = []
         if every:
             self._robot_manager.distance(obstacles, (margin, found), collect)
         else:
-            for entry in (e for k in links for e in self._by_link[k]):
+            for entry in (e for k in links for e in self.link_entries(k, "obstacles")):
                 obstacles.distance(entry.obj, (margin, found), collect)
         return found
 
@@ -385,14 +395,17 @@ class CollisionWorld:
         return Contact(*head, d, p1, p2, n, local, None)
 
     def self_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Entry index pairs (i < j) of different links not allowed by the ACM (cached)."""
+        """Entry index pairs (i < j) of different links not allowed by the ACM, among the
+        shapes checked against the robot's other links (cached)."""
         if self._acm_version != self.acm.version:
             links = [e.shape.link for e in self.entries]
+            mine = [e.shape.role != "obstacles" for e in self.entries]
             pairs = [
                 (i, j)
                 for i in range(len(links))
                 for j in range(i + 1, len(links))
-                if links[i] != links[j] and not self.acm.is_allowed(links[i], links[j])
+                if mine[i] and mine[j] and links[i] != links[j]
+                and not self.acm.is_allowed(links[i], links[j])
             ]
             arr = np.array(pairs, dtype=int).reshape(-1, 2)
             self._pairs = (arr[:, 0], arr[:, 1])

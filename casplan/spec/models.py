@@ -106,9 +106,12 @@ class RobotSpec(StrictModel):
     base_pose: Values[Joint] | None = None
     """Base pose: planar (x [m], y [m], yaw [rad]) or, for a floating base, (x, y, z [m], yaw,
     pitch, roll [rad])."""
-    collision_mode: Literal["hull", "pieces"] = "hull"
-    """Collision geometry of mesh links: one convex hull, or convex pieces (a decomposition)."""
-    collision_per_link: dict[Name, Literal["hull", "pieces"]] = Field(default_factory=dict)
+    collision_mode: Literal["hull", "pieces", "auto"] = "auto"
+    """Collision geometry of mesh links: one convex hull, convex pieces covering the mesh (a
+    decomposition), or ``auto``: pieces where the hull over-fills a watertight mesh by more
+    than 30 % of its volume (casplan.collision.decompose), else the hull."""
+    collision_per_link: dict[Name, Literal["hull", "pieces", "auto"]] = Field(
+        default_factory=dict)
     """Per-link override of ``collision_mode``."""
     collision_urdf: PathText | None = None
     """Another URDF giving the collision elements (e.g. a sphere model), relative to the spec."""

@@ -231,7 +231,8 @@ class CollisionParams(TermParams):
     midpoint leaves its chord — is at most this [m] (casplan.collision.segments), so that
     long links turning through large angles are swept along their arcs."""
     query_distance: Float | None = Field(default=None, gt=0, le=2 * MAX_MARGIN)
-    """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04."""
+    """Contacts farther than this are ignored [m]; default max(dist_pen) + 0.04 for obstacles
+    and the self margin + 0.03 for self pairs."""
 
 
 declare(TermKind("collision", CollisionParams, frozenset({"cost", "constraint"}), "hinge",
