@@ -258,7 +258,7 @@ class CollisionBlock:
             T0, T1 = segments.at(run, j)[0], segments.at(run, j + 1)[0]
             pieces = self.world.swept_contacts(
                 {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
-                self.query, links)
+                self.query, links, s.count)
             last = j == len(fs) - 2
             found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
         return _keep(found, s.count)
@@ -271,7 +271,7 @@ class CollisionBlock:
             last = j == len(fs) - 2
             pieces = self.world.swept_self_contacts(
                 {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
-                self.self_query, links, (s.fixed0 and j == 0, s.fixed1 and last))
+                self.self_query, links, (s.fixed0 and j == 0, s.fixed1 and last), s.count)
             found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
         return _keep(found, s.count)
 

@@ -509,27 +509,43 @@ def pair_result(
     return d, pl, po, n, (s0, s1, float(s0.max()), float(s1.max()))
 
 
-def _entry_contacts(
+def _pair_contact(
     world: SweptWorld,
     entry: LinkEntry,
+    cloud: Cloud,
     T: tuple[np.ndarray, np.ndarray],
-    P: tuple[np.ndarray, np.ndarray],
     caches: tuple[_PoseCache, _PoseCache],
     max_distance: float,
-    rows: list[int],
-) -> list[SweptContact]:
-    """Swept contacts of one link shape (core points ``P`` at both poses) vs pieces ``rows``."""
+    row: int,
+) -> SweptContact | None:
+    """The swept contact of one link shape (its cloud between poses T) with piece ``row``."""
     shape = entry.shape
-    r0s = _probes(entry, T[0], rows, world, caches[0])
-    r1s = _probes(entry, T[1], rows, world, caches[1])
-    out: list[SweptContact] = []
-    cloud = Cloud(P[0], P[1], shape.inflate, shape.shape.excess)
-    for row, r0, r1 in zip(rows, r0s, r1s, strict=True):
-        result = pair_result(obstacle_target(world, row), shape, cloud, (r0, r1), max_distance)
-        if result is not None and result[0] < max_distance:
-            target = world.obstacle_entries[row]
-            out.append(_swept_contact(shape, cloud, target, T, result, (r0[0], r1[0])))
-    return out
+    (r0,) = _probes(entry, T[0], [row], world, caches[0])
+    (r1,) = _probes(entry, T[1], [row], world, caches[1])
+    result = pair_result(obstacle_target(world, row), shape, cloud, (r0, r1), max_distance)
+    if result is None or result[0] >= max_distance:
+        return None
+    target = world.obstacle_entries[row]
+    return _swept_contact(shape, cloud, target, T, result, (r0[0], r1[0]))
+
+
+def nearest(pairs: Iterable[tuple[float, object]], measure: Callable[[object], object | None],
+            limit: int | None) -> list:
+    """The ``limit`` closest results of ``measure`` over candidate pairs (lower bound, pair),
+    all of them when ``limit`` is None. Candidates are measured in order of their bounds and
+    the search stops once ``limit`` results are closer than the next bound: the result is the
+    same as measuring every pair and keeping the ``limit`` closest."""
+    found: list = []
+    for bound, pair in sorted(pairs, key=lambda item: item[0]):
+        if limit is not None and len(found) >= limit:
+            found.sort(key=lambda c: c.distance)
+            del found[limit:]
+            if bound >= found[-1].distance:
+                break
+        result = measure(pair)
+        if result is not None:
+            found.append(result)
+    return found
 
 
 def _pose_caches(
@@ -554,6 +570,7 @@ def swept_contacts(
     poses1: Mapping[str, np.ndarray],
     max_distance: float,
     links: Sequence[str] | None = None,
+    limit: int | None = None,
 ) -> list[SweptContact]:
     """Every link shape whose swept hull between two poses is within ``max_distance`` [m].
 
@@ -563,6 +580,8 @@ def swept_contacts(
         poses1: Link → world pose (4, 4) at the second waypoint.
         max_distance: Margin [m]: pairs with swept distance < max_distance are returned.
         links: Links to sweep (default: every world link present in both pose maps).
+        limit: Only the ``limit`` closest pairs (found without measuring the pairs whose
+            bound shows they cannot be among them; see :func:`nearest`).
 
     Raises:
         CasplanError: When a requested link lacks a pose in either map.
@@ -582,15 +601,23 @@ def swept_contacts(
     T0 = np.array([poses0[k] for k in names], dtype=float)
     T1 = np.array([poses1[k] for k in names], dtype=float)
     caches = _pose_caches(world, T0, T1, tag)
-    found = _candidates(world, (T0, T1), cores, caches, max_distance)
-    out: list[SweptContact] = []
+    found, low = _candidates(world, (T0, T1), cores, caches, max_distance)
     first, second = caches
-    for i in np.flatnonzero(found.any(axis=1)).tolist():
-        size = cores.counts[i]
-        P = (first.points[i, :, :size], second.points[i, :, :size])
-        rows = np.flatnonzero(found[i]).tolist()
-        out += _entry_contacts(world, entries[i], (T0[i], T1[i]), P, caches, max_distance, rows)
-    return out
+    clouds: dict[int, Cloud] = {}
+
+    def measure(pair: object) -> SweptContact | None:
+        i, row = pair  # type: ignore[misc]
+        cloud = clouds.get(i)
+        if cloud is None:
+            size, shape = cores.counts[i], entries[i].shape
+            cloud = clouds[i] = Cloud(first.points[i, :, :size], second.points[i, :, :size],
+                                      shape.inflate, shape.shape.excess)
+        return _pair_contact(world, entries[i], cloud, (T0[i], T1[i]), caches, max_distance,
+                             row)
+
+    I, J = np.nonzero(found)
+    pairs = zip(low[I, J].tolist(), zip(I.tolist(), J.tolist(), strict=True), strict=True)
+    return nearest(pairs, measure, limit)
 
 
 def _candidates(
@@ -599,8 +626,9 @@ def _candidates(
     cores: _Cores,
     caches: tuple[_PoseCache, _PoseCache],
     max_distance: float,
-) -> np.ndarray:
-    """(shapes, pieces) mask of the pairs that the exact projection bounds do not rule out.
+) -> tuple[np.ndarray, np.ndarray]:
+    """(shapes, pieces) mask of the pairs that the exact projection bounds do not rule out,
+    and the pairs' lower bounds on the swept distance (−inf where the boxes overlap).
 
     For every shape and piece at once: the gap of the swept core points' world AABB to the
     piece's, and the largest gap of their projections on the piece box's axes.
@@ -615,4 +643,5 @@ def _candidates(
     )
     gap = np.maximum(o_lo - hi[:, index], lo[:, index] - o_hi)
     bound = np.maximum(box, gap.reshape(len(lo), -1, 3).max(axis=2))  # unsigned, of the cores
-    return (bound - cores.reach < max_distance) | (bound <= 0.0)
+    low = np.where(bound > 0.0, bound - cores.reach, -np.inf)
+    return (bound - cores.reach < max_distance) | (bound <= 0.0), low

@@ -44,6 +44,7 @@ from casplan.collision.swept import (
     ALPHA_GAP,
     Cloud,
     Target,
+    nearest,
     pair_result,
     support_from,
     swept_alpha,
@@ -201,8 +202,9 @@ class _PairTable:
 
 def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, np.ndarray],
                 poses1: Mapping[str, np.ndarray], moving: set[str], max_distance: float
-                ) -> list[_Pair]:
-    """Self pairs with a moving link that the sphere and box bounds do not rule out."""
+                ) -> list[tuple[float, _Pair]]:
+    """(lower bound on the swept distance, pair) of the self pairs with a moving link that the
+    sphere and box bounds do not rule out."""
     I, J = world.self_pairs()
     links = table.links
     use = np.array([links[i] in moving or links[j] in moving for i, j in zip(I, J, strict=True)],
@@ -222,9 +224,12 @@ def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, n
     keep = np.flatnonzero(gap < max_distance)
     box = _box_gap(rel0[keep], rel1[keep], table.corners[A[keep]], table.lo[B[keep]],
                    table.hi[B[keep]])
-    keep = keep[(box < max_distance) | (box <= 0.0)]
+    near = (box < max_distance) | (box <= 0.0)
+    low = np.maximum(gap[keep], np.where(box > 0.0, box, -np.inf))[near]
+    keep = keep[near]
     entries = world.entries
-    return [_Pair(entries[A[k]], entries[B[k]], rel0[k], rel1[k]) for k in keep.tolist()]
+    return [(float(b), _Pair(entries[A[k]], entries[B[k]], rel0[k], rel1[k]))
+            for b, k in zip(low.tolist(), keep.tolist(), strict=True)]
 
 
 def _pair_contact(pair: _Pair, cache: SelfSweepCache, max_distance: float,
@@ -258,7 +263,8 @@ def _pair_contact(pair: _Pair, cache: SelfSweepCache, max_distance: float,
 def swept_self_contacts(world: SelfSweptWorld, cache: SelfSweepCache,
                         poses0: Mapping[str, np.ndarray], poses1: Mapping[str, np.ndarray],
                         max_distance: float, links: Sequence[str],
-                        need: tuple[bool, bool] = (False, False)) -> list[SweptSelfContact]:
+                        need: tuple[bool, bool] = (False, False),
+                        limit: int | None = None) -> list[SweptSelfContact]:
     """Every checked self pair whose relative swept hull is within ``max_distance`` [m].
 
     Args:
@@ -270,9 +276,9 @@ def swept_self_contacts(world: SelfSweptWorld, cache: SelfSweepCache,
         links: The links that move (pairs of two other links are skipped).
         need: Also measure the discrete distances at pose 0 / pose 1 (for margins clipped
             at a fixed endpoint).
+        limit: Only the ``limit`` closest pairs (:func:`casplan.collision.swept.nearest`).
     """
     if cache.table is None:
         cache.table = _PairTable(world.entries)
     pairs = _candidates(world, cache.table, poses0, poses1, set(links), max_distance)
-    found = (_pair_contact(p, cache, max_distance, need) for p in pairs)
-    return [c for c in found if c is not None]
+    return nearest(pairs, lambda p: _pair_contact(p, cache, max_distance, need), limit)

@@ -442,13 +442,15 @@ class CollisionWorld:
         poses1: Poses,
         max_distance: float,
         links: Sequence[str] | None = None,
+        limit: int | None = None,
     ) -> list[SweptContact]:
-        """Swept-hull contacts of link shapes moving from ``poses0`` to ``poses1`` vs obstacles.
+        """Swept-hull contacts of link shapes moving from ``poses0`` to ``poses1`` vs obstacles
+        (the ``limit`` closest, when given).
 
         See :func:`casplan.collision.swept.swept_contacts` (the world's own link poses are not
         changed).
         """
-        return swept_contacts(self, poses0, poses1, max_distance, links)
+        return swept_contacts(self, poses0, poses1, max_distance, links, limit)
 
     def swept_self_contacts(
         self,
@@ -457,6 +459,7 @@ class CollisionWorld:
         max_distance: float,
         links: Sequence[str],
         need: tuple[bool, bool] = (False, False),
+        limit: int | None = None,
     ) -> list[SweptSelfContact]:
         """Self pairs whose relative swept hull between two poses is within ``max_distance``.
 
@@ -464,7 +467,7 @@ class CollisionWorld:
         links in ``poses0``/``poses1`` are not changed; other links keep theirs).
         """
         return swept_self_contacts(self, self.self_sweeps, poses0, poses1, max_distance,
-                                   list(links), need)
+                                   list(links), need, limit)
 
     def first_collision(
         self,
