@@ -317,9 +317,12 @@ def test_self_sweeps_default_on_when_the_start_is_near_itself(panda):
 
 
 def test_arc_pieces_split_a_turning_segment_and_stay_exact(panda):
-    """A 1.2 rad turn of joint 1 moves the hand along an arc far off its chord: the sagitta rule
-    splits the segment (counted on the reference) and the pieces' rows are exact."""
-    q1 = READY + np.array([1.2, 0, 0, 0, 0, 0, 0])
+    """A 1.2 rad turn of joint 1 (and smaller ones of three others) moves the hand along an arc
+    far off its chord: the sagitta rule splits the segment (counted on the reference) and the
+    pieces' rows — their margins widened by each piece's sagitta — are exact. (A turn of joint
+    1 alone would tie the box corners above and below each other, where the sagitta, a
+    maximum over corners, has no derivative.)"""
+    q1 = READY + np.array([1.2, 0.2, 0, 0.3, 0, 0.2, 0])
     X = np.array([READY, q1, q1])
     ball = _ball("ball", _near(panda, READY + (q1 - READY) * 0.5, "panda_hand", (0, 0, -0.12)))
     spec = _spec([ball], continuous=True, self_collision=False, spheres=True)
@@ -331,3 +334,20 @@ def test_arc_pieces_split_a_turning_segment_and_stay_exact(panda):
     block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))
     assert max(c.j for found in block.last_contacts for c in found) >= 1
     assert check_gradients(problem, X, 1e-6, 1e-6) > 20
+
+
+def test_the_sagitta_widens_the_margin_of_swept_rows(panda):
+    """The same turn with sagitta_margin off and on: every swept row's value grows by its
+    link's sagitta on its piece (millimetres here), never shrinks."""
+    q1 = READY + np.array([1.2, 0.2, 0, 0.3, 0, 0.2, 0])
+    X = np.array([READY, q1, q1])
+    ball = _ball("ball", _near(panda, READY + (q1 - READY) * 0.5, "panda_hand", (0, 0, -0.12)))
+    values = []
+    for on in (False, True):
+        spec = _spec([ball], continuous=True, self_collision=False, spheres=True)
+        spec["costs"][0]["params"]["sagitta_margin"] = on
+        block = _block(casplan.compile(spec, panda))
+        values.append(block.evaluate(X.reshape(-1), EvalOptions(sweep_reference=X))[0])
+    used = values[0] > UNUSED
+    extra = values[1][used] - values[0][used]
+    assert used.sum() >= 2 and extra.min() >= 0.0 and 0.001 < extra.max() < 0.1

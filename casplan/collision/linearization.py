@@ -16,6 +16,8 @@ never changes; an unused slot has r = −1 m and a zero gradient.
 Discrete rows at fixed waypoints are skipped, and a swept segment next to a fixed endpoint has
 its margin clipped to that endpoint's own clearance (it cannot do better there).
 
+A swept row's margin is widened by its link's sagitta on its piece at the point evaluated
+(``sagitta_margin``, :mod:`casplan.collision.sagitta`), with that term's exact gradient.
 A segment swept in pieces (``max_sweep_step``, see :mod:`casplan.collision.segments`) has its
 piece count taken from a per-solve reference trajectory (:class:`~casplan.blocks.EvalOptions`),
 not from the point evaluated: the rows are then one function of x for the whole solve, without
@@ -35,6 +37,7 @@ import numpy as np
 from casplan.blocks import DEFAULT_OPTIONS, BlockSource, EvalOptions
 from casplan.collision.kinematics import LinkJacobians, point_jacobian
 from casplan.collision.pairs import Contact, link_boxes
+from casplan.collision.sagitta import PieceSagittas
 from casplan.collision.segments import (
     SegmentPoses,
     arc_pieces,
@@ -102,9 +105,10 @@ Found = Piece | Contact
 """What fills a slot: a swept piece's contact or a discrete contact."""
 
 
-def _margin(s: Slots, found: Found) -> float:
-    """The slot's margin, clipped next to a fixed endpoint to that endpoint's clearance."""
-    margin = s.margin
+def _margin(s: Slots, found: Found, extra: float = 0.0) -> float:
+    """The slot's margin (+ ``extra``, the piece's sagitta), clipped next to a fixed endpoint
+    to that endpoint's clearance."""
+    margin = s.margin + extra
     if isinstance(found, Piece):
         d0, d1 = found.contact.distance0, found.contact.distance1
         if s.fixed0 and found.j == 0 and d0 is not None:
@@ -145,6 +149,9 @@ class CollisionBlock:
         max_sweep_step: The term's largest joint step per swept piece [rad or m].
         max_sweep_deviation: The term's largest sagitta per swept piece [m] (see
             :mod:`casplan.collision.segments`).
+        self_query: Self pairs farther than this are not reported [m] (default: the query).
+        sagitta: Widen every swept row's margin by its link's sagitta on its piece at the point
+            evaluated (:mod:`casplan.collision.sagitta`).
     """
 
     source = BlockSource.COLLISION
@@ -152,10 +159,13 @@ class CollisionBlock:
     def __init__(self, world: CollisionWorld, jacobians: LinkJacobians, p_value: np.ndarray,
                  slots: list[Slots], group: int, kind: int, weights: np.ndarray, n_dof: int,
                  query_distance: float, max_sweep_step: float = math.inf,
-                 max_sweep_deviation: float = math.inf, self_query: float | None = None) -> None:
+                 max_sweep_deviation: float = math.inf, self_query: float | None = None,
+                 sagitta: bool = False) -> None:
         self.world, self.jacobians, self.p_value = world, jacobians, np.asarray(p_value, float)
         self.slots, self.n_dof, self.query = tuple(slots), n_dof, query_distance
         self.self_query = query_distance if self_query is None else self_query
+        self.sagitta = sagitta
+        self._corner_cache: np.ndarray | None = None
         self.max_sweep_step, self.max_sweep_deviation = max_sweep_step, max_sweep_deviation
         self._arcs: tuple[bytes, list[int]] | None = None
         self.n_rows = sum(s.count for s in slots)
@@ -208,8 +218,10 @@ class CollisionBlock:
 
     def _corners(self) -> np.ndarray:
         """Corners of the moving links' shape boxes in their link frames (for the sagitta)."""
-        boxes = [link_boxes(self.world.shapes[link]) for link in self.jacobians.links]
-        return shape_corners(boxes)
+        if self._corner_cache is None:
+            boxes = [link_boxes(self.world.shapes[link]) for link in self.jacobians.links]
+            self._corner_cache = shape_corners(boxes)
+        return self._corner_cache
 
     def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -231,6 +243,8 @@ class CollisionBlock:
         segments = SegmentPoses(self.jacobians, X, T, dT, pairs, self.p_value,
                                 self.sweep_step(options), reference,
                                 self.arc_pieces(reference, pairs)) if pairs else None
+        bulge = PieceSagittas(self.jacobians, X, segments, pairs, self.p_value,
+                              self._corners()) if segments is not None and self.sagitta else None
         values = np.full(self.n_rows, UNUSED)
         jac = np.zeros(self.jac_rows.size)
         entry = 0
@@ -244,12 +258,29 @@ class CollisionBlock:
                 found = self._contacts(s, T)
             self.last_contacts[i] = found
             for k, contact in enumerate(found):
-                values[s.first_row + k] = _margin(s, contact) - contact.distance
+                extra, links = self._bulge(contact, bulge, run_of.get(i))
+                margin = _margin(s, contact, extra)
+                values[s.first_row + k] = margin - contact.distance
                 start = entry + k * width
-                jac[start : start + width] = self._gradient(s, contact, dT, segments,
-                                                            run_of.get(i))
+                grad = self._gradient(s, contact, dT, segments, run_of.get(i))
+                if links and margin == s.margin + extra:  # not clipped to a fixed endpoint
+                    assert bulge is not None and isinstance(contact, Piece)
+                    run = run_of[i]
+                    for link in links:
+                        grad = grad + bulge.gradient(run, contact.j, link, self.n_dof)
+                jac[start : start + width] = grad
             entry += s.count * width
         return values, jac
+
+    def _bulge(self, contact: Found, bulge: PieceSagittas | None, run: int | None
+               ) -> tuple[float, list[int | None]]:
+        """(sagitta added to a swept row's margin [m], the link indices it comes from)."""
+        if bulge is None or run is None or not isinstance(contact, Piece):
+            return 0.0, []
+        x = contact.contact
+        names = [x.link, x.other] if isinstance(x, SweptSelfContact) else [x.link]
+        links = [self.jacobians.index.get(name) for name in names]
+        return sum(bulge.value(run, contact.j, k) for k in links), links
 
     def _swept_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
         """Swept contacts of every sub-segment of a segment: the closest, ordered by pair."""
@@ -381,4 +412,5 @@ def build_collision_block(params: SimpleNamespace, context: CollisionContext, gr
     self_query = params.query_distance or (max(selfs) + SELF_QUERY_EXTRA if selfs else query)
     return CollisionBlock(context.world, context.jacobians, context.params, slots, group,
                           int(kind), weights, context.kinematics.n_dof, query,
-                          params.max_sweep_step, params.max_sweep_deviation, self_query)
+                          params.max_sweep_step, params.max_sweep_deviation, self_query,
+                          params.sagitta_margin)
