@@ -95,5 +95,4 @@ class LinkJacobians:
 
 def point_jacobian(dT_link: np.ndarray, point_local: np.ndarray) -> np.ndarray:
     """(3, n_dof) Jacobian of a point fixed in a link's frame, from the link's ∂T[:3, :]/∂q."""
-    homogeneous = np.append(np.asarray(point_local, float), 1.0)
-    return np.einsum("rcn,c->rn", dT_link, homogeneous)
+    return dT_link[:, :3].transpose(0, 2, 1) @ np.asarray(point_local, float) + dT_link[:, 3]

@@ -217,9 +217,14 @@ class CollisionBlock:
         return pieces
 
     def _corners(self) -> np.ndarray:
-        """Corners of the moving links' shape boxes in their link frames (for the sagitta)."""
+        """The 8 corners of a box around each moving link's shapes, in its link frame (its
+        points' deviation from their chords is largest at one of them)."""
         if self._corner_cache is None:
-            boxes = [link_boxes(self.world.shapes[link]) for link in self.jacobians.links]
+            boxes = []
+            for link in self.jacobians.links:
+                c, h = link_boxes(self.world.shapes[link])
+                lo, hi = (c - h).min(axis=0), (c + h).max(axis=0)
+                boxes.append((((lo + hi) / 2)[None], ((hi - lo) / 2)[None]))
             self._corner_cache = shape_corners(boxes)
         return self._corner_cache
 

@@ -61,6 +61,7 @@ class PieceSagittas:
         self.arg = norms.argmax(axis=2)
         self.values = np.take_along_axis(norms, self.arg[..., None], axis=2)[..., 0]
         self.corners = corners
+        self._gradients: dict[tuple[int, int, int], np.ndarray] = {}
 
     def value(self, run: int, j: int, link: int | None) -> float:
         """Sagitta [m] of link index ``link`` on piece j of segment run ``run`` (0: no link)."""
@@ -70,9 +71,16 @@ class PieceSagittas:
 
     def gradient(self, run: int, j: int, link: int | None, n_dof: int) -> np.ndarray:
         """(2 n_dof,) gradient of :meth:`value` on (q_t, q_{t+1})."""
-        out = np.zeros(2 * n_dof)
         if link is None:
-            return out
+            return np.zeros(2 * n_dof)
+        key = (run, j, link)
+        found = self._gradients.get(key)
+        if found is None:
+            found = self._gradients[key] = self._gradient(run, j, link, n_dof)
+        return found
+
+    def _gradient(self, run: int, j: int, link: int, n_dof: int) -> np.ndarray:
+        out = np.zeros(2 * n_dof)
         k = self.index[(run, j)]
         c = int(self.arg[k, link])
         e = self.E[k, link, c]

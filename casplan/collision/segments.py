@@ -22,8 +22,8 @@ share its slots, so the pattern does not change with the number of pieces.
 
   ``ceil(sqrt(s / max_sweep_deviation))`` pieces: a piece of a fraction h of the segment has a
   sagitta of about s·h² (exact for a rotation about one axis, where s = r(1 − cos θ/2)). The
-  deviation is affine in the point, so its maximum over a shape is at a corner of a box around
-  it (8 corners per shape). This is the midpoint's deviation, not a worst-case bound over the
+  deviation is affine in the point, so its maximum over a link is at a corner of a box around
+  its shapes (8 corners per link). This is the midpoint's deviation, not a worst-case bound over the
   whole segment: it refines the optimizer's model; the dense check decides safety.
 
 The number of pieces of a segment is counted on a *reference* trajectory fixed for a solve (its
