@@ -9,18 +9,23 @@ the check proved it collision-free; otherwise the check's finding is a warning i
 - **Starts.** With waypoint postures (``init_info.waypoints`` or ``waypoints=``), a failed first
   attempt is followed by start → waypoint → goal starts, as the original benchmark does, until
   one succeeds; the result records every attempt and which one won.
-- **Escalation.** A start whose result fails the dense check is re-solved from that result with
-  the collision terms' weights ×10 (a per-group weight factor of the view, as tesseract's
+- **Escalation.** A start whose result fails the dense check but lacks little clearance in the
+  model (:data:`ESCALATION_MAX_DEFICIT`) is re-solved from that result with the collision
+  terms' weights ×10 (a per-group weight factor of the view, as tesseract's
   ``setConstraintMeritCoeff``) and swept segments in pieces of at most 0.25 rad — arguments of
-  the attempt, never changes to the problem.
+  the attempt, never changes to the problem. A result deep in collision (a local minimum) goes
+  to the next start instead.
 - **Budget.** ``time_limit`` covers all attempts: each gets what is left, and none starts once
   it is spent.
+- **Time split.** Each SQP attempt's record (``result.attempts[i]["split"]``) holds its seconds
+  in the collision rows (``collision``), the model QPs (``qp``), the rest of each evaluation —
+  the compiled CasADi rows and their assembly (``casadi``) — and the dense check (``check``).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +34,7 @@ import numpy as np
 from casplan.errors import SolverNotFound, SpecError, did_you_mean
 from casplan.initial import waypoint_path
 from casplan.problem import Problem, ProblemView
+from casplan.qp import QP, QPBackend, QPSolution
 from casplan.result import Result, SolveOutcome, build_result
 from casplan.sqp import SQP, IterationRecord, SQPParams
 from casplan.sqp.result import SQPResult
@@ -39,6 +45,12 @@ ESCALATION_FACTOR = 10.0
 """Factor on the collision weights per escalation."""
 ESCALATION_SWEEP_STEP = 0.25
 """Largest joint step [rad] of a swept piece once escalated (see casplan.collision.segments)."""
+ESCALATION_MAX_DEFICIT = 0.15
+"""An unsafe result is escalated only when its collision rows lack at most this much clearance
+in all [m] (Σ max(0, margin − d) over the rows of cost terms; the largest violation of
+constraint terms). Measured on the MotionBenchMaker Panda, UR5 and Fetch dev sets (3 problems
+per scene): escalations succeeded from deficits of 0.04 and 0.10 m, never from 0.19 m or more
+(34 tries), and an escalation costs as much as a new start."""
 
 Callback = Callable[[IterationRecord, np.ndarray], "bool | None"]
 """Called after each accepted step with (record, x); returning False stops the solve."""
@@ -69,18 +81,68 @@ def sqp_outcome(res: SQPResult) -> SolveOutcome:
                         tuple(res.log), res.solve_time, res.cnt_tolerance, res.values)
 
 
+class _TimedBackend:
+    """A QP backend whose solves are timed (``seconds``); implements ``casplan.qp.QPBackend``."""
+
+    def __init__(self, backend: QPBackend) -> None:
+        self.backend, self.name, self.seconds = backend, backend.name, 0.0
+
+    def solve(self, qp: QP) -> QPSolution:
+        t0 = time.perf_counter()
+        try:
+            return self.backend.solve(qp)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def reset(self) -> None:
+        self.backend.reset()
+
+
+class _TimedView:
+    """A problem view whose evaluations are timed (``seconds``); implements NLProblem."""
+
+    def __init__(self, view: ProblemView) -> None:
+        self.view, self.seconds = view, 0.0
+        self.n_vars, self.rows = view.n_vars, view.rows
+        self.lower, self.upper = view.lower, view.upper
+        self.linear_A, self.linear_l, self.linear_u = view.linear_A, view.linear_l, view.linear_u
+        self.jac_rows, self.jac_cols = view.jac_rows, view.jac_cols
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t0 = time.perf_counter()
+        try:
+            return self.view.evaluate(x)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+def collision_seconds(problem: Problem) -> float:
+    """Seconds the problem's collision blocks have spent evaluating so far."""
+    from casplan.collision.linearization import CollisionBlock
+
+    return sum(b.seconds for b in problem.blocks if isinstance(b, CollisionBlock))
+
+
 def sqp_runner(problem: Problem, qp: str, params: SQPParams, callback: Callback | None
                ) -> Runner:
-    """Attempts through the SQP (a new SQP per attempt: its view differs)."""
+    """Attempts through the SQP (a new SQP per attempt: its view differs); each result's
+    timings get its ``collision``, ``qp`` and ``casadi`` seconds."""
     options = problem.spec.raw.solver.qp_options.get(qp, {})
 
     def run(view: ProblemView, x0: np.ndarray, left: float | None) -> Result:
+        timed = _TimedView(view)
         try:
-            sqp = SQP(view, params, qp=qp, qp_options=options)
+            sqp = SQP(timed, params, qp=qp, qp_options=options)
         except ValueError as err:
             raise SpecError(f"solver.qp_options.{qp}", str(err)) from err
+        sqp.backend = backend = _TimedBackend(sqp.backend)
+        before = collision_seconds(problem)
         res = sqp.solve(x0, callback=callback, time_limit=left)
-        return build_result(problem, sqp_outcome(res), f"sqp/{qp}")
+        result = build_result(problem, sqp_outcome(res), f"sqp/{qp}")
+        collision = collision_seconds(problem) - before
+        result.timings.update(collision=collision, qp=backend.seconds,
+                              casadi=max(timed.seconds - collision, 0.0))
+        return result
 
     return run
 
@@ -108,22 +170,41 @@ def ipopt_runner(problem: Problem, callback: Callback | None) -> Runner:
     return run
 
 
-def starts(problem: Problem, x_init: np.ndarray | None, waypoints: list
-           ) -> list[tuple[str, np.ndarray]]:
-    """(label, initial trajectory) of every attempt, in order."""
+Waypoints = Sequence[Any] | Callable[[], Sequence[Any]]
+"""Waypoint postures, or a function that finds them (called only when the first start fails)."""
+
+
+def starts(problem: Problem, x_init: np.ndarray | None, waypoints: Waypoints
+           ) -> Iterator[tuple[str, np.ndarray]]:
+    """(label, initial trajectory) of every attempt, in order; the waypoints (a callable is
+    called then) only after the first attempt."""
     first = problem.x_init if x_init is None else np.asarray(x_init, float)
     if first.size != problem.n_vars:
         raise SpecError("x_init", f"expected {problem.n_steps} × {problem.n_dof} values, got "
                         f"shape {first.shape}")
     first = first.reshape(problem.n_steps, problem.n_dof)
-    out = [(problem.spec.raw.init_info.type if x_init is None else "given", first)]
-    for i, wp in enumerate(waypoints):
+    yield (problem.spec.raw.init_info.type if x_init is None else "given", first)
+    for i, wp in enumerate(waypoints() if callable(waypoints) else waypoints):
         wp = np.asarray(wp, float)
         if wp.shape != (problem.n_dof,):
             raise SpecError(f"init_info.waypoints[{i}]",
                             f"expected {problem.n_dof} values (one per DOF), got {wp.size}")
-        out.append((f"waypoint {i}", waypoint_path(first[0], wp, first[-1], problem.n_steps)))
-    return out
+        yield (f"waypoint {i}", waypoint_path(first[0], wp, first[-1], problem.n_steps))
+
+
+def collision_deficit(problem: Problem, result: Result) -> float:
+    """The clearance a result's collision rows lack [m]: per collision cost term its cost over
+    its largest row weight (Σ max(0, margin − d)), per constraint term its largest violation."""
+    rows, total = problem.rows, 0.0
+    for g, term in enumerate(problem.terms):
+        if term.type != "collision":
+            continue
+        if term.role == "cost":
+            weight = float(rows.weights[rows.groups == g].max(initial=0.0))
+            total += result.costs.get(term.name, 0.0) / weight if weight > 0 else 0.0
+        else:
+            total += result.violations.get(term.name, 0.0)
+    return total
 
 
 def check_result(problem: Problem, result: Result) -> Result:
@@ -157,7 +238,11 @@ class _Attempts:
         view = self.problem.view(self.parameters, factors, sweep_step, reference)
         result = check_result(self.problem, self.run(view, start.reshape(-1), self.budget.left()))
         result.init = label
-        self.record.append(result.attempt_summary())
+        summary = result.attempt_summary()
+        summary["split"] = {k: result.timings.get(k, 0.0)
+                            for k in ("collision", "qp", "casadi", "check")}
+        summary["costs"] = dict(result.costs)
+        self.record.append(summary)
         return result
 
     def escalate(self, label: str, result: Result, start: np.ndarray) -> Result:
@@ -172,6 +257,8 @@ class _Attempts:
         for _ in range(self.escalations):
             if result.success or result.safe is not False or self.budget.spent():
                 break
+            if collision_deficit(self.problem, result) > ESCALATION_MAX_DEFICIT:
+                break
             factor *= ESCALATION_FACTOR
             result = self.attempt(f"{label} (collision ×{factor:g})", result.trajectory,
                                   result.trajectory, factor, ESCALATION_SWEEP_STEP)
@@ -180,7 +267,7 @@ class _Attempts:
 
 def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
           params: SQPParams | None = None, x_init: np.ndarray | None = None,
-          callback: Callback | None = None, waypoints: list | None = None,
+          callback: Callback | None = None, waypoints: Waypoints | None = None,
           time_limit: float | None = None, escalate: int | None = None,
           parameters: Mapping[str, Any] | None = None) -> Result:
     """Solve a built problem (see the module docstring).
@@ -196,7 +283,8 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
         callback: Called after each accepted step with (record, x); returning False stops.
             The viewer's interactive mode is such a callback
             (:func:`casplan.viewer.interactive_callback`).
-        waypoints: Postures (n_dof each) for further starts (default: ``init_info.waypoints``).
+        waypoints: Postures (n_dof each) for further starts (default: ``init_info.waypoints``),
+            or a function returning them, called only if the first start fails.
         time_limit: Seconds for all attempts together; each attempt gets what is left, and no
             attempt starts once it is spent.
         escalate: Collision escalations per start (default: ``solver.collision_escalation``).
@@ -240,7 +328,7 @@ def validate(problem: Problem) -> None:
     """
     from casplan.qp import make_backend
 
-    starts(problem, None, problem.spec.raw.init_info.waypoints)
+    list(starts(problem, None, problem.spec.raw.init_info.waypoints))  # checks each posture
     for name, options in problem.spec.raw.solver.qp_options.items():
         try:
             make_backend(name, **options)

@@ -7,6 +7,8 @@ with d linearized at the current trajectory:
 - discrete, link a vs link b:     ∂r/∂q_t = nᵀ (J_a(p_a) − J_b(p_b))
 - swept over (t, t+gap):          ∂r/∂q_t = (1 − α) nᵀ J_a,t(p₀)
                                   ∂r/∂q_{t+gap} = α nᵀ J_a,t+gap(p₁)
+- swept self pair (a in b's frame, :mod:`casplan.collision.swept_self`):
+                                  ∂r/∂q_t = (1 − α) nᵀ (J_a,t(p₀) − J_b,t(p₀)), likewise at t+gap
 
 Rows live in slots of fixed size (``max_contacts`` per step or segment: the closest contacts,
 ordered by pair so a row keeps its pair while the set is unchanged), so the Jacobian pattern
@@ -14,6 +16,8 @@ never changes; an unused slot has r = −1 m and a zero gradient.
 Discrete rows at fixed waypoints are skipped, and a swept segment next to a fixed endpoint has
 its margin clipped to that endpoint's own clearance (it cannot do better there).
 
+A swept row's margin is widened by its link's sagitta on its piece at the point evaluated
+(``sagitta_margin``, :mod:`casplan.collision.sagitta`), with that term's exact gradient.
 A segment swept in pieces (``max_sweep_step``, see :mod:`casplan.collision.segments`) has its
 piece count taken from a per-solve reference trajectory (:class:`~casplan.blocks.EvalOptions`),
 not from the point evaluated: the rows are then one function of x for the whole solve, without
@@ -23,6 +27,7 @@ jumps where the count would change.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import TYPE_CHECKING
@@ -31,9 +36,17 @@ import numpy as np
 
 from casplan.blocks import DEFAULT_OPTIONS, BlockSource, EvalOptions
 from casplan.collision.kinematics import LinkJacobians, point_jacobian
-from casplan.collision.pairs import Contact
-from casplan.collision.segments import SegmentPoses, combine_gradient
+from casplan.collision.pairs import Contact, link_boxes
+from casplan.collision.sagitta import PieceSagittas
+from casplan.collision.segments import (
+    SegmentPoses,
+    arc_pieces,
+    combine_gradient,
+    sagittas,
+    shape_corners,
+)
 from casplan.collision.swept import SweptContact
+from casplan.collision.swept_self import SweptSelfContact
 
 if TYPE_CHECKING:
     from casplan.collision.context import CollisionContext
@@ -43,6 +56,10 @@ if TYPE_CHECKING:
 DEFAULT_SELF_MARGIN = 0.01
 """Self-collision margin cap [m]: fixed start/goal postures often have links ~2 cm apart."""
 
+SELF_QUERY_EXTRA = 0.03
+"""Self pairs farther than their margin plus this [m] are not reported (the obstacles' query
+reaches 4 cm past their margin): self pairs sit close, and most are far from mattering.
+Measured: see :mod:`casplan.bench.settings`."""
 UNUSED = -1.0
 """Residual of an unused slot [m]: far from active, so its hinge stays at zero."""
 
@@ -51,7 +68,7 @@ UNUSED = -1.0
 class Slots:
     """A run of slots: ``count`` rows for one waypoint (discrete) or one segment (swept)."""
 
-    kind: str  # "obstacle", "self" or "swept"
+    kind: str  # "obstacle", "self" (discrete), "swept" or "self_swept" (segments)
     step: int
     step1: int  # the segment's second waypoint (== step for discrete)
     margin: float
@@ -60,12 +77,20 @@ class Slots:
     fixed0: bool = False
     fixed1: bool = False
 
+    @property
+    def swept(self) -> bool:
+        """Whether the run's rows belong to a segment (two waypoints) rather than a waypoint."""
+        return self.kind in SWEPT_KINDS
+
+
+SWEPT_KINDS = ("swept", "self_swept")
+
 
 @dataclass(frozen=True)
 class Piece:
-    """A swept contact of sub-segment j (fractions f0 → f1) of a segment."""
+    """A swept contact (obstacle or self pair) of sub-segment j (fractions f0 → f1)."""
 
-    contact: SweptContact
+    contact: SweptContact | SweptSelfContact
     j: int
     f0: float
     f1: float
@@ -80,14 +105,16 @@ Found = Piece | Contact
 """What fills a slot: a swept piece's contact or a discrete contact."""
 
 
-def _margin(s: Slots, found: Found) -> float:
-    """The slot's margin, clipped next to a fixed endpoint to that endpoint's clearance."""
-    margin = s.margin
+def _margin(s: Slots, found: Found, extra: float = 0.0) -> float:
+    """The slot's margin (+ ``extra``, the piece's sagitta), clipped next to a fixed endpoint
+    to that endpoint's clearance."""
+    margin = s.margin + extra
     if isinstance(found, Piece):
-        if s.fixed0 and found.j == 0:
-            margin = min(margin, found.contact.distance0)
-        if s.fixed1 and found.last:
-            margin = min(margin, found.contact.distance1)
+        d0, d1 = found.contact.distance0, found.contact.distance1
+        if s.fixed0 and found.j == 0 and d0 is not None:
+            margin = min(margin, d0)
+        if s.fixed1 and found.last and d1 is not None:
+            margin = min(margin, d1)
     return margin
 
 
@@ -95,6 +122,8 @@ def _pair_key(c: Found) -> tuple:
     """A stable order of contacts by pair, so a row keeps its pair while the set is unchanged."""
     if isinstance(c, Piece):
         x = c.contact
+        if isinstance(x, SweptSelfContact):
+            return (x.link, x.shape, x.other, x.other_shape, c.j)
         return (x.link, x.shape, x.obstacle, x.obstacle_shape, c.j)
     return (c.link_a, c.shape_a, c.name_b, c.shape_b)
 
@@ -120,6 +149,11 @@ class CollisionBlock:
         max_sweep_step: The term's largest joint step per swept piece [rad or m].
         pair_links: Only pairs of these links (self pairs: both of them); None: every pair of
             a moving link.
+        max_sweep_deviation: The term's largest sagitta per swept piece [m] (see
+            :mod:`casplan.collision.segments`).
+        self_query: Self pairs farther than this are not reported [m] (default: the query).
+        sagitta: Widen every swept row's margin by its link's sagitta on its piece at the point
+            evaluated (:mod:`casplan.collision.sagitta`).
     """
 
     source = BlockSource.COLLISION
@@ -127,26 +161,34 @@ class CollisionBlock:
     def __init__(self, world: CollisionWorld, jacobians: LinkJacobians, p_value: np.ndarray,
                  slots: list[Slots], group: int, kind: int, weights: np.ndarray, n_dof: int,
                  query_distance: float, max_sweep_step: float = math.inf,
-                 pair_links: tuple[str, ...] | None = None) -> None:
+                 pair_links: tuple[str, ...] | None = None,
+                 max_sweep_deviation: float = math.inf, self_query: float | None = None,
+                 sagitta: bool = False) -> None:
         self.world, self.jacobians, self.p_value = world, jacobians, np.asarray(p_value, float)
         self.pair_links = pair_links
         self.slots, self.n_dof, self.query = tuple(slots), n_dof, query_distance
-        self.max_sweep_step = max_sweep_step
+        self.self_query = query_distance if self_query is None else self_query
+        self.sagitta = sagitta
+        self._corner_cache: np.ndarray | None = None
+        self.max_sweep_step, self.max_sweep_deviation = max_sweep_step, max_sweep_deviation
+        self._arcs: tuple[bytes, list[int]] | None = None
         self.n_rows = sum(s.count for s in slots)
         self.kinds = np.full(self.n_rows, kind, dtype=np.int64)
         self.groups = np.full(self.n_rows, group, dtype=np.int64)
         self.weights = np.asarray(weights, float)
         self.labels = tuple(
-            f"t={s.step}{'' if s.kind != 'swept' else f'-{s.step1}'} {s.kind} {k}"
+            f"t={s.step}{f'-{s.step1}' if s.swept else ''} {s.kind} {k}"
             for s in slots for k in range(s.count))
         self.jac_rows, self.jac_cols = self._pattern()
         self.last_contacts: list[list] = [[] for _ in slots]
         """The contacts of every slot run at the last evaluation (for reports and the viewer)."""
+        self.seconds = 0.0
+        """Seconds spent in :meth:`evaluate` so far (the solve's time split reads it)."""
 
     def _pattern(self) -> tuple[np.ndarray, np.ndarray]:
         n, rows, cols = self.n_dof, [], []
         for s in self.slots:
-            steps = [s.step] if s.kind != "swept" else [s.step, s.step1]
+            steps = [s.step, s.step1] if s.swept else [s.step]
             block_cols = np.concatenate([np.arange(t * n, (t + 1) * n) for t in steps])
             for k in range(s.count):
                 rows.append(np.full(block_cols.size, s.first_row + k))
@@ -161,36 +203,94 @@ class CollisionBlock:
             return self.max_sweep_step
         return min(self.max_sweep_step, options.max_sweep_step)
 
+    def arc_pieces(self, reference: np.ndarray, segments: list[tuple[int, int]]
+                   ) -> list[int] | None:
+        """The least pieces per segment by the sagitta rule on the reference (cached for it)."""
+        if not math.isfinite(self.max_sweep_deviation) or not self.jacobians.links:
+            return None
+        key = reference.tobytes() + np.array(segments, dtype=np.int64).tobytes()
+        if self._arcs is not None and self._arcs[0] == key:
+            return self._arcs[1]
+        corners = self._corners()
+        middle = np.array([(reference[t] + reference[t1]) / 2.0 for t, t1 in segments])
+        poses = self.jacobians.poses_many(reference, self.p_value)
+        mid_poses = self.jacobians.poses_many(middle, self.p_value)
+        pieces = arc_pieces(sagittas(poses, mid_poses, segments, corners),
+                            self.max_sweep_deviation)
+        self._arcs = (key, pieces)
+        return pieces
+
+    def _corners(self) -> np.ndarray:
+        """The 8 corners of a box around each moving link's shapes, in its link frame (its
+        points' deviation from their chords is largest at one of them)."""
+        if self._corner_cache is None:
+            boxes = []
+            for link in self.jacobians.links:
+                c, h = link_boxes(self.world.shapes[link])
+                lo, hi = (c - h).min(axis=0), (c + h).max(axis=0)
+                boxes.append((((lo + hi) / 2)[None], ((hi - lo) / 2)[None]))
+            self._corner_cache = shape_corners(boxes)
+        return self._corner_cache
+
     def evaluate(self, x: np.ndarray, options: EvalOptions = DEFAULT_OPTIONS
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Hinge residuals and their Jacobian entries at the trajectory x."""
+        t0 = time.perf_counter()
+        try:
+            return self._evaluate(x, options)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def _evaluate(self, x: np.ndarray, options: EvalOptions) -> tuple[np.ndarray, np.ndarray]:
         X = np.asarray(x, float).reshape(-1, self.n_dof)
         T, dT = self.jacobians.evaluate(X, self.p_value)
-        runs = [i for i, s in enumerate(self.slots) if s.kind == "swept"]
+        pairs = list(dict.fromkeys((s.step, s.step1) for s in self.slots if s.swept))
+        run_of = {i: pairs.index((s.step, s.step1)) for i, s in enumerate(self.slots)
+                  if s.swept}
         reference = X if options.sweep_reference is None else np.asarray(
             options.sweep_reference, float).reshape(X.shape)
-        segments = SegmentPoses(self.jacobians, X, T, dT,
-                                [(self.slots[i].step, self.slots[i].step1) for i in runs],
-                                self.p_value, self.sweep_step(options), reference
-                                ) if runs else None
-        run_of = {i: k for k, i in enumerate(runs)}
+        segments = SegmentPoses(self.jacobians, X, T, dT, pairs, self.p_value,
+                                self.sweep_step(options), reference,
+                                self.arc_pieces(reference, pairs)) if pairs else None
+        bulge = PieceSagittas(self.jacobians, X, segments, pairs, self.p_value,
+                              self._corners()) if segments is not None and self.sagitta else None
         values = np.full(self.n_rows, UNUSED)
         jac = np.zeros(self.jac_rows.size)
         entry = 0
         for i, s in enumerate(self.slots):
-            width = self.n_dof * (2 if s.kind == "swept" else 1)
-            if s.kind == "swept":
-                found = self._swept_pieces(s, segments, run_of[i])
+            width = self.n_dof * (2 if s.swept else 1)
+            found: list[Found]
+            if s.kind in ("swept", "self_swept"):
+                assert segments is not None  # a swept slot makes a segment pair
+                pieces = self._swept_pieces if s.kind == "swept" else self._self_pieces
+                found = list(pieces(s, segments, run_of[i]))
             else:
-                found = self._contacts(s, T)
+                found = list(self._contacts(s, T))
             self.last_contacts[i] = found
             for k, contact in enumerate(found):
-                values[s.first_row + k] = _margin(s, contact) - contact.distance
+                extra, links = self._bulge(contact, bulge, run_of.get(i))
+                margin = _margin(s, contact, extra)
+                values[s.first_row + k] = margin - contact.distance
                 start = entry + k * width
-                jac[start : start + width] = self._gradient(s, contact, dT, segments,
-                                                            run_of.get(i))
+                grad = self._gradient(s, contact, dT, segments, run_of.get(i))
+                if links and margin == s.margin + extra:  # not clipped to a fixed endpoint
+                    assert bulge is not None and isinstance(contact, Piece)
+                    run = run_of[i]
+                    for link in links:
+                        grad = grad + bulge.gradient(run, contact.j, link, self.n_dof)
+                jac[start : start + width] = grad
             entry += s.count * width
         return values, jac
+
+    def _bulge(self, contact: Found, bulge: PieceSagittas | None, run: int | None
+               ) -> tuple[float, list[int | None]]:
+        """(sagitta added to a swept row's margin [m], the link indices it comes from)."""
+        if bulge is None or run is None or not isinstance(contact, Piece):
+            return 0.0, []
+        x = contact.contact
+        names = [x.link, x.other] if isinstance(x, SweptSelfContact) else [x.link]
+        links = [self.jacobians.index.get(name) for name in names]
+        return sum(bulge.value(run, contact.j, k) for k in links), links
 
     def _swept_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
         """Swept contacts of every sub-segment of a segment: the closest, ordered by pair."""
@@ -199,8 +299,20 @@ class CollisionBlock:
             T0, T1 = segments.at(run, j)[0], segments.at(run, j + 1)[0]
             pieces = self.world.swept_contacts(
                 {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
-                self.query, links)
+                self.query, links, s.count)
             last = j == len(fs) - 2
+            found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
+        return _keep(found, s.count)
+
+    def _self_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
+        """Swept self contacts of every sub-segment of a segment: the closest, ordered by pair."""
+        fs, links, found = segments.fractions[run], self.jacobians.links, []
+        for j in range(len(fs) - 1):
+            T0, T1 = segments.at(run, j)[0], segments.at(run, j + 1)[0]
+            last = j == len(fs) - 2
+            pieces = self.world.swept_self_contacts(
+                {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
+                self.self_query, links, (s.fixed0 and j == 0, s.fixed1 and last), s.count)
             found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
         return _keep(found, s.count)
 
@@ -211,7 +323,8 @@ class CollisionBlock:
         """Discrete contacts of a waypoint: obstacle pairs or self pairs, as the slot says."""
         self.world.set_link_poses(self._poses(T, s.step))
         within = self.pair_links is not None
-        found = self.world.contacts(self.query, self_collision=s.kind == "self",
+        query = self.self_query if s.kind == "self" else self.query
+        found = self.world.contacts(query, self_collision=s.kind == "self",
                                     obstacles=s.kind == "obstacle", within=within,
                                     links=self.pair_links if within else self.jacobians.links)
         return _keep(found, s.count)
@@ -227,15 +340,30 @@ class CollisionBlock:
         if isinstance(c, Piece):
             assert segments is not None and run is not None
             x = c.contact
-            dT0 = segments.at(run, c.j)[1]
-            dT1 = segments.at(run, c.j + 1)[1]
-            g0 = x.normal @ self._link_jacobian(dT0[None], 0, x.link, x.p0_local)
-            g1 = x.normal @ self._link_jacobian(dT1[None], 0, x.link, x.p1_local)
+            T0, dT0 = segments.at(run, c.j)
+            T1, dT1 = segments.at(run, c.j + 1)
+            if isinstance(x, SweptSelfContact):
+                g0 = self._relative_row(x, T0, dT0, x.p0_a, x.p0_b)
+                g1 = self._relative_row(x, T1, dT1, x.p1_a, x.p1_b)
+            else:
+                g0 = x.normal @ self._link_jacobian(dT0[None], 0, x.link, x.p0_local)
+                g1 = x.normal @ self._link_jacobian(dT1[None], 0, x.link, x.p1_local)
             return combine_gradient(x.alpha, c.f0, c.f1, g0, g1)
         grad = c.normal @ self._link_jacobian(dT, s.step, c.link_a, c.point_a_local)
         if c.is_self:
             grad = grad - c.normal @ self._link_jacobian(dT, s.step, c.name_b, c.point_b_local)
         return grad
+
+
+    def _relative_row(self, x: SweptSelfContact, T: np.ndarray, dT: np.ndarray,
+                      p_a: np.ndarray, p_b: np.ndarray) -> np.ndarray:
+        """``(B n)ᵀ (J_a(p) − J_b(p))`` of a swept self contact at one pose (T, dT of the moving
+        links; a link that does not move keeps the world's pose)."""
+        index = self.jacobians.index.get(x.other)
+        R_b = (T[index] if index is not None else self.world.link_poses[x.other])[:3, :3]
+        n = R_b @ x.normal
+        J = self._link_jacobian(dT[None], 0, x.link, p_a)
+        return n @ (J - self._link_jacobian(dT[None], 0, x.other, p_b))
 
 
 def _slots(params: SimpleNamespace, fixed: frozenset[int]) -> list[Slots]:
@@ -262,14 +390,22 @@ def _slots(params: SimpleNamespace, fixed: frozenset[int]) -> list[Slots]:
     else:
         for t in steps:
             add("obstacle", t, t, margins[t - first])
-    if params.self_collision:
+    if params.self_collision and params.continuous and params.self_continuous:
+        for t in range(first, last - params.gap + 1):
+            t1 = t + params.gap
+            if t in fixed and t1 in fixed:
+                continue
+            add("self_swept", t, t1, self_margin, fixed0=t in fixed, fixed1=t1 in fixed)
+    elif params.self_collision:
         for t in steps:
             add("self", t, t, self_margin)
     return slots
 
 
 def _weights(slots: list[Slots], coeffs: np.ndarray, first: int) -> np.ndarray:
-    return np.concatenate([np.full(s.count, coeffs[s.step - first]) for s in slots] or [[]])
+    if not slots:
+        return np.zeros(0)
+    return np.concatenate([np.full(s.count, coeffs[s.step - first]) for s in slots])
 
 
 def build_collision_block(params: SimpleNamespace, context: CollisionContext, group: int,
@@ -288,6 +424,9 @@ def build_collision_block(params: SimpleNamespace, context: CollisionContext, gr
     query = params.query_distance or max(float(np.max(params.dist_pen)) + 0.04, max(margins))
     links = None if params.links is None else tuple(params.links)
     jacobians = context.jacobians if links is None else context.jacobians_of(links)
+    selfs = [s.margin for s in slots if s.kind in ("self", "self_swept")]
+    self_query = params.query_distance or (max(selfs) + SELF_QUERY_EXTRA if selfs else query)
     return CollisionBlock(context.world, jacobians, context.params, slots, group,
                           int(kind), weights, context.kinematics.n_dof, query,
-                          params.max_sweep_step, links)
+                          params.max_sweep_step, links, params.max_sweep_deviation, self_query,
+                          params.sagitta_margin)

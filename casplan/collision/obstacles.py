@@ -7,6 +7,9 @@ Nothing is rebuilt on a pose change, so a planner can move obstacles every contr
 
 from __future__ import annotations
 
+from collections.abc import MutableMapping
+from typing import Any
+
 import fcl
 import numpy as np
 
@@ -39,7 +42,7 @@ class ObstacleSet:
         SpecError: For an obstacle mesh that cannot be used (at the obstacle's spec path).
     """
 
-    def __init__(self, scene: Scene, owner: dict[int, object]) -> None:
+    def __init__(self, scene: Scene, owner: MutableMapping[int, Any]) -> None:
         self._owner = owner
         self.version = 0
         self.entries: list[ObstacleEntry] = []

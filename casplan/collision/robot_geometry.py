@@ -1,9 +1,13 @@
 """Collision shapes of a robot's links from the URDF ``<collision>`` elements.
 
-Boxes, spheres and cylinders stay FCL primitives; meshes become one convex hull (``hull``) or
-V-HACD convex pieces (``pieces``), per link if asked. A sphere model (e.g. a spherized Panda)
-therefore gives sphere shapes. Every shape keeps its core points in the **link** frame (for
-swept hulls and the swept prefilter) and a bounding sphere (for the self-collision prefilter).
+Boxes, spheres and cylinders stay FCL primitives; meshes become one convex hull (``hull``),
+convex pieces that cover the mesh (``pieces``), or — ``auto`` — where a hull over-fills a
+watertight mesh (:func:`casplan.collision.decompose.needs_pieces`) both: the hull against
+obstacles (one shape, as cheap as before) and the pieces against the robot's other links (where
+the over-fill makes fixed postures collide), else the hull; per link if asked. A sphere model
+(e.g. a spherized Panda) therefore gives sphere shapes. Every shape keeps its core points in the
+**link** frame (for swept hulls and the swept prefilter) and a bounding sphere (for the
+self-collision prefilter).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from casplan.collision.shapes import (
     Shape,
     box_shape,
     cylinder_shape,
+    mesh_needs_pieces,
     mesh_shapes,
     sphere_shape,
 )
@@ -32,7 +37,7 @@ from casplan.urdf_model import CollisionElement, read_urdf
 if TYPE_CHECKING:
     from casplan.robot import Robot
 
-MODES = ("hull", "pieces")
+MODES = ("hull", "pieces", "auto")
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,6 +56,9 @@ class LinkShape:
         center: Bounding-sphere centre in the link frame (3,) [m].
         element: Index of the URDF ``<collision>`` element it comes from.
         source: The mesh file, or "" for primitives.
+        role: ``both``; or, for a mesh the ``auto`` mode splits, ``obstacles`` (its hull,
+            checked against obstacles) and ``self`` (its covering pieces, checked against the
+            robot's other links, where a hull's over-fill makes fixed postures collide).
     """
 
     link: str
@@ -63,6 +71,7 @@ class LinkShape:
     center: np.ndarray
     element: int = 0
     source: str = ""
+    role: str = "both"
 
     @property
     def inflate(self) -> float:
@@ -75,13 +84,14 @@ class LinkShape:
 
 
 def _link_shape(
-    link: str, index: int, shape: Shape, T: np.ndarray, element: int, source: str = ""
+    link: str, index: int, shape: Shape, T: np.ndarray, element: int, source: str = "",
+    role: str = "both",
 ) -> LinkShape:
     """A LinkShape with link-frame core points and a bounding sphere about their box centre."""
     V = shape.vertices @ T[:3, :3].T + T[:3, 3]
     center = (V.min(axis=0) + V.max(axis=0)) / 2.0
     radius = float(np.linalg.norm(V - center, axis=1).max()) + shape.inflate + shape.excess
-    return LinkShape(link, index, shape.kind, shape, T, V, radius, center, element, source)
+    return LinkShape(link, index, shape.kind, shape, T, V, radius, center, element, source, role)
 
 
 Resolver = Callable[[str], "str | None"]
@@ -89,14 +99,14 @@ Resolver = Callable[[str], "str | None"]
 
 def _element_shapes(
     owner: str, link: str, element: CollisionElement, mode: str, resolve: Resolver
-) -> tuple[list[Shape], str]:
-    """Shapes of one ``<collision>`` element (and the mesh file, if any)."""
+) -> tuple[list[tuple[Shape, str]], str]:
+    """(shape, role) of one ``<collision>`` element (and the mesh file, if any)."""
     if element.kind == "box":
-        return [box_shape(element.dims)], ""
+        return [(box_shape(element.dims), "both")], ""
     if element.kind == "sphere":
-        return [sphere_shape(element.dims[0])], ""
+        return [(sphere_shape(element.dims[0]), "both")], ""
     if element.kind == "cylinder":
-        return [cylinder_shape(element.dims[0], element.dims[1])], ""
+        return [(cylinder_shape(element.dims[0], element.dims[1]), "both")], ""
     if element.kind != "mesh" or element.filename is None:
         raise RobotModelError(f"link '{link}' of {owner}: a <collision> has no geometry")
     uri = element.filename
@@ -105,8 +115,14 @@ def _element_shapes(
         raise RobotModelError(f"link '{link}' of {owner}: collision mesh '{uri}' not found")
     if mode == "pieces":
         _require_watertight(owner, link, path)
+    scale = element.scale
     try:
-        return mesh_shapes(path, element.scale, mode), str(path)
+        if mode == "auto":
+            if not mesh_needs_pieces(path, scale):
+                return [(s, "both") for s in mesh_shapes(path, scale, "hull")], str(path)
+            return ([(s, "obstacles") for s in mesh_shapes(path, scale, "hull")]
+                    + [(s, "self") for s in mesh_shapes(path, scale, "pieces")]), str(path)
+        return [(s, "both") for s in mesh_shapes(path, scale, mode)], str(path)
     except MeshError as err:
         raise RobotModelError(f"link '{link}' of {owner}: {err}") from err
 
@@ -116,7 +132,7 @@ def _require_watertight(owner: str, link: str, path: str) -> None:
     import trimesh
 
     try:
-        closed = trimesh.load(path, force="mesh").is_watertight
+        closed = trimesh.load_mesh(path).is_watertight
     except Exception as err:  # trimesh raises many types on unreadable files
         raise RobotModelError(f"link '{link}' of {owner}: cannot read {path}: {err}") from err
     if not closed:
@@ -171,7 +187,8 @@ def link_shapes(
 
     Args:
         robot: The robot (its ``filename_handler`` resolves ``package://`` URIs).
-        mode: ``hull`` (one convex hull per mesh) or ``pieces`` (V-HACD pieces per mesh).
+        mode: ``hull`` (one convex hull per mesh), ``pieces`` (covering V-HACD pieces per
+            mesh) or ``auto`` (pieces where the hull over-fills a watertight mesh).
         per_link: Link → mode overrides.
         urdf: Another URDF with the same link names whose collision elements are used instead
             (e.g. a spherized model); its meshes resolve relative to its own folder.
@@ -193,7 +210,8 @@ def link_shapes(
                 robot.name, link, collision, (per_link or {}).get(link, mode), resolve
             )
             shapes += [
-                _link_shape(link, len(shapes) + k, s, T, element, file) for k, s in enumerate(geoms)
+                _link_shape(link, len(shapes) + k, s, T, element, file, role)
+                for k, (s, role) in enumerate(geoms)
             ]
         if shapes:
             out[link] = shapes

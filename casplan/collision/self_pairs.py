@@ -118,12 +118,15 @@ class SelfPairs:
         self.subsets: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Entry index pairs (i < j) of different links not allowed by the ACM (cached)."""
+        """Entry index pairs (i < j) of different links not allowed by the ACM, among the shapes
+        checked against the robot's other links (cached)."""
         w = self.world
         if self.version != w.acm.version:
             links = [e.shape.link for e in w.entries]
+            mine = [e.shape.role != "obstacles" for e in w.entries]  # a split mesh's pieces
             pairs = [(i, j) for i in range(len(links)) for j in range(i + 1, len(links))
-                     if links[i] != links[j] and not w.acm.is_allowed(links[i], links[j])]
+                     if mine[i] and mine[j] and links[i] != links[j]
+                     and not w.acm.is_allowed(links[i], links[j])]
             arr = np.array(pairs, dtype=int).reshape(-1, 2)
             self.I, self.J = arr[:, 0], arr[:, 1]
             self.radius_sums = w.radii[self.I] + w.radii[self.J]

@@ -6,7 +6,9 @@ capsules (2 axis end points, r) and convex hulls (hull vertices, 0); for cylinde
 circumscribed 16-gon prism, which *contains* the cylinder (conservative for swept hulls and
 bounds). The core points are what swept hulls and the exact swept prefilter are built from.
 
-Mesh hulls and V-HACD pieces are cached on disk (``$CASPLAN_CACHE_DIR`` or ``~/.cache/casplan``)
+A hull of more than a few hundred vertices (a finely tessellated mesh) is replaced by a polytope
+containing it within 1 mm (:mod:`casplan.collision.simplify`). Mesh hulls and V-HACD pieces are
+cached on disk (``$CASPLAN_CACHE_DIR`` or ``~/.cache/casplan``)
 as ``.npz`` files keyed by the sha256 of the mesh file's bytes, the scale, the mode and the
 decomposition settings, and in memory for the process.
 """
@@ -28,6 +30,8 @@ import fcl
 import numpy as np
 
 from casplan.cache import cache_dir
+from casplan.collision.decompose import covering_pieces, needs_pieces
+from casplan.collision.simplify import SIMPLIFY_ABOVE, SIMPLIFY_TOLERANCE, simplify_hull
 from casplan.errors import CasplanError
 
 SHAPE_KINDS = ("box", "sphere", "cylinder", "capsule", "convex")
@@ -35,11 +39,11 @@ CYLINDER_SIDES = 16
 """Sides of the circumscribed polygon prism used as a cylinder's core points."""
 DEFAULT_VHACD: dict[str, Any] = {
     "maxConvexHulls": 16,
-    "resolution": 100_000,
+    "resolution": 400_000,
     "maxNumVerticesPerCH": 64,
 }
 """V-HACD settings for ``pieces`` (trimesh/vhacdx keyword names); part of the cache key."""
-CACHE_VERSION = 1
+CACHE_VERSION = 4
 CACHE_STATS = {"computed": 0, "disk_hits": 0, "memory_hits": 0}
 """Counters of hull computations and cache hits (for diagnostics and tests)."""
 _MEMORY: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
@@ -205,6 +209,7 @@ def cache_key(file_bytes: bytes, scale: Any, mode: str, vhacd: dict[str, Any] | 
     """sha256 of the mesh bytes, the scale, the mode and (for pieces) the V-HACD settings."""
     meta = {
         "v": CACHE_VERSION,
+        "simplify": [SIMPLIFY_ABOVE, SIMPLIFY_TOLERANCE],
         "scale": _scale_key(scale),
         "mode": mode,
         "vhacd": dict(sorted((vhacd or {}).items())) if mode == "pieces" else None,
@@ -225,25 +230,27 @@ def compute_convex_sets(
     import trimesh
 
     try:
-        mesh = trimesh.load(str(path), force="mesh")
+        mesh = trimesh.load_mesh(str(path))
     except Exception as err:  # trimesh raises many types on unreadable files
         raise MeshError(f"cannot read mesh file {path}: {err}") from err
     if len(getattr(mesh, "vertices", ())) < 4:
         raise MeshError(f"mesh file {path} has fewer than 4 vertices")
     mesh.apply_scale(np.asarray(_scale_key(scale)))
+    parts: list[np.ndarray]
     if mode == "hull":
-        parts = [mesh.vertices]
+        parts = [np.asarray(mesh.vertices, dtype=float)]
     else:
         try:
-            parts = [p.vertices for p in mesh.convex_decomposition(**(vhacd or {}))]
+            pieces = [np.asarray(p.vertices, dtype=float)
+                      for p in mesh.convex_decomposition(**(vhacd or {}))]
         except Exception as err:  # vhacdx errors are not typed
             raise MeshError(f"V-HACD failed on {path}: {err}") from err
+        parts = covering_pieces(mesh, pieces)
     hulls = [trimesh.convex.convex_hull(np.asarray(v, dtype=float)) for v in parts if len(v) >= 4]
     if not hulls:
         raise MeshError(f"mesh file {path} gave no convex piece")
-    return [
-        (np.asarray(h.vertices, dtype=float), np.asarray(h.faces, dtype=np.int64)) for h in hulls
-    ]
+    return [simplify_hull(np.asarray(h.vertices, dtype=float), np.asarray(h.faces, dtype=np.int64))
+            for h in hulls]
 
 
 def _read_cache(file: Path) -> list[tuple[np.ndarray, np.ndarray]] | None:
@@ -263,7 +270,7 @@ def _write_cache(file: Path, sets: list[tuple[np.ndarray, np.ndarray]]) -> None:
         file.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=file.parent, suffix=".npz.tmp")
         with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, **arrays)
+            np.savez(handle, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
         os.replace(tmp, file)
 
 
@@ -306,6 +313,29 @@ def convex_sets(
         _write_cache(stored, sets)
     _MEMORY[key] = sets
     return sets
+
+
+_NEEDS: dict[tuple[str, tuple[float, ...]], bool] = {}
+
+
+def mesh_needs_pieces(path: str | os.PathLike, scale: Any = None) -> bool:
+    """Whether a mesh file's hull over-fills it (:func:`casplan.collision.decompose.needs_pieces`;
+    cached per file and scale for the process).
+
+    Raises:
+        MeshError: An unreadable mesh.
+    """
+    import trimesh
+
+    key = (str(path), tuple(_scale_key(scale)))
+    if key not in _NEEDS:
+        try:
+            mesh = trimesh.load_mesh(str(path))
+        except Exception as err:  # trimesh raises many types on unreadable files
+            raise MeshError(f"cannot read mesh file {path}: {err}") from err
+        mesh.apply_scale(np.asarray(_scale_key(scale)))
+        _NEEDS[key] = needs_pieces(mesh)
+    return _NEEDS[key]
 
 
 def clear_memory_cache() -> None:

@@ -53,10 +53,11 @@ contact in the middle of a face into the face's centre. With ``s_k = n·p_k``: `
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 import fcl
 import numpy as np
@@ -122,7 +123,7 @@ class SweptWorld(Protocol):
     @property
     def obstacle_hi(self) -> np.ndarray: ...
 
-    def link_entries(self, link: str) -> list[LinkEntry]: ...
+    def link_entries(self, link: str, against: str = "all") -> list[LinkEntry]: ...
 
     def selected(self, links: Iterable[str]) -> list[str]: ...
 
@@ -226,7 +227,7 @@ def _selection(world: SweptWorld, links: list[str]) -> tuple:
     key = tuple(links)
     found = world.swept.cores.get(key)
     if found is None:
-        entries = [e for k in links for e in world.link_entries(k)]
+        entries = [e for k in links for e in world.link_entries(k, "obstacles")]
         names = [e.shape.link for e in entries]
         tag = bytes(np.array([e.slot for e in entries], dtype=np.int64))
         found = (entries, names, tag, _cores(entries) if entries else None)
@@ -259,12 +260,15 @@ class _PoseCache:
         default_factory=dict
     )
 
-    def place(self, T: np.ndarray, cores: _Cores, axes: np.ndarray) -> None:
-        """Fill ``points``, ``lo`` and ``hi`` for link poses ``T`` (E, 4, 4), once."""
-        if self.points is None:
+    def place(self, T: np.ndarray, cores: _Cores, axes: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fill ``points``, ``lo`` and ``hi`` for link poses ``T`` (E, 4, 4), once; returns
+        them."""
+        if self.points is None or self.lo is None or self.hi is None:
             P = T[:, :3, :3] @ cores.points + T[:, :3, 3:4]
             Q = axes @ P
             self.points, self.lo, self.hi = P, Q.min(axis=2), Q.max(axis=2)
+        return self.points, self.lo, self.hi
 
 
 def _probes(
@@ -312,7 +316,7 @@ def _lowest(world: SweptWorld, row: int, n: np.ndarray) -> float:
     return -target.shape.support(target.obstacle.T_world, -n)
 
 
-class _Cloud:
+class Cloud:
     """The swept core points of one link shape between two poses, and its queries."""
 
     __slots__ = ("P0", "P1", "_A", "_delta", "_full", "excess", "inflate")
@@ -347,27 +351,25 @@ class _Cloud:
         """``max n·p`` over the cloud."""
         return max(float((n @ self.P0).max()), float((n @ self.P1).max()))
 
-    def _whole(self, target: ObstacleEntry) -> tuple:
+    def _whole(self, target: Target) -> tuple:
         obj, _ = self.full()
         d, pl, po, _, _ = pair_distance(obj, target.obj)
         n = contact_normal(d, pl, po, lambda: fallback_normal(obj, target.obj))
         return d, pl, po, n, None
 
     def distance(
-        self, world: SweptWorld, row: int, dirs: list[np.ndarray]
+        self, target: Target, dirs: list[np.ndarray]
     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """(d, point on the swept core, point on piece ``row``, normal, ``n·A`` or None)."""
-        target = world.obstacle_entries[row]
+        """(d, point on the swept core, point on the target, normal, ``n·A`` or None)."""
         if dirs and self.A.shape[1] > REDUCE_MIN and (self.inflate == 0.0 or self.P0.shape[1] > 1):
-            found = self._reduced(world, row, dirs)
+            found = self._reduced(target, dirs)
             if found is not None:
                 return found
-        world.swept.stats["full"] += 1
+        target.stats["full"] += 1
         return self._whole(target)
 
-    def _reduced(self, world: SweptWorld, row: int, dirs: list[np.ndarray]) -> tuple | None:
+    def _reduced(self, target: Target, dirs: list[np.ndarray]) -> tuple | None:
         """The query through a reduced cloud (see the module docstring); None to use all."""
-        target = world.obstacle_entries[row]
         A = self.A
         S = np.array(dirs) @ A
         keep = S[0] >= S[0].max() - SUPPORT_BAND
@@ -386,19 +388,19 @@ class _Cloud:
             s = n @ A
             top = float(s.max())
             if top > float(s[idx].max()) + SUPPORT_EXACT:  # a point beyond: add the new support
-                world.swept.stats["retry"] += 1
+                target.stats["retry"] += 1
                 idx = np.union1d(idx, np.flatnonzero(s >= top - SUPPORT_BAND))
                 continue
-            if d - (_lowest(world, row, n) - top) <= CERTIFY_TOL:
-                world.swept.stats["reduced"] += 1
+            if d - (target.lowest(n) - top) <= CERTIFY_TOL:
+                target.stats["reduced"] += 1
                 return d, pl, po, n, s
-            world.swept.stats["uncertified"] += 1  # FCL stopped short: also ask the whole cloud
+            target.stats["uncertified"] += 1  # FCL stopped short: also ask the whole cloud
             whole = self._whole(target)
             return whole if whole[0] < d else (d, pl, po, n, s)
         return None
 
 
-def _support_from(
+def support_from(
     P: np.ndarray, s: np.ndarray, top: float, n: np.ndarray, inflate: float
 ) -> tuple[np.ndarray, float]:
     """:func:`support_point` of points (3, N) with known projections ``s = n·P`` (largest
@@ -417,7 +419,7 @@ def _support_from(
 
 def _swept_contact(
     shape: LinkShape,
-    cloud: _Cloud,
+    cloud: Cloud,
     target: ObstacleEntry,
     T: tuple[np.ndarray, np.ndarray],
     result: tuple,
@@ -425,8 +427,8 @@ def _swept_contact(
 ) -> SweptContact:
     """The swept contact of one pair from its (d, p_link, p_obstacle, n, projections)."""
     d, pl, po, n, (s0, s1, top0, top1) = result
-    p0, level0 = _support_from(cloud.P0, s0, top0, n, shape.inflate)
-    p1, level1 = _support_from(cloud.P1, s1, top1, n, shape.inflate)
+    p0, level0 = support_from(cloud.P0, s0, top0, n, shape.inflate)
+    p1, level1 = support_from(cloud.P1, s1, top1, n, shape.inflate)
     if level0 - level1 > ALPHA_GAP:  # swept_alpha with the supports' projections known
         alpha, p0 = 0.0, pl  # pose 0 alone supports: the witness lies on it, exactly
     elif level1 - level0 > ALPHA_GAP:
@@ -439,11 +441,26 @@ def _swept_contact(
     return SweptContact(*head, d, pl, po, n, local0, local1, alpha, *discrete)
 
 
-def _pair_result(
-    world: SweptWorld,
-    row: int,
+@dataclass(frozen=True, slots=True)
+class Target:
+    """What a swept pair is measured against: an FCL object, its exact lowest projection
+    ``lowest(n) = min n·z`` over it, and the counters to update."""
+
+    obj: fcl.CollisionObject
+    lowest: Callable[[np.ndarray], float]
+    stats: dict[str, int]
+
+
+def obstacle_target(world: SweptWorld, row: int) -> Target:
+    """Obstacle piece ``row`` as a swept pair's target."""
+    return Target(world.obstacle_entries[row].obj, functools.partial(_lowest, world, row),
+                  world.swept.stats)
+
+
+def pair_result(
+    target: Target,
     shape: LinkShape,
-    cloud: _Cloud,
+    cloud: Cloud,
     probes: tuple[tuple, tuple],
     max_distance: float,
 ) -> tuple | None:
@@ -464,14 +481,14 @@ def _pair_result(
         s0, s1 = n_near @ cloud.P0, n_near @ cloud.P1
         top0, top1 = float(s0.max()), float(s1.max())
         top = max(top0, top1)
-        low = _lowest(world, row, n_near) - top  # the plane bound on the swept core's distance
+        low = target.lowest(n_near) - top  # the plane bound on the swept core's distance
         if low - reach >= max_distance:
             return None
         discrete = near[0], near[1], near[2], n_near, (s0, s1, top0, top1)
         if (top0 if k == 0 else top1) + SUPPORT_EXACT >= top and (
             near[0] - (low - shape.inflate) <= CERTIFY_TOL
         ):
-            world.swept.stats["discrete"] += 1
+            target.stats["discrete"] += 1
             return discrete
     if max(d0, d1) - cloud.delta() >= max_distance:
         return None
@@ -479,11 +496,11 @@ def _pair_result(
     if (
         n_far is not None
         and min(d0, d1) >= max_distance  # else the hull, holding both poses, is near
-        and _lowest(world, row, n_far) - cloud.top(n_far) - reach >= max_distance
+        and target.lowest(n_far) - cloud.top(n_far) - reach >= max_distance
     ):
         return None
     dirs = [n for n in (n_near, n_far) if n is not None]
-    d, pl, po, n, s = cloud.distance(world, row, dirs)
+    d, pl, po, n, s = cloud.distance(target, dirs)
     if shape.inflate > 0.0 and cloud.P0.shape[1] > 1:  # an inflated cloud (capsule core)
         d, pl = d - shape.inflate, pl + shape.inflate * n
     if discrete is not None and discrete[0] < d:  # FCL stopped short; pose k is closer
@@ -495,27 +512,54 @@ def _pair_result(
     return d, pl, po, n, (s0, s1, float(s0.max()), float(s1.max()))
 
 
-def _entry_contacts(
+def _pair_contact(
     world: SweptWorld,
     entry: LinkEntry,
+    cloud: Cloud,
     T: tuple[np.ndarray, np.ndarray],
-    P: tuple[np.ndarray, np.ndarray],
     caches: tuple[_PoseCache, _PoseCache],
     max_distance: float,
-    rows: list[int],
-) -> list[SweptContact]:
-    """Swept contacts of one link shape (core points ``P`` at both poses) vs pieces ``rows``."""
+    row: int,
+) -> SweptContact | None:
+    """The swept contact of one link shape (its cloud between poses T) with piece ``row``."""
     shape = entry.shape
-    r0s = _probes(entry, T[0], rows, world, caches[0])
-    r1s = _probes(entry, T[1], rows, world, caches[1])
-    out: list[SweptContact] = []
-    cloud = _Cloud(P[0], P[1], shape.inflate, shape.shape.excess)
-    for row, r0, r1 in zip(rows, r0s, r1s, strict=True):
-        result = _pair_result(world, row, shape, cloud, (r0, r1), max_distance)
-        if result is not None and result[0] < max_distance:
-            target = world.obstacle_entries[row]
-            out.append(_swept_contact(shape, cloud, target, T, result, (r0[0], r1[0])))
-    return out
+    (r0,) = _probes(entry, T[0], [row], world, caches[0])
+    (r1,) = _probes(entry, T[1], [row], world, caches[1])
+    result = pair_result(obstacle_target(world, row), shape, cloud, (r0, r1), max_distance)
+    if result is None or result[0] >= max_distance:
+        return None
+    target = world.obstacle_entries[row]
+    return _swept_contact(shape, cloud, target, T, result, (r0[0], r1[0]))
+
+
+class _Measured(Protocol):
+    """A measured pair: its (signed) distance [m]."""
+
+    @property
+    def distance(self) -> float: ...
+
+
+P = TypeVar("P")
+M = TypeVar("M", bound=_Measured)
+
+
+def nearest(pairs: Iterable[tuple[float, P]], measure: Callable[[P], M | None],
+            limit: int | None) -> list[M]:
+    """The ``limit`` closest results of ``measure`` over candidate pairs (lower bound, pair),
+    all of them when ``limit`` is None. Candidates are measured in order of their bounds and
+    the search stops once ``limit`` results are closer than the next bound: the result is the
+    same as measuring every pair and keeping the ``limit`` closest."""
+    found: list[M] = []
+    for bound, pair in sorted(pairs, key=lambda item: item[0]):
+        if limit is not None and len(found) >= limit:
+            found.sort(key=lambda c: c.distance)
+            del found[limit:]
+            if bound >= found[-1].distance:
+                break
+        result = measure(pair)
+        if result is not None:
+            found.append(result)
+    return found
 
 
 def _pose_caches(
@@ -540,6 +584,7 @@ def swept_contacts(
     poses1: Mapping[str, np.ndarray],
     max_distance: float,
     links: Sequence[str] | None = None,
+    limit: int | None = None,
 ) -> list[SweptContact]:
     """Every link shape whose swept hull between two poses is within ``max_distance`` [m].
 
@@ -549,6 +594,8 @@ def swept_contacts(
         poses1: Link → world pose (4, 4) at the second waypoint.
         max_distance: Margin [m]: pairs with swept distance < max_distance are returned.
         links: Links to sweep (default: every world link present in both pose maps).
+        limit: Only the ``limit`` closest pairs (found without measuring the pairs whose
+            bound shows they cannot be among them; see :func:`nearest`).
 
     Raises:
         CasplanError: When a requested link lacks a pose in either map.
@@ -568,15 +615,24 @@ def swept_contacts(
     T0 = np.array([poses0[k] for k in names], dtype=float)
     T1 = np.array([poses1[k] for k in names], dtype=float)
     caches = _pose_caches(world, T0, T1, tag)
-    found = _candidates(world, (T0, T1), cores, caches, max_distance)
-    out: list[SweptContact] = []
+    found, low = _candidates(world, (T0, T1), cores, caches, max_distance)
     first, second = caches
-    for i in np.flatnonzero(found.any(axis=1)).tolist():
-        size = cores.counts[i]
-        P = (first.points[i, :, :size], second.points[i, :, :size])
-        rows = np.flatnonzero(found[i]).tolist()
-        out += _entry_contacts(world, entries[i], (T0[i], T1[i]), P, caches, max_distance, rows)
-    return out
+    clouds: dict[int, Cloud] = {}
+
+    def measure(pair: tuple[int, int]) -> SweptContact | None:
+        i, row = pair
+        cloud = clouds.get(i)
+        if cloud is None:
+            size, shape = cores.counts[i], entries[i].shape
+            assert first.points is not None and second.points is not None  # placed above
+            cloud = clouds[i] = Cloud(first.points[i, :, :size], second.points[i, :, :size],
+                                      shape.inflate, shape.shape.excess)
+        return _pair_contact(world, entries[i], cloud, (T0[i], T1[i]), caches, max_distance,
+                             row)
+
+    I, J = np.nonzero(found)
+    pairs = zip(low[I, J].tolist(), zip(I.tolist(), J.tolist(), strict=True), strict=True)
+    return nearest(pairs, measure, limit)
 
 
 def _candidates(
@@ -585,20 +641,22 @@ def _candidates(
     cores: _Cores,
     caches: tuple[_PoseCache, _PoseCache],
     max_distance: float,
-) -> np.ndarray:
-    """(shapes, pieces) mask of the pairs that the exact projection bounds do not rule out.
+) -> tuple[np.ndarray, np.ndarray]:
+    """(shapes, pieces) mask of the pairs that the exact projection bounds do not rule out,
+    and the pairs' lower bounds on the swept distance (−inf where the boxes overlap).
 
     For every shape and piece at once: the gap of the swept core points' world AABB to the
     piece's, and the largest gap of their projections on the piece box's axes.
     """
     axes, index, o_lo, o_hi = world.obstacles.frames()
     first, second = caches
-    first.place(T[0], cores, axes)
-    second.place(T[1], cores, axes)
-    lo, hi = np.minimum(first.lo, second.lo), np.maximum(first.hi, second.hi)
+    _, lo0, hi0 = first.place(T[0], cores, axes)
+    _, lo1, hi1 = second.place(T[1], cores, axes)
+    lo, hi = np.minimum(lo0, lo1), np.maximum(hi0, hi1)
     box = aabb_gap(
         lo[:, None, :3], hi[:, None, :3], world.obstacle_lo[None], world.obstacle_hi[None]
     )
     gap = np.maximum(o_lo - hi[:, index], lo[:, index] - o_hi)
     bound = np.maximum(box, gap.reshape(len(lo), -1, 3).max(axis=2))  # unsigned, of the cores
-    return (bound - cores.reach < max_distance) | (bound <= 0.0)
+    low = np.where(bound > 0.0, bound - cores.reach, -np.inf)
+    return (bound - cores.reach < max_distance) | (bound <= 0.0), low

@@ -47,6 +47,7 @@ from casplan.collision.pairs import (
 from casplan.collision.robot_geometry import LinkShape, link_shapes
 from casplan.collision.self_pairs import SelfPairs
 from casplan.collision.swept import SweptContact, SweptState, swept_contacts
+from casplan.collision.swept_self import SelfSweepCache, SweptSelfContact, swept_self_contacts
 from casplan.errors import CasplanError, RobotModelError, did_you_mean
 from casplan.scene import Scene
 
@@ -103,6 +104,9 @@ class CollisionWorld:
         """The obstacle pieces: FCL objects, world boxes and frames, a version per change."""
         self.swept = SweptState()
         """The swept queries' caches and counters (see :mod:`casplan.collision.swept`)."""
+        self.self_sweeps = SelfSweepCache()
+        """Link shapes in their own frames for swept self queries
+        (:mod:`casplan.collision.swept_self`)."""
         self._selections: dict[tuple[str, ...], list[str]] = {}
         self._keep: dict[tuple[str, ...], np.ndarray] = {}
 
@@ -127,8 +131,11 @@ class CollisionWorld:
         self._pose_plans: dict[tuple[str, ...], tuple] = {}
         self._last_plan: tuple | None = None  # the last applied plan and poses' bytes
         self._last_stamp = b""
+        self._against_obstacles = np.array([e.shape.role != "self" for e in self.entries],
+                                           dtype=bool)
         self._robot_manager = fcl.DynamicAABBTreeCollisionManager()
-        self._robot_manager.registerObjects([e.obj for e in self.entries])
+        self._robot_manager.registerObjects([e.obj for e in self.entries
+                                             if e.shape.role != "self"])
         self._robot_manager.setup()
 
     @property
@@ -141,9 +148,15 @@ class CollisionWorld:
         """(n_shapes, 3) half extents of each link shape's box in its link frame [m]."""
         return self._box_h
 
-    def link_entries(self, link: str) -> list[LinkEntry]:
-        """The entries (FCL object and shape) of a link's collision shapes."""
-        return self._by_link[link]
+    def link_entries(self, link: str, against: str = "all") -> list[LinkEntry]:
+        """The entries (FCL object and shape) of a link's collision shapes: ``all``, or those
+        checked ``obstacles`` or ``self`` pairs (a split mesh's hull and pieces,
+        :attr:`LinkShape.role`)."""
+        entries = self._by_link[link]
+        if against == "all":
+            return entries
+        skip = "self" if against == "obstacles" else "obstacles"
+        return [e for e in entries if e.shape.role != skip]
 
     def selected(self, links: Iterable[str]) -> list[str]:
         """The world's links among ``links`` (validated; cached per tuple of names)."""
@@ -238,7 +251,8 @@ class CollisionWorld:
         """
         names = [k for k in poses if k in self._slots]
         self._check_links([k for k in poses if k not in self._slots])
-        rows, source = [], []
+        rows: list[int] = []
+        source: list[int] = []
         for i, link in enumerate(names):
             slots = self._slots[link]
             rows += range(slots.start, slots.stop)
@@ -318,7 +332,7 @@ class CollisionWorld:
             Contacts, obstacle pairs first, each pair once.
         """
         every = links is None
-        chosen = self.links if every else self.selected(links)
+        chosen = self.links if links is None else self.selected(links)
         self._check_posed(chosen)
         out: list[Contact] = []
         if obstacles and self.obstacle_entries:
@@ -334,13 +348,18 @@ class CollisionWorld:
             out += self._self.contacts(max_distance, selected, within)
         return out
 
+    def self_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Entry index pairs (i, j), i < j, of the self pairs not allowed by the ACM (cached;
+        :meth:`casplan.collision.self_pairs.SelfPairs.pairs`)."""
+        return self._self.pairs()
+
     def _aabb_pairs(self, margin: float, links: list[str]) -> list[tuple]:
         """Narrow-phase results of the link–obstacle pairs whose AABBs are within ``margin``."""
         lo, hi, c = self.link_bounds()
         bound = aabb_gap(
             lo[:, None, :], hi[:, None, :], self.obstacle_lo[None], self.obstacle_hi[None]
         )
-        hits = (bound < margin) | (bound <= 0.0)
+        hits = ((bound < margin) | (bound <= 0.0)) & self._against_obstacles[:, None]
         if len(links) != len(self.links):
             keep = self._keep.get(tuple(links))
             if keep is None:
@@ -373,21 +392,24 @@ class CollisionWorld:
     def _fcl_pairs(self, margin: float, links: list[str], every: bool) -> list[tuple]:
         """Narrow-phase results of the FCL broadphase (managers and a collecting callback)."""
         for entry in self.entries:
-            self.push(entry)
+            if entry.shape.role != "self":
+                self.push(entry)
         self._robot_manager.update()
         obstacles = self.obstacles.manager_ready()
         found: list[tuple] = []
         if every:
             self._robot_manager.distance(obstacles, (margin, found), collect)
         else:
-            for entry in (e for k in links for e in self._by_link[k]):
+            for entry in (e for k in links for e in self.link_entries(k, "obstacles")):
                 obstacles.distance(entry.obj, (margin, found), collect)
         return found
 
     def _obstacle_contact(self, g1: Any, g2: Any, d: float, p1: Any, p2: Any) -> Contact:
-        a, b = self._owner[id(g1)], self._owner[id(g2)]
-        if isinstance(a, ObstacleEntry):
-            a, b, p1, p2 = b, a, p2, p1
+        first, second = self._owner[id(g1)], self._owner[id(g2)]
+        if isinstance(first, ObstacleEntry):
+            first, second, p1, p2 = second, first, p2, p1
+        assert isinstance(first, LinkEntry) and isinstance(second, ObstacleEntry)
+        a, b = first, second
         n = normal_of(d, p1, p2, lambda: fallback_normal(a.obj, b.obj))
         local = to_local(self.link_poses[a.shape.link], p1)
         head = (a.shape.link, b.obstacle.name, False, a.shape.index, b.index)
@@ -399,13 +421,32 @@ class CollisionWorld:
         poses1: Poses,
         max_distance: float,
         links: Sequence[str] | None = None,
+        limit: int | None = None,
     ) -> list[SweptContact]:
-        """Swept-hull contacts of link shapes moving from ``poses0`` to ``poses1`` vs obstacles.
+        """Swept-hull contacts of link shapes moving from ``poses0`` to ``poses1`` vs obstacles
+        (the ``limit`` closest, when given).
 
         See :func:`casplan.collision.swept.swept_contacts` (the world's own link poses are not
         changed).
         """
-        return swept_contacts(self, poses0, poses1, max_distance, links)
+        return swept_contacts(self, poses0, poses1, max_distance, links, limit)
+
+    def swept_self_contacts(
+        self,
+        poses0: Poses,
+        poses1: Poses,
+        max_distance: float,
+        links: Sequence[str],
+        need: tuple[bool, bool] = (False, False),
+        limit: int | None = None,
+    ) -> list[SweptSelfContact]:
+        """Self pairs whose relative swept hull between two poses is within ``max_distance``.
+
+        See :func:`casplan.collision.swept_self.swept_self_contacts` (the world's poses of the
+        links in ``poses0``/``poses1`` are not changed; other links keep theirs).
+        """
+        return swept_self_contacts(self, self.self_sweeps, poses0, poses1, max_distance,
+                                   list(links), need, limit)
 
     def first_collision(
         self,

@@ -15,7 +15,8 @@ Rows computed outside the graph enter in one of two ways:
 - **linearize**: an outer loop freezes them at x_k (r_k + J_k (x − x_k), parameters of one
   pure-SX NLP), solves with Ipopt from x_k inside a box |x − x_k| ≤ Δ (``box``, 0.2), accepts
   the point when an ℓ1 merit (costs + μ·violations, μ ≥ 2·max|λ|) decreases (Δ ← min(2Δ, 1)),
-  else Δ ← Δ/4, until the step is below ``step_tol`` (1e-4) or ``max_rounds`` (30) — or until
+  else Δ ← Δ/4, until the step is below ``step_tol`` (1e-4) or ``max_rounds`` (50: the PR2 driving through
+  the kitchen, with its swept rows' arc margins, takes 34) — or until
   an accepted round's frozen rows are all inequalities inactive at its solution (frozen and
   re-evaluated) with the box not binding: that solution is then a KKT point of the problem
   itself, and no round is spent confirming it (a Talos walk phase: one round instead of two).
@@ -33,7 +34,7 @@ after each accepted linearization round.
 - joint target + table (collision): callback 194 ms, cost 1.92910; linearize 130 ms
   (8 rounds, 67 iterations), cost 1.92441.
 - this_side_up with numeric 'up' constraints: callback 1.55 s, converged (84 L-BFGS
-  iterations); linearize stops at 30 rounds unconverged, cost 6 % higher.
+  iterations); linearize stops at 30 rounds (the limit then) unconverged, cost 6 % higher.
 
 For collision the outer loop wins: FCL runs once per round (3–8) instead of once per Ipopt
 iterate (9–24) and the NLP stays pure SX (probably also: Ipopt's line search no longer sees

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 
 DEFAULT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-6, "max_iter": 1000}
 """Ipopt options casplan sets unless the spec's ``solver.ipopt`` says otherwise."""
-CASPLAN_OPTIONS = {"external": "auto", "step_tol": 1e-4, "max_rounds": 30, "box": 0.2}
+CASPLAN_OPTIONS = {"external": "auto", "step_tol": 1e-4, "max_rounds": 50, "box": 0.2}
 """casplan's own keys in ``solver.ipopt`` (not passed to Ipopt): see :mod:`casplan.nlp`."""
 EXTERNAL_MODES = ("auto", "callback", "linearize")
 Symbolic = Any
