@@ -327,6 +327,7 @@ def test_arc_pieces_split_a_turning_segment_and_stay_exact(panda):
     ball = _ball("ball", _near(panda, READY + (q1 - READY) * 0.5, "panda_hand", (0, 0, -0.12)))
     spec = _spec([ball], continuous=True, self_collision=False, spheres=True)
     spec["costs"][0]["params"]["max_sweep_deviation"] = 0.005
+    spec["costs"][0]["params"]["sagitta_margin"] = True
     problem = casplan.compile(spec, panda)
     block = _block(problem)
     pieces = block.arc_pieces(X, [(0, 1), (1, 2)])

@@ -33,6 +33,10 @@ from casplan.collision.world import CollisionWorld
 
 NEAR = 0.02
 """Pairs whose axis-aligned box gap is below this [m] also get the oriented boxes' gap."""
+NOT_CHECKED = 1e3
+"""Distance [m] given to the obstacle pairs of shapes checked only against the robot (a split
+mesh's pieces: their link's hull stands for them): finite, so that the search's arithmetic
+stays finite, and far beyond any margin, so that they are proven at once."""
 
 
 class PairTable:
@@ -57,12 +61,18 @@ class PairTable:
         self.centre = np.array([s.center for s in shapes]).reshape(-1, 3)
         self.radius = np.array([s.radius for s in shapes], dtype=float)
         self.link_row = np.array([index.get(e.shape.link, -1) for e in entries], dtype=int)
+        self.against_obstacles = np.array([entries[i].shape.role != "self" for i in self.moving],
+                                          dtype=bool)
+        """Per moving entry: whether it is checked against obstacles (a split mesh's pieces,
+        :attr:`casplan.collision.robot_geometry.LinkShape.role` ``self``, are not)."""
         self._objects: dict[int, tuple[fcl.CollisionObject, object]] = {}
 
     def _self_pairs(self, moving: set[str]) -> None:
         entries, acm = self.world.entries, self.world.acm
+        mine = [e.shape.role != "obstacles" for e in entries]  # a split mesh's pieces
         pairs = [(i, j) for i in range(len(entries)) for j in range(i + 1, len(entries))
-                 if (a := entries[i].shape.link) != (b := entries[j].shape.link)
+                 if mine[i] and mine[j]
+                 and (a := entries[i].shape.link) != (b := entries[j].shape.link)
                  and (a in moving or b in moving) and not acm.is_allowed(a, b)]
         arr = np.array(pairs, dtype=int).reshape(-1, 2)
         self.self_a, self.self_b = arr[:, 0], arr[:, 1]
@@ -112,7 +122,9 @@ class PairTable:
         if self.n_obstacle_pairs:
             gap = self._obstacle_gaps(P, lo, hi)
             piece = np.argmin(gap, axis=2)
-            parts.append(_positive(np.min(gap, axis=2)))
+            bound = _positive(np.min(gap, axis=2))
+            bound[:, ~self.against_obstacles] = NOT_CHECKED
+            parts.append(bound)
         a, b = self.self_a, self.self_b
         centres = np.einsum("neij,ej->nei", P[:, :, :3, :3], self.centre) + P[:, :, :3, 3]
         dc = centres[:, a] - centres[:, b]
@@ -184,7 +196,12 @@ class PairTable:
             lo, hi = world_boxes(Pm[0], self.box_c[entries], self.box_h[entries])[:2]
             w = self.world
             gaps = aabb_gap(lo[:, None], hi[:, None], w.obstacle_lo[None], w.obstacle_hi[None])
-            for i, entry, row in zip(obstacle.tolist(), entries.tolist(), gaps, strict=True):
+            checked = self.against_obstacles[pairs[obstacle]]
+            for i, entry, row, check in zip(obstacle.tolist(), entries.tolist(), gaps,
+                                            checked.tolist(), strict=True):
+                if not check:  # its link's hull stands for it against obstacles
+                    d[i] = NOT_CHECKED
+                    continue
                 obj = self._place(T, static, entry, placed)
                 d[i], piece[i] = self._obstacle_distance(obj, entry, row)
         for i in np.flatnonzero(pairs >= n_obs).tolist():

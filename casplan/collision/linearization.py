@@ -16,8 +16,9 @@ never changes; an unused slot has r = −1 m and a zero gradient.
 Discrete rows at fixed waypoints are skipped, and a swept segment next to a fixed endpoint has
 its margin clipped to that endpoint's own clearance (it cannot do better there).
 
-A swept row's margin is widened by its link's sagitta on its piece at the point evaluated
-(``sagitta_margin``, :mod:`casplan.collision.sagitta`), with that term's exact gradient.
+With ``sagitta_margin`` (off by default) a swept row's margin is widened by its link's sagitta
+on its piece at the point evaluated (:mod:`casplan.collision.sagitta`), with that term's exact
+gradient.
 A segment swept in pieces (``max_sweep_step``, see :mod:`casplan.collision.segments`) has its
 piece count taken from a per-solve reference trajectory (:class:`~casplan.blocks.EvalOptions`),
 not from the point evaluated: the rows are then one function of x for the whole solve, without
