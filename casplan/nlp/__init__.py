@@ -15,8 +15,8 @@ Rows computed outside the graph enter in one of two ways:
 - **linearize**: an outer loop freezes them at x_k (r_k + J_k (x − x_k), parameters of one
   pure-SX NLP), solves with Ipopt from x_k inside a box |x − x_k| ≤ Δ (``box``, 0.2), accepts
   the point when an ℓ1 merit (costs + μ·violations, μ ≥ 2·max|λ|) decreases (Δ ← min(2Δ, 1)),
-  else Δ ← Δ/4, until the step is below ``step_tol`` (1e-4) or ``max_rounds`` (50: the PR2 driving through
-  the kitchen, with its swept rows' arc margins, takes 34) — or until
+  else Δ ← Δ/4, until the step is below ``step_tol`` (1e-4) or ``max_rounds`` (50; the PR2
+  driving through the kitchen has needed 34) — or until
   an accepted round's frozen rows are all inequalities inactive at its solution (frozen and
   re-evaluated) with the box not binding: that solution is then a KKT point of the problem
   itself, and no round is spent confirming it (a Talos walk phase: one round instead of two).
