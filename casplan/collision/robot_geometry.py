@@ -13,6 +13,7 @@ self-collision prefilter).
 from __future__ import annotations
 
 import os
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -200,6 +201,21 @@ def link_shapes(
         RobotModelError: Unknown modes or links, missing or unusable meshes (naming the link).
     """
     _check_modes(robot, mode, per_link)
+    key = (mode, tuple(sorted((per_link or {}).items())), None if urdf is None else str(urdf))
+    known = _SHAPES.setdefault(robot, {})
+    if key not in known:
+        known[key] = _read_link_shapes(robot, mode, per_link, urdf)
+    return dict(known[key])
+
+
+_SHAPES: weakref.WeakKeyDictionary[Robot, dict[tuple, dict[str, list[LinkShape]]]] = (
+    weakref.WeakKeyDictionary())
+"""Link shapes per robot and (mode, per-link modes, URDF): read once (a LinkShape is frozen; each
+world makes its own FCL objects from it)."""
+
+
+def _read_link_shapes(robot: Robot, mode: str, per_link: dict[str, str] | None,
+                      urdf: str | os.PathLike | None) -> dict[str, list[LinkShape]]:
     links, resolve = _collision_source(robot, urdf)
     out: dict[str, list[LinkShape]] = {}
     for link in robot.link_names:

@@ -315,27 +315,51 @@ def convex_sets(
     return sets
 
 
-_NEEDS: dict[tuple[str, tuple[float, ...]], bool] = {}
+_NEEDS: dict[str, bool] = {}
 
 
-def mesh_needs_pieces(path: str | os.PathLike, scale: Any = None) -> bool:
+def mesh_needs_pieces(path: str | os.PathLike, scale: Any = None,
+                      directory: Path | None = None) -> bool:
     """Whether a mesh file's hull over-fills it (:func:`casplan.collision.decompose.needs_pieces`;
-    cached per file and scale for the process).
+    cached in memory and on disk by the file's bytes and the scale, as the hulls are: a warm
+    load reads no mesh).
 
     Raises:
         MeshError: An unreadable mesh.
     """
+    file = Path(path)
+    try:
+        data = file.read_bytes()
+    except OSError as err:
+        raise MeshError(f"cannot read mesh file {file}: {err}") from err
+    key = cache_key(data, scale, "needs_pieces", None)
+    if key in _NEEDS:
+        return _NEEDS[key]
+    stored = (directory or cache_dir()) / f"{key}.json"
+    try:
+        found = json.loads(stored.read_text()) if stored.is_file() else None
+    except (OSError, ValueError):
+        found = None  # an unreadable cache entry is recomputed
+    if not isinstance(found, bool):
+        found = _compute_needs_pieces(file, scale)
+        try:
+            stored.parent.mkdir(parents=True, exist_ok=True)
+            stored.write_text(json.dumps(found))
+        except OSError:
+            pass  # a read-only cache folder: computed again next time
+    _NEEDS[key] = found
+    return found
+
+
+def _compute_needs_pieces(file: Path, scale: Any) -> bool:
     import trimesh
 
-    key = (str(path), tuple(_scale_key(scale)))
-    if key not in _NEEDS:
-        try:
-            mesh = trimesh.load_mesh(str(path))
-        except Exception as err:  # trimesh raises many types on unreadable files
-            raise MeshError(f"cannot read mesh file {path}: {err}") from err
-        mesh.apply_scale(np.asarray(_scale_key(scale)))
-        _NEEDS[key] = needs_pieces(mesh)
-    return _NEEDS[key]
+    try:
+        mesh = trimesh.load_mesh(str(file))
+    except Exception as err:  # trimesh raises many types on unreadable files
+        raise MeshError(f"cannot read mesh file {file}: {err}") from err
+    mesh.apply_scale(np.asarray(_scale_key(scale)))
+    return needs_pieces(mesh)
 
 
 def clear_memory_cache() -> None:

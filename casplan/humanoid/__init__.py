@@ -8,10 +8,43 @@ term parameters for every step. ``casplan walk SPEC`` runs it from a walk file, 
 humanoid`` times it.
 """
 
-from casplan.humanoid.footsteps import Step, plan_footsteps
-from casplan.humanoid.phases import PhaseSpecs, WalkProblems
-from casplan.humanoid.result import PhaseReport, WalkResult
-from casplan.humanoid.walk import com_path, plan_walk
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+_EXPORTS = {
+    "Step": "casplan.humanoid.footsteps",
+    "plan_footsteps": "casplan.humanoid.footsteps",
+    "PhaseSpecs": "casplan.humanoid.phases",
+    "WalkProblems": "casplan.humanoid.phases",
+    "PhaseReport": "casplan.humanoid.result",
+    "WalkResult": "casplan.humanoid.result",
+    "com_path": "casplan.humanoid.walk",
+    "plan_walk": "casplan.humanoid.walk",
+}
+"""Names resolved on first use: ``casplan walk --help`` and the CLI's parser load none of the
+planning modules (they import the term registry, CasADi and scipy)."""
+
+if TYPE_CHECKING:
+    from casplan.humanoid.footsteps import Step, plan_footsteps
+    from casplan.humanoid.phases import PhaseSpecs, WalkProblems
+    from casplan.humanoid.result import PhaseReport, WalkResult
+    from casplan.humanoid.walk import com_path, plan_walk
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'casplan.humanoid' has no attribute '{name}'")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     "PhaseReport",
