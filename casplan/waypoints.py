@@ -21,7 +21,11 @@ found for any robot, not read from a table:
    ``count``-th best so far.
 
 The best ``count`` postures, no two within 0.2 rad of each other (max norm), are returned in
-that order. Measured on the MotionBenchMaker dev sets: see :mod:`casplan.bench.settings`.
+that order — after the SRDF postures themselves (:func:`named_postures`), tried first with the
+yaw joint at the mean of start and goal, at the goal's and at the start's value, as the original
+benchmark tries its "ready" posture (on the Panda dev set the ranked postures alone solved
+97.4 % against 99.4 % for "ready" with those three variants). Measured on the
+MotionBenchMaker dev sets: see :mod:`casplan.bench.settings`.
 """
 
 from __future__ import annotations
@@ -164,18 +168,53 @@ def _order(samples: int) -> list[int]:
     return [k for pair in zip(half, [k + samples for k in half], strict=True) for k in pair]
 
 
+def named_postures(problem: Problem, goal: np.ndarray, count: int) -> list[Candidate]:
+    """Up to ``count`` collision-free SRDF postures with the yaw joint at the mean of start and
+    goal, at the goal's and at the start's value (in that order per posture, postures in SRDF
+    order): the original benchmark's "ready" variants, for any robot with group states."""
+    start = np.asarray(problem.start, float)
+    yaw = yaw_joint(problem)
+    if yaw is None or count <= 0:
+        return []
+    out: list[Candidate] = []
+    lower, upper = problem.kinematics.lower, problem.kinematics.upper
+    for source, q in _srdf_postures(problem, (start + goal) / 2.0):
+        for label, value in (("mean", (start[yaw] + goal[yaw]) / 2.0),
+                             ("goal", goal[yaw]), ("start", start[yaw])):
+            turned = q.copy()
+            turned[yaw] = value
+            turned = np.clip(turned, lower, upper)
+            free = _distance(problem, _poses(problem, turned[None])[0], 0.0) >= 0.0
+            distinct = all(np.abs(turned - c.q).max() > DISTINCT for c in out)
+            if free and distinct:
+                out.append(Candidate(turned, f"{source}, yaw at the {label}"))
+            if len(out) == count:
+                return out
+    return out
+
+
 def derived_waypoints(problem: Problem, goal: np.ndarray, count: int = 4, samples: int = 32,
                       seed: int = 0) -> list[Candidate]:
-    """The multi-start's waypoint postures for a problem (see the module docstring).
+    """The multi-start's waypoint postures for a problem (see the module docstring): the
+    named postures first (:func:`named_postures`, up to ``count``), then up to ``count``
+    candidates ranked by their paths.
 
     Args:
         problem: The compiled problem (its start, robot, scene and collision model).
         goal: The goal posture (n_dof,).
-        count: Postures at most.
+        count: Postures at most, of each kind.
         samples: Random postures drawn.
         seed: Seed of the draw.
     """
     goal = np.asarray(goal, float)
+    named = named_postures(problem, goal, count)
+    return named + ranked_waypoints(problem, goal, count, samples, seed, named)
+
+
+def ranked_waypoints(problem: Problem, goal: np.ndarray, count: int, samples: int, seed: int,
+                     taken: list[Candidate] | None = None) -> list[Candidate]:
+    """Up to ``count`` free candidates (:func:`candidates`) by their paths' deficit, then
+    length, each more than :data:`DISTINCT` from the others and from ``taken``."""
     start = np.asarray(problem.start, float)
     found = candidates(problem, goal, samples, seed)
     if not found or count <= 0:
@@ -193,7 +232,7 @@ def derived_waypoints(problem: Problem, goal: np.ndarray, count: int = 4, sample
     scored.sort(key=lambda c: (round(c.deficit, 6), c.length))
     chosen: list[Candidate] = []
     for c in scored:
-        if all(np.abs(c.q - other.q).max() > DISTINCT for other in chosen):
+        if all(np.abs(c.q - other.q).max() > DISTINCT for other in chosen + list(taken or [])):
             chosen.append(c)
         if len(chosen) == count:
             break

@@ -9,7 +9,7 @@ import pytest
 import casplan
 from casplan import data
 from casplan.initial import waypoint_path
-from casplan.waypoints import derived_waypoints, path_deficit, yaw_joint
+from casplan.waypoints import derived_waypoints, path_deficit, ranked_waypoints, yaw_joint
 
 PANDA_ARM = "+".join(f"panda_joint{i}" for i in range(1, 8))
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
@@ -53,13 +53,13 @@ def test_the_yaw_joint_is_the_first_vertical_revolute_dof(name, manip, expected)
     assert problem.dofs[yaw_joint(problem)] == expected
 
 
-def test_derived_waypoints_are_free_distinct_and_ranked_by_their_paths(panda):
-    """Through the block the straight line collides; the derived postures are collision-free,
+def test_ranked_waypoints_are_free_distinct_and_ranked_by_their_paths(panda):
+    """Through the block the straight line collides; the ranked postures are collision-free,
     within the limits, pairwise distinct, ordered by the clearance their paths lack (then
     length), and the best path lacks less than the straight line."""
     problem = _problem(panda, PANDA_ARM, READY, GOAL, [WALL])
     goal = np.array(GOAL)
-    found = derived_waypoints(problem, goal, count=4, samples=24, seed=3)
+    found = ranked_waypoints(problem, goal, count=4, samples=24, seed=3)
     assert 2 <= len(found) <= 4
     lower, upper = problem.kinematics.lower, problem.kinematics.upper
     for c in found:
@@ -73,6 +73,30 @@ def test_derived_waypoints_are_free_distinct_and_ranked_by_their_paths(panda):
             assert np.abs(a.q - b.q).max() > 0.2
     straight = path_deficit(problem, (np.array(READY) + goal) / 2, goal)
     assert straight > 0.05 and found[0].deficit < straight
+
+
+def test_named_postures_come_first_with_three_yaw_variants(panda):
+    """The SRDF's 'ready' with the yaw joint (the Panda's joint 1) at the mean of start and
+    goal, at the goal's and at the start's value leads; the ranked postures follow, distinct
+    from them."""
+    from casplan.waypoints import named_postures
+
+    problem = _problem(panda, PANDA_ARM, READY, GOAL, [WALL])
+    goal = np.array(GOAL)
+    named = named_postures(problem, goal, 4)
+    assert [c.source for c in named[:3]] == [f"srdf ready, yaw at the {k}"
+                                             for k in ("mean", "goal", "start")]
+    assert [c.q[0] for c in named[:3]] == pytest.approx(
+        [(READY[0] + GOAL[0]) / 2, GOAL[0], READY[0]])
+    assert named[0].q[1:] == pytest.approx(READY[1:])
+    for c in named:
+        assert problem.collision.first_collision(c.q) is None
+    found = derived_waypoints(problem, goal, count=4, samples=24, seed=3)
+    assert [c.source for c in found[: len(named)]] == [c.source for c in named]
+    rest = found[len(named):]
+    assert rest and all(c.source.startswith("random") or c.source.startswith("srdf") for c in rest)
+    for a in rest:
+        assert all(np.abs(a.q - b.q).max() > 0.2 for b in named)
 
 
 def test_srdf_postures_and_their_yaw_variants_are_candidates(panda):
