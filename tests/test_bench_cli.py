@@ -132,10 +132,11 @@ def test_solvers_json_rows(tmp_path, capsys):
                      "sqp/osqp", "--json", str(tmp_path / "v.json")])
     assert code == 0
     (row,) = json.loads((tmp_path / "v.json").read_text())["rows"]
-    # the dense check runs on every solve; the tutorial's own joint target self-collides
-    # (base_link vs r_elbow_flex_link), a finding it reports without failing the solve
+    # the dense check runs on every solve and its finding is in the row: with one hull per
+    # link the tutorial's own joint target grazes the base (r_elbow_flex_link, 0.4 mm); the
+    # auto collision mode's covering pieces of the concave base clear it
     assert (row["spec"], row["solver"], row["status"], row["safe"]) == (
-        "s.yaml", "sqp/osqp", "converged", False)
+        "s.yaml", "sqp/osqp", "converged", True)
     assert "trajectory" not in row and row["cost_gap"] == 0
 
 
