@@ -248,6 +248,9 @@ def parse_yaml(text: str, name: str, limits: YamlLimits, pure_python: bool = Fal
     try:
         return loader.get_single_data()
     except yaml.YAMLError as err:
+        if "maximum nesting depth" in str(err):  # a libyaml with a depth limit of its own
+            raise DocumentProblem((), f"collections nested deeper than {limits.max_depth}"
+                                      f"{_yaml_where(err)}") from None
         reason = f"{_yaml_where(err)}: {_yaml_reason(err)}"
         raise UnreadableDocument(f"{name}: not valid YAML{reason}") from None
     except RecursionError:
