@@ -213,7 +213,7 @@ def test_kill_9_then_ctrl_c_keeps_the_results_and_a_rerun_resumes(tmp_path):
     from .conftest import ROOT
 
     set_file = tmp_path / "set.json"
-    set_file.write_text(json.dumps(mbm_set({"a": 15, "b": 15})))
+    set_file.write_text(json.dumps(mbm_set({"a": 60, "b": 60})))  # never done before the signal
     out = tmp_path / "out"
     command = [sys.executable, "-m", "casplan.cli", "bench", "mbm", "--file", str(set_file),
                "--robot", "panda", "--workers", "2", "--out", str(out), "--no-progress"]
@@ -237,21 +237,21 @@ def test_kill_9_then_ctrl_c_keeps_the_results_and_a_rerun_resumes(tmp_path):
     assert run.returncode == 130 and stopped < 1.0, (run.returncode, stopped, stdout)
     kept = _rows(partial)
     results = json.loads((out / "results.json").read_text())
-    assert results["partial"] is True and 5 <= len(kept) < 30
+    assert results["partial"] is True and 5 <= len(kept) < 120
     assert [r["key"] for r in results["problems"]] == [r["key"] for r in _sorted(kept)]
-    assert len(results["missing"]) == 30 - len(kept)
+    assert len(results["missing"]) == 120 - len(kept)
     crashed = [r for r in kept if r["status"] == "crashed"]
     assert len(crashed) <= 1 and all("SIGKILL" in r["reason"] for r in crashed)
     again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
     assert again.returncode == 0, again.stderr
     reused = len(kept) - len(crashed)
-    assert f"{reused} of 30 problems reused" in again.stdout
+    assert f"{reused} of 120 problems reused" in again.stdout
     final = json.loads((out / "results.json").read_text())
     assert final["partial"] is False and final["missing"] == []
-    assert len(final["problems"]) == 30 and all(r["success"] for r in final["problems"])
+    assert len(final["problems"]) == 120 and all(r["success"] for r in final["problems"])
     before = {r["key"]: r for r in kept if r["status"] != "crashed"}
     assert all(r == before[r["key"]] for r in final["problems"] if r["key"] in before)
-    assert len(_rows(partial)) == len(kept) + 30 - reused  # each problem solved once more at most
+    assert len(_rows(partial)) == len(kept) + 120 - reused  # each problem solved once more at most
 
 
 def _zombie(pid: int) -> bool:
