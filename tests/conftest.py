@@ -63,3 +63,12 @@ def talos(talos_model: casplan.Robot) -> casplan.Robot:
     talos_model.set_named_state("half_sitting")
     talos_model.place_on_ground(FEET)
     return talos_model
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` of a child the test stops with SIGINT: a shell that starts the suite in
+    the background (``cmd &``) makes its children ignore SIGINT, which the child would inherit
+    (Python then installs no KeyboardInterrupt handler)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -210,7 +210,7 @@ def test_kill_9_then_ctrl_c_keeps_the_results_and_a_rerun_resumes(tmp_path):
     import subprocess
     import sys
 
-    from .conftest import ROOT
+    from .conftest import ROOT, default_sigint
 
     set_file = tmp_path / "set.json"
     set_file.write_text(json.dumps(mbm_set({"a": 60, "b": 60})))  # never done before the signal
@@ -218,7 +218,8 @@ def test_kill_9_then_ctrl_c_keeps_the_results_and_a_rerun_resumes(tmp_path):
     command = [sys.executable, "-m", "casplan.cli", "bench", "mbm", "--file", str(set_file),
                "--robot", "panda", "--workers", "2", "--out", str(out), "--no-progress"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    run = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, text=True)
+    run = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, text=True,
+                           preexec_fn=default_sigint)
     partial = out / "partial.jsonl"
     try:
         _wait_for(lambda: len(_rows(partial)) >= 2, 60, "the first rows")

@@ -28,7 +28,7 @@ from casplan.viewer.screenshot import content_fraction, decode_png, find_chromiu
 from casplan.viewer.server import free_port
 from casplan.viewer.trajectory import end_effector, targets
 
-from .conftest import JOINT_START, ROOT, SPECS
+from .conftest import JOINT_START, ROOT, SPECS, default_sigint
 
 TABLE_SPEC = str(SPECS / "pr2_arm_to_joint_target_table.yaml")
 needs_viser = pytest.mark.skipif(importlib.util.find_spec("viser") is None,
@@ -335,7 +335,7 @@ def test_closing_the_browser_never_stops_a_solve(table):
 def _start(args: list[str]) -> tuple[subprocess.Popen, str, float]:
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-m", "casplan.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     for line in proc.stdout:
         if line.startswith("casplan viewer: "):
             return proc, line.split()[2], time.monotonic() - t0
