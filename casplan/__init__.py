@@ -18,8 +18,9 @@ fast and ``import casplan.spec`` loads no CasADi.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
+
+from casplan.lazy import LazyNames
 
 __version__ = "0.1.0"
 
@@ -95,16 +96,12 @@ if TYPE_CHECKING:
     from casplan.status import Status
 
 
+_LAZY = LazyNames("casplan", globals(), _EXPORTS, _MODULES)
+
+
 def __getattr__(name: str) -> Any:
-    if name in _MODULES:
-        return importlib.import_module(_MODULES[name])
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'casplan' has no attribute '{name}'")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+    return _LAZY.resolve(name)
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS, *_MODULES])
+    return _LAZY.names()

@@ -10,8 +10,9 @@ humanoid`` times it.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
+
+from casplan.lazy import LazyNames
 
 _EXPORTS = {
     "Step": "casplan.humanoid.footsteps",
@@ -33,17 +34,15 @@ if TYPE_CHECKING:
     from casplan.humanoid.walk import com_path, plan_walk
 
 
+_LAZY = LazyNames("casplan.humanoid", globals(), _EXPORTS)
+
+
 def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'casplan.humanoid' has no attribute '{name}'")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+    return _LAZY.resolve(name)
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+    return _LAZY.names()
 
 
 __all__ = [
