@@ -144,7 +144,8 @@ def test_collision_json_rows(tmp_path, capsys):
     code = cli_main(["bench", "collision", "--runs", "1", "--json", str(tmp_path / "x.json")])
     assert code == 0
     rows = json.loads((tmp_path / "x.json").read_text())["rows"]
-    assert len(rows) == 4 and all(r["ok"] and r["median_ms"] > 0 for r in rows)
+    assert len(rows) == 4 and all(r["valid"] and r["median_ms"] > 0 for r in rows)
+    assert all(r["ok"] == (r["median_ms"] <= r["target_ms"]) for r in rows)
     assert "check_ms" in rows[0]
 
 

@@ -8,8 +8,9 @@
 4. MotionBenchMaker Panda ``bookshelf_small`` problem 1: the whole multi-start solve with its check.
 
 ``--json FILE``: ``{"benchmark": "collision", "runs": N, "rows": [...]}``, one row per figure
-with ``case``, ``median_ms`` [ms], ``target_ms`` [ms], ``ok`` (the results were safe and
-converged) and, for the tutorial, ``check_ms`` (the dense check [ms]).
+with ``case``, ``median_ms`` [ms], ``target_ms`` [ms], ``valid`` (the results were safe and
+converged, the rows finite), ``ok`` (valid and the median within the target) and, for the
+tutorial, ``check_ms`` (the dense check [ms]).
 """
 
 from __future__ import annotations
@@ -47,7 +48,17 @@ def tutorial_table(runs: int) -> dict:
     return {"case": "tutorial joint target + table: solve",
             "median_ms": statistics.median(r.timings["solve"] for r in results) * 1e3,
             "check_ms": statistics.median(r.timings["check"] for r in results) * 1e3,
-            "ok": all(r.safe and r.converged for r in results), "target_ms": 50}
+            "valid": all(r.safe and r.converged for r in results), "target_ms": 50}
+
+
+def _finite(evaluated: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether a block evaluation's values and Jacobian entries are all finite."""
+    return bool(all(np.isfinite(part).all() for part in evaluated))
+
+
+def judged(row: dict) -> dict:
+    """The row with ``ok``: valid and its median within its target."""
+    return {**row, "ok": bool(row["valid"] and row["median_ms"] <= row["target_ms"])}
 
 
 def _random_boxes(n: int, rng) -> list[dict]:
@@ -76,8 +87,8 @@ def panda_waypoint(runs: int, robot: Robot) -> dict:
     problem = compile_problem(spec, robot)
     block = problem.blocks[1]
     return {"case": "Panda waypoint vs 20 boxes: query + linearization",
-            "median_ms": _median_ms(lambda: block.evaluate(q), runs * 20), "ok": True,
-            "target_ms": 0.3}
+            "median_ms": _median_ms(lambda: block.evaluate(q), runs * 20),
+            "valid": _finite(block.evaluate(q)), "target_ms": 0.3}
 
 
 def _mbm_problem(robot: Robot, scene: str, index: int):
@@ -91,8 +102,8 @@ def panda_swept(runs: int, robot: Robot) -> dict:
     x = problem.x_init.ravel()
     block = problem.blocks[1]
     return {"case": "Panda 20 steps, bookshelf_small: swept + self eval + linearization",
-            "median_ms": _median_ms(lambda: block.evaluate(x), runs), "ok": True,
-            "target_ms": 10}
+            "median_ms": _median_ms(lambda: block.evaluate(x), runs),
+            "valid": _finite(block.evaluate(x)), "target_ms": 10}
 
 
 def panda_mbm_solve(runs: int, robot: Robot) -> dict:
@@ -100,7 +111,7 @@ def panda_mbm_solve(runs: int, robot: Robot) -> dict:
     results = [solve(problem) for _ in range(runs)]
     return {"case": "MBM bookshelf_small #1: multi-start solve + check",
             "median_ms": statistics.median(r.timings["total"] for r in results) * 1e3,
-            "ok": all(r.success for r in results), "target_ms": 500}
+            "valid": all(r.success for r in results), "target_ms": 500}
 
 
 def main(argv: list[str]) -> int:
@@ -110,13 +121,15 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     panda = Robot.load(data.robot_urdf("panda"))
-    rows = [tutorial_table(args.runs), panda_waypoint(args.runs, panda),
-            panda_swept(args.runs, panda), panda_mbm_solve(max(args.runs // 2, 3), panda)]
+    rows = [judged(r) for r in (
+        tutorial_table(args.runs), panda_waypoint(args.runs, panda),
+        panda_swept(args.runs, panda), panda_mbm_solve(max(args.runs // 2, 3), panda))]
     print(f"casplan bench collision: medians over {args.runs} runs")
-    print(f"{'case':<68} {'median ms':>10} {'target ms':>10}  ok")
+    print(f"{'case':<68} {'median ms':>10} {'target ms':>10}  valid  ok")
     for r in rows:
         extra = f"  (dense check {r['check_ms']:.1f} ms)" if "check_ms" in r else ""
-        print(f"{r['case']:<68} {r['median_ms']:>10.2f} {r['target_ms']:>10}  {r['ok']}{extra}")
+        print(f"{r['case']:<68} {r['median_ms']:>10.2f} {r['target_ms']:>10}  "
+              f"{r['valid']!s:5}  {r['ok']!s:5}{extra}")
     if args.json:
         summary = {"benchmark": "collision", "runs": args.runs, "rows": rows}
         print(f"wrote {write_json(args.json, summary)}")
