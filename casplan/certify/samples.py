@@ -7,7 +7,7 @@ row with its own pair speeds Λ (they depend on the segment's joint steps).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -16,6 +16,15 @@ from casplan.certify.motion import angular_speeds, chain_masks
 
 def _join(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.concatenate([a, b]) if len(a) else b.copy()
+
+
+def _append(table: Configs | Rows, other: Configs | Rows) -> np.ndarray:
+    """Append every array field of ``other`` to ``table``'s (the same dataclass); the indices
+    of ``other``'s rows in ``table``."""
+    start = len(table.seg)
+    for field in fields(table):
+        setattr(table, field.name, _join(getattr(table, field.name), getattr(other, field.name)))
+    return np.arange(start, start + len(other.seg))
 
 
 @dataclass
@@ -40,10 +49,7 @@ class Configs:
 
     def add(self, other: Configs) -> np.ndarray:
         """Append ``other``; its indices here."""
-        start = len(self.seg)
-        for name in ("T", "c", "exact", "piece", "seg", "f"):
-            setattr(self, name, _join(getattr(self, name), getattr(other, name)))
-        return np.arange(start, start + len(other.seg))
+        return _append(self, other)
 
 
 @dataclass
@@ -58,10 +64,7 @@ class Rows:
 
     def add(self, other: Rows) -> np.ndarray:
         """Append ``other``; its indices here."""
-        start = len(self.seg)
-        for name in ("seg", "f", "cfg", "lam"):
-            setattr(self, name, _join(getattr(self, name), getattr(other, name)))
-        return np.arange(start, start + len(other.seg))
+        return _append(self, other)
 
 
 class PairMotion:
