@@ -219,13 +219,11 @@ def cache_key(file_bytes: bytes, scale: Any, mode: str, vhacd: dict[str, Any] | 
     return digest.hexdigest()
 
 
-def compute_convex_sets(
-    path: Path, scale: Any, mode: str, vhacd: dict[str, Any] | None
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Convex hull(s) of a mesh file: ``[(V, F)]`` for ``hull``, one per piece for ``pieces``.
+def _scaled_mesh(path: Path, scale: Any) -> Any:
+    """A mesh file as one trimesh mesh, scaled.
 
     Raises:
-        MeshError: Unreadable or empty mesh.
+        MeshError: Unreadable, or fewer than 4 vertices.
     """
     import trimesh
 
@@ -236,6 +234,20 @@ def compute_convex_sets(
     if len(getattr(mesh, "vertices", ())) < 4:
         raise MeshError(f"mesh file {path} has fewer than 4 vertices")
     mesh.apply_scale(np.asarray(_scale_key(scale)))
+    return mesh
+
+
+def compute_convex_sets(
+    path: Path, scale: Any, mode: str, vhacd: dict[str, Any] | None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Convex hull(s) of a mesh file: ``[(V, F)]`` for ``hull``, one per piece for ``pieces``.
+
+    Raises:
+        MeshError: Unreadable or empty mesh.
+    """
+    import trimesh
+
+    mesh = _scaled_mesh(path, scale)
     parts: list[np.ndarray]
     if mode == "hull":
         parts = [np.asarray(mesh.vertices, dtype=float)]
@@ -352,14 +364,7 @@ def mesh_needs_pieces(path: str | os.PathLike, scale: Any = None,
 
 
 def _compute_needs_pieces(file: Path, scale: Any) -> bool:
-    import trimesh
-
-    try:
-        mesh = trimesh.load_mesh(str(file))
-    except Exception as err:  # trimesh raises many types on unreadable files
-        raise MeshError(f"cannot read mesh file {file}: {err}") from err
-    mesh.apply_scale(np.asarray(_scale_key(scale)))
-    return needs_pieces(mesh)
+    return needs_pieces(_scaled_mesh(file, scale))
 
 
 def clear_memory_cache() -> None:
