@@ -24,7 +24,7 @@ import numpy as np
 from casplan.building import ProblemBuilder
 from casplan.errors import RobotModelError, SpecError
 from casplan.ik_search import IKFailed, IKResult, ik
-from casplan.solving import solve
+from casplan.solving import solve, solve_unchecked
 from casplan.status import Status
 
 if TYPE_CHECKING:
@@ -107,7 +107,9 @@ def solve_ik(
         rng_seed: Seed of the restart generator (results are deterministic).
         path: Spec path for errors.
         scene: Obstacles; when it has any, the IK adds a discrete collision cost (coeff 20,
-            ``margin``) and a solution counts only if it is collision-free (self included).
+            ``margin``) and a solution counts only if it is certified collision-free (self
+            included); without, it is an init's endpoint, not checked (the motion it seeds is
+            certified as a whole when its problem has a scene or a collision term).
         margin: Collision margin of the IK problem [m].
 
     Raises:
@@ -131,7 +133,10 @@ def solve_ik(
     finally:
         robot.set_joint_values(saved, dofs)
     for guess in _restart_seeds(lower, upper, seed, restarts, rng):
-        result = solve(problem, x_init=guess[None, :])
+        if problem.needs_check:
+            result = solve(problem, x_init=guess[None, :])
+        else:  # no obstacles: an init's endpoint, certified with the whole motion it seeds
+            result = solve_unchecked(problem, guess[None, :])
         if result.status == Status.CONVERGED and result.safe is not False:
             return result.trajectory[0]
     raise IKFailed(

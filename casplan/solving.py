@@ -318,6 +318,26 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
     return result
 
 
+def solve_unchecked(problem: Problem, x_init: np.ndarray, qp: str = "osqp") -> Result:
+    """One SQP attempt from ``x_init`` with the spec's parameters and no dense check, for a
+    problem whose success does not need one (no scene, no collision term: the one-timestep IK
+    of an init endpoint). ``result.safe`` stays None (not checked).
+
+    Raises:
+        ValueError: A problem that needs the check (:attr:`Problem.needs_check`): its success
+            is a promise that only :func:`solve` may make.
+    """
+    if problem.needs_check:
+        raise ValueError("solve_unchecked: the problem has a scene or a collision term; "
+                         "use solve(), which certifies the result")
+    x0 = np.asarray(x_init, dtype=float).reshape(-1)
+    if x0.size != problem.n_vars:
+        raise SpecError("x_init", f"expected {problem.n_steps} × {problem.n_dof} values, got "
+                        f"{x0.size}")
+    run = sqp_runner(problem, qp, problem.spec.sqp_params, None)
+    return run(problem.view(), x0, None)
+
+
 def validate(problem: Problem) -> None:
     """What a solve would refuse, found without solving (``casplan check``): the waypoint
     starts' lengths, every QP backend's options (``solver.qp_options``) and, when the spec uses

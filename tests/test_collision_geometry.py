@@ -578,6 +578,22 @@ def test_world_skips_allowed_pairs(panda: Robot) -> None:
 # ----------------------------------------------------------------------------- hull cache
 
 
+def test_cache_file_round_trips_sets_of_different_sizes(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    sets = [(rng.normal(size=(n, 3)), rng.integers(0, n, size=(m, 3)))
+            for n, m in ((4, 4), (9, 14), (30, 56))]
+    file = tmp_path / "sets.npz"
+    shapes_module._write_cache(file, sets)
+    back = shapes_module._read_cache(file)
+    assert back is not None and len(back) == len(sets)
+    for (V, F), (V2, F2) in zip(sets, back, strict=True):
+        np.testing.assert_array_equal(V, V2)
+        np.testing.assert_array_equal(F, F2)
+        assert V2.dtype == np.float64 and F2.dtype == np.int64
+    file.write_bytes(b"not a zip")
+    assert shapes_module._read_cache(file) is None
+
+
 def test_hull_cache_second_load_does_not_recompute(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv("CASPLAN_CACHE_DIR", str(tmp_path))
     mesh = PANDA / "meshes" / "collision" / "link3.obj"

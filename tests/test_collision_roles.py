@@ -111,3 +111,18 @@ def test_obstacles_meet_the_hull(split):
     report = trajectory_is_safe(np.array([FOLDED, FOLDED]), problem)
     assert not report.safe and report.first_collision is not None
     assert report.first_collision["link"] == FOREARM
+
+
+def test_certificate_pairs_are_their_definition(split):
+    """Entry pairs of two links, neither entry a split mesh's hull, one link moving, the link
+    pair not allowed by the ACM — each once, in (a < b) order."""
+    from casplan.check import certificate_parts
+
+    table, _ = certificate_parts(split)
+    entries, acm, moving = table.world.entries, table.world.acm, set(table.links)
+    expected = [(i, j) for i in range(len(entries)) for j in range(i + 1, len(entries))
+                if "obstacles" not in (entries[i].shape.role, entries[j].shape.role)
+                and (a := entries[i].shape.link) != (b := entries[j].shape.link)
+                and (a in moving or b in moving) and not acm.is_allowed(a, b)]
+    assert expected
+    assert list(zip(table.self_a.tolist(), table.self_b.tolist(), strict=True)) == expected

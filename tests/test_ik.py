@@ -156,3 +156,21 @@ def test_joint_vel_weighs_base_dofs_per_coefficient(pr2):
     weights = problem.rows.weights[: len(r)]
     cost = float(np.sum(weights * r[: len(weights)] ** 2))
     assert math.isclose(cost, 1 * 0.1**2 + 4 * 1 + 4 * 1 + 0.25 * 4, rel_tol=1e-9)
+
+
+def test_solve_unchecked_refuses_a_problem_whose_success_needs_the_check(pr2):
+    from casplan.solving import solve_unchecked
+
+    spec = {"robot": {"model": "pr2"}, "basic_info": {"n_steps": 2, "manip": "rightarm"},
+            "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}}],
+            "init_info": {"type": "stationary"}}
+    free = casplan.compile(spec, pr2)
+    result = solve_unchecked(free, free.x_init)
+    assert result.converged and result.safe is None and result.safety is None
+    box = {"name": "b", "type": "box", "size": [0.1, 0.1, 0.1], "pose": {"xyz": [2, 0, 0]}}
+    with pytest.warns(UserWarning, match="no collision term"):
+        boxed = casplan.compile({**spec, "scene": {"obstacles": [box]}}, pr2)
+    with pytest.raises(ValueError, match="certifies"):
+        solve_unchecked(boxed, boxed.x_init)
+    with pytest.raises(casplan.SpecError, match="x_init"):
+        solve_unchecked(free, np.zeros(3))

@@ -68,14 +68,18 @@ class PairTable:
         self._objects: dict[int, tuple[fcl.CollisionObject, object]] = {}
 
     def _self_pairs(self, moving: set[str]) -> None:
+        """Entry pairs (a < b) of different links, neither of role ``obstacles`` (a split
+        mesh's hull), at least one link moving, and the link pair not allowed by the ACM."""
         entries, acm = self.world.entries, self.world.acm
-        mine = [e.shape.role != "obstacles" for e in entries]  # a split mesh's pieces
-        pairs = [(i, j) for i in range(len(entries)) for j in range(i + 1, len(entries))
-                 if mine[i] and mine[j]
-                 and (a := entries[i].shape.link) != (b := entries[j].shape.link)
-                 and (a in moving or b in moving) and not acm.is_allowed(a, b)]
-        arr = np.array(pairs, dtype=int).reshape(-1, 2)
-        self.self_a, self.self_b = arr[:, 0], arr[:, 1]
+        names = sorted({e.shape.link for e in entries})
+        row = {name: k for k, name in enumerate(names)}
+        checked = np.array([[a != b and (a in moving or b in moving) and not acm.is_allowed(a, b)
+                             for b in names] for a in names], dtype=bool)
+        link = np.array([row[e.shape.link] for e in entries], dtype=int)
+        mine = np.array([e.shape.role != "obstacles" for e in entries], dtype=bool)
+        a, b = np.triu_indices(len(entries), k=1)
+        keep = mine[a] & mine[b] & checked[link[a], link[b]]
+        self.self_a, self.self_b = a[keep], b[keep]
 
     @property
     def n_obstacle_pairs(self) -> int:

@@ -8,9 +8,10 @@ bounds). The core points are what swept hulls and the exact swept prefilter are 
 
 A hull of more than a few hundred vertices (a finely tessellated mesh) is replaced by a polytope
 containing it within 1 mm (:mod:`casplan.collision.simplify`). Mesh hulls and V-HACD pieces are
-cached on disk (``$CASPLAN_CACHE_DIR`` or ``~/.cache/casplan``)
-as ``.npz`` files keyed by the sha256 of the mesh file's bytes, the scale, the mode and the
-decomposition settings, and in memory for the process.
+cached on disk (``$CASPLAN_CACHE_DIR`` or ``~/.cache/casplan``) as ``.npz`` files of three
+arrays (stacked vertices, stacked faces, counts: a read costs the same for 1 piece or 30) keyed
+by the sha256 of the mesh file's bytes, the scale, the mode and the decomposition settings, and
+in memory for the process.
 """
 
 from __future__ import annotations
@@ -44,6 +45,9 @@ DEFAULT_VHACD: dict[str, Any] = {
 }
 """V-HACD settings for ``pieces`` (trimesh/vhacdx keyword names); part of the cache key."""
 CACHE_VERSION = 4
+CACHE_LAYOUT = "stacked"
+"""The cache files' layout, part of their names (a file of another layout is never read)."""
+
 CACHE_STATS = {"computed": 0, "disk_hits": 0, "memory_hits": 0}
 """Counters of hull computations and cache hits (for diagnostics and tests)."""
 _MEMORY: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
@@ -266,23 +270,28 @@ def compute_convex_sets(
 
 
 def _read_cache(file: Path) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    """The sets stored by :func:`_write_cache`, None when the file is unreadable."""
     try:
         with np.load(file) as data:
-            n = int(data["count"])
-            return [(data[f"v{i}"].astype(float), data[f"f{i}"].astype(np.int64)) for i in range(n)]
+            V, F, counts = data["V"].astype(float), data["F"].astype(np.int64), data["counts"]
     except (OSError, KeyError, ValueError):
         return None
+    v_ends, f_ends = np.cumsum(counts[:, 0]), np.cumsum(counts[:, 1])
+    return [(V[v_end - nv:v_end], F[f_end - nf:f_end])
+            for (nv, nf), v_end, f_end in zip(counts, v_ends, f_ends, strict=True)]
 
 
 def _write_cache(file: Path, sets: list[tuple[np.ndarray, np.ndarray]]) -> None:
-    arrays: dict[str, np.ndarray] = {"count": np.array(len(sets))}
-    for i, (V, F) in enumerate(sets):
-        arrays[f"v{i}"], arrays[f"f{i}"] = V, F
+    """Store the sets as three arrays (vertices and faces of every set stacked, and the
+    (n_sets, 2) vertex and face counts): one read each, whatever the number of pieces."""
+    counts = np.array([(len(V), len(F)) for V, F in sets], dtype=np.int64).reshape(-1, 2)
+    V = np.concatenate([np.asarray(V, dtype=float).reshape(-1, 3) for V, _ in sets])
+    F = np.concatenate([np.asarray(F, dtype=np.int64).reshape(-1, 3) for _, F in sets])
     with contextlib.suppress(OSError):
         file.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=file.parent, suffix=".npz.tmp")
         with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
+            np.savez(handle, V=V, F=F, counts=counts)
         os.replace(tmp, file)
 
 
@@ -315,7 +324,7 @@ def convex_sets(
     if key in _MEMORY:
         CACHE_STATS["memory_hits"] += 1
         return _MEMORY[key]
-    stored = (directory or cache_dir()) / f"{key}.npz"
+    stored = (directory or cache_dir()) / f"{key}.{CACHE_LAYOUT}.npz"
     sets = _read_cache(stored) if stored.is_file() else None
     if sets is not None:
         CACHE_STATS["disk_hits"] += 1

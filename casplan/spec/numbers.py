@@ -128,6 +128,7 @@ XYZ = Annotated[Values[Position], Field(min_length=3, max_length=3)]
 
 
 class TermParams(BaseModel):
-    """Base of every term's ``params`` model: unknown keys and NaN/inf are errors."""
+    """Base of every term's ``params`` model: unknown keys and NaN/inf are errors. A model's
+    validator is built when it first validates (a spec builds the few it uses)."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, defer_build=True)
