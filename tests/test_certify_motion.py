@@ -106,3 +106,34 @@ def test_a_dof_driving_two_joints_of_a_chain_is_refused(pr2_model) -> None:
     report = trajectory_is_safe(np.array([[0.1], [0.3]]), problem)
     assert not report.safe and "mimic" in report.unproven["reason"]
     assert "not proven safe" in report.describe()
+
+
+def test_cheap_bounds_are_below_the_distances_and_use_the_boxes_near(problem) -> None:
+    """At random postures every self pair's cheap bound is at most its exact distance; pairs
+    whose spheres are within FAR get at least their boxes' gap, the others their spheres'."""
+    from casplan.certify.clearance import FAR
+    from casplan.collision.pairs import aabb_gap, world_boxes
+
+    table, fk = certificate_parts(problem)
+    static = table.static_poses()
+    n_obs, pairs = table.n_obstacle_pairs, np.arange(len(table.self_a))
+    rng = np.random.default_rng(3)
+    lower = np.maximum(problem.kinematics.lower, -3.0)
+    upper = np.minimum(problem.kinematics.upper, 3.0)
+    for q in rng.uniform(lower, upper, size=(3, len(lower))):
+        T, _ = fk(q[None], problem.collision.params)
+        P = table.entry_poses(T, static)
+        bound = table.cheap(P)[0][0, n_obs:]
+        exact = table.exact(T[0], static, n_obs + pairs)[0]
+        assert np.all(bound <= exact + 1e-9)
+        a, b = table.self_a, table.self_b
+        centres = np.einsum("eij,ej->ei", P[0, :, :3, :3], table.centre) + P[0, :, :3, 3]
+        sphere = np.linalg.norm(centres[a] - centres[b], axis=1) - table.radius[a] - table.radius[b]
+        lo, hi, _ = world_boxes(P[0], table.box_c, table.box_h)
+        boxes = aabb_gap(lo[a], hi[a], lo[b], hi[b])
+        close = sphere < FAR
+        assert close.any() and (~close).any()
+        np.testing.assert_allclose(bound[~close], sphere[~close])
+        positive = close & (boxes > 0)
+        assert np.all(bound[positive] >= boxes[positive] - 1e-12)
+        assert np.any(bound[positive] > sphere[positive] + 1e-6)  # the boxes do tighten it

@@ -293,3 +293,34 @@ def test_check_traj_caps_a_huge_jump(tmp_path, capsys, result_data):
     assert main(["check", str(SPEC), "--traj", str(out)]) == 3
     assert time.perf_counter() - t0 < 10.0
     assert "not proven safe" in capsys.readouterr().out
+
+
+def test_rigid_pairs_are_measured_once_per_problem(tmp_path: Path, monkeypatch) -> None:
+    """With j1 the only DOF (j2 = 3 rad: l3 folded back over l1) every pair moves together and
+    keeps its distance: the first certificate measures l1–l3 once, a second one of the same
+    problem asks no exact distance at all and reports the same; with the default 5 mm cap the
+    cheap bound alone proves it."""
+    from casplan.certify.clearance import PairTable
+
+    spec = {"robot": {"urdf": str(_arm(tmp_path)), "joint_values": {"j2": 3.0}, "start": [0.0]},
+            "basic_info": {"n_steps": 2, "manip": "j1", "start_fixed": False}, "costs": [],
+            "init_info": {"type": "given_traj", "data": [[0.0], [3.0]]}}
+    problem = casplan.compile(spec)
+    asked: list[int] = []
+    exact = PairTable.exact
+
+    def counting(self, T, static, pairs):
+        asked.extend(pairs.tolist())
+        return exact(self, T, static, pairs)
+
+    monkeypatch.setattr(PairTable, "exact", counting)
+    first = trajectory_is_safe(problem.x_init, problem, proven_cap=0.05)  # cap > the 4.6 cm
+    assert first.safe and len(asked) == 1
+    asked.clear()
+    second = trajectory_is_safe(problem.x_init, problem, proven_cap=0.05)
+    assert asked == [] and first.to_dict() == second.to_dict()
+    other = trajectory_is_safe(problem.x_init, problem, proven_cap=0.06)  # another setting
+    assert len(asked) == 1 and other.safe
+    asked.clear()
+    assert trajectory_is_safe(problem.x_init, problem).safe  # the cheap bound reaches 5 mm
+    assert asked == []

@@ -33,6 +33,9 @@ from casplan.collision.world import CollisionWorld
 
 NEAR = 0.02
 """Pairs whose axis-aligned box gap is below this [m] also get the oriented boxes' gap."""
+FAR = 0.3
+"""Self pairs whose bounding spheres are this far apart [m] keep the spheres' gap as their
+bound (the boxes' gap, a few more numpy passes over every pair, is not worth it there)."""
 NOT_CHECKED = 1e3
 """Distance [m] given to the obstacle pairs of shapes checked only against the robot (a split
 mesh's pieces: their link's hull stands for them): finite, so that the search's arithmetic
@@ -66,6 +69,9 @@ class PairTable:
         """Per moving entry: whether it is checked against obstacles (a split mesh's pieces,
         :attr:`casplan.collision.robot_geometry.LinkShape.role` ``self``, are not)."""
         self._objects: dict[int, tuple[fcl.CollisionObject, object]] = {}
+        self.rigid_bounds: dict[tuple, tuple[np.ndarray, float]] = {}
+        """Bounds of the rigid pairs and the smallest exact distance among them [m], per
+        (pairs, kinematic parameters, tolerance, cap): kept by :class:`Search`."""
 
     def _self_pairs(self, moving: set[str]) -> None:
         """Entry pairs (a < b) of different links, neither of role ``obstacles`` (a split
@@ -129,20 +135,31 @@ class PairTable:
             bound = _positive(np.min(gap, axis=2))
             bound[:, ~self.against_obstacles] = NOT_CHECKED
             parts.append(bound)
+        parts.append(self._self_bounds(P, lo, hi))
+        return np.concatenate(parts, axis=1), piece
+
+    def _self_bounds(self, P: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(n, K_self) bounds of the self pairs: the bounding spheres' gap; where it is below
+        :data:`FAR`, the larger of it and the AABB gap (the OBB gap where both are near)."""
         a, b = self.self_a, self.self_b
         centres = np.einsum("neij,ej->nei", P[:, :, :3, :3], self.centre) + P[:, :, :3, 3]
         dc = centres[:, a] - centres[:, b]
-        sphere = np.sqrt((dc * dc).sum(axis=2)) - self.radius[a] - self.radius[b]
-        gap = aabb_gap(lo[:, a], hi[:, a], lo[:, b], hi[:, b])
-        near = np.nonzero((gap < NEAR) & (sphere < NEAR))
-        if near[0].size:
-            s, k = near
-            Pa, Pb = P[s, a[k]], P[s, b[k]]
+        bound = np.sqrt((dc * dc).sum(axis=2)) - self.radius[a] - self.radius[b]
+        close = np.nonzero(bound < FAR)
+        if not close[0].size:
+            return bound
+        s, k = close
+        sphere = bound[close]
+        gap = aabb_gap(lo[s, a[k]], hi[s, a[k]], lo[s, b[k]], hi[s, b[k]])
+        near = np.flatnonzero((gap < NEAR) & (sphere < NEAR))
+        if near.size:
+            sn, ka, kb = s[near], a[k[near]], b[k[near]]
+            Pa, Pb = P[sn, ka], P[sn, kb]
             gap[near] = np.maximum(gap[near], obb_gap(
-                Pa[:, :3, :3], _centre(Pa, self.box_c[a[k]]), self.box_h[a[k]],
-                Pb[:, :3, :3], _centre(Pb, self.box_c[b[k]]), self.box_h[b[k]]))
-        parts.append(np.maximum(sphere, _positive(gap)))
-        return np.concatenate(parts, axis=1), piece
+                Pa[:, :3, :3], _centre(Pa, self.box_c[ka]), self.box_h[ka],
+                Pb[:, :3, :3], _centre(Pb, self.box_c[kb]), self.box_h[kb]))
+        bound[close] = np.maximum(sphere, _positive(gap))
+        return bound
 
     def _obstacle_gaps(self, P: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """(n, E_m, pieces) box gaps: AABB, and the oriented boxes' where the AABBs are near."""

@@ -117,15 +117,25 @@ class ShapePoints:
     def __init__(self, shapes: Sequence[LinkShape], link_index: dict[str, int]) -> None:
         self.link_of_shape = np.array([link_index[s.link] for s in shapes], dtype=int)
         self.inflate = np.array([s.inflate for s in shapes], dtype=float)
-        self.groups: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
-        """Per link: (link index, its shapes' indices, homogeneous points (4, k), each point's
-        shape among them)."""
-        for link in sorted(set(self.link_of_shape.tolist())):
-            mine = np.flatnonzero(self.link_of_shape == link)
-            points = [bounding_points(shapes[int(i)].vertices) for i in mine]
-            owner = np.repeat(np.arange(len(mine)), [len(p) for p in points])
-            P = np.vstack(points)
-            self.groups.append((link, mine, np.vstack([P.T, np.ones(len(P))]), owner))
+        self.links = np.array(sorted(set(self.link_of_shape.tolist())), dtype=int)
+        per_link = [np.flatnonzero(self.link_of_shape == link) for link in self.links]
+        points = [[bounding_points(shapes[int(i)].vertices) for i in mine] for mine in per_link]
+        width = max((sum(len(p) for p in pts) for pts in points), default=0)
+        self.points = np.zeros((len(self.links), 4, width))
+        """(links, 4, width) homogeneous bounding points of each link's shapes, padded with
+        the link's last point (a repeated point leaves a maximum unchanged)."""
+        slot_shape = np.zeros((len(self.links), width), dtype=int)
+        for row, (mine, pts) in enumerate(zip(per_link, points, strict=True)):
+            P = np.vstack(pts)
+            owner = np.repeat(mine, [len(p) for p in pts])
+            pad = width - len(P)
+            self.points[row, :3] = np.vstack([P, np.repeat(P[-1:], pad, axis=0)]).T
+            slot_shape[row] = np.concatenate([owner, np.repeat(owner[-1:], pad)])
+        self.points[:, 3] = 1.0
+        flat = slot_shape.ravel()
+        self.starts = np.flatnonzero(np.diff(flat, prepend=-1))
+        """First slot of each run of one shape's points (slots link after link)."""
+        self.run_shape = flat[self.starts]
 
     def speeds(self, T: np.ndarray, dT: np.ndarray) -> np.ndarray:
         """ρ (n, n_shapes, n_dof): ``max_v |J_j(v)| + |ω_j| r`` per shape and DOF [m per rad or m].
@@ -136,12 +146,10 @@ class ShapePoints:
         """
         n, n_dof = T.shape[0], dT.shape[-1]
         rho = np.zeros((n, len(self.link_of_shape), n_dof))
-        D = dT.transpose(0, 1, 4, 2, 3)  # (n, links, n_dof, 3, 4)
-        for link, mine, P, owner in self.groups:
-            J = D[:, link] @ P  # (n, n_dof, 3, k)
-            norms = np.sqrt((J * J).sum(axis=2))  # (n, n_dof, k)
-            starts = np.flatnonzero(np.diff(owner, prepend=-1))
-            rho[:, mine] = np.maximum.reduceat(norms, starts, axis=2).transpose(0, 2, 1)
+        if len(self.links):
+            J = np.einsum("nlrcj,lcp->nlpjr", dT[:, self.links], self.points, optimize=True)
+            norms = np.sqrt((J * J).sum(axis=4)).reshape(n, -1, n_dof)  # (n, slots, n_dof)
+            rho[:, self.run_shape] = np.maximum.reduceat(norms, self.starts, axis=1)
         omega = angular_speeds(T, dT)[:, self.link_of_shape]
         return rho + omega * self.inflate[None, :, None]
 

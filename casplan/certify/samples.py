@@ -67,6 +67,13 @@ class Rows:
         return _append(self, other)
 
 
+def _distinct_rows(masks: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct rows of ``masks[rows]`` as floats (M, n_dof), each row's index among them)."""
+    distinct, inverse = np.unique(rows, return_inverse=True)
+    found, where = np.unique(masks[distinct], axis=0, return_inverse=True)
+    return found.astype(float), where.ravel()[inverse.ravel()]
+
+
 class PairMotion:
     """Speeds Λ and growth rates A of every pair (see :mod:`casplan.certify.motion`).
 
@@ -89,8 +96,9 @@ class PairMotion:
         pos[moving] = np.arange(len(moving))
         self.pos_a, self.pos_b = pos[self_a], pos[self_b]
         full = np.vstack([chain, np.zeros((1, chain.shape[1]), dtype=bool)])
-        self.off_b = (~full[self.pos_b]).astype(float)  # DOFs that move a but not b
-        self.off_a = (~full[self.pos_a]).astype(float)
+        # DOFs that move a but not b: one row per chain of b, kept once each
+        self.off_b, self.off_b_row = _distinct_rows(~full, self.pos_b)
+        self.off_a, self.off_a_row = _distinct_rows(~full, self.pos_a)
         self.obstacles = n_obstacle_pairs > 0
         same = (full[self.pos_a] == full[self.pos_b]).all(axis=1)
         self.rigid = n_obstacle_pairs + np.flatnonzero(same)
@@ -100,8 +108,11 @@ class PairMotion:
         """(n, K) Λ per pair from ρ (n, E_m, n_dof) and joint steps |Δq| (n, n_dof)."""
         parts = [np.einsum("nej,nj->ne", rho, dq)] if self.obstacles else []
         full = np.concatenate([rho, np.zeros((rho.shape[0], 1, rho.shape[2]))], axis=1)
-        own_a = np.einsum("nkj,nj,kj->nk", full[:, self.pos_a], dq, self.off_b)
-        own_b = np.einsum("nkj,nj,kj->nk", full[:, self.pos_b], dq, self.off_a)
+        # per shape and distinct row m: Σ_j ρ_ej |Δq_j| off_mj, then one value per pair
+        by_b = np.einsum("nej,nj,mj->nme", full, dq, self.off_b, optimize=True)
+        by_a = np.einsum("nej,nj,mj->nme", full, dq, self.off_a, optimize=True)
+        own_a = by_b[:, self.off_b_row, self.pos_a]
+        own_b = by_a[:, self.off_a_row, self.pos_b]
         parts.append(own_a + own_b)
         return np.concatenate(parts, axis=1)
 

@@ -116,11 +116,30 @@ class Search:
         return idx, t.points.speeds(T, dT)
 
     def _rigid(self, i: int) -> None:
-        """Exact distances of the rigid pairs at configuration i, then copied to every other."""
+        """Bounds of the rigid pairs at configuration i, then copied to every other.
+
+        A rigid pair's distance is the same at every configuration, so its bound at i is its
+        floor everywhere: exact distances are asked only where the cheap bound is below the
+        cap (a cheap bound of at least ``cap`` proves every interval). The bounds depend on the
+        kinematic parameters alone, so the table keeps them for later searches with the same
+        parameters and settings (none kept when a rigid pair touches: that search records the
+        contact again)."""
         assert self.motion is not None
         rigid = self.motion.rigid
-        self._refine(np.full(len(rigid), i), rigid)
-        self.rigid_c = self.configs.c[i, rigid].copy()
+        key = (rigid.tobytes(), np.asarray(self.params, float).tobytes(),
+               self.settings.tolerance, self.settings.cap)
+        cached = self.table.rigid_bounds.get(key)
+        if cached is None:
+            near = rigid[self.configs.c[i, rigid] < self.settings.cap]
+            self._refine(np.full(len(near), i), near)
+            bounds = self.configs.c[i, rigid].copy()
+            measured = float(self.configs.c[i, near].min(initial=np.inf))
+            if self.finding.contact is None:
+                self.table.rigid_bounds[key] = (bounds, measured + self.settings.tolerance)
+        else:
+            bounds, measured = cached
+            self.finding.measured = min(self.finding.measured, measured)
+        self.rigid_c = bounds
         others = np.arange(len(self.configs.seg))
         self.configs.c[np.ix_(others, rigid)] = self.rigid_c
         self.configs.exact[np.ix_(others, rigid)] = True
