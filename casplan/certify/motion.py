@@ -52,6 +52,7 @@ with a mimic tip, is refused, never bounded wrongly).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -106,8 +107,52 @@ def bounding_points(vertices: np.ndarray) -> np.ndarray:
     return min(boxes, key=lambda b: b[0])[1]
 
 
+@dataclass(frozen=True)
+class _Bucket:
+    """Links whose bounding points fit ``width`` slots (a power of two), for one contraction.
+
+    Attributes:
+        links: (L,) link indices. points: (L, 4, width) homogeneous points, each link's padded
+            with its last point (a repeated point leaves a maximum unchanged).
+        starts: First slot of each run of one shape's points (slots link after link).
+        run_shape: The shape of each run.
+    """
+
+    links: np.ndarray
+    points: np.ndarray
+    starts: np.ndarray
+    run_shape: np.ndarray
+
+    @staticmethod
+    def build(links: list[int], shapes: list[np.ndarray], points: list[list[np.ndarray]]
+              ) -> _Bucket:
+        width = max(sum(len(p) for p in pts) for pts in points)
+        P4 = np.ones((len(links), 4, width))
+        slot_shape = np.zeros((len(links), width), dtype=int)
+        for row, (mine, pts) in enumerate(zip(shapes, points, strict=True)):
+            P = np.vstack(pts)
+            owner = np.repeat(mine, [len(p) for p in pts])
+            pad = width - len(P)
+            P4[row, :3] = np.vstack([P, np.repeat(P[-1:], pad, axis=0)]).T
+            slot_shape[row] = np.concatenate([owner, np.repeat(owner[-1:], pad)])
+        flat = slot_shape.ravel()
+        starts = np.flatnonzero(np.diff(flat, prepend=-1))
+        return _Bucket(np.array(links, dtype=int), P4, starts, flat[starts])
+
+    def speeds_into(self, rho: np.ndarray, dT: np.ndarray) -> None:
+        """Write ``max_v |J_j(v)|`` of this bucket's shapes into rho (n, n_shapes, n_dof)."""
+        n, n_dof = dT.shape[0], dT.shape[-1]
+        J = np.einsum("nlrcj,lcp->nlpjr", dT[:, self.links], self.points, optimize=True)
+        norms = np.sqrt((J * J).sum(axis=4)).reshape(n, -1, n_dof)  # (n, slots, n_dof)
+        rho[:, self.run_shape] = np.maximum.reduceat(norms, self.starts, axis=1)
+
+
 class ShapePoints:
     """The bounding points of link shapes, for the speed bounds ρ_j of the module docstring.
+
+    The points' Jacobian norms are taken link by link in one contraction per *bucket* of links
+    whose point counts round up to the same power of two (a link split into 30 pieces does not
+    pad every other link to its size).
 
     Args:
         shapes: The shapes (world entry order).
@@ -117,25 +162,16 @@ class ShapePoints:
     def __init__(self, shapes: Sequence[LinkShape], link_index: dict[str, int]) -> None:
         self.link_of_shape = np.array([link_index[s.link] for s in shapes], dtype=int)
         self.inflate = np.array([s.inflate for s in shapes], dtype=float)
-        self.links = np.array(sorted(set(self.link_of_shape.tolist())), dtype=int)
-        per_link = [np.flatnonzero(self.link_of_shape == link) for link in self.links]
-        points = [[bounding_points(shapes[int(i)].vertices) for i in mine] for mine in per_link]
-        width = max((sum(len(p) for p in pts) for pts in points), default=0)
-        self.points = np.zeros((len(self.links), 4, width))
-        """(links, 4, width) homogeneous bounding points of each link's shapes, padded with
-        the link's last point (a repeated point leaves a maximum unchanged)."""
-        slot_shape = np.zeros((len(self.links), width), dtype=int)
-        for row, (mine, pts) in enumerate(zip(per_link, points, strict=True)):
-            P = np.vstack(pts)
-            owner = np.repeat(mine, [len(p) for p in pts])
-            pad = width - len(P)
-            self.points[row, :3] = np.vstack([P, np.repeat(P[-1:], pad, axis=0)]).T
-            slot_shape[row] = np.concatenate([owner, np.repeat(owner[-1:], pad)])
-        self.points[:, 3] = 1.0
-        flat = slot_shape.ravel()
-        self.starts = np.flatnonzero(np.diff(flat, prepend=-1))
-        """First slot of each run of one shape's points (slots link after link)."""
-        self.run_shape = flat[self.starts]
+        grouped: dict[int, tuple[list[int], list[np.ndarray], list[list[np.ndarray]]]] = {}
+        for link in sorted(set(self.link_of_shape.tolist())):
+            mine = np.flatnonzero(self.link_of_shape == link)
+            pts = [bounding_points(shapes[int(i)].vertices) for i in mine]
+            width = 1 << max(sum(len(p) for p in pts) - 1, 0).bit_length()
+            links, owners, points = grouped.setdefault(width, ([], [], []))
+            links.append(link)
+            owners.append(mine)
+            points.append(pts)
+        self.buckets = [_Bucket.build(*grouped[w]) for w in sorted(grouped)]
 
     def speeds(self, T: np.ndarray, dT: np.ndarray) -> np.ndarray:
         """ρ (n, n_shapes, n_dof): ``max_v |J_j(v)| + |ω_j| r`` per shape and DOF [m per rad or m].
@@ -146,10 +182,8 @@ class ShapePoints:
         """
         n, n_dof = T.shape[0], dT.shape[-1]
         rho = np.zeros((n, len(self.link_of_shape), n_dof))
-        if len(self.links):
-            J = np.einsum("nlrcj,lcp->nlpjr", dT[:, self.links], self.points, optimize=True)
-            norms = np.sqrt((J * J).sum(axis=4)).reshape(n, -1, n_dof)  # (n, slots, n_dof)
-            rho[:, self.run_shape] = np.maximum.reduceat(norms, self.starts, axis=1)
+        for bucket in self.buckets:
+            bucket.speeds_into(rho, dT)
         omega = angular_speeds(T, dT)[:, self.link_of_shape]
         return rho + omega * self.inflate[None, :, None]
 

@@ -13,6 +13,10 @@ Round 0 samples every waypoint. A round then takes the intervals not yet proven 
    samples the new points of all segments in one batch (one FK call, the cheap bounds
    vectorized).
 
+A *rigid* pair (two links moved by the same DOFs) keeps its distance: it is bounded once, at
+the first waypoint (exactly only where its cheap bound is below the cap), and the bounds are kept
+by the pair table for later searches with the same kinematic parameters and settings.
+
 An exact distance below 0 is a contact; from then on only the intervals before the earliest
 contact are worked on, with as many samples again as were spent (at least :data:`MIN_EXTRA`),
 earliest first, skipping those that cannot close within that (the approach to a contact, where
