@@ -269,6 +269,7 @@ class Kinematics:
         self._functions: dict[str, ca.Function] = {}
         self._com: ca.SX | None = None
         self._com_functions: dict[bool, ca.Function] = {}
+        self._moving: list[str] | None = None
 
     def parameter_values(self) -> np.ndarray:
         """The robot's current values of :attr:`parameter_names` (read at call time)."""
@@ -360,7 +361,12 @@ class Kinematics:
         return self._com_functions[jacobian]
 
     def moving_links(self) -> list[str]:
-        """Links whose world pose depends on :attr:`dofs` (URDF order)."""
+        """Links whose world pose depends on :attr:`dofs` (URDF order; found once, a copy)."""
+        if self._moving is None:
+            self._moving = self._find_moving_links()
+        return list(self._moving)
+
+    def _find_moving_links(self) -> list[str]:
         chosen = set(self.dofs)
         if chosen & set(self._robot.base.dofs):
             return list(self._tree.links)
