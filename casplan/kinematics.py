@@ -270,6 +270,7 @@ class Kinematics:
         self._com: ca.SX | None = None
         self._com_functions: dict[bool, ca.Function] = {}
         self._moving: list[str] | None = None
+        self._many: dict[tuple[str, ...], ca.Function] = {}
 
     def parameter_values(self) -> np.ndarray:
         """The robot's current values of :attr:`parameter_names` (read at call time)."""
@@ -335,6 +336,30 @@ class Kinematics:
                 f"got {q_val.size} and {p_val.size}"
             )
         return np.asarray(self.link_transform(link)(q_val, p_val), dtype=float)
+
+    def link_transforms_numeric(
+        self, links: Sequence[str], q: Sequence[float] | np.ndarray,
+        p: Sequence[float] | np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """World poses (4, 4) of several links at ``q`` from one CasADi function (built once per
+        tuple of links); ``p`` defaults to :meth:`parameter_values`."""
+        names = tuple(links)
+        if not names:
+            return {}
+        function = self._many.get(names)
+        if function is None:
+            stacked = ca.vertcat(*[self.link_pose(link) for link in names])
+            function = self._many[names] = ca.Function("T_world_links", [self.q, self.p],
+                                                       [stacked], ["q", "p"], ["T"])
+        p_val = self.parameter_values() if p is None else np.asarray(p, dtype=float)
+        q_val = np.asarray(q, dtype=float).reshape(-1)
+        if q_val.size != self.n_dof or p_val.size != len(self.parameter_names):
+            raise RobotModelError(
+                f"expected {self.n_dof} DOF values and {len(self.parameter_names)} parameters, "
+                f"got {q_val.size} and {p_val.size}"
+            )
+        T = np.asarray(function(q_val, p_val), dtype=float).reshape(len(names), 4, 4)
+        return dict(zip(names, T, strict=True))
 
     def com(self) -> ca.SX:
         """The (3, 1) world centre of mass [m] of the whole robot, an SX of :attr:`q` and

@@ -385,3 +385,18 @@ def test_small_model_clipping_and_mimic_chain(tmp_path: Path) -> None:
         kin.link_transform_numeric("c", q), ref.get_transform("c", "a"), atol=1e-12
     )
     assert pose.shape == (4, 4) and kin.moving_links() == ["b", "c", "d", "e"]
+
+
+def test_several_link_poses_in_one_call_match_one_by_one(pr2: Robot) -> None:
+    kin = pr2.kinematics("rightarm")
+    q = np.linspace(-0.5, 0.5, kin.n_dof)
+    links = ["r_wrist_roll_link", "base_link", "head_tilt_link", "r_gripper_tool_frame"]
+    many = kin.link_transforms_numeric(links, q)
+    assert list(many) == links
+    for link in links:
+        np.testing.assert_allclose(many[link], kin.link_transform_numeric(link, q), atol=1e-12)
+    assert kin.link_transforms_numeric([], q) == {}
+    with pytest.raises(RobotModelError, match="expected 7 DOF values"):
+        kin.link_transforms_numeric(links, q[:3])
+    with pytest.raises(RobotModelError, match="nope"):
+        kin.link_transforms_numeric(["nope"], q)

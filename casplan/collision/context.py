@@ -79,8 +79,8 @@ class CollisionContext:
                                    per_link=dict(o.per_link) if o.per_link else None, urdf=o.urdf)
             moving = set(self.moving_links(world))
             q0 = np.zeros(self.kinematics.n_dof)
-            world.set_link_poses({k: self.kinematics.link_transform_numeric(k, q0, self.params)
-                                  for k in world.links if k not in moving})
+            static = [k for k in world.links if k not in moving]
+            world.set_link_poses(self.kinematics.link_transforms_numeric(static, q0, self.params))
             self._world = world
         return self._world
 
