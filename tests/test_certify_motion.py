@@ -120,7 +120,8 @@ def test_cheap_bounds_are_below_the_distances_and_use_the_boxes_near(problem) ->
     rng = np.random.default_rng(3)
     lower = np.maximum(problem.kinematics.lower, -3.0)
     upper = np.minimum(problem.kinematics.upper, 3.0)
-    for q in rng.uniform(lower, upper, size=(3, len(lower))):
+    touched = 0
+    for q in rng.uniform(lower, upper, size=(12, len(lower))):
         T, _ = fk(q[None], problem.collision.params)
         P = table.entry_poses(T, static)
         bound = table.cheap(P)[0][0, n_obs:]
@@ -136,4 +137,47 @@ def test_cheap_bounds_are_below_the_distances_and_use_the_boxes_near(problem) ->
         np.testing.assert_allclose(bound[~close], sphere[~close])
         positive = close & (boxes > 0)
         assert np.all(bound[positive] >= boxes[positive] - 1e-12)
+        touching = close & (boxes == 0)  # overlapping boxes: the spheres' gap, or the OBBs' > 0
+        touched += int(touching.sum())
+        assert np.all(np.isclose(bound[touching], sphere[touching]) | (bound[touching] > 0))
         assert np.any(bound[positive] > sphere[positive] + 1e-6)  # the boxes do tighten it
+    assert touched
+
+
+def test_shape_and_pair_speeds_match_their_definitions(problem) -> None:
+    """ρ per shape is the largest Jacobian norm over its bounding points (plus |ω| times its
+    inflation), and Λ per self pair sums ρ |Δq| over the DOFs that move one link and not the
+    other — computed here pair by pair, shape by shape, against the vectorized ones."""
+    from casplan.certify.motion import angular_speeds, bounding_points, chain_masks
+
+    table, fk = certificate_parts(problem)
+    world = problem.collision.world
+    shapes = [world.entries[i].shape for i in table.moving]
+    assert len(table.points.buckets) > 1  # links of very different point counts
+    rng = np.random.default_rng(5)
+    q = rng.uniform(np.maximum(problem.kinematics.lower, -2), np.minimum(problem.kinematics.upper, 2),
+                    size=(2, problem.n_dof))
+    T, dT = fk(q, problem.collision.params)
+    rho = table.points.speeds(T, dT)
+    omega = angular_speeds(T, dT)
+    for e, shape in enumerate(shapes):
+        link = table.points.link_of_shape[e]
+        V = np.c_[bounding_points(shape.vertices), np.ones(len(bounding_points(shape.vertices)))]
+        J = np.einsum("nrcj,vc->nvjr", dT[:, link], V)
+        expected = np.sqrt((J * J).sum(axis=3)).max(axis=1) + omega[:, link] * shape.inflate
+        np.testing.assert_allclose(rho[:, e], expected, rtol=1e-12, atol=1e-15)
+    motion = PairMotion(table.moving, len(world.entries), table.self_a, table.self_b,
+                        table.points.link_of_shape, 0, T, dT)
+    dq = np.abs(rng.normal(size=(2, problem.n_dof)))
+    lam = motion.speeds(rho, dq)
+    chain = np.vstack([chain_masks(dT)[table.points.link_of_shape],
+                       np.zeros((1, problem.n_dof), dtype=bool)])
+    full = np.concatenate([rho, np.zeros((2, 1, problem.n_dof))], axis=1)
+    pos = np.full(len(world.entries), len(table.moving))
+    pos[table.moving] = np.arange(len(table.moving))
+    for k in rng.choice(len(table.self_a), size=200, replace=False):
+        a, b = pos[table.self_a[k]], pos[table.self_b[k]]
+        only_a, only_b = chain[a] & ~chain[b], chain[b] & ~chain[a]
+        expected = (full[:, a] * dq * ~chain[b]).sum(axis=1) + (full[:, b] * dq * ~chain[a]).sum(axis=1)
+        assert only_a.any() or only_b.any() or np.allclose(expected, 0)
+        np.testing.assert_allclose(lam[:, k], expected, rtol=1e-12, atol=1e-15)

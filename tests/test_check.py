@@ -324,3 +324,20 @@ def test_rigid_pairs_are_measured_once_per_problem(tmp_path: Path, monkeypatch) 
     asked.clear()
     assert trajectory_is_safe(problem.x_init, problem).safe  # the cheap bound reaches 5 mm
     assert asked == []
+
+
+def test_a_rigid_pair_in_contact_is_reported_every_time(tmp_path: Path) -> None:
+    """A fat l3 sphere (6 cm) folded back onto l1 touches it at every j1: each certificate of
+    the problem finds the contact (rigid bounds are not kept from a search that found one)."""
+    urdf = tmp_path / "fat.urdf"
+    urdf.write_text(ARM.format(post="", r=R_LINK, r3=0.06))
+    spec = {"robot": {"urdf": str(urdf), "joint_values": {"j2": 3.0}, "start": [0.0]},
+            "basic_info": {"n_steps": 2, "manip": "j1", "start_fixed": False}, "costs": [],
+            "init_info": {"type": "given_traj", "data": [[0.0], [1.0]]}}
+    problem = casplan.compile(spec)
+    first = trajectory_is_safe(problem.x_init, problem)
+    second = trajectory_is_safe(problem.x_init, problem)
+    for report in (first, second):
+        contact = report.first_collision
+        assert not report.safe and contact is not None
+        assert {contact["link"], contact["other"]} == {"l1", "l3"} and contact["depth"] > 0.005
