@@ -155,8 +155,8 @@ def test_shape_and_pair_speeds_match_their_definitions(problem) -> None:
     shapes = [world.entries[i].shape for i in table.moving]
     assert len(table.points.buckets) > 1  # links of very different point counts
     rng = np.random.default_rng(5)
-    q = rng.uniform(np.maximum(problem.kinematics.lower, -2), np.minimum(problem.kinematics.upper, 2),
-                    size=(2, problem.n_dof))
+    lower = np.maximum(problem.kinematics.lower, -2)
+    q = rng.uniform(lower, np.minimum(problem.kinematics.upper, 2), size=(2, problem.n_dof))
     T, dT = fk(q, problem.collision.params)
     rho = table.points.speeds(T, dT)
     omega = angular_speeds(T, dT)
@@ -178,6 +178,7 @@ def test_shape_and_pair_speeds_match_their_definitions(problem) -> None:
     for k in rng.choice(len(table.self_a), size=200, replace=False):
         a, b = pos[table.self_a[k]], pos[table.self_b[k]]
         only_a, only_b = chain[a] & ~chain[b], chain[b] & ~chain[a]
-        expected = (full[:, a] * dq * ~chain[b]).sum(axis=1) + (full[:, b] * dq * ~chain[a]).sum(axis=1)
+        expected = ((full[:, a] * dq * ~chain[b]).sum(axis=1)
+                    + (full[:, b] * dq * ~chain[a]).sum(axis=1))
         assert only_a.any() or only_b.any() or np.allclose(expected, 0)
         np.testing.assert_allclose(lam[:, k], expected, rtol=1e-12, atol=1e-15)
