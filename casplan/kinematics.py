@@ -328,6 +328,16 @@ class Kinematics:
         p: Sequence[float] | np.ndarray | None = None
     ) -> np.ndarray:
         """World pose (4, 4) of ``link`` at ``q``; ``p`` defaults to :meth:`parameter_values`."""
+        q_val, p_val = self._numeric(q, p)
+        return np.asarray(self.link_transform(link)(q_val, p_val), dtype=float)
+
+    def _numeric(self, q: Sequence[float] | np.ndarray, p: Sequence[float] | np.ndarray | None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """(q, p) as float vectors of the right sizes (p: the current parameters by default).
+
+        Raises:
+            RobotModelError: A size that does not match the DOFs or the parameters.
+        """
         p_val = self.parameter_values() if p is None else np.asarray(p, dtype=float)
         q_val = np.asarray(q, dtype=float).reshape(-1)
         if q_val.size != self.n_dof or p_val.size != len(self.parameter_names):
@@ -335,7 +345,7 @@ class Kinematics:
                 f"expected {self.n_dof} DOF values and {len(self.parameter_names)} parameters, "
                 f"got {q_val.size} and {p_val.size}"
             )
-        return np.asarray(self.link_transform(link)(q_val, p_val), dtype=float)
+        return q_val, p_val
 
     def link_transforms_numeric(
         self, links: Sequence[str], q: Sequence[float] | np.ndarray,
@@ -351,13 +361,7 @@ class Kinematics:
             stacked = ca.vertcat(*[self.link_pose(link) for link in names])
             function = self._many[names] = ca.Function("T_world_links", [self.q, self.p],
                                                        [stacked], ["q", "p"], ["T"])
-        p_val = self.parameter_values() if p is None else np.asarray(p, dtype=float)
-        q_val = np.asarray(q, dtype=float).reshape(-1)
-        if q_val.size != self.n_dof or p_val.size != len(self.parameter_names):
-            raise RobotModelError(
-                f"expected {self.n_dof} DOF values and {len(self.parameter_names)} parameters, "
-                f"got {q_val.size} and {p_val.size}"
-            )
+        q_val, p_val = self._numeric(q, p)
         T = np.asarray(function(q_val, p_val), dtype=float).reshape(len(names), 4, 4)
         return dict(zip(names, T, strict=True))
 
