@@ -330,12 +330,9 @@ def solve_unchecked(problem: Problem, x_init: np.ndarray, qp: str = "osqp") -> R
     if problem.needs_check:
         raise ValueError("solve_unchecked: the problem has a scene or a collision term; "
                          "use solve(), which certifies the result")
-    x0 = np.asarray(x_init, dtype=float).reshape(-1)
-    if x0.size != problem.n_vars:
-        raise SpecError("x_init", f"expected {problem.n_steps} × {problem.n_dof} values, got "
-                        f"{x0.size}")
+    _, first = next(starts(problem, x_init, ()))  # the size check of every start
     run = sqp_runner(problem, qp, problem.spec.sqp_params, None)
-    return run(problem.view(), x0, None)
+    return run(problem.view(), first.reshape(-1), None)
 
 
 def validate(problem: Problem) -> None:

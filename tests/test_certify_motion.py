@@ -53,7 +53,7 @@ def test_every_shape_point_moves_within_the_bound(problem) -> None:
         Q = q0 + t[:, None] * (q1 - q0)
         T, dT = fk(Q, problem.collision.params)
         motion = PairMotion(table.moving, len(problem.collision.world.entries), table.self_a,
-                            table.self_b, table.points.link_of_shape, 0, T, dT)
+                            table.self_b, table.points.link_of_shape, table.obstacle_rows, T, dT)
         s = 61  # the sample the bound is taken at (f = 0.305)
         speed = table.points.speeds(T[s:s + 1], dT[s:s + 1])[0] @ dq  # Λ per shape
         growth = motion.omega @ dq  # A per shape
@@ -88,7 +88,7 @@ def test_self_pairs_of_moving_links_stay_above_their_floor(problem) -> None:
         near = n_obs + both[np.argsort(c0[0, n_obs + both])[:5]]
         d = np.array([table.exact(T[i], static, near)[0] for i in range(len(t))])  # (201, 5)
         motion = PairMotion(table.moving, len(world.entries), table.self_a, table.self_b,
-                            table.points.link_of_shape, n_obs, T, dT)
+                            table.points.link_of_shape, table.obstacle_rows, T, dT)
         lam = motion.speeds(table.points.speeds(T, dT), np.tile(dq, (len(t), 1)))[:, near]
         A = motion.growth(dq[None])[0, near]
         for a, b in ((0, 200), (40, 120), (100, 110)):  # intervals between two samples
@@ -167,7 +167,7 @@ def test_shape_and_pair_speeds_match_their_definitions(problem) -> None:
         expected = np.sqrt((J * J).sum(axis=3)).max(axis=1) + omega[:, link] * shape.inflate
         np.testing.assert_allclose(rho[:, e], expected, rtol=1e-12, atol=1e-15)
     motion = PairMotion(table.moving, len(world.entries), table.self_a, table.self_b,
-                        table.points.link_of_shape, 0, T, dT)
+                        table.points.link_of_shape, table.obstacle_rows, T, dT)
     dq = np.abs(rng.normal(size=(2, problem.n_dof)))
     lam = motion.speeds(rho, dq)
     chain = np.vstack([chain_masks(dT)[table.points.link_of_shape],

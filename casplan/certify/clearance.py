@@ -36,10 +36,6 @@ NEAR = 0.02
 FAR = 0.3
 """Self pairs whose bounding spheres are this far apart [m] keep the spheres' gap as their
 bound (the boxes' gap, a few more numpy passes over every pair, is not worth it there)."""
-NOT_CHECKED = 1e3
-"""Distance [m] given to the obstacle pairs of shapes checked only against the robot (a split
-mesh's pieces: their link's hull stands for them): finite, so that the search's arithmetic
-stays finite, and far beyond any margin, so that they are proven at once."""
 
 
 class PairTable:
@@ -64,10 +60,7 @@ class PairTable:
         self.centre = np.array([s.center for s in shapes]).reshape(-1, 3)
         self.radius = np.array([s.radius for s in shapes], dtype=float)
         self.link_row = np.array([index.get(e.shape.link, -1) for e in entries], dtype=int)
-        self.against_obstacles = np.array([entries[i].shape.role != "self" for i in self.moving],
-                                          dtype=bool)
-        """Per moving entry: whether it is checked against obstacles (a split mesh's pieces,
-        :attr:`casplan.collision.robot_geometry.LinkShape.role` ``self``, are not)."""
+        self._facing = np.flatnonzero([entries[i].shape.role != "self" for i in self.moving])
         self._objects: dict[int, tuple[fcl.CollisionObject, object]] = {}
         self.rigid_bounds: dict[tuple, tuple[np.ndarray, float]] = {}
         """Bounds of the rigid pairs and the smallest exact distance among them [m], per
@@ -88,8 +81,17 @@ class PairTable:
         self.self_a, self.self_b = a[keep], b[keep]
 
     @property
+    def obstacle_rows(self) -> np.ndarray:
+        """Rows among the moving shapes of those paired with the obstacles: all but a split
+        mesh's pieces (:attr:`casplan.collision.robot_geometry.LinkShape.role` ``self``: their
+        link's hull stands for them); none while the world has no obstacle (read at each call:
+        obstacles may be added later). Obstacle pair k is the moving shape
+        ``moving[obstacle_rows[k]]`` against every obstacle piece."""
+        return self._facing if self.world.obstacle_entries else self._facing[:0]
+
+    @property
     def n_obstacle_pairs(self) -> int:
-        return len(self.moving) if self.world.obstacle_entries else 0
+        return len(self.obstacle_rows)
 
     @property
     def n_pairs(self) -> int:
@@ -103,7 +105,7 @@ class PairTable:
         if k < n_obs:
             pieces = self.world.obstacle_entries
             name = pieces[piece].obstacle.name if 0 <= piece < len(pieces) else "obstacles"
-            return entries[self.moving[k]].shape.link, name
+            return entries[self.moving[self.obstacle_rows[k]]].shape.link, name
         a, b = self.self_a[k - n_obs], self.self_b[k - n_obs]
         if self.link_row[a] < 0:  # a moving link first
             a, b = b, a
@@ -132,9 +134,7 @@ class PairTable:
         if self.n_obstacle_pairs:
             gap = self._obstacle_gaps(P, lo, hi)
             piece = np.argmin(gap, axis=2)
-            bound = _positive(np.min(gap, axis=2))
-            bound[:, ~self.against_obstacles] = NOT_CHECKED
-            parts.append(bound)
+            parts.append(_positive(np.min(gap, axis=2)))
         parts.append(self._self_bounds(P, lo, hi))
         return np.concatenate(parts, axis=1), piece
 
@@ -162,9 +162,9 @@ class PairTable:
         return bound
 
     def _obstacle_gaps(self, P: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(n, E_m, pieces) box gaps: AABB, and the oriented boxes' where the AABBs are near."""
+        """(n, K_obs, pieces) box gaps: AABB, and the oriented boxes' where the AABBs are near."""
         obstacles = self.world.obstacles
-        m = self.moving
+        m = self.moving[self.obstacle_rows]
         gap = aabb_gap(lo[:, m, None], hi[:, m, None], obstacles.lo[None, None],
                        obstacles.hi[None, None])
         near = np.nonzero(gap < NEAR)
@@ -212,17 +212,12 @@ class PairTable:
         n_obs, placed = self.n_obstacle_pairs, set[int]()
         obstacle = np.flatnonzero(pairs < n_obs)
         if obstacle.size:
-            entries = self.moving[pairs[obstacle]]
+            entries = self.moving[self.obstacle_rows[pairs[obstacle]]]
             Pm = T[self.link_row[entries]][None]  # (1, k, 4, 4)
             lo, hi = world_boxes(Pm[0], self.box_c[entries], self.box_h[entries])[:2]
             w = self.world
             gaps = aabb_gap(lo[:, None], hi[:, None], w.obstacle_lo[None], w.obstacle_hi[None])
-            checked = self.against_obstacles[pairs[obstacle]]
-            for i, entry, row, check in zip(obstacle.tolist(), entries.tolist(), gaps,
-                                            checked.tolist(), strict=True):
-                if not check:  # its link's hull stands for it against obstacles
-                    d[i] = NOT_CHECKED
-                    continue
+            for i, entry, row in zip(obstacle.tolist(), entries.tolist(), gaps, strict=True):
                 obj = self._place(T, static, entry, placed)
                 d[i], piece[i] = self._obstacle_distance(obj, entry, row)
         for i in np.flatnonzero(pairs >= n_obs).tolist():

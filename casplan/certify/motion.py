@@ -109,11 +109,12 @@ def bounding_points(vertices: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Bucket:
-    """Links whose bounding points fit ``width`` slots (a power of two), for one contraction.
+    """Links of similar bounding-point counts, for one contraction.
 
     Attributes:
-        links: (L,) link indices. points: (L, 4, width) homogeneous points, each link's padded
-            with its last point (a repeated point leaves a maximum unchanged).
+        links: (L,) link indices. points: (L, 4, width) homogeneous points, width the largest
+            count among them, each link's padded with its last point (a repeated point leaves a
+            maximum unchanged).
         starts: First slot of each run of one shape's points (slots link after link).
         run_shape: The shape of each run.
     """
@@ -124,12 +125,13 @@ class _Bucket:
     run_shape: np.ndarray
 
     @staticmethod
-    def build(links: list[int], shapes: list[np.ndarray], points: list[list[np.ndarray]]
+    def build(links: list[int], owners: list[np.ndarray], points: list[list[np.ndarray]]
               ) -> _Bucket:
+        """From each link's shape indices and their bounding points (3-D)."""
         width = max(sum(len(p) for p in pts) for pts in points)
         P4 = np.ones((len(links), 4, width))
         slot_shape = np.zeros((len(links), width), dtype=int)
-        for row, (mine, pts) in enumerate(zip(shapes, points, strict=True)):
+        for row, (mine, pts) in enumerate(zip(owners, points, strict=True)):
             P = np.vstack(pts)
             owner = np.repeat(mine, [len(p) for p in pts])
             pad = width - len(P)
@@ -166,8 +168,8 @@ class ShapePoints:
         for link in sorted(set(self.link_of_shape.tolist())):
             mine = np.flatnonzero(self.link_of_shape == link)
             pts = [bounding_points(shapes[int(i)].vertices) for i in mine]
-            width = 1 << max(sum(len(p) for p in pts) - 1, 0).bit_length()
-            links, owners, points = grouped.setdefault(width, ([], [], []))
+            size_class = 1 << max(sum(len(p) for p in pts) - 1, 0).bit_length()
+            links, owners, points = grouped.setdefault(size_class, ([], [], []))
             links.append(link)
             owners.append(mine)
             points.append(pts)

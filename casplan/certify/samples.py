@@ -82,13 +82,14 @@ class PairMotion:
         n_entries: Entries of the world.
         self_a: First entries of the self pairs (K_self,); ``self_b`` the second.
         link_of_shape: Link index of every moving shape.
-        n_obstacle_pairs: 0, or E_m when the world has obstacles.
+        obstacle_rows: Rows among the moving shapes of those paired with the obstacles (one
+            obstacle pair each, in that order; empty without obstacles).
         T: (n, n_links, 4, 4), dT: (n, n_links, 3, 4, n_dof) at some configurations (|ω_j| and
             the chains do not depend on the configuration).
     """
 
     def __init__(self, moving: np.ndarray, n_entries: int, self_a: np.ndarray,
-                 self_b: np.ndarray, link_of_shape: np.ndarray, n_obstacle_pairs: int,
+                 self_b: np.ndarray, link_of_shape: np.ndarray, obstacle_rows: np.ndarray,
                  T: np.ndarray, dT: np.ndarray) -> None:
         self.omega = angular_speeds(T, dT).max(axis=0)[link_of_shape] * (1.0 + 1e-9)
         chain = chain_masks(dT)[link_of_shape]
@@ -99,14 +100,14 @@ class PairMotion:
         # DOFs that move a but not b: one row per chain of b, kept once each
         self.off_b, self.off_b_row = _distinct_rows(~full, self.pos_b)
         self.off_a, self.off_a_row = _distinct_rows(~full, self.pos_a)
-        self.obstacles = n_obstacle_pairs > 0
+        self.obstacle_rows = np.asarray(obstacle_rows, dtype=int)
         same = (full[self.pos_a] == full[self.pos_b]).all(axis=1)
-        self.rigid = n_obstacle_pairs + np.flatnonzero(same)
+        self.rigid = len(self.obstacle_rows) + np.flatnonzero(same)
         """Self pairs on the same chains: their distance never changes (pair indices)."""
 
     def speeds(self, rho: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """(n, K) Λ per pair from ρ (n, E_m, n_dof) and joint steps |Δq| (n, n_dof)."""
-        parts = [np.einsum("nej,nj->ne", rho, dq)] if self.obstacles else []
+        parts = [np.einsum("nej,nj->ne", rho[:, self.obstacle_rows], dq)]
         full = np.concatenate([rho, np.zeros((rho.shape[0], 1, rho.shape[2]))], axis=1)
         # per shape and distinct row m: Σ_j ρ_ej |Δq_j| off_mj, then one value per pair
         by_b = np.einsum("nej,nj,mj->nme", full, dq, self.off_b, optimize=True)
@@ -121,4 +122,4 @@ class PairMotion:
         A = dq @ self.omega.T
         full = np.concatenate([A, np.zeros((len(dq), 1))], axis=1)
         own = np.maximum(full[:, self.pos_a], full[:, self.pos_b])
-        return np.concatenate([A, own] if self.obstacles else [own], axis=1)
+        return np.concatenate([A[:, self.obstacle_rows], own], axis=1)

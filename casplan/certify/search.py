@@ -107,7 +107,7 @@ class Search:
         T, dT = self.fk(Q, self.params)
         if self.motion is None:
             self.motion = PairMotion(t.moving, len(t.world.entries), t.self_a, t.self_b,
-                                     t.points.link_of_shape, t.n_obstacle_pairs, T, dT)
+                                     t.points.link_of_shape, t.obstacle_rows, T, dT)
         c, piece = t.cheap(t.entry_poses(T, self.static))
         self.finding.samples += len(Q)
         exact = np.zeros(c.shape, dtype=bool)
