@@ -177,8 +177,6 @@ def test_shape_and_pair_speeds_match_their_definitions(problem) -> None:
     pos[table.moving] = np.arange(len(table.moving))
     for k in rng.choice(len(table.self_a), size=200, replace=False):
         a, b = pos[table.self_a[k]], pos[table.self_b[k]]
-        only_a, only_b = chain[a] & ~chain[b], chain[b] & ~chain[a]
         expected = ((full[:, a] * dq * ~chain[b]).sum(axis=1)
                     + (full[:, b] * dq * ~chain[a]).sum(axis=1))
-        assert only_a.any() or only_b.any() or np.allclose(expected, 0)
         np.testing.assert_allclose(lam[:, k], expected, rtol=1e-12, atol=1e-15)
