@@ -164,6 +164,7 @@ def joint_limit_violation(trajectory: np.ndarray, problem: Problem) -> dict | No
 
 _CACHE: weakref.WeakKeyDictionary[Any, tuple[PairTable, BatchFK | None]] = (
     weakref.WeakKeyDictionary())
+_REFUSALS: weakref.WeakKeyDictionary[PairTable, str | None] = weakref.WeakKeyDictionary()
 
 
 def certificate_parts(problem: Problem) -> tuple[PairTable, BatchFK | None]:
@@ -176,7 +177,8 @@ def certificate_parts(problem: Problem) -> tuple[PairTable, BatchFK | None]:
     if found is None or found[0].acm_version != world.acm.version:
         fk = found[1] if found is not None else (
             BatchFK(problem.kinematics, links) if links else None)
-        found = _CACHE[context] = (PairTable(world, links), fk)
+        found = _CACHE[context] = (PairTable(world, links, None if fk is None else fk.chains),
+                                   fk)
     return found
 
 
@@ -206,7 +208,9 @@ def trajectory_is_safe(trajectory: Any, problem: Problem, tolerance: float = DIS
     table, fk = certificate_parts(problem)
     if fk is None or table.n_pairs == 0:
         return SafetyReport(True, 0, None, None)  # nothing can collide
-    why = repeated_drivers(problem.robot, problem.dofs, table.links)
+    if table not in _REFUSALS:  # the robot's chains and the problem's DOFs are fixed
+        _REFUSALS[table] = repeated_drivers(problem.robot, problem.dofs, table.links)
+    why = _REFUSALS[table]
     if why is not None:
         unproven = {"reason": why, "segment": 0, "fraction": 0.0, "to_fraction": 1.0,
                     "link": "", "other": "", "clearance": 0.0, "motion": math.inf}

@@ -27,6 +27,7 @@ import fcl
 import numpy as np
 
 from casplan.certify.motion import ShapePoints
+from casplan.certify.samples import PairMotion
 from casplan.collision.distance import pair_distance
 from casplan.collision.pairs import aabb_gap, link_boxes, obb_gap, world_boxes
 from casplan.collision.world import CollisionWorld
@@ -44,16 +45,20 @@ class PairTable:
     Args:
         world: The collision world (static links already posed).
         links: The moving links, in the order of the poses given to :meth:`entry_poses`.
+        chains: (len(links), n_dof) True where a DOF moves a link
+            (:attr:`casplan.certify.fk.BatchFK.chains`), for the speed bounds; default: every
+            DOF moves every link.
     """
 
-    def __init__(self, world: CollisionWorld, links: list[str]) -> None:
+    def __init__(self, world: CollisionWorld, links: list[str],
+                 chains: np.ndarray | None = None) -> None:
         self.world, self.links = world, list(links)
         self.acm_version = world.acm.version
         index = {k: i for i, k in enumerate(self.links)}
         entries = world.entries
         self.moving = np.array([i for i, e in enumerate(entries) if e.shape.link in index],
                                dtype=int)
-        self.points = ShapePoints([entries[i].shape for i in self.moving], index)
+        self.points = ShapePoints([entries[i].shape for i in self.moving], index, chains)
         self._self_pairs(set(self.links))
         shapes = [e.shape for e in entries]
         self.box_c, self.box_h = link_boxes(shapes)
@@ -62,6 +67,8 @@ class PairTable:
         self.link_row = np.array([index.get(e.shape.link, -1) for e in entries], dtype=int)
         self._facing = np.flatnonzero([entries[i].shape.role != "self" for i in self.moving])
         self._objects: dict[int, tuple[fcl.CollisionObject, object]] = {}
+        self.motions: dict[bytes, PairMotion] = {}
+        """The pairs' motion bounds per set of obstacle rows: kept by :class:`Search`."""
         self.rigid_bounds: dict[tuple, tuple[np.ndarray, float]] = {}
         """Bounds of the rigid pairs and the smallest exact distance among them [m], per
         (pairs, kinematic parameters, tolerance, cap): kept by :class:`Search`."""
@@ -126,8 +133,15 @@ class PairTable:
                                 np.tile(self.box_h[rows], (n, 1)))
         return lo.reshape(n, m, 3), hi.reshape(n, m, 3)
 
-    def cheap(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """((n, K) cheap bounds, (n, K_obs) nearest piece by box gap) at entry poses P."""
+    def cheap(self, P: np.ndarray, self_rows: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """((n, K) cheap bounds, (n, K_obs) nearest piece by box gap) at entry poses P.
+
+        Args:
+            P: (n, n_entries, 4, 4) entry poses (:meth:`entry_poses`).
+            self_rows: The self pairs to bound (indices among the self pairs; default: all);
+                the others get −inf (nothing known).
+        """
         n = P.shape[0]
         parts, piece = [], np.full((n, 0), -1, dtype=int)
         lo, hi = self._boxes(P, np.arange(P.shape[1]))
@@ -135,13 +149,20 @@ class PairTable:
             gap = self._obstacle_gaps(P, lo, hi)
             piece = np.argmin(gap, axis=2)
             parts.append(_positive(np.min(gap, axis=2)))
-        parts.append(self._self_bounds(P, lo, hi))
+        if self_rows is None:
+            parts.append(self._self_bounds(P, lo, hi, self.self_a, self.self_b))
+        else:
+            bounds = np.full((n, len(self.self_a)), -np.inf)
+            bounds[:, self_rows] = self._self_bounds(P, lo, hi, self.self_a[self_rows],
+                                                     self.self_b[self_rows])
+            parts.append(bounds)
         return np.concatenate(parts, axis=1), piece
 
-    def _self_bounds(self, P: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(n, K_self) bounds of the self pairs: the bounding spheres' gap; where it is below
-        :data:`FAR`, the larger of it and the AABB gap (the OBB gap where both are near)."""
-        a, b = self.self_a, self.self_b
+    def _self_bounds(self, P: np.ndarray, lo: np.ndarray, hi: np.ndarray, a: np.ndarray,
+                     b: np.ndarray) -> np.ndarray:
+        """(n, len(a)) bounds of the self pairs of entries a, b: the bounding spheres' gap;
+        where it is below :data:`FAR`, the larger of it and the AABB gap (the OBB gap where
+        both are near)."""
         centres = np.einsum("neij,ej->nei", P[:, :, :3, :3], self.centre) + P[:, :, :3, 3]
         dc = centres[:, a] - centres[:, b]
         bound = np.sqrt((dc * dc).sum(axis=2)) - self.radius[a] - self.radius[b]

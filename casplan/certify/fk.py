@@ -31,9 +31,14 @@ class BatchFK:
     def __init__(self, kinematics: Kinematics, links: list[str]) -> None:
         q, p = kinematics.q, kinematics.p
         flat = ca.vertcat(*[ca.vec(kinematics.link_pose(link)[:3, :]) for link in links])
-        jac = ca.densify(ca.jacobian(flat, q))
-        self._f = ca.Function("certify_fk", [q, p], [ca.densify(flat), jac])
+        jac = ca.jacobian(flat, q)
+        self._f = ca.Function("certify_fk", [q, p], [ca.densify(flat), ca.densify(jac)])
         self.n_links, self.n_dof, self.n_param = len(links), q.numel(), p.numel()
+        rows, cols = jac.sparsity().get_triplet()
+        self.chains = np.zeros((self.n_links, self.n_dof), dtype=bool)
+        """(n_links, n_dof) True where a DOF moves a link (its pose depends on it
+        structurally: a DOF off the link's chain has no entry in the Jacobian)."""
+        self.chains[np.asarray(rows, dtype=int) // 12, np.asarray(cols, dtype=int)] = True
         self._maps: dict[int, tuple[Any, ...]] = {}
 
     def _mapped(self, size: int) -> tuple[Any, ...]:

@@ -44,9 +44,9 @@ for any split s, ``d ≥ min(c_a − D_a(s), c_b − D_b(L − s))`` on it; the 
 of the two bounds, in closed form (:func:`interval_floor`). A floor ≥ 0 proves the pair apart on
 the interval, and is a lower bound of its distance there.
 
-The one assumption — one elementary motion per DOF on each chain — is checked by
-:func:`repeated_drivers` (a DOF driving two joints of one chain, e.g. a gripper's mimic fingers
-with a mimic tip, is refused, never bounded wrongly).
+The one assumption — one elementary motion per DOF, one joint that both links of a pair share
+when the DOF is on both their chains — is checked by :func:`repeated_drivers` (a DOF driving two
+joints, e.g. a gripper's mimic fingers, is refused, never bounded wrongly).
 """
 
 from __future__ import annotations
@@ -68,18 +68,26 @@ TINY_SPEED = 1e-12
 
 
 def repeated_drivers(robot: Robot, dofs: Sequence[str], links: Sequence[str]) -> str | None:
-    """Why the motion bound does not apply (a DOF driving two joints of one chain), or None."""
+    """Why the motion bound does not apply (a DOF driving two joints, mimic joints), or None.
+
+    The bound counts a DOF on the chains of both links of a pair as moving them together,
+    which holds when it drives one joint, above both; a DOF driving two joints (on one chain,
+    or one on each, like a gripper's mimic fingers) is refused, never bounded wrongly.
+    """
     chosen = set(dofs)
+    driven: dict[str, str] = {}
     for link in links:
-        seen: set[str] = set()
         for joint in robot.tree.path(link):
             if not joint.movable:
                 continue
-            driver = joint.name if joint.mimic is None else joint.mimic[0]
-            if driver in chosen and driver in seen:
-                return (f"DOF '{driver}' drives two joints above link '{link}' (mimic joints); "
-                        "the motion bound needs one joint per DOF on each chain")
-            seen.add(str(driver))
+            driver = str(joint.name if joint.mimic is None else joint.mimic[0])
+            if driver not in chosen:
+                continue
+            first = driven.setdefault(driver, joint.name)
+            if first != joint.name:
+                return (f"DOF '{driver}' drives two joints, '{first}' and '{joint.name}' "
+                        f"(mimic joints, above link '{link}'); the motion bound needs one "
+                        "joint per DOF")
     return None
 
 
@@ -109,7 +117,7 @@ def bounding_points(vertices: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Bucket:
-    """Links of similar bounding-point counts, for one contraction.
+    """Links of similar bounding-point counts moved by the same DOFs, for one contraction.
 
     Attributes:
         links: (L,) link indices. points: (L, 4, width) homogeneous points, width the largest
@@ -117,16 +125,18 @@ class _Bucket:
             maximum unchanged).
         starts: First slot of each run of one shape's points (slots link after link).
         run_shape: The shape of each run.
+        dofs: The DOFs that move these links (None: every DOF); ρ_j is 0 for the others.
     """
 
     links: np.ndarray
     points: np.ndarray
     starts: np.ndarray
     run_shape: np.ndarray
+    dofs: np.ndarray | None
 
     @staticmethod
-    def build(links: list[int], owners: list[np.ndarray], points: list[list[np.ndarray]]
-              ) -> _Bucket:
+    def build(links: list[int], owners: list[np.ndarray], points: list[list[np.ndarray]],
+              dofs: np.ndarray | None) -> _Bucket:
         """From each link's shape indices and their bounding points (3-D)."""
         width = max(sum(len(p) for p in pts) for pts in points)
         P4 = np.ones((len(links), 4, width))
@@ -139,14 +149,41 @@ class _Bucket:
             slot_shape[row] = np.concatenate([owner, np.repeat(owner[-1:], pad)])
         flat = slot_shape.ravel()
         starts = np.flatnonzero(np.diff(flat, prepend=-1))
-        return _Bucket(np.array(links, dtype=int), P4, starts, flat[starts])
+        return _Bucket(np.array(links, dtype=int), P4, starts, flat[starts], dofs)
 
     def speeds_into(self, rho: np.ndarray, dT: np.ndarray) -> None:
         """Write ``max_v |J_j(v)|`` of this bucket's shapes into rho (n, n_shapes, n_dof)."""
-        n, n_dof = dT.shape[0], dT.shape[-1]
-        J = np.einsum("nlrcj,lcp->nlpjr", dT[:, self.links], self.points, optimize=True)
+        if self.dofs is not None and not len(self.dofs):
+            return  # links no DOF moves
+        D = dT[:, self.links] if self.dofs is None else dT[:, self.links][..., self.dofs]
+        n, n_dof = D.shape[0], D.shape[-1]
+        J = np.einsum("nlrcj,lcp->nlpjr", D, self.points, optimize=True)
         norms = np.sqrt((J * J).sum(axis=4)).reshape(n, -1, n_dof)  # (n, slots, n_dof)
-        rho[:, self.run_shape] = np.maximum.reduceat(norms, self.starts, axis=1)
+        top = np.maximum.reduceat(norms, self.starts, axis=1)
+        if self.dofs is None:
+            rho[:, self.run_shape] = top
+        else:
+            rho[:, self.run_shape[:, None], self.dofs] = top
+
+
+def _dof_groups(links: list[int], chains: np.ndarray | None) -> dict[int, tuple[int, ...]]:
+    """The DOFs each link's speeds are computed for: a superset of its chain's, shared with
+    other links (one contraction each). Deepest chains first, a link joins the first group
+    whose DOFs contain its own and are fewer than twice as many (the links of one leg share
+    the leg's DOFs; the floating base's links are not padded to a leg's). Every DOF
+    (``()``) without chains."""
+    if chains is None:
+        return {link: () for link in links}
+    groups: list[set[int]] = []
+    out = {}
+    for link in sorted(links, key=lambda k: -int(chains[k].sum())):
+        mine = set(np.flatnonzero(chains[link]).tolist())
+        home = next((g for g in groups if mine <= g and 2 * len(mine) > len(g)), None)
+        if home is None:
+            home = mine
+            groups.append(home)
+        out[link] = tuple(sorted(home))
+    return out
 
 
 class ShapePoints:
@@ -154,39 +191,53 @@ class ShapePoints:
 
     The points' Jacobian norms are taken link by link in one contraction per *bucket* of links
     whose point counts round up to the same power of two (a link split into 30 pieces does not
-    pad every other link to its size).
+    pad every other link to its size) and that the same DOFs move (a humanoid's upper body,
+    carried by the floating base alone, is not multiplied by the legs' joints).
 
     Args:
         shapes: The shapes (world entry order).
         link_index: Link name → index of its pose in the batches given to :meth:`speeds`.
+        chains: (n_links, n_dof) True where a DOF moves a link (by link index; the links of a
+            bucket then share their DOFs and the others' speeds are not computed); default:
+            every DOF moves every link.
     """
 
-    def __init__(self, shapes: Sequence[LinkShape], link_index: dict[str, int]) -> None:
+    def __init__(self, shapes: Sequence[LinkShape], link_index: dict[str, int],
+                 chains: np.ndarray | None = None) -> None:
         self.link_of_shape = np.array([link_index[s.link] for s in shapes], dtype=int)
         self.inflate = np.array([s.inflate for s in shapes], dtype=float)
-        grouped: dict[int, tuple[list[int], list[np.ndarray], list[list[np.ndarray]]]] = {}
-        for link in sorted(set(self.link_of_shape.tolist())):
+        grouped: dict[tuple, tuple[list[int], list[np.ndarray], list[list[np.ndarray]]]] = {}
+        present = sorted(set(self.link_of_shape.tolist()))
+        dof_sets = _dof_groups(present, chains)
+        for link in present:
             mine = np.flatnonzero(self.link_of_shape == link)
             pts = [bounding_points(shapes[int(i)].vertices) for i in mine]
             size_class = 1 << max(sum(len(p) for p in pts) - 1, 0).bit_length()
-            links, owners, points = grouped.setdefault(size_class, ([], [], []))
+            links, owners, points = grouped.setdefault((size_class, dof_sets[link]), ([], [], []))
             links.append(link)
             owners.append(mine)
             points.append(pts)
-        self.buckets = [_Bucket.build(*grouped[w]) for w in sorted(grouped)]
+        self.buckets = [_Bucket.build(*grouped[key], None if chains is None else
+                                      np.array(key[1], dtype=int))
+                        for key in sorted(grouped)]
 
-    def speeds(self, T: np.ndarray, dT: np.ndarray) -> np.ndarray:
+    def speeds(self, T: np.ndarray, dT: np.ndarray, omega: np.ndarray | None = None
+               ) -> np.ndarray:
         """ρ (n, n_shapes, n_dof): ``max_v |J_j(v)| + |ω_j| r`` per shape and DOF [m per rad or m].
 
         Args:
             T: (n, n_links, 4, 4) link poses.
             dT: (n, n_links, 3, 4, n_dof) their derivatives (rows 0–2 of T).
+            omega: (n_shapes, n_dof) bounds of |ω_j| per shape (they do not depend on the
+                configuration: :attr:`casplan.certify.samples.PairMotion.omega`); default: from
+                T and dT.
         """
         n, n_dof = T.shape[0], dT.shape[-1]
         rho = np.zeros((n, len(self.link_of_shape), n_dof))
         for bucket in self.buckets:
             bucket.speeds_into(rho, dT)
-        omega = angular_speeds(T, dT)[:, self.link_of_shape]
+        if omega is None:
+            omega = angular_speeds(T, dT)[:, self.link_of_shape]
         return rho + omega * self.inflate[None, :, None]
 
 

@@ -104,6 +104,11 @@ class PairMotion:
         same = (full[self.pos_a] == full[self.pos_b]).all(axis=1)
         self.rigid = len(self.obstacle_rows) + np.flatnonzero(same)
         """Self pairs on the same chains: their distance never changes (pair indices)."""
+        n_pairs = len(self.obstacle_rows) + len(self_a)
+        self.changing = np.setdiff1d(np.arange(n_pairs), self.rigid)
+        """The other pairs (indices): their distance may change along a segment."""
+        self.changing_self = np.flatnonzero(~same)
+        """The changing self pairs, as indices among the self pairs."""
 
     def speeds(self, rho: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """(n, K) Λ per pair from ρ (n, E_m, n_dof) and joint steps |Δq| (n, n_dof)."""

@@ -106,18 +106,43 @@ class Search:
         t = self.table
         T, dT = self.fk(Q, self.params)
         if self.motion is None:
-            self.motion = PairMotion(t.moving, len(t.world.entries), t.self_a, t.self_b,
-                                     t.points.link_of_shape, t.obstacle_rows, T, dT)
-        c, piece = t.cheap(t.entry_poses(T, self.static))
+            self.motion = self._pair_motion(T, dT)
+            self._kept_rigid()
+        changing = None if self.rigid_c is None else self.motion.changing_self
+        c, piece = t.cheap(t.entry_poses(T, self.static), changing)
         self.finding.samples += len(Q)
         exact = np.zeros(c.shape, dtype=bool)
         if self.rigid_c is not None:
-            assert self.motion is not None
             c[:, self.motion.rigid], exact[:, self.motion.rigid] = self.rigid_c, True
         idx = self.configs.add(Configs(T, c, exact, piece, seg, f))
         if self.rigid_c is None:
             self._rigid(idx[0])
-        return idx, t.points.speeds(T, dT)
+        return idx, t.points.speeds(T, dT, self.motion.omega)
+
+    def _pair_motion(self, T: np.ndarray, dT: np.ndarray) -> PairMotion:
+        """The pairs' motion bounds, kept by the table per set of obstacle pairs (the chains
+        and the |ω_j| do not depend on the configuration, nor on the trajectory)."""
+        t = self.table
+        key = t.obstacle_rows.tobytes()
+        motion = t.motions.get(key)
+        if motion is None:
+            motion = t.motions[key] = PairMotion(t.moving, len(t.world.entries), t.self_a,
+                                                 t.self_b, t.points.link_of_shape,
+                                                 t.obstacle_rows, T, dT)
+        return motion
+
+    def _rigid_key(self) -> tuple:
+        assert self.motion is not None
+        return (self.motion.rigid.tobytes(), np.asarray(self.params, float).tobytes(),
+                self.settings.tolerance, self.settings.cap)
+
+    def _kept_rigid(self) -> None:
+        """Take the rigid pairs' bounds the table kept from an earlier search, if any (their
+        cheap bounds are then not computed at any sample)."""
+        kept = self.table.rigid_bounds.get(self._rigid_key())
+        if kept is not None:
+            self.rigid_c, measured = kept
+            self.finding.measured = min(self.finding.measured, measured)
 
     def _rigid(self, i: int) -> None:
         """Bounds of the rigid pairs at configuration i, then copied to every other.
@@ -130,19 +155,13 @@ class Search:
         contact again)."""
         assert self.motion is not None
         rigid = self.motion.rigid
-        key = (rigid.tobytes(), np.asarray(self.params, float).tobytes(),
-               self.settings.tolerance, self.settings.cap)
-        cached = self.table.rigid_bounds.get(key)
-        if cached is None:
-            near = rigid[self.configs.c[i, rigid] < self.settings.cap]
-            self._refine(np.full(len(near), i), near)
-            bounds = self.configs.c[i, rigid].copy()
-            measured = float(self.configs.c[i, near].min(initial=np.inf))
-            if self.finding.contact is None:
-                self.table.rigid_bounds[key] = (bounds, measured + self.settings.tolerance)
-        else:
-            bounds, measured = cached
-            self.finding.measured = min(self.finding.measured, measured)
+        near = rigid[self.configs.c[i, rigid] < self.settings.cap]
+        self._refine(np.full(len(near), i), near)
+        bounds = self.configs.c[i, rigid].copy()
+        measured = float(self.configs.c[i, near].min(initial=np.inf))
+        if self.finding.contact is None:
+            self.table.rigid_bounds[self._rigid_key()] = (bounds,
+                                                          measured + self.settings.tolerance)
         self.rigid_c = bounds
         others = np.arange(len(self.configs.seg))
         self.configs.c[np.ix_(others, rigid)] = self.rigid_c
@@ -230,7 +249,11 @@ class Search:
         rows, c = self.rows, self.configs.c
         ca, cb = c[rows.cfg[ia]], c[rows.cfg[ib]]
         L = (rows.f[ib] - rows.f[ia])[:, None]
-        F = interval_floor(ca, cb, rows.lam[ia], rows.lam[ib], self.A[rows.seg[ia]], L)
+        assert self.motion is not None
+        k = self.motion.changing
+        F = np.minimum(ca, cb)  # a rigid pair keeps its distance: its bound is its floor
+        F[:, k] = interval_floor(ca[:, k], cb[:, k], rows.lam[ia][:, k], rows.lam[ib][:, k],
+                                 self.A[rows.seg[ia]][:, k], L)
         s = self.settings
         return F, np.clip(s.fraction * np.minimum(ca, cb), 0.0, s.cap)
 

@@ -258,6 +258,7 @@ class CollisionBlock:
         values = np.full(self.n_rows, UNUSED)
         jac = np.zeros(self.jac_rows.size)
         entry = 0
+        seen: dict[tuple[str, int, bytes], list[Contact]] = {}
         for i, s in enumerate(self.slots):
             width = self.n_dof * (2 if s.swept else 1)
             found: list[Found]
@@ -266,7 +267,7 @@ class CollisionBlock:
                 pieces = self._swept_pieces if s.kind == "swept" else self._self_pieces
                 found = list(pieces(s, segments, run_of[i]))
             else:
-                found = list(self._contacts(s, T))
+                found = self._contacts_once(s, T, X, seen)
             self.last_contacts[i] = found
             for k, contact in enumerate(found):
                 extra, links = self._bulge(contact, bulge, run_of.get(i))
@@ -319,6 +320,15 @@ class CollisionBlock:
 
     def _poses(self, T: np.ndarray, step: int) -> dict[str, np.ndarray]:
         return {link: T[step, i] for i, link in enumerate(self.jacobians.links)}
+
+    def _contacts_once(self, s: Slots, T: np.ndarray, X: np.ndarray,
+                       seen: dict[tuple[str, int, bytes], list[Contact]]) -> list[Found]:
+        """:meth:`_contacts` of a waypoint, reused for a later waypoint at the same
+        configuration (a stationary trajectory queries the world once, not once per step)."""
+        key = (s.kind, s.count, X[s.step].tobytes())
+        if key not in seen:
+            seen[key] = self._contacts(s, T)
+        return list(seen[key])
 
     def _contacts(self, s: Slots, T: np.ndarray) -> list[Contact]:
         """Discrete contacts of a waypoint: obstacle pairs or self pairs, as the slot says."""
