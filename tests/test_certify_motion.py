@@ -180,3 +180,93 @@ def test_shape_and_pair_speeds_match_their_definitions(problem) -> None:
         expected = ((full[:, a] * dq * ~chain[b]).sum(axis=1)
                     + (full[:, b] * dq * ~chain[a]).sum(axis=1))
         np.testing.assert_allclose(lam[:, k], expected, rtol=1e-12, atol=1e-15)
+
+
+def test_speeds_are_computed_only_for_the_dofs_that_move_a_link(problem) -> None:
+    """The FK's chains are the links' DOFs (the derivative is exactly zero off a chain), the
+    speed buckets group links by them, and ρ equals the one computed for every DOF."""
+    from casplan.certify.motion import ShapePoints, chain_masks
+
+    table, fk = certificate_parts(problem)
+    rng = np.random.default_rng(11)
+    q = rng.uniform(np.maximum(problem.kinematics.lower, -2),
+                    np.minimum(problem.kinematics.upper, 2), size=(3, problem.n_dof))
+    T, dT = fk(q, problem.collision.params)
+    np.testing.assert_array_equal(fk.chains, chain_masks(dT))
+    assert len({tuple(row) for row in fk.chains}) > 3  # the torso and the arm's joints
+    shapes = [problem.collision.world.entries[i].shape for i in table.moving]
+    index = {link: i for i, link in enumerate(table.links)}
+    every = ShapePoints(shapes, index)
+    assert all(b.dofs is not None for b in table.points.buckets)
+    assert all(b.dofs is None for b in every.buckets)
+    assert any(len(b.dofs) < problem.n_dof for b in table.points.buckets)  # type: ignore[arg-type]
+    np.testing.assert_allclose(table.points.speeds(T, dT), every.speeds(T, dT), rtol=0, atol=0)
+
+
+def test_rigid_pairs_have_no_speed_and_the_motion_is_kept(problem) -> None:
+    """A rigid pair (both links moved by the same DOFs) has Λ = 0: its floor is its bound (the
+    search skips it); the pairs are rigid or changing, never both; the motion bounds are built
+    once per table and reused by every later certificate."""
+    table, fk = certificate_parts(problem)
+    rng = np.random.default_rng(13)
+    q = rng.uniform(np.maximum(problem.kinematics.lower, -2),
+                    np.minimum(problem.kinematics.upper, 2), size=(2, problem.n_dof))
+    trajectory_is_safe(q, problem)
+    (motion,) = table.motions.values()
+    assert motion.rigid.size and motion.changing.size
+    assert not np.intersect1d(motion.rigid, motion.changing).size
+    assert motion.rigid.size + motion.changing.size == table.n_pairs
+    T, dT = fk(q, problem.collision.params)
+    lam = motion.speeds(table.points.speeds(T, dT), np.abs(rng.normal(size=(2, problem.n_dof))))
+    assert np.all(lam[:, motion.rigid] == 0.0) and np.all(lam[:, motion.changing] > 0.0)
+    np.testing.assert_array_equal(motion.changing_self, motion.changing - table.n_obstacle_pairs)
+    trajectory_is_safe(q[::-1], problem)
+    assert list(table.motions.values()) == [motion]
+
+
+def test_cheap_bounds_of_some_self_pairs_match_all(problem) -> None:
+    table, fk = certificate_parts(problem)
+    q = np.clip(np.zeros((2, problem.n_dof)) + 0.3, problem.kinematics.lower,
+                problem.kinematics.upper)
+    T, _ = fk(q, problem.collision.params)
+    P = table.entry_poses(T, table.static_poses())
+    every, piece = table.cheap(P)
+    rows = np.arange(0, len(table.self_a), 3)
+    some, piece_some = table.cheap(P, rows)
+    n_obs = table.n_obstacle_pairs
+    np.testing.assert_array_equal(some[:, n_obs + rows], every[:, n_obs + rows])
+    others = np.setdiff1d(np.arange(len(table.self_a)), rows)
+    assert np.all(some[:, n_obs + others] == -np.inf)
+    np.testing.assert_array_equal(piece_some, piece)
+
+
+MIMIC_ACROSS = """<robot name="tongs">
+  <link name="base"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+  <link name="left"><collision><origin xyz="0 0.1 0.2"/>
+    <geometry><box size="0.02 0.02 0.3"/></geometry></collision></link>
+  <link name="right"><collision><origin xyz="0 -0.1 0.2"/>
+    <geometry><box size="0.02 0.02 0.3"/></geometry></collision></link>
+  <joint name="open" type="revolute"><parent link="base"/><child link="left"/>
+    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="open_mirror" type="revolute"><parent link="base"/><child link="right"/>
+    <axis xyz="1 0 0"/><mimic joint="open" multiplier="-1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def test_a_dof_driving_a_joint_on_each_link_of_a_pair_is_refused(tmp_path) -> None:
+    """Tongs: one DOF turns both jaws (one mimics the other, in mirror), each on its own
+    chain. The jaws move relative to each other although the same DOF moves both, so the
+    bound that treats a shared DOF as a common motion does not apply: refused, not proven."""
+    path = tmp_path / "tongs.urdf"
+    path.write_text(MIMIC_ACROSS)
+    robot = casplan.Robot.load(path)
+    spec = {"basic_info": {"n_steps": 2, "manip": "open", "start_fixed": False},
+            "costs": [], "init_info": {"type": "stationary"}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        problem = casplan.compile(spec, robot)
+    report = trajectory_is_safe(np.array([[0.0], [-0.9]]), problem)
+    assert not report.safe and report.first_collision is None
+    assert "'open'" in report.unproven["reason"] and "mimic" in report.unproven["reason"]

@@ -352,3 +352,28 @@ def test_the_sagitta_widens_the_margin_of_swept_rows(panda):
     used = values[0] > UNUSED
     extra = values[1][used] - values[0][used]
     assert used.sum() >= 2 and extra.min() >= 0.0 and 0.001 < extra.max() < 0.1
+
+
+def test_a_stationary_trajectory_queries_the_world_once_per_configuration(panda, monkeypatch):
+    """Waypoints at one configuration reuse its contacts: the rows and Jacobian equal those of
+    waypoints computed one by one (a step off by 1e-13 rad is a configuration of its own)."""
+    obstacles = [_ball("a", _near(panda, FOLDED, "panda_hand", (0.0, 0.09, 0.02)))]
+    problem = casplan.compile(_spec(obstacles, continuous=False, self_collision=True,
+                                    spheres=False, n_steps=4), panda)
+    block = _block(problem)
+    calls = []
+    contacts = block.world.contacts
+    monkeypatch.setattr(block.world, "contacts", lambda *a, **k: calls.append(1) or
+                        contacts(*a, **k))
+    same = np.tile(FOLDED, (4, 1))
+    values, jac = block.evaluate(same.reshape(-1))
+    per_kind = len(calls)
+    assert per_kind == len({s.kind for s in block.slots if s.step == 0})
+    apart = same.copy()
+    apart[1:] += np.array([1e-13, 2e-13, 3e-13])[:, None]  # the same postures, other bytes
+    calls.clear()
+    values_apart, jac_apart = block.evaluate(apart.reshape(-1))
+    assert len(calls) == 4 * per_kind
+    np.testing.assert_allclose(values, values_apart, atol=1e-9)
+    np.testing.assert_allclose(jac, jac_apart, atol=1e-9)
+    assert np.any(values != UNUSED)
