@@ -85,6 +85,24 @@ def test_unknown_option_names_the_spec_path(arm):
         casplan.solve(problem)
     with pytest.raises(casplan.SpecError, match=r"solver\.ipopt\.external"):
         split_options({"external": "sometimes"})
+    with pytest.raises(casplan.SpecError, match=r"solver\.ipopt\.common_subexpressions: "
+                       r"expected true or false, got 'yes'"):
+        split_options({"common_subexpressions": "yes"})
+
+
+def test_common_subexpressions_shrink_the_derivatives_and_keep_the_solution():
+    """The cart target's pose rows share the arm's poses: merged, Ipopt's Jacobian and
+    Hessian graphs are smaller, and the solve ends at the same point."""
+    problem = casplan.compile(SPECS / "pr2_arm_to_cart_target.yaml")
+    plain, merged = (IpoptSolver(problem, {"common_subexpressions": flag}) for flag in
+                     (False, True))
+    assert "common_subexpressions" not in merged.ipopt_options  # casplan's key, not Ipopt's
+    for name in ("nlp_jac_g", "nlp_hess_l"):
+        assert merged.solver.get_function(name).n_nodes() < plain.solver.get_function(
+            name).n_nodes()
+    a, b = plain.solve(problem.x_init), merged.solve(problem.x_init)
+    assert a.status == b.status == casplan.Status.CONVERGED
+    np.testing.assert_allclose(a.x, b.x, atol=1e-6)
 
 
 def test_status_is_never_converged_when_violated(arm):

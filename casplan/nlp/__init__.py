@@ -21,6 +21,11 @@ Rows computed outside the graph enter in one of two ways:
   re-evaluated) with the box not binding: that solution is then a KKT point of the problem
   itself, and no round is spent confirming it (a Talos walk phase: one round instead of two).
 
+``solver.ipopt.common_subexpressions: true`` merges the NLP's repeated subexpressions before
+Ipopt differentiates it (``casadi.cse``): a Talos walk phase's Jacobian and Hessian graphs lose
+12 % and 20 % of their nodes and a solve ~10 % of its time, for ~0.2 s more to build — worth it
+for a problem built once and solved many times (the walk's phases), not for one solve.
+
 ``solver.ipopt.external`` chooses: ``auto`` (the default) linearizes collision rows and calls
 numeric user functions back; ``callback`` or ``linearize`` treat every such block one way.
 An iteration callback (the viewer's interactive mode) is called after each Ipopt iteration, or

@@ -29,7 +29,8 @@ if TYPE_CHECKING:
 
 DEFAULT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-6, "max_iter": 1000}
 """Ipopt options casplan sets unless the spec's ``solver.ipopt`` says otherwise."""
-CASPLAN_OPTIONS = {"external": "auto", "step_tol": 1e-4, "max_rounds": 50, "box": 0.2}
+CASPLAN_OPTIONS = {"external": "auto", "step_tol": 1e-4, "max_rounds": 50, "box": 0.2,
+                   "common_subexpressions": False}
 """casplan's own keys in ``solver.ipopt`` (not passed to Ipopt): see :mod:`casplan.nlp`."""
 EXTERNAL_MODES = ("auto", "callback", "linearize")
 Symbolic = Any
@@ -44,6 +45,9 @@ def split_options(options: dict) -> tuple[dict, dict]:
         raise SpecError("solver.ipopt.external",
                         f"expected 'auto', 'callback' or 'linearize', got {ours['external']!r}")
     ipopt = {**DEFAULT_OPTIONS, **{k: v for k, v in options.items() if k not in CASPLAN_OPTIONS}}
+    if not isinstance(ours["common_subexpressions"], bool):
+        raise SpecError("solver.ipopt.common_subexpressions",
+                        f"expected true or false, got {ours['common_subexpressions']!r}")
     for key in ("step_tol", "max_rounds", "box"):
         value = ours[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
@@ -65,9 +69,15 @@ class Formulation:
         problem: The problem.
         rows: Its rows' kinds and weights (a view's: weights may be scaled per group).
         external: ``auto``, ``callback`` or ``linearize`` (see :func:`linearized`).
+        common_subexpressions: Merge the repeated subexpressions of the objective and the
+            constraints (``casadi.cse``: the same link poses of one waypoint in several terms)
+            before Ipopt differentiates them — slower to build, faster to evaluate (a pure-SX
+            NLP; one with callbacks is kept as it is).
     """
 
-    def __init__(self, problem: Problem, rows: RowInfo, external: str) -> None:
+    def __init__(self, problem: Problem, rows: RowInfo, external: str,
+                 common_subexpressions: bool = False) -> None:
+        self.common_subexpressions = common_subexpressions
         self.problem = problem
         stack = problem.stack
         smooth = stack.blocks[0]
@@ -159,7 +169,10 @@ class Formulation:
         self.ubg = np.concatenate([np.zeros(len(eq) + len(ineq) + 2 * len(ab) + len(hi)),
                                    p.linear_u])
         self.nlp_parameters = ca.vertcat(self.p_smooth, self.lin_param)
-        self.nlp = {"x": self.z, "f": f, "g": ca.vertcat(*g), "p": self.nlp_parameters}
+        constraints = ca.vertcat(*g)
+        if self.common_subexpressions and self.symbolic:
+            f, constraints = ca.cse(ca.SX(f)), ca.cse(constraints)
+        self.nlp = {"x": self.z, "f": f, "g": constraints, "p": self.nlp_parameters}
         self.lbz = np.concatenate([p.lower, np.zeros(len(ab) + len(hi))])
         self.ubz = np.concatenate([p.upper, np.full(len(ab) + len(hi), inf)])
         self.eq_rows = len(eq)

@@ -125,7 +125,8 @@ class IpoptSolver:
         ipopt, self.settings = split_options(dict(options or {}))
         self.problem = problem
         self.rows = rows if rows is not None else problem.rows
-        self.form = Formulation(problem, self.rows, self.settings["external"])
+        self.form = Formulation(problem, self.rows, self.settings["external"],
+                                self.settings["common_subexpressions"])
         if self.form.needs_quasi_newton():
             ipopt.setdefault("hessian_approximation", "limited-memory")
         self.ipopt_options = ipopt

@@ -45,5 +45,6 @@ solver:                          # plan_walk picks the back end (sqp or ipopt)
   qp: osqp
   qp_options: {osqp: {eps_abs: 1.0e-4, eps_rel: 1.0e-4}}   # loose ADMM tolerances (warm-started)
   # Ipopt, exact Hessian: adaptive barrier (11 iterations per swing instead of 16); optimal to
-  # 1e-4 (the cost is a smoothness term), feasible to 1e-6 (feet, COM and start constraints)
-  ipopt: {mu_strategy: adaptive, tol: 1.0e-4, constr_viol_tol: 1.0e-6}
+  # 1e-4 (the cost is a smoothness term), feasible to 1e-6 (feet, COM and start constraints);
+  # the repeated link poses merged (built once, solved for every step)
+  ipopt: {mu_strategy: adaptive, tol: 1.0e-4, constr_viol_tol: 1.0e-6, common_subexpressions: true}
