@@ -13,6 +13,11 @@ import numpy as np
 
 from casplan.certify.motion import angular_speeds, chain_masks
 
+RIGID_SHARE = 1 / 3
+"""Share of rigid pairs from which the search skips them (:attr:`PairMotion.skip_rigid`),
+measured: the Talos walk's certificate (54 % rigid) 1.5× faster, the PR2's arm (few) 25 %
+slower when its columns are gathered."""
+
 
 def _join(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.concatenate([a, b]) if len(a) else b.copy()
@@ -109,6 +114,10 @@ class PairMotion:
         """The other pairs (indices): their distance may change along a segment."""
         self.changing_self = np.flatnonzero(~same)
         """The changing self pairs, as indices among the self pairs."""
+        self.skip_rigid = len(self.rigid) >= RIGID_SHARE * max(n_pairs, 1)
+        """Whether bounds and floors are computed for the changing pairs alone: gathering
+        their columns costs more than it saves unless the rigid pairs are many (a humanoid's
+        upper body: 54 %; an arm on a mobile base: few)."""
 
     def speeds(self, rho: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """(n, K) Λ per pair from ρ (n, E_m, n_dof) and joint steps |Δq| (n, n_dof)."""

@@ -108,7 +108,8 @@ class Search:
         if self.motion is None:
             self.motion = self._pair_motion(T, dT)
             self._kept_rigid()
-        changing = None if self.rigid_c is None else self.motion.changing_self
+        changing = (self.motion.changing_self if self.rigid_c is not None and
+                    self.motion.skip_rigid else None)
         c, piece = t.cheap(t.entry_poses(T, self.static), changing)
         self.finding.samples += len(Q)
         exact = np.zeros(c.shape, dtype=bool)
@@ -250,10 +251,13 @@ class Search:
         ca, cb = c[rows.cfg[ia]], c[rows.cfg[ib]]
         L = (rows.f[ib] - rows.f[ia])[:, None]
         assert self.motion is not None
-        k = self.motion.changing
-        F = np.minimum(ca, cb)  # a rigid pair keeps its distance: its bound is its floor
-        F[:, k] = interval_floor(ca[:, k], cb[:, k], rows.lam[ia][:, k], rows.lam[ib][:, k],
-                                 self.A[rows.seg[ia]][:, k], L)
+        if self.motion.skip_rigid:
+            k = self.motion.changing
+            F = np.minimum(ca, cb)  # a rigid pair keeps its distance: its bound is its floor
+            F[:, k] = interval_floor(ca[:, k], cb[:, k], rows.lam[ia][:, k],
+                                     rows.lam[ib][:, k], self.A[rows.seg[ia]][:, k], L)
+        else:
+            F = interval_floor(ca, cb, rows.lam[ia], rows.lam[ib], self.A[rows.seg[ia]], L)
         s = self.settings
         return F, np.clip(s.fraction * np.minimum(ca, cb), 0.0, s.cap)
 
