@@ -270,3 +270,26 @@ def test_a_dof_driving_a_joint_on_each_link_of_a_pair_is_refused(tmp_path) -> No
     report = trajectory_is_safe(np.array([[0.0], [-0.9]]), problem)
     assert not report.safe and report.first_collision is None
     assert "'open'" in report.unproven["reason"] and "mimic" in report.unproven["reason"]
+
+
+@pytest.mark.parametrize("skip", [False, True])
+def test_skipping_the_rigid_pairs_certifies_the_same(problem, skip) -> None:
+    """Bounds and floors of the changing pairs alone (the search's shortcut where rigid pairs
+    are many) certify as all pairs do: the same samples and certified clearance."""
+    table, _ = certificate_parts(problem)
+    rng = np.random.default_rng(17)
+    lower = np.maximum(problem.kinematics.lower, -2)
+    upper = np.minimum(problem.kinematics.upper, 2)
+    q0 = rng.uniform(lower, upper, size=problem.n_dof)
+    X = np.linspace(q0, np.clip(q0 + 1.5, lower, upper), 2)
+    reference = trajectory_is_safe(X, problem)
+    (motion,) = table.motions.values()
+    saved = motion.skip_rigid
+    try:
+        motion.skip_rigid = skip
+        again = trajectory_is_safe(X, problem)
+    finally:
+        motion.skip_rigid = saved
+    assert reference.samples > len(X) and again.samples == reference.samples
+    assert again.safe == reference.safe
+    assert again.certified_clearance == pytest.approx(reference.certified_clearance, abs=1e-9)
