@@ -200,6 +200,8 @@ def test_speeds_are_computed_only_for_the_dofs_that_move_a_link(problem) -> None
     assert all(b.dofs is not None for b in table.points.buckets)
     assert all(b.dofs is None for b in every.buckets)
     assert any(len(b.dofs) < problem.n_dof for b in table.points.buckets)  # type: ignore[arg-type]
+    grouped = {tuple(b.dofs) for b in table.points.buckets}  # type: ignore[arg-type]
+    assert len(grouped) < len({tuple(row) for row in fk.chains})  # links share their DOFs
     np.testing.assert_allclose(table.points.speeds(T, dT), every.speeds(T, dT), rtol=0, atol=0)
 
 
@@ -293,3 +295,30 @@ def test_skipping_the_rigid_pairs_certifies_the_same(problem, skip) -> None:
     assert reference.samples > len(X) and again.samples == reference.samples
     assert again.safe == reference.safe
     assert again.certified_clearance == pytest.approx(reference.certified_clearance, abs=1e-9)
+
+
+def test_an_obstacle_added_after_a_certificate_is_certified_against(pr2_model) -> None:
+    """The motion bounds kept from a certificate without obstacles are not reused once an
+    obstacle joins the scene: a box on the hand's path is then found."""
+    from casplan.scene import Obstacle
+
+    spec = {"robot": {"model": "pr2", "start": [0.1, *JOINT_START]},
+            "basic_info": {"n_steps": 2, "manip": "torso+rightarm", "start_fixed": False},
+            "costs": [], "init_info": {"type": "stationary"}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        problem = casplan.compile(spec, pr2_model)
+    kin = problem.kinematics
+    q0 = np.clip(problem.x_init.reshape(problem.n_steps, -1)[0], kin.lower, kin.upper)
+    q1 = q0.copy()
+    q1[1] += 0.6  # the shoulder pans the hand sideways
+    X = np.array([q0, q1])
+    assert trajectory_is_safe(X, problem).safe
+    table, _ = certificate_parts(problem)
+    mid = kin.link_transform_numeric("r_gripper_palm_link", (q0 + q1) / 2)[:3, 3]
+    pose = np.eye(4)
+    pose[:3, 3] = mid
+    problem.collision.add_obstacle(Obstacle("box", "box", size=[0.1, 0.1, 0.1], T_world=pose))
+    report = trajectory_is_safe(X, problem)
+    assert not report.safe and report.first_collision["other"] == "box"
+    assert len(table.motions) == 2
