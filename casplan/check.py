@@ -162,24 +162,31 @@ def joint_limit_violation(trajectory: np.ndarray, problem: Problem) -> dict | No
             "limit": float(limit), "excess": float(excess[t, j])}
 
 
-_CACHE: weakref.WeakKeyDictionary[Any, tuple[PairTable, BatchFK | None]] = (
+_CACHE: weakref.WeakKeyDictionary[Any, tuple[PairTable, BatchFK | None, str | None]] = (
     weakref.WeakKeyDictionary())
-_REFUSALS: weakref.WeakKeyDictionary[PairTable, str | None] = weakref.WeakKeyDictionary()
+
+
+def _parts(problem: Problem) -> tuple[PairTable, BatchFK | None, str | None]:
+    """(pairs, FK, why the motion bound does not apply or None), cached per collision context;
+    the pairs are rebuilt when the ACM changes (the robot's chains and the DOFs do not)."""
+    context = problem.collision
+    world = context.world
+    found = _CACHE.get(context)
+    if found is None or found[0].acm_version != world.acm.version:
+        links = context.moving_links(world)
+        fk = found[1] if found is not None else (
+            BatchFK(problem.kinematics, links) if links else None)
+        table = PairTable(world, links, None if fk is None else fk.chains)
+        found = _CACHE[context] = (table, fk, repeated_drivers(problem.robot, problem.dofs,
+                                                                 links))
+    return found
 
 
 def certificate_parts(problem: Problem) -> tuple[PairTable, BatchFK | None]:
     """The problem's certificate pairs and FK (cached per collision context; the pairs are
     rebuilt when the ACM changes). The FK is None when no link with geometry moves."""
-    context = problem.collision
-    world = context.world
-    links = context.moving_links(world)
-    found = _CACHE.get(context)
-    if found is None or found[0].acm_version != world.acm.version:
-        fk = found[1] if found is not None else (
-            BatchFK(problem.kinematics, links) if links else None)
-        found = _CACHE[context] = (PairTable(world, links, None if fk is None else fk.chains),
-                                   fk)
-    return found
+    table, fk, _ = _parts(problem)
+    return table, fk
 
 
 def trajectory_is_safe(trajectory: Any, problem: Problem, tolerance: float = DISTANCE_TOLERANCE,
@@ -205,12 +212,9 @@ def trajectory_is_safe(trajectory: Any, problem: Problem, tolerance: float = DIS
     if beyond is not None:
         return SafetyReport(False, 0, None, None, beyond)
     context = problem.collision
-    table, fk = certificate_parts(problem)
+    table, fk, why = _parts(problem)
     if fk is None or table.n_pairs == 0:
         return SafetyReport(True, 0, None, None)  # nothing can collide
-    if table not in _REFUSALS:  # the robot's chains and the problem's DOFs are fixed
-        _REFUSALS[table] = repeated_drivers(problem.robot, problem.dofs, table.links)
-    why = _REFUSALS[table]
     if why is not None:
         unproven = {"reason": why, "segment": 0, "fraction": 0.0, "to_fraction": 1.0,
                     "link": "", "other": "", "clearance": 0.0, "motion": math.inf}

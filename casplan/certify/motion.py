@@ -166,16 +166,17 @@ class _Bucket:
             rho[:, self.run_shape[:, None], self.dofs] = top
 
 
-def _dof_groups(links: list[int], chains: np.ndarray | None) -> dict[int, tuple[int, ...]]:
+def _dof_groups(links: list[int], chains: np.ndarray | None
+                ) -> dict[int, tuple[int, ...] | None]:
     """The DOFs each link's speeds are computed for: a superset of its chain's, shared with
     other links (one contraction each). Deepest chains first, a link joins the first group
     whose DOFs contain its own and are fewer than twice as many (the links of one leg share
-    the leg's DOFs; the floating base's links are not padded to a leg's). Every DOF
-    (``()``) without chains."""
+    the leg's DOFs; the floating base's links are not padded to a leg's). None (every DOF)
+    without chains."""
     if chains is None:
-        return {link: () for link in links}
+        return dict.fromkeys(links)
     groups: list[set[int]] = []
-    out = {}
+    out: dict[int, tuple[int, ...] | None] = {}
     for link in sorted(links, key=lambda k: -int(chains[k].sum())):
         mine = set(np.flatnonzero(chains[link]).tolist())
         home = next((g for g in groups if mine <= g and 2 * len(mine) > len(g)), None)
@@ -217,9 +218,9 @@ class ShapePoints:
             links.append(link)
             owners.append(mine)
             points.append(pts)
-        self.buckets = [_Bucket.build(*grouped[key], None if chains is None else
+        self.buckets = [_Bucket.build(*grouped[key], None if key[1] is None else
                                       np.array(key[1], dtype=int))
-                        for key in sorted(grouped)]
+                        for key in sorted(grouped, key=lambda k: (k[0], k[1] or ()))]
 
     def speeds(self, T: np.ndarray, dT: np.ndarray, omega: np.ndarray | None = None
                ) -> np.ndarray:

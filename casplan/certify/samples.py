@@ -15,8 +15,8 @@ from casplan.certify.motion import angular_speeds, chain_masks
 
 RIGID_SHARE = 1 / 3
 """Share of rigid pairs from which the search skips them (:attr:`PairMotion.skip_rigid`),
-measured: the Talos walk's certificate (54 % rigid) 1.5× faster, the PR2's arm (few) 25 %
-slower when its columns are gathered."""
+measured: the Talos walk's certificate (54 % rigid) 1.5× faster, the PR2's arm (few)
+15–25 % slower when its columns are gathered."""
 
 
 def _join(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -109,11 +109,12 @@ class PairMotion:
         same = (full[self.pos_a] == full[self.pos_b]).all(axis=1)
         self.rigid = len(self.obstacle_rows) + np.flatnonzero(same)
         """Self pairs on the same chains: their distance never changes (pair indices)."""
-        n_pairs = len(self.obstacle_rows) + len(self_a)
-        self.changing = np.setdiff1d(np.arange(n_pairs), self.rigid)
-        """The other pairs (indices): their distance may change along a segment."""
+        n_obs, n_pairs = len(self.obstacle_rows), len(self.obstacle_rows) + len(self_a)
         self.changing_self = np.flatnonzero(~same)
-        """The changing self pairs, as indices among the self pairs."""
+        """The other self pairs, as indices among the self pairs."""
+        self.changing = np.concatenate([np.arange(n_obs), n_obs + self.changing_self])
+        """The pairs whose distance may change along a segment (the obstacle pairs and
+        :attr:`changing_self`; pair indices)."""
         self.skip_rigid = len(self.rigid) >= RIGID_SHARE * max(n_pairs, 1)
         """Whether bounds and floors are computed for the changing pairs alone: gathering
         their columns costs more than it saves unless the rigid pairs are many (a humanoid's
