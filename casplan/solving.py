@@ -27,7 +27,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from casplan.result import Result, SolveOutcome, build_result
 from casplan.sqp import SQP, IterationRecord, SQPParams
 from casplan.sqp.result import SQPResult
 from casplan.status import Status
+
+if TYPE_CHECKING:
+    from casplan.check import SafetyReport
 
 SOLVERS = ("sqp", "ipopt")
 ESCALATION_FACTOR = 10.0
@@ -213,8 +216,18 @@ def check_result(problem: Problem, result: Result) -> Result:
 
     t0 = time.perf_counter()
     report = trajectory_is_safe(result.trajectory, problem)
+    return record_check(result, report, time.perf_counter() - t0)
+
+
+def record_check(result: Result, report: SafetyReport, seconds: float) -> Result:
+    """Record a dense check of ``result.trajectory`` made ``seconds`` long: ``safe``,
+    ``safety``, ``timings["check"]`` and the last attempt's summary (a warning when success does
+    not need it)."""
     result.safe, result.safety = report.safe, report.to_dict()
-    result.timings["check"] = time.perf_counter() - t0
+    result.timings["check"] = seconds
+    if result.attempts:
+        result.attempts[-1].update(safe=result.safe, success=result.success)
+        result.attempts[-1].setdefault("split", {})["check"] = seconds
     if not report.safe and not result.check_required:
         result.warnings.append(f"the dense check found: {report.describe()} (success does not "
                                "require it: the problem has no scene or collision term)")
@@ -225,18 +238,20 @@ class _Attempts:
     """The attempts of one solve: the runner, the views, the budget and the record."""
 
     def __init__(self, problem: Problem, run: Runner, parameters: Mapping[str, Any] | None,
-                 budget: Budget, escalations: int) -> None:
+                 budget: Budget, escalations: int, check: bool = True) -> None:
         self.problem, self.run, self.budget = problem, run, budget
-        self.parameters, self.escalations = parameters, escalations
+        self.parameters, self.escalations, self.check = parameters, escalations, check
         self.record: list[dict] = []
 
     def attempt(self, label: str, start: np.ndarray, reference: np.ndarray, factor: float = 1.0,
                 sweep_step: float | None = None) -> Result:
         """One solve from ``start``, swept pieces counted on ``reference``, collision weights
-        × ``factor``, then the dense check."""
+        × ``factor``, then the dense check (unless the caller checks elsewhere)."""
         factors = None if factor == 1.0 else self.problem.group_factors("collision", factor)
         view = self.problem.view(self.parameters, factors, sweep_step, reference)
-        result = check_result(self.problem, self.run(view, start.reshape(-1), self.budget.left()))
+        result = self.run(view, start.reshape(-1), self.budget.left())
+        if self.check:
+            result = check_result(self.problem, result)
         result.init = label
         summary = result.attempt_summary()
         summary["split"] = {k: result.timings.get(k, 0.0)
@@ -269,7 +284,7 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
           params: SQPParams | None = None, x_init: np.ndarray | None = None,
           callback: Callback | None = None, waypoints: Waypoints | None = None,
           time_limit: float | None = None, escalate: int | None = None,
-          parameters: Mapping[str, Any] | None = None) -> Result:
+          parameters: Mapping[str, Any] | None = None, check: bool = True) -> Result:
     """Solve a built problem (see the module docstring).
 
     Args:
@@ -289,6 +304,11 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
             attempt starts once it is spent.
         escalate: Collision escalations per start (default: ``solver.collision_escalation``).
         parameters: Values of the problem's term parameters (name → values) for this solve.
+        check: Run the dense check (:func:`check_result`). False leaves ``safe`` None — so a
+            problem that needs the check has ``success`` False until the caller records one
+            with :func:`check_result` — stops at the first feasible start and never escalates:
+            for a caller that certifies elsewhere (the walk certifies its phases beside the
+            solves, :mod:`casplan.humanoid.certifier`).
 
     Returns:
         The first successful attempt, or the last one; a failed solve still returns its
@@ -301,7 +321,7 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
     run = _runner(problem, solver, qp, params, callback)
     budget = Budget(time_limit, time.perf_counter())
     escalations = problem.spec.raw.solver.collision_escalation if escalate is None else escalate
-    attempts = _Attempts(problem, run, parameters, budget, escalations)
+    attempts = _Attempts(problem, run, parameters, budget, escalations, check)
     waypoints = problem.spec.raw.init_info.waypoints if waypoints is None else waypoints
     result: Result | None = None
     for label, start in starts(problem, x_init, waypoints):
@@ -310,7 +330,8 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
         result = attempts.attempt(label, start, start)
         if result.check_required and not result.success and result.safe is False:
             result = attempts.escalate(label, result, start)
-        if result.success or result.status == Status.STOPPED_BY_CALLBACK:
+        done = result.success if check else result.feasible
+        if done or result.status == Status.STOPPED_BY_CALLBACK:
             break
     assert result is not None  # there is always a first start
     result.attempts = attempts.record

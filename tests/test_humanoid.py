@@ -8,6 +8,7 @@ soles actually on the ground (scipy's hull), not from the planner's parameters.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import itertools
 import json
@@ -293,3 +294,63 @@ def test_bench_humanoid_writes_its_json(tmp_path, capsys):
                                                          "step 1: swing the left foot"]
         assert all(p["min_support_margin_m"] >= MARGIN - TOL for p in backend["phases"])
     assert "all phases converged" in capsys.readouterr().out
+
+
+def test_background_certificates_are_the_ones_computed_here(standing, problems, walks):
+    """Certifying in the worker while the next phase is solved changes nothing: the same
+    trajectory and, per phase, the same certificate as certifying each phase before the next."""
+    inline = plan_walk(standing, steps=STEPS, step_length=0.1, solver="ipopt", phases=problems,
+                       background_checks=False)
+    background = walks["ipopt"]
+    assert background.success and inline.success
+    np.testing.assert_array_equal(background.trajectory, inline.trajectory)
+    for ours, theirs in zip(background.phases, inline.phases, strict=True):
+        assert ours.result.safety == theirs.result.safety
+        assert ours.result.safe is True and ours.result.attempts[-1]["success"] is True
+        assert ours.result.timings["check"] > 0.0
+
+
+class _FailingOnce:
+    """A certifier that certifies here, but calls the ``bad``-th submission unsafe."""
+
+    def __init__(self, problems: WalkProblems, bad: int) -> None:
+        from casplan.humanoid.certifier import certify
+
+        self.certify, self.problems, self.bad = certify, problems.problems, bad
+        self.done: list = []
+        self.submitted = 0
+
+    def submit(self, kind, trajectory) -> None:
+        found = self.certify(self.problems[kind], trajectory)
+        self.submitted += 1
+        if self.submitted == self.bad + 1:
+            unsafe = dataclasses.replace(found.report, safe=False, certified_clearance=None,
+                                         first_collision={"segment": 0, "fraction": 0.5,
+                                                          "link": "a", "other": "b",
+                                                          "depth": 1e-3})
+            found = dataclasses.replace(found, report=unsafe)
+        self.done.append(found)
+
+    def ready(self) -> bool:
+        return bool(self.done)
+
+    def take(self):
+        return self.done.pop(0)
+
+
+def test_a_failed_background_certificate_is_solved_again_here(standing, problems, monkeypatch):
+    """A phase whose background certificate fails is solved again with the check here, and the
+    phases after it are planned again from its end; the observer hears every report."""
+    fake = _FailingOnce(problems, bad=2)
+    monkeypatch.setattr(problems, "certifier", lambda: fake)
+    heard: list = []
+    walk = plan_walk(standing, steps=STEPS, step_length=0.1, solver="ipopt", phases=problems,
+                     observer=lambda report: heard.append((report.name, report.success)))
+    inline = plan_walk(standing, steps=STEPS, step_length=0.1, solver="ipopt", phases=problems,
+                       background_checks=False)
+    assert walk.success and len(walk.phases) == 2 * STEPS
+    np.testing.assert_array_equal(walk.trajectory, inline.trajectory)
+    names = [p.name for p in inline.phases]
+    assert heard == [(n, i != 2) for i, n in enumerate(names)] + [(n, True) for n in names[2:]]
+    assert walk.phases[2].result.safety == inline.phases[2].result.safety
+    assert fake.submitted == 2 * STEPS and walk.phases[2].result.safe is True

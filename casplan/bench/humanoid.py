@@ -3,14 +3,16 @@
 The three phase problems (``specs/talos_*.yaml``) are compiled once; a first walk builds each
 back end's per-problem state (Ipopt's ``nlpsol``, kept by the problems) and is timed apart;
 then ``--runs`` walks are timed, each re-solving the same three problems with new parameters.
-A walk's time is everything ``plan_walk`` does: every phase's solve and its dense self-collision
-check. Figures are medians over the runs.
+A walk's time is everything ``plan_walk`` does until every phase is solved and certified free
+of self-collision (on two cores the certificates run in a worker beside the solves,
+:mod:`casplan.humanoid.certifier`). Figures are medians over the runs.
 
 ``--json FILE``: ``{"benchmark": "humanoid", "runs": N, "steps": S, "step_length": L,
 "compile_s": …, "load": [1, 5, 15 min load averages], "backends": {NAME: {...}}}``, per back end
 (``ipopt``, ``sqp``) ``total_s`` (median walk [s]), ``cpu_s`` (median CPU time of a walk
-[s]: steadier than wall time on a shared machine), ``first_walk_s``, ``solve_s`` and
-``check_s`` (medians of the phases' solve and dense-check sums), ``success`` (every phase of
+in the walking process [s]: steadier than wall time on a shared machine; background
+certificates are in ``check_s``), ``first_walk_s``, ``solve_s`` and ``check_s`` (medians of
+the phases' solve and dense-check sums, wherever they ran), ``success`` (every phase of
 every run), ``same_problems`` (every phase re-solved one of the three compiled problems) and
 ``phases``: per phase of the median run ``name``, ``status``, ``max_violation``,
 ``min_support_margin_m``, ``iterations`` and ``time_s``.

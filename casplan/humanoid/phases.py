@@ -24,6 +24,7 @@ import numpy as np
 
 from casplan.compiler import compile as compile_problem
 from casplan.errors import CasplanError
+from casplan.humanoid.certifier import BackgroundCertifier, PhaseCertifier, background_available
 from casplan.problem import Problem
 from casplan.robot import Robot
 from casplan.spec import ProblemSpec, load_spec
@@ -122,6 +123,21 @@ class WalkProblems:
                 self.problems[kind] = compile_problem(spec, robot)
             self._check(kind, self.problems[kind])
         self.supports = {k: support_terms(p) for k, p in self.problems.items()}
+        self._certifier: BackgroundCertifier | None = None
+
+    def certifier(self) -> PhaseCertifier | None:
+        """The worker that certifies these problems' phases beside the solves (forked on first
+        use and kept, so its caches stay warm across walks), or None where it cannot run
+        (:func:`casplan.humanoid.certifier.background_available`)."""
+        if self._certifier is None and background_available():
+            self._certifier = BackgroundCertifier(self.problems)
+        return self._certifier
+
+    def close(self) -> None:
+        """Stop the certifying worker, if one runs (it also stops with the problems)."""
+        if self._certifier is not None:
+            self._certifier.close()
+            self._certifier = None
 
     def _check(self, kind: str, problem: Problem) -> None:
         missing = [n for n in PARAMETERS[kind] if n not in problem.parameters.by_name]

@@ -34,7 +34,8 @@ class PhaseReport:
             waypoint of the phase before).
         parameters: The term parameters it was solved with.
         support: (k, 2) vertices of the polygon of the feet on the ground [m] (for drawing).
-        solve_s: Seconds of the solve, its dense check included.
+        solve_s: Seconds of the solve, its dense check included when it ran before the next
+            phase (a background certificate's seconds are ``result.timings["check"]``).
         problem: The phase problem (the same object for every phase of a kind).
         result: The solve's :class:`casplan.Result`.
     """
@@ -75,7 +76,8 @@ class WalkResult:
         phases: One report per phase solved, in order (a failed phase ends the walk).
         solver: ``ipopt``, ``sqp/osqp`` …
         timings: Seconds: ``compile`` (0 when the phases were given built), ``solve`` (every
-            phase's solve and dense check), ``total``.
+            phase's solve, with its dense check when it did not run in the background),
+            ``total``.
         success: Every phase of every step succeeded.
         message: ``planned N steps`` or which phase failed, how and by how much.
     """

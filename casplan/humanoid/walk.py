@@ -7,17 +7,27 @@ stance foot throughout. The three phase problems (shift, swing left, swing right
 :mod:`casplan.humanoid.phases`) are compiled once; every phase of every step re-solves one of
 them with new term parameters — its start (the last waypoint of the phase before), the feet's
 ground poses and the support polygons — from a stationary initial trajectory at that start.
+
+A phase succeeds when its constraints hold and its motion is certified free of self-collision
+(:func:`casplan.check.trajectory_is_safe`). The certificate of a phase needs only its own
+trajectory, so with a second core it runs in a worker process while the next phase is solved
+(:mod:`casplan.humanoid.certifier`); the walk goes on from a feasible phase and waits for every
+certificate at the end. A phase whose certificate fails is solved again here with the check and
+its collision escalation (as :func:`casplan.solve` does alone), and the phases after it are
+planned again from its new end: the walk is the one the phases certified one by one would give.
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 
 import numpy as np
 
 from casplan.check import SafetyReport
 from casplan.errors import CasplanError
+from casplan.humanoid.certifier import PhaseCertifier
 from casplan.humanoid.footsteps import (
     SIDES,
     Step,
@@ -30,7 +40,7 @@ from casplan.humanoid.phases import PhaseSpecs, SupportTerm, WalkProblems
 from casplan.humanoid.result import PhaseReport, WalkResult
 from casplan.problem import Problem
 from casplan.robot import Robot
-from casplan.solving import solve
+from casplan.solving import record_check, solve
 from casplan.terms.balance import ground_pose, polygon_from_parameter
 
 GROUND_TOLERANCE = 1e-3
@@ -46,7 +56,7 @@ def plan_walk(robot: Robot, steps: int = 4, step_length: float = 0.1, *, first: 
               solver: str = "ipopt", qp: str | None = None,
               phases: PhaseSpecs | WalkProblems | None = None,
               feet: tuple[str, str] = ("left_sole_link", "right_sole_link"),
-              observer: Observer | None = None) -> WalkResult:
+              observer: Observer | None = None, background_checks: bool = True) -> WalkResult:
     """Plan ``steps`` steps forward (see the module docstring and
     :func:`casplan.humanoid.footsteps.plan_footsteps`).
 
@@ -61,7 +71,11 @@ def plan_walk(robot: Robot, steps: int = 4, step_length: float = 0.1, *, first: 
         qp: QP backend of the SQP (default: the phase specs').
         phases: Phase specs, or phase problems built before (reused as they are).
         feet: The left and right sole links.
-        observer: Called with each phase's report as soon as it is solved.
+        observer: Called with each phase's report as soon as it is solved and certified, in
+            order.
+        background_checks: Certify each phase in a worker process while the next is solved
+            (where a second core and ``fork`` exist; see the module docstring); False
+            certifies each phase before the next starts.
 
     Returns:
         The walk; a phase that fails ends it (``success`` False, ``message`` names the phase,
@@ -79,11 +93,11 @@ def plan_walk(robot: Robot, steps: int = 4, step_length: float = 0.1, *, first: 
     q = robot.joint_values(list(problems.dofs))
     plan = plan_footsteps(_start_feet(problems, q), steps, step_length, first)
     _check_reach(robot, problems, plan)
-    walk = _Walk(problems, solver, qp, observer)
-    for step in plan:
-        if not walk.run("shift", step, q) or not walk.run(f"swing_{step.swing}", step, walk.last):
-            break
-        q = walk.last
+    certifier = problems.certifier() if background_checks else None
+    walk = _Walk(problems, solver, qp, observer, certifier)
+    walk.plan([(kind, step) for step in plan for kind in ("shift", f"swing_{step.swing}")], q)
+    if not isinstance(phases, WalkProblems):
+        problems.close()
     total = time.perf_counter() - t0
     timings = {"compile": compile_s, "solve": walk.solve_s, "total": total}
     ok = len(walk.reports) == 2 * steps and all(r.success for r in walk.reports)
@@ -147,25 +161,56 @@ def _check_reach(robot: Robot, problems: WalkProblems, plan: list[Step]) -> None
                 f"({reach:.2f} m: both legs straightened and the hips' distance)")
 
 
+Phase = tuple[str, Step]
+"""A phase to solve: its kind (``shift``, ``swing_left``, ``swing_right``) and its step."""
+
+
 class _Walk:
-    """The phases solved so far: reports, trajectory parts and the time spent."""
+    """The phases solved so far: reports, trajectory parts and the time spent.
+
+    With a certifier, a feasible phase's certificate is queued and the walk goes on;
+    :attr:`unsettled` holds the reports whose certificate (or observer call) is still to come.
+    """
 
     def __init__(self, problems: WalkProblems, solver: str, qp: str | None,
-                 observer: Observer | None) -> None:
+                 observer: Observer | None, certifier: PhaseCertifier | None) -> None:
         self.problems, self.solver, self.qp, self.observer = problems, solver, qp, observer
+        self.certifier = certifier
         self.rects = problems.sole_rects()
         self.reports: list[PhaseReport] = []
         self.parts: list[np.ndarray] = []
+        self.unsettled: deque[PhaseReport] = deque()
         self.solve_s, self.n_waypoints, self.solver_name = 0.0, 0, solver
         self.last = np.zeros(0)
 
+    def plan(self, phases: list[Phase], q0: np.ndarray) -> None:
+        """Solve the phases in order from q0 until one fails; then, if a background
+        certificate failed, solve from that phase on again with the checks here."""
+        self._solve_from(phases, 0, q0)
+        if self.certifier is None:
+            return
+        self._settle(wait=True)
+        bad = next((i for i, r in enumerate(self.reports) if r.result is not None
+                    and r.result.feasible and r.result.safe is False), None)
+        if bad is not None:
+            self._truncate(bad)
+            self.certifier = None
+            self._solve_from(phases, bad, q0)
+
+    def _solve_from(self, phases: list[Phase], first: int, q0: np.ndarray) -> None:
+        for kind, step in phases[first:]:
+            if not self.run(kind, step, self.last if self.parts else q0):
+                break
+
     def run(self, kind: str, step: Step, q: np.ndarray) -> bool:
-        """Solve one phase from q; False when it failed (the walk ends there)."""
+        """Solve one phase from q; False when it failed (the walk ends there). With a
+        certifier, a feasible phase is certified in the background and counts as going on."""
         problem = self.problems.problems[kind]
         parameters, sides, name = phase_setup(kind, step, q, self.rects, self.problems)
         t0 = time.perf_counter()
         result = solve(problem, solver=self.solver, qp=self.qp,
-                       x_init=np.tile(q, (problem.n_steps, 1)), parameters=parameters)
+                       x_init=np.tile(q, (problem.n_steps, 1)), parameters=parameters,
+                       check=self.certifier is None)
         seconds = time.perf_counter() - t0
         self.solve_s += seconds
         self.solver_name = result.solver
@@ -182,10 +227,39 @@ class _Walk:
             self.n_waypoints - 1, parameters, hull_vertices(feet_points(self.rects, feet, sides)),
             seconds, problem, result)
         self.reports.append(report)
+        self.unsettled.append(report)
         self.last = traj[-1].copy()
-        if self.observer is not None:
-            self.observer(report)
-        return result.success
+        if self.certifier is None:
+            self._settle(wait=False)
+            return result.success
+        if result.feasible:
+            self.certifier.submit(kind, traj)
+        self._settle(wait=False)
+        return result.feasible
+
+    def _settle(self, wait: bool) -> None:
+        """Record the certificates that are ready (all of them when ``wait``) and call the
+        observer with each report whose outcome is known, in order."""
+        while self.unsettled:
+            report = self.unsettled[0]
+            result = report.result
+            queued = result is not None and result.safe is None and result.feasible
+            if queued and self.certifier is not None:
+                if not wait and not self.certifier.ready():
+                    return
+                found = self.certifier.take()
+                assert result is not None
+                record_check(result, found.report, found.seconds)
+                report.success = result.success
+            self.unsettled.popleft()
+            if self.observer is not None:
+                self.observer(report)
+
+    def _truncate(self, count: int) -> None:
+        """Keep the first ``count`` phases (the walk goes on from the last of them)."""
+        del self.reports[count:], self.parts[count:]
+        self.n_waypoints = self.reports[-1].last + 1 if self.reports else 0
+        self.last = self.parts[-1][-1].copy() if self.parts else np.zeros(0)
 
     def failure(self) -> str:
         """Which phase failed, how, and by how much."""
