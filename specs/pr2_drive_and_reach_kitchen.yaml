@@ -8,8 +8,12 @@
 robot:
   model: pr2
   joint_values:      # the left arm folded at the side (the tutorial's right-arm start, mirrored)
-    head_pan_joint: 0.15       # the head camera looks at the counter (casplan bench geometry)
-    head_tilt_joint: 0.55
+    # the head camera (casplan bench geometry) sees the counter, the cabinet above it down to
+    # its bottom (1.2 m: the upper arm passes under it while reaching) and the table beside
+    # the path: 0.3 rad down puts the image's top edge 7° above the horizon, the cabinet's
+    # bottom 4.5° below it
+    head_pan_joint: 0.15
+    head_tilt_joint: 0.3
     l_shoulder_pan_joint: 1.832
     l_shoulder_lift_joint: -0.332
     l_upper_arm_roll_joint: 1.011

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import ConvexHull
 
 import casplan
 from casplan.cloud import PointCloud, build_pieces, cloud_pieces
@@ -73,23 +74,72 @@ def test_organized_mesh_drops_depth_discontinuities():
     assert edges.max() <= 0.5
 
 
-def test_mesh_pieces_are_padded_prisms_behind_the_surface():
+def _inside(point: np.ndarray, piece) -> bool:
+    equations = ConvexHull(piece[0]).equations
+    return bool((equations[:, :3] @ point + equations[:, 3] <= 1e-9).all())
+
+
+def test_a_grown_piece_holds_every_point_within_padding_and_faces_outward():
+    rng = np.random.default_rng(0)
+    prism = g.extrude(rng.normal(size=(3, 3)), np.array([[0, 1, 2]]), np.zeros(3), 0.05)[0]
+    V, F = g.grown((prism, g.PRISM_FACES), 0.02)
+    u = rng.normal(size=(200, 3))
+    u *= rng.uniform(0.0, 0.0199, (200, 1)) / np.linalg.norm(u, axis=1, keepdims=True)
+    assert all(_inside(p, (V, F)) for p in prism[rng.integers(0, 6, 200)] + u)
+    assert not _inside(prism.mean(axis=0) + np.array([10.0, 0, 0]), (V, F))
+    normals = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    assert (np.einsum("ij,ij->i", normals, V[F].mean(axis=1) - V.mean(axis=0)) > 0).all()
+
+
+def test_mesh_pieces_hold_every_seen_point_and_the_solid_behind_it():
+    """Decimation pulls a surface's boundary in; the pieces still hold every point the mesh
+    was made of, and its copy ``thickness`` behind (here without padding)."""
     depth = depth_image(wall_scene(), LOOK_X, SMALL, noise=None, floor=None)
     cloud = PointCloud(depth=depth, intrinsics=SMALL, camera_pose=LOOK_X, representation="mesh",
-                       max_faces=40, thickness=0.05, padding=0.02, floor_height=-1)
+                       max_faces=40, thickness=0.05, padding=0.0, floor_height=-1)
     shapes = build_pieces(cloud)
-    assert 0 < len(shapes) <= 40
+    seen, _ = g.organized_mesh(cloud.organized(smooth=True), cloud.max_edge)
+    ray = seen - LOOK_X[:3, 3]
+    points = np.vstack([seen, seen + 0.05 * ray / np.linalg.norm(ray, axis=1, keepdims=True)])
+    held = np.zeros(len(points), bool)
+    for V, _ in shapes:
+        planes = ConvexHull(V).equations
+        held |= (points @ planes[:, :3].T + planes[:, 3]).max(axis=1) <= 1e-9
+    assert held.all()
     xs = np.concatenate([V[:, 0] for V, _ in shapes])
-    assert xs.min() < 2.0 - 0.015 and xs.max() > 2.0 + 0.04  # in front of and behind x = 2
-    assert all(len(V) == 6 and F.shape == (8, 3) for V, F in shapes)  # prisms
+    assert xs.min() > 2.0 - 0.05 - 1e-6 and xs.max() < 2.0 + 0.05 + 0.06  # voxel-sized at most
 
 
-def test_convex_decomposition_respects_max_pieces():
+def test_padded_mesh_pieces_reach_the_true_edges_of_a_surface():
+    """The mesh stops at the last pixel on a surface; padding covers the pixel to its true
+    edge: the wall's pieces span its whole seen extent."""
+    wall = Scene([Obstacle("wall", "box", size=[0.1, 1.0, 0.6],
+                           T_world=np.array([[1, 0, 0, 2.05], [0, 1, 0, 0.1], [0, 0, 1, 1.0],
+                                             [0, 0, 0, 1]], float))])
+    depth = depth_image(wall, LOOK_X, SMALL, noise=None, floor=None)
+    cloud = PointCloud(depth=depth, intrinsics=SMALL, camera_pose=LOOK_X, representation="mesh",
+                       max_faces=40, thickness=0.05, padding=0.02, floor_height=-1)
+    V = np.vstack([V for V, _ in build_pieces(cloud)])
+    assert V[:, 1].min() <= 0.1 - 0.5 and V[:, 1].max() >= 0.1 + 0.5
+    assert V[:, 2].min() <= 1.0 - 0.3 and V[:, 2].max() >= 1.0 + 0.3
+
+
+def test_convex_decomposition_respects_max_pieces_and_holds_what_it_cut():
     depth = depth_image(wall_scene(), LOOK_X, SMALL, noise=None, floor=None)
     cloud = PointCloud(depth=depth, intrinsics=SMALL, camera_pose=LOOK_X,
                        representation="convex", max_faces=60, max_pieces=4, floor_height=-1)
-    shapes = build_pieces(cloud)
-    assert 1 <= len(shapes) <= 4
+    seen, faces = g.organized_mesh(cloud.organized(smooth=True), cloud.max_edge)
+    V, F = g.decimate(seen, faces, cloud.max_faces)
+    prisms = g.extrude(V, F, LOOK_X[:3, 3], cloud.thickness)
+    decomposed = g.convex_pieces(*g.thick_surface(prisms), cloud.concavity, cloud.max_pieces)
+    assert 1 <= len(decomposed) <= 4
+    shapes = build_pieces(cloud)  # V-HACD's pieces, grown to hold the seen points, + boxes
+    assert len(shapes) >= len(decomposed)
+    held = np.zeros(len(seen), bool)
+    for V, _ in shapes:
+        planes = ConvexHull(V).equations
+        held |= (seen @ planes[:, :3].T + planes[:, 3]).max(axis=1) <= 1e-9
+    assert held.all()
     xs = np.concatenate([V[:, 0] for V, _ in shapes])
     assert xs.min() > 1.9 and xs.max() < 2.2
 

@@ -53,17 +53,21 @@ class PointCloud:
             the obstacle's frame (with ``depth``).
         points: (N, 3) points in the obstacle's frame [m], instead of a depth image.
         representation: ``boxes``, ``mesh`` or ``convex``.
-        voxel_size: ``boxes``: voxel edge [m].
+        voxel_size: ``boxes``: voxel edge [m]; ``mesh``/``convex``: the edge of the boxes
+            holding seen points that no piece is within two voxels of.
         floor_height: Points lower than this (obstacle-frame z) are the floor, dropped [m].
         max_edge: ``mesh``/``convex``: triangles with a longer edge are not made [m] (depth
             discontinuities).
         max_faces: ``mesh``/``convex``: the mesh is decimated to at most this many triangles.
         min_points: ``boxes``: a voxel with fewer points is noise, left empty.
         thickness: ``mesh``/``convex``: depth of the solid assumed behind a seen surface [m].
-        padding: Every representation is grown by this toward the free space [m] (sensor
-            noise): boxes on every side, mesh and convex pieces toward the camera.
+        padding: Every representation is grown by this on every side [m] (sensor noise, the
+            last pixel short of a true edge): boxes by their faces, mesh and convex pieces by
+            the Minkowski sum with a cube of this half-edge (after they were grown to hold
+            every seen point, :func:`casplan.cloud.geometry.holding`).
         concavity: ``convex``: V-HACD's allowed volume error [percent].
-        max_pieces: ``convex``: most convex pieces.
+        max_pieces: ``convex``: most V-HACD pieces (boxes for seen points far from them come
+            on top).
         source: The spec path, for messages.
     """
 
@@ -151,14 +155,20 @@ def build_pieces(cloud: PointCloud) -> list:
     if cloud.representation == "boxes":
         return geometry.voxel_boxes(cloud.cloud(), cloud.voxel_size, cloud.min_points,
                                     cloud.padding)
-    V, F = geometry.organized_mesh(cloud.organized(smooth=True), cloud.max_edge)
-    V, F = geometry.decimate(V, F, cloud.max_faces)
+    seen, faces = geometry.organized_mesh(cloud.organized(smooth=True), cloud.max_edge)
+    V, F = geometry.decimate(seen, faces, cloud.max_faces)
     assert cloud.camera_pose is not None
-    prisms = geometry.extrude(V, F, cloud.camera_pose[:3, 3], cloud.thickness, cloud.padding)
+    eye = cloud.camera_pose[:3, 3]
+    prisms = geometry.extrude(V, F, eye, cloud.thickness)
     if cloud.representation == "mesh":
-        return geometry.prism_pieces(prisms)
-    return geometry.convex_pieces(*geometry.thick_surface(prisms), cloud.concavity,
-                                  cloud.max_pieces)
+        pieces = geometry.prism_pieces(prisms)
+    else:
+        pieces = geometry.convex_pieces(*geometry.thick_surface(prisms), cloud.concavity,
+                                        cloud.max_pieces)
+    behind = geometry.extrude(seen, np.arange(len(seen))[:, None], eye, cloud.thickness)
+    pieces = geometry.holding(pieces, behind.reshape(-1, 3), 2.0 * cloud.voxel_size,
+                              cloud.voxel_size)
+    return [geometry.grown(piece, cloud.padding) for piece in pieces]
 
 
 def cloud_pieces(obstacle: Any) -> list:

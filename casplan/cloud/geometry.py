@@ -5,8 +5,11 @@ the collision layer turns into shapes (:func:`casplan.collision.shapes.obstacle_
 signed distance to BVH meshes is wrong (the dependencies reference §5.3), so no mesh is ever
 handed to FCL as a mesh:
 
-Every representation is grown by ``padding`` [m] toward the free space, so that the sensor's
-noise (σ ≈ 1 cm at 2.5 m for a Kinect) does not put the true surface outside the pieces.
+Every representation is grown by ``padding`` [m] on every side — boxes by moving their faces,
+the other pieces by the Minkowski sum with a cube of half-edge ``padding`` (which holds the ball
+of that radius) — so that the sensor's noise (σ ≈ 1 cm at 2.5 m for a Kinect), the gap between
+a surface's last pixel and its true edge (one pixel, z / f: 1.1 cm at 3 m for a Kinect at 320 ×
+240) and the decimation's small moves do not put the true surface outside the pieces.
 
 - ``boxes``: the points fall into cubic voxels of edge ``voxel_size`` [m]; occupied voxels
   (holding at least ``min_points`` points: fewer is sensor noise) are merged greedily into
@@ -18,10 +21,15 @@ noise (σ ≈ 1 cm at 2.5 m for a Kinect) does not put the true surface outside 
   is missing or on the floor), the mesh is decimated (quadric simplification,
   fast-simplification) to at most ``max_faces`` triangles, and each remaining one becomes a
   convex prism: the triangle and its copy ``thickness`` [m] farther along the camera's rays
-  (the unseen space right behind a seen surface is taken as solid), starting ``padding`` [m]
-  in front of it (the sensor's noise).
+  (the unseen space right behind a seen surface is taken as solid).
 - ``convex``: the same thick surface decomposed into convex pieces by V-HACD (vhacdx), whose
   ``concavity`` is its allowed volume error [percent] (lower: more, tighter pieces).
+
+Decimation and V-HACD approximate the surface and do not contain it (quadric decimation pulls a
+boundary in: a table's corner ended 0.1 m inside the pieces, and the PR2's shoulder touched the
+true table while 5 mm clear of them), so before the padding every point of the mesh and its
+copy ``thickness`` behind is put back inside (:func:`holding`): the nearest piece grows to hold
+it, or a voxel box does when no piece is within two voxels.
 """
 
 from __future__ import annotations
@@ -41,6 +49,29 @@ BOX_FACES = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1,
 PRISM_FACES = np.array([[0, 2, 1], [3, 4, 5], [0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4],
                         [2, 0, 3], [2, 3, 5]])
 """Triangles of a prism: the near triangle (0, 1, 2), the far one (3, 4, 5), three quads."""
+
+
+CUBE_CORNERS = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0)
+                         for z in (-1.0, 1.0)])
+"""The corners of the cube [−1, 1]³."""
+
+
+def grown(piece: Piece, padding: float) -> Piece:
+    """The convex piece ``conv(V) ⊕ [−padding, padding]³``: its vertices moved by every corner
+    of the cube, their hull (Qhull), triangles oriented outward. It holds every point within
+    ``padding`` [m] of the piece."""
+    V = np.asarray(piece[0], float)
+    if padding <= 0.0:
+        return piece
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull((V[:, None, :] + padding * CUBE_CORNERS[None]).reshape(-1, 3))
+    points, faces = hull.points, hull.simplices.copy()
+    a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
+    inward = np.einsum("ij,ij->i", np.cross(b - a, c - a), hull.equations[:, :3]) < 0.0
+    faces[inward] = faces[inward][:, ::-1]
+    used, index = np.unique(faces, return_inverse=True)
+    return points[used], index.reshape(-1, 3)
 
 
 def box_piece(lo: np.ndarray, hi: np.ndarray) -> Piece:
@@ -166,15 +197,14 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int
     return np.asarray(V, float), np.asarray(F, np.int64)
 
 
-def extrude(vertices: np.ndarray, faces: np.ndarray, eye: np.ndarray, thickness: float,
-            padding: float = 0.0) -> np.ndarray:
-    """(F, 6, 3) prisms along the rays from ``eye`` through each triangle's vertices, from
-    ``padding`` in front of the surface to ``thickness`` behind it [m]."""
+def extrude(vertices: np.ndarray, faces: np.ndarray, eye: np.ndarray, thickness: float
+            ) -> np.ndarray:
+    """(F, 6, 3) prisms along the rays from ``eye`` through each triangle's vertices, from the
+    surface to ``thickness`` behind it [m]."""
     V = np.asarray(vertices, float)
     rays = V - eye
     unit = rays / np.linalg.norm(rays, axis=1, keepdims=True)
-    near, far = V - padding * unit, V + thickness * unit
-    return np.concatenate([near[faces], far[faces]], axis=1)
+    return np.concatenate([V[faces], (V + thickness * unit)[faces]], axis=1)
 
 
 def prism_pieces(prisms: np.ndarray) -> list[Piece]:
@@ -182,6 +212,49 @@ def prism_pieces(prisms: np.ndarray) -> list[Piece]:
     near = prisms[:, :3]
     area = np.linalg.norm(np.cross(near[:, 1] - near[:, 0], near[:, 2] - near[:, 0]), axis=1)
     return [(p, PRISM_FACES) for p in prisms[area > 1e-10]]
+
+
+def holding(pieces: list[Piece], points: np.ndarray, reach: float, voxel_size: float
+            ) -> list[Piece]:
+    """The pieces grown to hold every point (N, 3) [m]: a point outside them joins the piece
+    nearest to it — by the largest of the piece's face-plane distances, a lower bound of the
+    distance — which becomes the hull of both; a point farther than ``reach`` [m] from every
+    piece goes into a voxel box of edge ``voxel_size`` [m] with the other such points.
+
+    Decimation and a convex decomposition approximate a surface: quadric decimation pulls a
+    surface's boundary in (a table's corner ends up ~0.1 m short), V-HACD cuts corners. Every
+    point seen (and its copy ``thickness`` behind) is put back inside, so the pieces hold the
+    whole seen surface whatever the approximation did."""
+    from scipy.spatial import ConvexHull, cKDTree
+
+    P = points[np.isfinite(points).all(axis=1)]
+    if not pieces or len(P) == 0:
+        return pieces
+    gap, owner = np.full(len(P), np.inf), np.full(len(P), -1)
+    centres = np.array([V.mean(axis=0) for V, _ in pieces])
+    radii = np.array([np.linalg.norm(V - c, axis=1).max() for (V, _), c in zip(pieces, centres,
+                                                                             strict=True)])
+    near = cKDTree(P).query_ball_point(centres, radii + reach)  # the points a piece may hold
+    for i, (V, _) in enumerate(pieces):
+        rows = np.asarray(near[i], dtype=np.int64)
+        if len(rows) == 0:
+            continue
+        planes = ConvexHull(V).equations
+        g = (P[rows] @ planes[:, :3].T + planes[:, 3]).max(axis=1)
+        better = g < gap[rows]
+        gap[rows[better]], owner[rows[better]] = g[better], i
+    joins = np.flatnonzero((gap > 1e-9) & (gap <= reach))
+    joins = joins[np.argsort(owner[joins], kind="stable")]
+    groups = np.split(joins, np.flatnonzero(np.diff(owner[joins])) + 1) if len(joins) else []
+    extra = {int(owner[g[0]]): P[g] for g in groups}
+    out = []
+    for i, (V, F) in enumerate(pieces):
+        if i not in extra:
+            out.append((V, F))
+            continue
+        hull = ConvexHull(np.vstack([V, extra[i]]))
+        out.append((hull.points[hull.vertices], hull.simplices))
+    return out + voxel_boxes(P[gap > reach], voxel_size)
 
 
 def thick_surface(prisms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
