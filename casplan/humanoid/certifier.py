@@ -91,8 +91,7 @@ def _serve(problems: Mapping[str, Problem], conn: Connection) -> None:
 
 def background_available() -> bool:
     """A second core to run on and the ``fork`` start method to share the problems with."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return (cores or 1) >= 2 and "fork" in multiprocessing.get_all_start_methods()
+    return (os.cpu_count() or 1) >= 2 and "fork" in multiprocessing.get_all_start_methods()
 
 
 class BackgroundCertifier:
