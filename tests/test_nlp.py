@@ -90,6 +90,31 @@ def test_unknown_option_names_the_spec_path(arm):
         split_options({"common_subexpressions": "yes"})
 
 
+def _with_linear_solver(arm, name):
+    return casplan.compile({**small_request(), "solver": {
+        "type": "ipopt", "ipopt": {"linear_solver": name}}}, arm)
+
+
+def test_a_linear_solver_ipopt_cannot_use_is_refused_by_name(arm):
+    """Without the HSL library Ipopt answers Invalid_Option and no reason, and 'custom' crashes
+    the process: both are refused at solver.ipopt.linear_solver, naming what is usable."""
+    from casplan.nlp.solver import linear_solver_loads
+
+    with pytest.raises(casplan.SpecError, match=r"solver\.ipopt\.linear_solver: expected one "
+                       r"of mumps, spral.*got 'custom'"):
+        casplan.solve(_with_linear_solver(arm, "custom"))
+    with pytest.raises(casplan.SpecError, match=r"got 'mumsp'.*did you mean 'mumps'"):
+        casplan.solve(_with_linear_solver(arm, "mumsp"))
+    assert linear_solver_loads("mumps")
+    assert casplan.solve(_with_linear_solver(arm, "mumps")).converged
+    missing = next((n for n in ("ma27", "ma57", "pardiso") if not linear_solver_loads(n)), None)
+    if missing is None:
+        pytest.skip("every HSL solver loads here")
+    with pytest.raises(casplan.SpecError, match=rf"linear_solver: '{missing}' cannot be loaded "
+                       r"by this Ipopt.*usable here: mumps"):
+        casplan.solve(_with_linear_solver(arm, missing))
+
+
 def test_common_subexpressions_shrink_the_derivatives_and_keep_the_solution():
     """The cart target's pose rows share the arm's poses: merged, Ipopt's Jacobian and
     Hessian graphs are smaller, and the solve ends at the same point."""

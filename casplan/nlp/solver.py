@@ -47,9 +47,49 @@ BOX_TOL = 1e-6
 """A variable within this of the linearization box binds it [rad or m]."""
 
 
+LINEAR_SOLVERS = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso")
+"""Ipopt's ``linear_solver`` settings casplan can use (``custom`` needs a C++ solver object)."""
+_LOADABLE: dict[str, bool] = {}
+
+
+def linear_solver_loads(name: str) -> bool:
+    """Whether this Ipopt can use a linear solver: a one-variable NLP is solved with it once
+    (cached). The HSL solvers and Pardiso are loaded from shared libraries at run time; without
+    them Ipopt returns ``Invalid_Option`` with no reason given."""
+    if name not in _LOADABLE:
+        x = ca.SX.sym("x")
+        probe = ca.nlpsol("casplan_probe", "ipopt", {"x": x, "f": (x - 1.0) ** 2},
+                          {"print_time": 0, "ipopt": {"linear_solver": name, "print_level": 0,
+                                                      "sb": "yes"}})
+        probe(x0=0.0)
+        _LOADABLE[name] = probe.stats()["return_status"] == "Solve_Succeeded"
+    return _LOADABLE[name]
+
+
+def check_linear_solver(options: dict) -> None:
+    """Refuse a ``linear_solver`` this Ipopt cannot use, naming the ones it can.
+
+    Raises:
+        SpecError: At ``solver.ipopt.linear_solver``.
+    """
+    name = options.get("linear_solver")
+    if name is None:
+        return
+    if not isinstance(name, str) or name not in LINEAR_SOLVERS:
+        raise SpecError("solver.ipopt.linear_solver", f"expected one of "
+                        f"{', '.join(LINEAR_SOLVERS)}, got {name!r}"
+                        f"{did_you_mean(str(name), LINEAR_SOLVERS)}")
+    if not linear_solver_loads(name):
+        usable = [n for n in ("mumps", "spral") if linear_solver_loads(n)]
+        raise SpecError("solver.ipopt.linear_solver", f"'{name}' cannot be loaded by this "
+                        "Ipopt (its shared library — HSL's libhsl or Pardiso's — is not "
+                        f"installed); usable here: {', '.join(usable)}")
+
+
 def make_solver(form: Formulation, options: dict, iteration_callback: ca.Function | None = None
                 ) -> ca.Function:
     """``nlpsol("ipopt")`` of a formulation; a bad option becomes a SpecError naming it."""
+    check_linear_solver(options)
     opts: dict[str, Any] = {"print_time": 0, "ipopt": dict(options)}
     if iteration_callback is not None:
         opts["iteration_callback"] = iteration_callback
