@@ -306,7 +306,7 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
         parameters: Values of the problem's term parameters (name → values) for this solve.
         check: Run the dense check (:func:`check_result`). False leaves ``safe`` None — so a
             problem that needs the check has ``success`` False until the caller records one
-            with :func:`check_result` — stops at the first feasible start and never escalates:
+            (:func:`record_check`) — stops at the first feasible start and never escalates:
             for a caller that certifies elsewhere (the walk certifies its phases beside the
             solves, :mod:`casplan.humanoid.certifier`).
 

@@ -190,8 +190,8 @@ class _Walk:
         if self.certifier is None:
             return
         self._settle(wait=True)
-        bad = next((i for i, r in enumerate(self.reports) if r.result is not None
-                    and r.result.feasible and r.result.safe is False), None)
+        bad = next((i for i, r in enumerate(self.reports) if not r.success
+                    and r.result is not None and r.result.feasible), None)  # its certificate
         if bad is not None:
             self._truncate(bad)
             self.certifier = None
