@@ -126,6 +126,26 @@ def test_a_callable_waypoint_source_is_asked_only_when_the_first_start_fails(pan
     assert calls == [1] and [a["init"] for a in result.attempts][1:] == ["waypoint 0"]
 
 
+def test_a_solve_without_its_check_stops_at_the_first_feasible_start(panda):
+    """check=False (the caller certifies elsewhere): no waypoint start is tried after a
+    feasible one, and nothing is called a success before a check is recorded."""
+    from casplan.check import trajectory_is_safe
+    from casplan.solving import record_check
+
+    calls: list[int] = []
+
+    def source() -> list:
+        calls.append(1)
+        return [np.array(READY)]
+
+    free = _problem(panda, PANDA_ARM, READY, GOAL, [])
+    result = casplan.solve(free, waypoints=source, check=False)
+    assert result.feasible and result.safe is None and not result.success
+    assert calls == [] and len(result.attempts) == 1 and "check" not in result.timings
+    record_check(result, trajectory_is_safe(result.trajectory, free), 0.01)
+    assert result.success and result.attempts[-1]["success"] is True
+
+
 def test_waypoint_paths_put_the_posture_in_the_middle():
     path = waypoint_path(np.zeros(2), np.ones(2), np.array([2.0, 0.0]), 5)
     assert path[2] == pytest.approx([1.0, 1.0]) and path[-1] == pytest.approx([2.0, 0.0])
