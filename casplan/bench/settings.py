@@ -56,10 +56,12 @@ class BenchSettings(BaseModel):
     """Variants of each waypoint with its first joint replaced (mean of start and goal …)."""
     multi_init: bool = True
     """Try waypoint starts after the straight line (else the straight line only)."""
-    derived_waypoints: int = Field(default=4, ge=0)
+    derived_waypoints: int = Field(default=8, ge=0)
     """Waypoint postures derived from the robot and the scene (:mod:`casplan.waypoints`: SRDF
     postures and random samples, chosen by clearance and by how little their paths collide),
-    for problems whose set has none of its own; found only when the first start fails."""
+    for problems whose set has none of its own; found only when the first start fails. 8, not
+    4: the Fetch dev set's failures had used a median 5.3 s of their 10 s with 4, and 4 more
+    solved 17 of its 134 failures (every robot is measured in the closing note)."""
     waypoint_samples: int = Field(default=32, ge=0)
     """Random postures drawn for the derived waypoints (seeded by the problem's key)."""
     random_waypoints: int = Field(default=0, ge=0)
