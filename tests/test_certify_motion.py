@@ -297,28 +297,39 @@ def test_skipping_the_rigid_pairs_certifies_the_same(problem, skip) -> None:
     assert again.certified_clearance == pytest.approx(reference.certified_clearance, abs=1e-9)
 
 
-def test_an_obstacle_added_after_a_certificate_is_certified_against(pr2_model) -> None:
-    """The motion bounds kept from a certificate without obstacles are not reused once an
-    obstacle joins the scene: a box on the hand's path is then found."""
-    from casplan.scene import Obstacle
-
+def hand_sideways(robot: casplan.Robot) -> tuple[casplan.Problem, np.ndarray]:
+    """A PR2 torso + right-arm problem without obstacles and a two-waypoint motion in which the
+    shoulder pans the hand sideways."""
     spec = {"robot": {"model": "pr2", "start": [0.1, *JOINT_START]},
             "basic_info": {"n_steps": 2, "manip": "torso+rightarm", "start_fixed": False},
             "costs": [], "init_info": {"type": "stationary"}}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        problem = casplan.compile(spec, pr2_model)
+        problem = casplan.compile(spec, robot)
     kin = problem.kinematics
     q0 = np.clip(problem.x_init.reshape(problem.n_steps, -1)[0], kin.lower, kin.upper)
     q1 = q0.copy()
-    q1[1] += 0.6  # the shoulder pans the hand sideways
-    X = np.array([q0, q1])
+    q1[1] += 0.6
+    return problem, np.array([q0, q1])
+
+
+def box_on_the_path(problem: casplan.Problem, X: np.ndarray):
+    """A 10 cm box where the palm is halfway along the motion X."""
+    from casplan.scene import Obstacle
+
+    pose = np.eye(4)
+    pose[:3, 3] = problem.kinematics.link_transform_numeric("r_gripper_palm_link",
+                                                            X.mean(axis=0))[:3, 3]
+    return Obstacle("box", "box", size=[0.1, 0.1, 0.1], T_world=pose)
+
+
+def test_an_obstacle_added_after_a_certificate_is_certified_against(pr2_model) -> None:
+    """The motion bounds kept from a certificate without obstacles are not reused once an
+    obstacle joins the scene: a box on the hand's path is then found."""
+    problem, X = hand_sideways(pr2_model)
     assert trajectory_is_safe(X, problem).safe
     table, _ = certificate_parts(problem)
-    mid = kin.link_transform_numeric("r_gripper_palm_link", (q0 + q1) / 2)[:3, 3]
-    pose = np.eye(4)
-    pose[:3, 3] = mid
-    problem.collision.add_obstacle(Obstacle("box", "box", size=[0.1, 0.1, 0.1], T_world=pose))
+    problem.collision.add_obstacle(box_on_the_path(problem, X))
     report = trajectory_is_safe(X, problem)
     assert not report.safe and report.first_collision["other"] == "box"
     assert len(table.motions) == 2

@@ -3,17 +3,12 @@ certificates the walking process would, even when the world changes or the worke
 
 from __future__ import annotations
 
-import warnings
-
-import numpy as np
 import pytest
 
-import casplan
 from casplan.check import trajectory_is_safe
 from casplan.humanoid.certifier import BackgroundCertifier, background_available
-from casplan.scene import Obstacle
 
-from .test_certify_motion import JOINT_START
+from .test_certify_motion import box_on_the_path, hand_sideways
 
 pytestmark = pytest.mark.skipif(not background_available(),
                                 reason="needs two cores and the fork start method")
@@ -22,24 +17,7 @@ pytestmark = pytest.mark.skipif(not background_available(),
 @pytest.fixture
 def arm(pr2_model):
     """A PR2 torso + right-arm problem and a two-waypoint motion of the hand sideways."""
-    spec = {"robot": {"model": "pr2", "start": [0.1, *JOINT_START]},
-            "basic_info": {"n_steps": 2, "manip": "torso+rightarm", "start_fixed": False},
-            "costs": [], "init_info": {"type": "stationary"}}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        problem = casplan.compile(spec, pr2_model)
-    kin = problem.kinematics
-    q0 = np.clip(problem.x_init.reshape(problem.n_steps, -1)[0], kin.lower, kin.upper)
-    q1 = q0.copy()
-    q1[1] += 0.6
-    return problem, np.array([q0, q1])
-
-
-def _box_on_the_path(problem, X) -> Obstacle:
-    mid = problem.kinematics.link_transform_numeric("r_gripper_palm_link", X.mean(axis=0))
-    pose = np.eye(4)
-    pose[:3, 3] = mid[:3, 3]
-    return Obstacle("box", "box", size=[0.1, 0.1, 0.1], T_world=pose)
+    return hand_sideways(pr2_model)
 
 
 def test_the_worker_certifies_as_this_process_does(arm):
@@ -62,7 +40,7 @@ def test_a_world_changed_after_the_fork_gets_a_fresh_worker(arm):
     certifier = BackgroundCertifier({"arm": problem})
     certifier.submit("arm", X)
     before = certifier.worker
-    problem.collision.add_obstacle(_box_on_the_path(problem, X))
+    problem.collision.add_obstacle(box_on_the_path(problem, X))
     certifier.submit("arm", X)
     assert certifier.worker is not before
     assert certifier.take().report.safe  # submitted before the box: certified without it
@@ -77,7 +55,7 @@ def test_a_dead_worker_loses_no_certificate(arm):
     certifier = BackgroundCertifier({"arm": problem})
     certifier.submit("arm", X)
     assert certifier.take().report.safe  # the worker is up
-    problem.collision.add_obstacle(_box_on_the_path(problem, X))
+    problem.collision.add_obstacle(box_on_the_path(problem, X))
     certifier.submit("arm", X)
     worker = certifier.worker
     assert worker is not None

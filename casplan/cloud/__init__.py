@@ -165,9 +165,8 @@ def build_pieces(cloud: PointCloud) -> list:
     else:
         pieces = geometry.convex_pieces(*geometry.thick_surface(prisms), cloud.concavity,
                                         cloud.max_pieces)
-    behind = geometry.extrude(seen, np.arange(len(seen))[:, None], eye, cloud.thickness)
-    pieces = geometry.holding(pieces, behind.reshape(-1, 3), 2.0 * cloud.voxel_size,
-                              cloud.voxel_size)
+    solid = np.vstack([seen, geometry.behind(seen, eye, cloud.thickness)])
+    pieces = geometry.holding(pieces, solid, 2.0 * cloud.voxel_size, cloud.voxel_size)
     return [geometry.grown(piece, cloud.padding) for piece in pieces]
 
 

@@ -202,9 +202,13 @@ def extrude(vertices: np.ndarray, faces: np.ndarray, eye: np.ndarray, thickness:
     """(F, 6, 3) prisms along the rays from ``eye`` through each triangle's vertices, from the
     surface to ``thickness`` behind it [m]."""
     V = np.asarray(vertices, float)
-    rays = V - eye
-    unit = rays / np.linalg.norm(rays, axis=1, keepdims=True)
-    return np.concatenate([V[faces], (V + thickness * unit)[faces]], axis=1)
+    return np.concatenate([V[faces], behind(V, eye, thickness)[faces]], axis=1)
+
+
+def behind(points: np.ndarray, eye: np.ndarray, thickness: float) -> np.ndarray:
+    """(N, 3) the points moved ``thickness`` [m] farther along the rays from ``eye``."""
+    rays = points - eye
+    return points + thickness * rays / np.linalg.norm(rays, axis=1, keepdims=True)
 
 
 def prism_pieces(prisms: np.ndarray) -> list[Piece]:

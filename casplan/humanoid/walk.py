@@ -229,13 +229,10 @@ class _Walk:
         self.reports.append(report)
         self.unsettled.append(report)
         self.last = traj[-1].copy()
-        if self.certifier is None:
-            self._settle(wait=False)
-            return result.success
-        if result.feasible:
+        if self.certifier is not None and result.feasible:
             self.certifier.submit(kind, traj)
         self._settle(wait=False)
-        return result.feasible
+        return result.success if self.certifier is None else result.feasible
 
     def _settle(self, wait: bool) -> None:
         """Record the certificates that are ready (all of them when ``wait``) and call the
@@ -243,12 +240,11 @@ class _Walk:
         while self.unsettled:
             report = self.unsettled[0]
             result = report.result
-            queued = result is not None and result.safe is None and result.feasible
-            if queued and self.certifier is not None:
+            if (self.certifier is not None and result is not None and result.safe is None
+                    and result.feasible):  # its certificate is queued
                 if not wait and not self.certifier.ready():
                     return
                 found = self.certifier.take()
-                assert result is not None
                 record_check(result, found.report, found.seconds)
                 report.success = result.success
             self.unsettled.popleft()
