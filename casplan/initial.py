@@ -90,3 +90,30 @@ def initial_trajectory(
     if init.type == "ik":
         return straight_line(start, ik_endpoint(), n_steps)
     raise SpecError("init_info.type", f"unknown init type '{init.type}'")
+
+
+def polyline(nodes: np.ndarray, n_steps: int) -> np.ndarray:
+    """A piecewise-linear trajectory of ``n_steps`` rows through ``nodes`` (k, n_dof), first
+    and last node at the ends.
+
+    The n_steps − 1 intervals are shared among the k − 1 segments in proportion to their
+    lengths (max norm, largest remainders), at least one each, so every node is a waypoint;
+    with more segments than intervals the nodes are resampled uniformly by arc length.
+    """
+    nodes = np.asarray(nodes, float)
+    lengths = np.abs(np.diff(nodes, axis=0)).max(axis=1)
+    segments, intervals = len(lengths), n_steps - 1
+    if segments == 0 or intervals < 1:
+        return np.tile(nodes[0], (n_steps, 1))
+    if segments > intervals or lengths.sum() <= 0.0:
+        s = np.concatenate([[0.0], np.cumsum(lengths)])
+        t = np.linspace(0.0, s[-1], n_steps)
+        return np.column_stack([np.interp(t, s, nodes[:, j]) for j in range(nodes.shape[1])])
+    share = 1 + (intervals - segments) * lengths / lengths.sum()
+    counts = np.floor(share).astype(int)
+    for k in np.argsort(counts - share)[: intervals - counts.sum()]:
+        counts[k] += 1
+    rows = [nodes[:1]]
+    for a, b, m in zip(nodes[:-1], nodes[1:], counts, strict=True):
+        rows.append(a + (b - a) * (np.arange(1, m + 1)[:, None] / m))
+    return np.vstack(rows)

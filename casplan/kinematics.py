@@ -272,6 +272,11 @@ class Kinematics:
         self._moving: list[str] | None = None
         self._many: dict[tuple[str, ...], ca.Function] = {}
 
+    @property
+    def tree(self) -> KinematicTree:
+        """The robot's joint tree."""
+        return self._tree
+
     def parameter_values(self) -> np.ndarray:
         """The robot's current values of :attr:`parameter_names` (read at call time)."""
         return self._robot.joint_values(self.parameter_names)

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from casplan.errors import SolverNotFound, SpecError, did_you_mean
-from casplan.initial import waypoint_path
+from casplan.initial import polyline, waypoint_path
 from casplan.problem import Problem, ProblemView
 from casplan.qp import QP, QPBackend, QPSolution
 from casplan.result import Result, SolveOutcome, build_result
@@ -174,7 +174,9 @@ def ipopt_runner(problem: Problem, callback: Callback | None) -> Runner:
 
 
 Waypoints = Sequence[Any] | Callable[[], Sequence[Any]]
-"""Waypoint postures, or a function that finds them (called only when the first start fails)."""
+"""Waypoint postures (n_dof,) — or paths' via postures (k, n_dof), a start through them in
+order (:func:`casplan.initial.polyline`) — or a function that finds them (called only when the
+first start fails)."""
 
 
 def starts(problem: Problem, x_init: np.ndarray | None, waypoints: Waypoints
@@ -189,6 +191,9 @@ def starts(problem: Problem, x_init: np.ndarray | None, waypoints: Waypoints
     yield (problem.spec.raw.init_info.type if x_init is None else "given", first)
     for i, wp in enumerate(waypoints() if callable(waypoints) else waypoints):
         wp = np.asarray(wp, float)
+        if wp.ndim == 2 and wp.shape[1] == problem.n_dof:  # a path's via postures
+            yield (f"path {i}", polyline(np.vstack([first[0], wp, first[-1]]), problem.n_steps))
+            continue
         if wp.shape != (problem.n_dof,):
             raise SpecError(f"init_info.waypoints[{i}]",
                             f"expected {problem.n_dof} values (one per DOF), got {wp.size}")
@@ -299,7 +304,9 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
             The viewer's interactive mode is such a callback
             (:func:`casplan.viewer.interactive_callback`).
         waypoints: Postures (n_dof each) for further starts (default: ``init_info.waypoints``),
-            or a function returning them, called only if the first start fails.
+            or paths' via postures ((k, n_dof) each, e.g. a sampled path's inner nodes,
+            :func:`casplan.sampling.sampled_path`), or a function returning them, called only
+            if the first start fails.
         time_limit: Seconds for all attempts together; each attempt gets what is left, and no
             attempt starts once it is spent.
         escalate: Collision escalations per start (default: ``solver.collision_escalation``).

@@ -119,13 +119,32 @@ def _waypoints(compiled, problem: BenchProblem, settings: BenchSettings, sources
         return own + extra()
 
     def find() -> list:
+        paths = _sampled(compiled, problem, settings, sources)
         found = derived_waypoints(compiled, np.asarray(problem.goal, float),
                                   settings.derived_waypoints, settings.waypoint_samples,
                                   problem_seed(problem.key))
         sources.extend(c.source for c in found)
-        return [c.q for c in found] + extra()
+        return paths + [c.q for c in found] + extra()
 
     return find
+
+
+def _sampled(compiled, problem: BenchProblem, settings: BenchSettings, sources: list[str]
+             ) -> list[np.ndarray]:
+    """The inner nodes of a sampled path start → goal (:func:`casplan.sampling.sampled_path`),
+    as one start; none when the search is off, finds nothing, or finds the straight line."""
+    from casplan.sampling import sampled_path
+    from casplan.waypoints import problem_seed
+
+    if settings.sampled_path_time <= 0:
+        return []
+    found = sampled_path(compiled, np.asarray(problem.goal, float), settings.sampled_path_time,
+                         problem_seed(problem.key))
+    if found.path is None or len(found.path) < 3:
+        return []
+    sources.append(f"sampled path ({len(found.path)} nodes, {found.rounds} rounds, "
+                   f"{found.seconds:.2f} s)")
+    return [found.path[1:-1]]
 
 
 def _path_metrics(traj: np.ndarray) -> dict:
@@ -208,9 +227,12 @@ def lost_row(problem: BenchProblem, status: str, reason: str, seconds: float) ->
 
 def preload(sources: list[dict]) -> None:
     """Load these robots into the worker's cache (run in each new worker)."""
+    from casplan.sampling.kernel import warm_up
+
     warnings.simplefilter("ignore")
     for source in sources:
         _robot(source)
+    warm_up()
 
 
 class BenchInterrupted(KeyboardInterrupt):
@@ -275,6 +297,10 @@ def _run(todo: list[BenchProblem], settings: BenchSettings, workers: int | None,
     work = functools.partial(guarded, task)
     init = functools.partial(preload, sources)
     deadline = settings.time_limit + settings.kill_after
+    if settings.sampled_path_time > 0:
+        from casplan.sampling.kernel import warm_up
+
+        warm_up()  # compiled here once: the workers then load numba's cache
     if ray_address is None:
         run_tasks(ProcessBackend(work, init), tasks, workers or os.cpu_count() or 1, deadline,
                   finished, lost)

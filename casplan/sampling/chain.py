@@ -1,0 +1,103 @@
+"""A robot's joint chains as plain arrays, for forward kinematics inside compiled loops.
+
+The CasADi kinematics (:class:`casplan.kinematics.Kinematics`) is the reference; this is the
+same chain unrolled for numba: every joint on the way from the root to the requested links, in
+order (a parent before its children), with its origin, axis, type and where its value comes from
+— a DOF ``q[k]`` (times a mimic's multiplier, plus its offset) or a constant (a joint outside
+the group, read from the parameters when the chain is built). A chain whose root moves with the
+group (a planar base among the DOFs) is not unrolled: :func:`unroll` returns None and callers
+keep the CasADi poses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from casplan.kinematics import JointModel, Kinematics
+
+FIXED, REVOLUTE, PRISMATIC = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Chain:
+    """Joints j = 0 … J−1; frame 0 is the root, frame j + 1 the child of joint j.
+
+    Attributes:
+        parent: (J,) frame index of each joint's parent link.
+        origin: (J, 4, 4) T_parent_joint [m].
+        axis: (J, 3) unit axis in the joint frame.
+        kind: (J,) FIXED, REVOLUTE (or continuous) or PRISMATIC.
+        dof: (J,) the DOF index driving the joint, or −1 for a constant.
+        mult, offset: (J,) value = mult · q[dof] + offset (offset alone when dof = −1).
+        root: (4, 4) world pose of the root.
+        frames: (L,) frame index of each requested link.
+    """
+
+    parent: np.ndarray
+    origin: np.ndarray
+    axis: np.ndarray
+    kind: np.ndarray
+    dof: np.ndarray
+    mult: np.ndarray
+    offset: np.ndarray
+    root: np.ndarray
+    frames: np.ndarray
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays in the order the compiled kernels take them."""
+        return tuple(np.ascontiguousarray(a) for a in (
+            self.parent, self.origin, self.axis, self.kind, self.dof, self.mult, self.offset,
+            self.root, self.frames))
+
+
+def _value(kin: Kinematics, joint: JointModel, p: np.ndarray) -> tuple[int, float, float]:
+    """(dof index or −1, multiplier, offset) of a movable joint's value."""
+    dofs, params = list(kin.dofs), list(kin.parameter_names)
+
+    def of(name: str) -> tuple[int, float]:
+        if name in dofs:
+            return dofs.index(name), 0.0
+        return -1, float(p[params.index(name)]) if name in params else 0.0
+
+    if joint.mimic is None:
+        k, const = of(joint.name)
+        return k, 1.0, const
+    master, mult, offset = joint.mimic
+    if master is None:
+        return -1, 0.0, float(offset)
+    k, const = of(master)
+    return (k, float(mult), float(offset)) if k >= 0 else (-1, 0.0, mult * const + offset)
+
+
+def unroll(kin: Kinematics, links: list[str], p: np.ndarray) -> Chain | None:
+    """The chain of ``links`` at parameter values ``p``, or None when the root moves with the
+    group's DOFs."""
+    tree = kin.tree
+    q0 = np.zeros(kin.n_dof)
+    root = kin.link_transform_numeric(tree.root, q0, p)
+    moved = kin.link_transform_numeric(tree.root, q0 + 0.37, p)
+    if not np.allclose(root, moved):
+        return None
+    frame = {tree.root: 0}
+    rows: list[tuple] = []
+    for link in links:
+        for joint in tree.path(link):
+            if joint.child in frame:
+                continue
+            kind = FIXED if not joint.movable else (
+                PRISMATIC if joint.type == "prismatic" else REVOLUTE)
+            k, mult, offset = _value(kin, joint, p) if kind != FIXED else (-1, 0.0, 0.0)
+            rows.append((frame[joint.parent], joint.origin, joint.axis, kind, k, mult, offset))
+            frame[joint.child] = len(rows)
+    columns = list(zip(*rows, strict=True)) if rows else [()] * 7
+    return Chain(np.array(columns[0], dtype=np.int64),
+                 np.array(columns[1], float).reshape(-1, 4, 4),
+                 np.array(columns[2], float).reshape(-1, 3),
+                 np.array(columns[3], dtype=np.int64), np.array(columns[4], dtype=np.int64),
+                 np.array(columns[5], float), np.array(columns[6], float),
+                 np.asarray(root, float),
+                 np.array([frame[k] for k in links], dtype=np.int64))

@@ -1,0 +1,172 @@
+"""Many postures checked at once against obstacles and the robot's own links.
+
+:class:`PostureChecker` poses the problem's moving links at a batch of postures (one mapped
+CasADi call), then tests every checked pair — a moving link shape against an obstacle piece, or
+against another link shape the ACM does not allow it to touch — in one numpy pass:
+
+1. **Prune.** The moving shape's bounding sphere against the body's 26-DOP
+   (:mod:`casplan.sampling.bodies`): ``max_f (u_f · c − h_f) − r ≥ margin`` clears the pair.
+2. **Separate.** Each shape is its core points (hull vertices, box corners, a cylinder's prism,
+   a sphere's or capsule's core) grown by its radius. Along a unit axis u, the gap
+   ``min_A u · x − max_B u · x`` bounds the distance from below; the axes tried are the 26
+   directions in each shape's frame (the other shape's points projected, its own extent its
+   support values h_f). The pair is clear when the best axis's gap is at least ``margin``.
+
+A pair found clear is clear (the gaps are lower bounds of the distance); a pair found touching
+may be a few millimetres apart when no tried axis separates it — the check errs toward "not
+free". It seeds a planner; nothing it says is a safety claim.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from casplan.sampling.bodies import DIRECTIONS, dop_offsets
+from casplan.sampling.chain import unroll
+from casplan.sampling.kernel import first_collision
+
+if TYPE_CHECKING:
+    from casplan.collision.shapes import Shape
+    from casplan.problem import Problem
+
+BATCH = 512
+"""Postures per pass (bounds the arrays of frame poses)."""
+SELF_TOLERANCE = 0.01
+"""How far the link pairs may seem to overlap [m]: the tried axes leave the gap of two link
+hulls a few millimetres short where they nearly touch (the Fetch's tucked arm, 5 mm from its
+torso, seemed 3 mm inside it), which closed the way out of such postures."""
+
+
+@dataclass(frozen=True)
+class Solids:
+    """Convex solids as core points grown by a radius, each in a frame of its own.
+
+    Attributes:
+        link: (n,) moving-link index carrying the frame, or −1 for a frame fixed in the world.
+        T: (n, 4, 4) the frame's pose: in its link's frame, or in the world when fixed.
+        points: (P, 3) the core points of every solid, solid by solid, in its frame [m].
+        start, count: (n,) each solid's first point and number of points.
+        inflate: (n,) radius around the core [m].
+        offsets: (n, 26) support values h_f along the 26 directions, in the frame [m].
+        centre: (n, 3) bounding-sphere centre in the frame; ``radius`` (n,) [m].
+    """
+
+    link: np.ndarray
+    T: np.ndarray
+    points: np.ndarray
+    start: np.ndarray
+    count: np.ndarray
+    inflate: np.ndarray
+    offsets: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+
+
+def pack_solids(items: list[tuple[int, np.ndarray, Shape]]) -> Solids:
+    """Solids from (link index or −1, frame pose (4, 4), shape in that frame) triples."""
+    count = np.array([len(s.vertices) for _, _, s in items], dtype=np.int64)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+    points = np.vstack([s.vertices for _, _, s in items]) if items else np.zeros((0, 3))
+    boxes = [s.local_box() for _, _, s in items]
+    return Solids(
+        np.array([k for k, _, _ in items], dtype=np.int64).reshape(-1),
+        np.array([T for _, T, _ in items], dtype=float).reshape(-1, 4, 4),
+        np.asarray(points, float), start, count,
+        np.array([s.inflate for _, _, s in items], dtype=float),
+        np.array([dop_offsets(s) for _, _, s in items]).reshape(-1, 26),
+        np.array([c for c, _ in boxes], dtype=float).reshape(-1, 3),
+        np.array([float(np.linalg.norm(h)) for _, h in boxes], dtype=float))
+
+
+class PostureChecker:
+    """Batched, approximate collision checks of a problem's postures (module docstring).
+
+    Args:
+        problem: The compiled problem (robot, scene, ACM, DOFs, fixed parameters).
+        margin: Clearance every pair must have [m].
+    """
+
+    def __init__(self, problem: Problem, margin: float = 0.0) -> None:
+        context = problem.collision
+        world = context.world
+        world.sync_obstacles()
+        self.margin, self._poser, self._params = margin, context.poser, context.params
+        moving = {link: k for k, link in enumerate(self._poser.links)}
+        placed = world.link_poses  # the links that do not move stand where the world put them
+        solids: list[tuple[int, np.ndarray, Shape]] = []
+        index: dict[int, int] = {}
+
+        def solid_of(slot: int) -> int:
+            if slot not in index:
+                entry = world.entries[slot]
+                link = moving.get(entry.shape.link, -1)
+                T = entry.shape.T_link_shape
+                index[slot] = len(solids)
+                solids.append((link, T if link >= 0 else placed[entry.shape.link] @ T,
+                               entry.shape.shape))
+            return index[slot]
+
+        pairs: list[tuple[int, int]] = []
+        movers = [e.slot for e in world.entries if e.shape.link in moving]
+        for piece in world.obstacle_entries:
+            b = len(solids)
+            solids.append((-1, piece.obstacle.T_world, piece.shape))
+            pairs += [(solid_of(s), b) for s in movers if world.entries[s].shape.role != "self"]
+        obstacle_pairs = len(pairs)
+        for i, j in zip(*world.self_pairs(), strict=True):
+            i, j = (int(i), int(j)) if world.entries[int(i)].shape.link in moving else (
+                int(j), int(i))
+            if world.entries[i].shape.link in moving:
+                pairs.append((solid_of(i), solid_of(j)))
+        self._solids = pack_solids(solids)
+        self.names = {v: world.entries[k].shape.link for k, v in index.items()}
+        arr = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        self._a, self._b = arr[:, 0], arr[:, 1]
+        self._margins = np.full(len(pairs), float(margin))
+        self._margins[obstacle_pairs:] = margin - SELF_TOLERANCE
+        self.chain = unroll(problem.kinematics, self._poser.links, self._params)
+        """The moving links' kinematics for the compiled loops (None: the root moves)."""
+        self.checks = 0
+        """Postures checked so far."""
+
+    @property
+    def n_pairs(self) -> int:
+        """Checked (moving shape, body) pairs."""
+        return len(self._a)
+
+    @property
+    def solids(self) -> tuple[np.ndarray, ...]:
+        """The arrays of the compiled kernels (:mod:`casplan.sampling.kernel`)."""
+        S = self._solids
+        return tuple(np.ascontiguousarray(a) for a in (
+            S.link, S.T, self._a, self._b, S.centre, S.radius, S.inflate, S.offsets, S.points,
+            S.start, S.count, DIRECTIONS, self._margins))
+
+    def _hits(self, Q: np.ndarray, stop: bool) -> np.ndarray:
+        """(n,) True where a posture has a pair closer than its margin (``stop``: none marked
+        after the first)."""
+        return first_collision(self._poser.poses_many(Q, self._params), self.solids, stop)
+
+    def free(self, Q: np.ndarray) -> np.ndarray:
+        """(n,) True where posture Q[i] (n, n_dof) clears everything by ``margin``."""
+        Q = np.atleast_2d(np.asarray(Q, float))
+        self.checks += len(Q)
+        if not self.n_pairs or not len(Q):
+            return np.ones(len(Q), dtype=bool)
+        return ~np.concatenate([self._hits(Q[s:s + BATCH], False)
+                                for s in range(0, len(Q), BATCH)])
+
+    def free_prefix(self, Q: np.ndarray) -> int:
+        """How many postures of Q (n, n_dof), in order, are free before the first that is not
+        (n when all are); the check stops there."""
+        Q = np.atleast_2d(np.asarray(Q, float))
+        for s in range(0, len(Q) if self.n_pairs else 0, BATCH):
+            bad = np.flatnonzero(self._hits(Q[s:s + BATCH], True))
+            if len(bad):
+                self.checks += s + int(bad[0]) + 1
+                return s + int(bad[0])
+        self.checks += len(Q)
+        return len(Q)

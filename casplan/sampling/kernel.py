@@ -1,0 +1,327 @@
+"""The compiled loops of the sampling seeds (numba): kinematics, pair tests, segments, RRT-Connect.
+
+Everything stops as soon as its answer is known: a pair is clear at the first test that
+separates it (bounding sphere against the DOP, then an axis of the 26 in either shape's frame),
+a posture collides at its first touching pair, a segment's check stops at its first colliding
+posture. The tests and their bounds are :mod:`casplan.sampling.checker`'s; the kinematics is
+:mod:`casplan.sampling.chain`'s; the search is :mod:`casplan.sampling.rrt`'s.
+
+``chain`` is :meth:`Chain.arrays` and ``solids`` the checker's arrays: (solid link, solid frame,
+pair a, pair b, centre, radius, inflate, offsets, points, start, count, directions, margins).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _mul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A @ B for 4 × 4 rigid transforms (bottom row 0 0 0 1)."""
+    for r in range(3):
+        for c in range(4):
+            out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
+        out[r, 3] += A[r, 3]
+    out[3, 0] = out[3, 1] = out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True)
+def _motion(kind: int, axis: np.ndarray, value: float, out: np.ndarray) -> None:
+    """M(value) of a joint: Rodrigues rotation about ``axis`` or translation along it."""
+    for r in range(4):
+        for c in range(4):
+            out[r, c] = 1.0 if r == c else 0.0
+    if kind == 2:
+        for r in range(3):
+            out[r, 3] = axis[r] * value
+        return
+    c, s = np.cos(value), np.sin(value)
+    x, y, z = axis[0], axis[1], axis[2]
+    v = 1.0 - c
+    out[0, 0], out[0, 1], out[0, 2] = c + x * x * v, x * y * v - z * s, x * z * v + y * s
+    out[1, 0], out[1, 1], out[1, 2] = y * x * v + z * s, c + y * y * v, y * z * v - x * s
+    out[2, 0], out[2, 1], out[2, 2] = z * x * v - y * s, z * y * v + x * s, c + z * z * v
+
+
+@njit(cache=True)
+def link_poses(q: np.ndarray, chain: tuple) -> np.ndarray:
+    """(L, 4, 4) world poses of the chain's links at DOF values q."""
+    parent, origin, axis, kind, dof, mult, offset, root, frames = chain
+    J = parent.shape[0]
+    F = np.empty((J + 1, 4, 4))
+    F[0] = root
+    local, motion, joint = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    for j in range(J):
+        if kind[j] == 0:
+            _mul(F[parent[j]], origin[j], F[j + 1])
+            continue
+        value = offset[j] + (mult[j] * q[dof[j]] if dof[j] >= 0 else 0.0)
+        _motion(kind[j], axis[j], value, motion)
+        _mul(origin[j], motion, local)
+        _mul(F[parent[j]], local, joint)
+        F[j + 1] = joint
+    out = np.empty((frames.shape[0], 4, 4))
+    for k in range(frames.shape[0]):
+        out[k] = F[frames[k]]
+    return out
+
+
+@njit(cache=True)
+def _best_gap(R: np.ndarray, t: np.ndarray, points: np.ndarray, first: int, count: int,
+              offsets: np.ndarray, directions: np.ndarray, need: float) -> float:
+    """Largest gap ``min_x u·(R x + t) − h_u`` over the 26 axes u (``need``: stop when
+    reached). R (3, 3), t (3,): the points' frame in the axes' frame."""
+    best = -np.inf
+    for f in range(directions.shape[0]):
+        u0, u1, u2 = directions[f, 0], directions[f, 1], directions[f, 2]
+        # u · (R x + t) = (Rᵀ u) · x + u · t
+        v0 = R[0, 0] * u0 + R[1, 0] * u1 + R[2, 0] * u2
+        v1 = R[0, 1] * u0 + R[1, 1] * u1 + R[2, 1] * u2
+        v2 = R[0, 2] * u0 + R[1, 2] * u1 + R[2, 2] * u2
+        shift = u0 * t[0] + u1 * t[1] + u2 * t[2] - offsets[f]
+        lowest = np.inf
+        for p in range(first, first + count):
+            value = v0 * points[p, 0] + v1 * points[p, 1] + v2 * points[p, 2]
+            if value < lowest:
+                lowest = value
+                if lowest + shift < best:
+                    break
+        gap = lowest + shift
+        if gap > best:
+            best = gap
+            if best >= need:
+                return best
+    return best
+
+
+@njit(cache=True)
+def _pair_clear(W: np.ndarray, A: int, B: int, centre: np.ndarray, radius: np.ndarray,
+                inflate: np.ndarray, offsets: np.ndarray, points: np.ndarray, start: np.ndarray,
+                count: np.ndarray, directions: np.ndarray, margin: float) -> bool:
+    """Whether solids A and B at frame poses W (solids, 4, 4) are at least ``margin`` apart by
+    one of the checker's tests."""
+    R = np.empty((3, 3))  # A's frame in B's: R = R_Bᵀ R_A, t = R_Bᵀ (t_A − t_B)
+    t = np.empty(3)
+    for r in range(3):
+        for q in range(3):
+            R[r, q] = W[B, 0, r] * W[A, 0, q] + W[B, 1, r] * W[A, 1, q] + W[B, 2, r] * W[A, 2, q]
+        t[r] = (W[B, 0, r] * (W[A, 0, 3] - W[B, 0, 3]) + W[B, 1, r] * (W[A, 1, 3] - W[B, 1, 3])
+                + W[B, 2, r] * (W[A, 2, 3] - W[B, 2, 3]))
+    c0 = R[0, 0] * centre[A, 0] + R[0, 1] * centre[A, 1] + R[0, 2] * centre[A, 2] + t[0]
+    c1 = R[1, 0] * centre[A, 0] + R[1, 1] * centre[A, 1] + R[1, 2] * centre[A, 2] + t[1]
+    c2 = R[2, 0] * centre[A, 0] + R[2, 1] * centre[A, 1] + R[2, 2] * centre[A, 2] + t[2]
+    for f in range(directions.shape[0]):
+        if (directions[f, 0] * c0 + directions[f, 1] * c1 + directions[f, 2] * c2
+                - offsets[B, f] - radius[A] >= margin):
+            return True
+    need = margin + inflate[A]
+    if _best_gap(R, t, points, start[A], count[A], offsets[B], directions, need) >= need:
+        return True
+    Ri = R.T.copy()  # B's frame in A's
+    ti = np.empty(3)
+    for r in range(3):
+        ti[r] = -(Ri[r, 0] * t[0] + Ri[r, 1] * t[1] + Ri[r, 2] * t[2])
+    need = margin + inflate[B]
+    return _best_gap(Ri, ti, points, start[B], count[B], offsets[A], directions, need) >= need
+
+
+@njit(cache=True)
+def _frames_of(T: np.ndarray, link: np.ndarray, local: np.ndarray, W: np.ndarray) -> None:
+    """W[s] = T[link[s]] @ local[s] for a solid on a moving link, local[s] when fixed."""
+    for s in range(link.shape[0]):
+        if link[s] < 0:
+            W[s] = local[s]
+        else:
+            _mul(T[link[s]], local[s], W[s])
+
+
+@njit(cache=True)
+def _touching(W: np.ndarray, solids: tuple) -> bool:
+    """Whether some checked pair is closer than its margin at solid frames W (pairs whose
+    bounding spheres are apart by the margin skip the finer tests)."""
+    _, _, pair_a, pair_b, centre, radius, inflate, offsets, points, start, count, \
+        directions, margins = solids
+    m = W.shape[0]
+    c = np.empty((m, 3))
+    for s in range(m):
+        for r in range(3):
+            c[s, r] = (W[s, r, 0] * centre[s, 0] + W[s, r, 1] * centre[s, 1]
+                       + W[s, r, 2] * centre[s, 2] + W[s, r, 3])
+    for k in range(pair_a.shape[0]):
+        A, B = pair_a[k], pair_b[k]
+        reach = radius[A] + radius[B] + margins[k]
+        d2 = (c[A, 0] - c[B, 0]) ** 2 + (c[A, 1] - c[B, 1]) ** 2 + (c[A, 2] - c[B, 2]) ** 2
+        if reach < 0.0 or d2 >= reach * reach:
+            continue
+        if not _pair_clear(W, A, B, centre, radius, inflate, offsets, points, start, count,
+                           directions, margins[k]):
+            return True
+    return False
+
+
+@njit(cache=True)
+def first_collision(T: np.ndarray, solids: tuple, stop: bool) -> np.ndarray:
+    """(n,) True where the postures with link poses T (n, L, 4, 4) touch; with ``stop`` the
+    postures after the first that does are left False."""
+    link, local = solids[0], solids[1]
+    n = T.shape[0]
+    hit = np.zeros(n, dtype=np.bool_)
+    W = np.empty((link.shape[0], 4, 4))
+    for i in range(n):
+        _frames_of(T[i], link, local, W)
+        hit[i] = _touching(W, solids)
+        if hit[i] and stop:
+            return hit
+    return hit
+
+
+@njit(cache=True)
+def posture_touching(q: np.ndarray, chain: tuple, solids: tuple) -> bool:
+    """Whether posture q touches (compiled kinematics)."""
+    link, local = solids[0], solids[1]
+    W = np.empty((link.shape[0], 4, 4))
+    _frames_of(link_poses(q, chain), link, local, W)
+    return _touching(W, solids)
+
+
+@njit(cache=True)
+def _near(q: np.ndarray, ends: np.ndarray, near: float) -> bool:
+    for e in range(ends.shape[0]):
+        far = 0.0
+        for j in range(q.shape[0]):
+            far = max(far, abs(q[j] - ends[e, j]))
+        if far <= near:
+            return True
+    return False
+
+
+@njit(cache=True)
+def segment_prefix(a: np.ndarray, b: np.ndarray, resolution: float, chain: tuple,
+                   solids: tuple, ends: np.ndarray, near: float) -> tuple[int, int]:
+    """(free, steps): the samples a + (k / steps)(b − a), k = 1 … steps (steps = ⌈|b − a|∞ /
+    resolution⌉), free in order before the first that touches (postures within ``near`` of a
+    row of ``ends`` count as free)."""
+    gap = 0.0
+    for j in range(a.shape[0]):
+        gap = max(gap, abs(b[j] - a[j]))
+    steps = max(int(np.ceil(gap / resolution)), 1)
+    q = np.empty(a.shape[0])
+    for k in range(1, steps + 1):
+        for j in range(a.shape[0]):
+            q[j] = a[j] + (b[j] - a[j]) * (k / steps)
+        if not _near(q, ends, near) and posture_touching(q, chain, solids):
+            return k - 1, steps
+    return steps, steps
+
+
+@njit(cache=True)
+def seed_random(seed: int) -> None:
+    """Seed numba's random generator (the search's samples repeat for a seed)."""
+    np.random.seed(seed)
+
+
+@njit(cache=True)
+def _nearest(nodes: np.ndarray, size: int, q: np.ndarray) -> int:
+    best, best_gap = 0, np.inf
+    for i in range(size):
+        gap = 0.0
+        for j in range(q.shape[0]):
+            gap = max(gap, abs(nodes[i, j] - q[j]))
+            if gap >= best_gap:
+                break
+        if gap < best_gap:
+            best, best_gap = i, gap
+    return best
+
+
+@njit(cache=True)
+def _grow(nodes: np.ndarray, parent: np.ndarray, sizes: np.ndarray, t: int, target: np.ndarray,
+          step: float, whole: bool, resolution: float, chain: tuple, solids: tuple,
+          ends: np.ndarray, near: float) -> tuple[int, bool]:
+    """Grow tree t toward ``target`` — one step, or (``whole``) all the way — as far as the
+    segment is free; (last node added or −1, target reached)."""
+    i = _nearest(nodes[t], sizes[t], target)
+    a = nodes[t, i].copy()
+    gap = 0.0
+    for j in range(a.shape[0]):
+        gap = max(gap, abs(target[j] - a[j]))
+    b = target.copy() if (whole or gap <= step) else a + (target - a) * (step / gap)
+    free, steps = segment_prefix(a, b, resolution, chain, solids, ends, near)
+    if free == 0:
+        return -1, False
+    end = a + (b - a) * (free / steps)
+    reach = 0.0
+    for j in range(a.shape[0]):
+        reach = max(reach, abs(end[j] - a[j]))
+    pieces = max(int(np.ceil(reach / step)), 1)
+    last = i
+    for k in range(1, pieces + 1):
+        if sizes[t] == nodes.shape[1]:
+            return -1, False
+        nodes[t, sizes[t]] = a + (end - a) * (k / pieces)
+        parent[t, sizes[t]] = last
+        last = sizes[t]
+        sizes[t] += 1
+    return last, free == steps
+
+
+@njit(cache=True)
+def rrt_rounds(nodes: np.ndarray, parent: np.ndarray, sizes: np.ndarray, lower: np.ndarray,
+               upper: np.ndarray, step: float, resolution: float, local: float, first: int,
+               rounds: int, chain: tuple, solids: tuple, near: float) -> tuple[int, int, int]:
+    """``rounds`` rounds of RRT-Connect on the trees in ``nodes`` (2, capacity, n), rooted at
+    the start (tree 0) and goal (tree 1); round numbers start at ``first``. Returns (rounds
+    done, node of tree 0, node of tree 1) where the trees met, or (rounds, −1, −1)."""
+    n = lower.shape[0]
+    ends = np.empty((2, n))
+    ends[0], ends[1] = nodes[0, 0], nodes[1, 0]
+    target = np.empty(n)
+    for r in range(rounds):
+        t = (first + r) % 2
+        if np.random.random() < local:
+            around = nodes[t, np.random.randint(sizes[t])]
+            for j in range(n):
+                target[j] = min(max(around[j] + np.random.normal() * step, lower[j]), upper[j])
+        else:
+            for j in range(n):
+                target[j] = lower[j] + np.random.random() * (upper[j] - lower[j])
+        new, _ = _grow(nodes, parent, sizes, t, target, step, False, resolution, chain,
+                       solids, ends, near)
+        if new < 0:
+            continue
+        met, reached = _grow(nodes, parent, sizes, 1 - t, nodes[t, new].copy(), step, True,
+                             resolution, chain, solids, ends, near)
+        if reached:
+            return r + 1, (new if t == 0 else met), (met if t == 0 else new)
+        if sizes[0] == nodes.shape[1] or sizes[1] == nodes.shape[1]:
+            return r + 1, -1, -1
+    return rounds, -1, -1
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) every loop above on a one-joint model, so the
+    first real search is not charged for it (some 10–20 s when the cache is cold)."""
+    from casplan.sampling.bodies import DIRECTIONS
+
+    eye = np.eye(4)
+    chain = (np.zeros(1, np.int64), eye[None].copy(), np.array([[0.0, 0.0, 1.0]]),
+             np.ones(1, np.int64), np.zeros(1, np.int64), np.ones(1), np.zeros(1), eye.copy(),
+             np.ones(1, np.int64))
+    cube = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
+    far = eye.copy()
+    far[0, 3] = 5.0
+    offsets = np.full((2, 26), 0.1 * np.sqrt(3.0))
+    solids = (np.array([0, -1], np.int64), np.array([eye, far]), np.zeros(1, np.int64),
+              np.ones(1, np.int64), np.zeros((2, 3)), np.full(2, 0.2), np.zeros(2), offsets,
+              np.vstack([cube, cube]), np.array([0, 8], np.int64), np.array([8, 8], np.int64),
+              np.ascontiguousarray(DIRECTIONS), np.zeros(1))
+    first_collision(np.array([link_poses(np.zeros(1), chain)]), solids, True)
+    nodes = np.zeros((2, 4, 1))
+    nodes[1, 0, 0] = 1.0
+    seed_random(0)
+    rrt_rounds(nodes, np.full((2, 4), -1, np.int64), np.ones(2, np.int64), np.array([-1.0]),
+               np.array([1.0]), 0.4, 0.05, 0.5, 0, 1, chain, solids, 0.0)
+    segment_prefix(np.zeros(1), np.ones(1), 0.05, chain, solids, np.zeros((2, 1)), 0.0)
+    posture_touching(np.zeros(1), chain, solids)
