@@ -25,7 +25,7 @@ the check proved it collision-free; otherwise the check's finding is a warning i
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -173,10 +173,11 @@ def ipopt_runner(problem: Problem, callback: Callback | None) -> Runner:
     return run
 
 
-Waypoints = Sequence[Any] | Callable[[], Sequence[Any]]
+Waypoints = Sequence[Any] | Callable[[], Iterable[Any]]
 """Waypoint postures (n_dof,) — or paths' via postures (k, n_dof), a start through them in
 order (:func:`casplan.initial.polyline`) — or a function that finds them (called only when the
-first start fails)."""
+first start fails, and read one at a time: a generator finds each only when the start
+before it failed)."""
 
 
 def starts(problem: Problem, x_init: np.ndarray | None, waypoints: Waypoints

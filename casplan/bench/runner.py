@@ -20,6 +20,7 @@ import os
 import time
 import warnings
 import zlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -118,33 +119,43 @@ def _waypoints(compiled, problem: BenchProblem, settings: BenchSettings, sources
     if own or not settings.derived_waypoints:
         return own + extra()
 
-    def find() -> list:
-        paths = _sampled(compiled, problem, settings, sources)
+    deadline = time.perf_counter() + settings.time_limit  # the solve's budget starts now
+
+    def find() -> Iterator[np.ndarray | list[float]]:
+        yield from _sampled(compiled, problem, settings, sources, deadline)
         found = derived_waypoints(compiled, np.asarray(problem.goal, float),
                                   settings.derived_waypoints, settings.waypoint_samples,
                                   problem_seed(problem.key))
         sources.extend(c.source for c in found)
-        return paths + [c.q for c in found] + extra()
+        yield from [c.q for c in found] + extra()
 
     return find
 
 
-def _sampled(compiled, problem: BenchProblem, settings: BenchSettings, sources: list[str]
-             ) -> list[np.ndarray]:
-    """The inner nodes of a sampled path start → goal (:func:`casplan.sampling.sampled_path`),
-    as one start; none when the search is off, finds nothing, or finds the straight line."""
+SOLVE_RESERVE = 1.0
+"""Seconds of the budget a sampled path's search leaves for the solve from it."""
+
+
+def _sampled(compiled, problem: BenchProblem, settings: BenchSettings, sources: list[str],
+             deadline: float) -> Iterator[np.ndarray]:
+    """The inner nodes of up to ``settings.sampled_paths`` sampled paths start → goal
+    (:func:`casplan.sampling.sampled_path`, seeds from the problem's key on), one per start,
+    each searched only when the start before failed, for at most ``sampled_path_time`` and
+    never into the last :data:`SOLVE_RESERVE` seconds of the budget; a search that finds
+    nothing (or the straight line) gives no start."""
     from casplan.sampling import sampled_path
     from casplan.waypoints import problem_seed
 
-    if settings.sampled_path_time <= 0:
-        return []
-    found = sampled_path(compiled, np.asarray(problem.goal, float), settings.sampled_path_time,
-                         problem_seed(problem.key))
-    if found.path is None or len(found.path) < 3:
-        return []
-    sources.append(f"sampled path ({len(found.path)} nodes, {found.rounds} rounds, "
-                   f"{found.seconds:.2f} s)")
-    return [found.path[1:-1]]
+    for k in range(settings.sampled_paths):
+        seconds = min(settings.sampled_path_time, deadline - time.perf_counter() - SOLVE_RESERVE)
+        if seconds <= 0:
+            return
+        found = sampled_path(compiled, np.asarray(problem.goal, float), seconds,
+                             problem_seed(problem.key) + k)
+        if found.path is not None and len(found.path) >= 3:
+            sources.append(f"sampled path {k} ({len(found.path)} nodes, {found.rounds} rounds, "
+                           f"{found.seconds:.2f} s)")
+            yield found.path[1:-1]
 
 
 def _path_metrics(traj: np.ndarray) -> dict:
@@ -297,7 +308,7 @@ def _run(todo: list[BenchProblem], settings: BenchSettings, workers: int | None,
     work = functools.partial(guarded, task)
     init = functools.partial(preload, sources)
     deadline = settings.time_limit + settings.kill_after
-    if settings.sampled_path_time > 0:
+    if settings.sampled_paths > 0:
         from casplan.sampling.kernel import warm_up
 
         warm_up()  # compiled here once: the workers then load numba's cache

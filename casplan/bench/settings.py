@@ -62,11 +62,14 @@ class BenchSettings(BaseModel):
     for problems whose set has none of its own; found only when the first start fails. 8, not
     4: the Fetch dev set's failures had used a median 5.3 s of their 10 s with 4, and 4 more
     solved 17 of its 134 failures (every robot is measured in the closing note)."""
-    sampled_path_time: float = Field(default=3.0, ge=0)
-    """Seconds for a sampled path (:func:`casplan.sampling.sampled_path`: RRT-Connect over a
-    compiled approximate check, shortcut), tried right after the straight line, before the
-    waypoint postures, for problems whose set has no waypoints of its own; 0: none. Of the
-    dev sets' failures it solved 5 of 8 Fetch and 6 of 8 UR5 problems no waypoint had."""
+    sampled_paths: int = Field(default=3, ge=0)
+    """Sampled paths tried as starts (:func:`casplan.sampling.sampled_path`: RRT-Connect over
+    a compiled approximate check, shortcut; each with its own seed, searched only when the
+    start before failed), right after the straight line and before the waypoint postures, for
+    problems whose set has no waypoints of its own; 0: none. Of the Fetch dev set's 51
+    failures left after one path, a second or third seed solved 11."""
+    sampled_path_time: float = Field(default=3.0, gt=0)
+    """Seconds per sampled path's search (never into the budget's last second)."""
     waypoint_samples: int = Field(default=32, ge=0)
     """Random postures drawn for the derived waypoints (seeded by the problem's key)."""
     random_waypoints: int = Field(default=0, ge=0)

@@ -1,20 +1,24 @@
-"""Many postures checked at once against obstacles and the robot's own links.
+"""Fast approximate posture checks against obstacles and the robot's own links.
 
-:class:`PostureChecker` poses the problem's moving links at a batch of postures (one mapped
-CasADi call), then tests every checked pair — a moving link shape against an obstacle piece, or
-against another link shape the ACM does not allow it to touch — in one numpy pass:
+:class:`PostureChecker` gathers every checked pair of a problem — a moving link shape against an
+obstacle piece, or against another link shape the ACM does not allow it to touch — as solids in
+their own frames, and tests a posture's pairs in compiled loops (:mod:`casplan.sampling.kernel`),
+each pair by the first of these tests that clears it:
 
-1. **Prune.** The moving shape's bounding sphere against the body's 26-DOP
-   (:mod:`casplan.sampling.bodies`): ``max_f (u_f · c − h_f) − r ≥ margin`` clears the pair.
-2. **Separate.** Each shape is its core points (hull vertices, box corners, a cylinder's prism,
-   a sphere's or capsule's core) grown by its radius. Along a unit axis u, the gap
+1. **Spheres.** The two bounding spheres in the world are at least ``margin`` apart.
+2. **Sphere against DOP.** A's bounding sphere against B's 26-DOP (:mod:`casplan.sampling.bodies`):
+   ``max_f (u_f · c − h_f) − r ≥ margin``.
+3. **Separating axes.** Each shape is its core points (hull vertices, box corners, a cylinder's
+   prism, a sphere's or capsule's core) grown by its radius. Along a unit axis u, the gap
    ``min_A u · x − max_B u · x`` bounds the distance from below; the axes tried are the 26
    directions in each shape's frame (the other shape's points projected, its own extent its
-   support values h_f). The pair is clear when the best axis's gap is at least ``margin``.
+   support values h_f). The pair is clear when a tried axis's gap is at least ``margin``.
 
-A pair found clear is clear (the gaps are lower bounds of the distance); a pair found touching
-may be a few millimetres apart when no tried axis separates it — the check errs toward "not
-free". It seeds a planner; nothing it says is a safety claim.
+A pair found clear is clear (every test is a lower bound of the distance); a pair found touching
+may be a few millimetres apart when no tried axis separates it, so the check errs toward "not
+free" — except for link pairs, which may seem to overlap by :data:`SELF_TOLERANCE`. About 10–20
+µs a posture (Fetch, UR5, Panda in the MotionBenchMaker scenes), against ~0.5 ms for FCL's
+distances from Python. It seeds a planner; nothing it says is a safety claim.
 """
 
 from __future__ import annotations
@@ -82,14 +86,16 @@ def pack_solids(items: list[tuple[int, np.ndarray, Shape]]) -> Solids:
 
 
 class PostureChecker:
-    """Batched, approximate collision checks of a problem's postures (module docstring).
+    """Approximate collision checks of a problem's postures (module docstring).
 
     Args:
         problem: The compiled problem (robot, scene, ACM, DOFs, fixed parameters).
         margin: Clearance every pair must have [m].
+        self_collision: Check the link pairs too (else obstacles only).
     """
 
-    def __init__(self, problem: Problem, margin: float = 0.0) -> None:
+    def __init__(self, problem: Problem, margin: float = 0.0, self_collision: bool = True
+                 ) -> None:
         context = problem.collision
         world = context.world
         world.sync_obstacles()
@@ -116,7 +122,7 @@ class PostureChecker:
             solids.append((-1, piece.obstacle.T_world, piece.shape))
             pairs += [(solid_of(s), b) for s in movers if world.entries[s].shape.role != "self"]
         obstacle_pairs = len(pairs)
-        for i, j in zip(*world.self_pairs(), strict=True):
+        for i, j in zip(*world.self_pairs(), strict=True) if self_collision else ():
             i, j = (int(i), int(j)) if world.entries[int(i)].shape.link in moving else (
                 int(j), int(i))
             if world.entries[i].shape.link in moving:

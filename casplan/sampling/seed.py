@@ -25,9 +25,9 @@ if TYPE_CHECKING:
 NEAR = 0.05
 """When the start or the goal touches in the approximate model, postures within this of either
 (max norm) [rad or m] count as free: the trees can leave them."""
-STEP = 0.4
+STEP = 1.6
 """Longest RRT-Connect extension [rad or m, max norm]."""
-RESOLUTION = 0.05
+RESOLUTION = 0.1
 """Segment sampling of the checks [rad or m, max norm]."""
 
 

@@ -1,0 +1,252 @@
+"""Sampled seeds (:mod:`casplan.sampling`): the compiled kinematics, the approximate posture
+check against FCL's distances, RRT-Connect paths, and their use as a solve's starts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import casplan
+from casplan import data
+from casplan.collision.shapes import box_shape, cylinder_shape, sphere_shape
+from casplan.initial import polyline
+from casplan.sampling import PostureChecker, kernel, sampled_path
+from casplan.sampling.bodies import dop_clearance, dop_offsets
+from casplan.sampling.checker import SELF_TOLERANCE
+from casplan.sampling.rrt import Search, segment_free
+from casplan.sampling.seed import sampling_box
+from casplan.solving import starts
+
+PANDA_ARM = "+".join(f"panda_joint{i}" for i in range(1, 8))
+READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+GOAL = [1.2, 0.3, 0.0, -1.6, 0.0, 1.9, 0.785]
+WALL = {"name": "wall", "type": "box", "size": [0.5, 0.04, 0.7],
+        "pose": {"xyz": [0.45, 0.2, 0.45]}}
+"""A wall across the straight line READY → GOAL (the hand passes through it halfway)."""
+TABLE = {"name": "table", "type": "box", "size": [1.2, 1.2, 0.04], "pose": {"xyz": [0.5, 0, -0.03]}}
+POST = {"name": "post", "type": "cylinder", "radius": 0.05, "length": 0.8,
+        "pose": {"xyz": [0.3, -0.35, 0.4]}}
+MANIPS = {"panda": PANDA_ARM, "ur5": "manipulator", "fetch": "arm_with_torso"}
+
+
+def _problem(robot: casplan.Robot, manip: str, start, goal, obstacles: list[dict]
+             ) -> casplan.Problem:
+    return casplan.compile({
+        "robot": {"urdf": str(robot.urdf_path), "start": list(start)},
+        "scene": {"obstacles": obstacles},
+        "basic_info": {"n_steps": 12, "manip": manip},
+        "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}},
+                  {"type": "collision", "params": {"coeffs": [20], "dist_pen": [0.03]}}],
+        "constraints": [{"type": "joint", "params": {"vals": list(goal)}}],
+        "init_info": {"type": "straight_line", "endpoint": list(goal)},
+    }, robot)
+
+
+@pytest.fixture(scope="module")
+def panda() -> casplan.Robot:
+    return casplan.Robot.load(data.robot_urdf("panda"))
+
+
+@pytest.fixture(scope="module")
+def walled(panda) -> casplan.Problem:
+    return _problem(panda, PANDA_ARM, READY, GOAL, [WALL, TABLE, POST])
+
+
+def _robot_problem(name: str) -> casplan.Problem:
+    robot = casplan.Robot.load(data.robot_urdf(name))
+    kin = robot.kinematics(MANIPS[name])
+    lower, upper = np.clip(kin.lower, -np.pi, np.pi), np.clip(kin.upper, -np.pi, np.pi)
+    middle = list((lower + upper) / 2)
+    return _problem(robot, MANIPS[name], middle, middle, [TABLE, POST])
+
+
+def _postures(problem: casplan.Problem, count: int, seed: int) -> np.ndarray:
+    lower, upper = sampling_box(problem, np.asarray(problem.start, float))
+    return np.random.default_rng(seed).uniform(lower, upper, (count, problem.n_dof))
+
+
+def _fcl_distances(problem: casplan.Problem, q: np.ndarray) -> tuple[float, float]:
+    """(smallest obstacle distance, smallest self distance) at q, capped at 0.2 m."""
+    found = problem.collision.contacts_at(q, 0.2)
+    obstacle = min([0.2] + [c.distance for c in found if not c.is_self])
+    own = min([0.2] + [c.distance for c in found if c.is_self])
+    return obstacle, own
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "fetch"])
+def test_compiled_kinematics_equal_casadi(name):
+    problem = _robot_problem(name)
+    checker = PostureChecker(problem)
+    assert checker.chain is not None
+    Q = _postures(problem, 50, seed=1)
+    reference = problem.collision.poser.poses_many(Q, problem.collision.params)
+    compiled = np.array([kernel.link_poses(q, checker.chain.arrays()) for q in Q])
+    np.testing.assert_allclose(compiled, reference, atol=1e-12)
+
+
+def test_a_root_that_moves_with_the_dofs_is_not_unrolled():
+    robot = casplan.Robot.load(data.robot_urdf("panda"), base="planar")
+    problem = _problem(robot, PANDA_ARM + "+base", [*READY, 0, 0, 0], [*GOAL, 0, 0, 0],
+                       [TABLE])
+    assert PostureChecker(problem).chain is None
+    found = sampled_path(problem, np.array([*GOAL, 0, 0, 0]), time_limit=0.5)
+    assert found.path is None and found.rounds == 0
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "fetch"])
+def test_the_check_clears_only_what_fcl_clears(name):
+    """Free in the approximate check ⇒ FCL finds every obstacle pair apart and no link pair
+    deeper than SELF_TOLERANCE; and postures FCL puts 3 cm from every obstacle and 1 cm from
+    every checked link pair (some pairs of these arms never part by more than ~2 cm) are nearly
+    all free (the check errs toward "not free", but not by much)."""
+    problem = _robot_problem(name)
+    checker = PostureChecker(problem)
+    Q = _postures(problem, 150, seed=2)
+    free = checker.free(Q)
+    roomy = []
+    for q, ok in zip(Q, free, strict=True):
+        obstacle, own = _fcl_distances(problem, q)
+        if ok:
+            assert obstacle >= 0.0 and own >= -SELF_TOLERANCE
+        if obstacle >= 0.03 and own >= 0.01:
+            roomy.append(ok)
+    assert 0.3 < free.mean() < 1.0  # the draw has both kinds
+    assert len(roomy) >= 10 and np.mean(roomy) >= 0.9
+
+
+def test_a_margin_beyond_the_true_clearance_is_never_met(walled):
+    """Each test is a lower bound of the distance: against the obstacles alone, a margin 1 mm
+    above FCL's smallest obstacle distance makes the posture touch."""
+    checked = 0
+    for q in _postures(walled, 200, seed=3):
+        obstacle, _ = _fcl_distances(walled, q)
+        if 0.0 < obstacle < 0.1:
+            checker = PostureChecker(walled, margin=obstacle + 1e-3, self_collision=False)
+            assert not checker.free(q[None])[0]
+            checked += 1
+        if checked == 5:
+            break
+    assert checked == 5
+
+
+def test_batches_segments_and_single_postures_agree(walled):
+    checker = PostureChecker(walled)
+    Q = _postures(walled, 64, seed=4)
+    free = checker.free(Q)
+    single = [not kernel.posture_touching(q, checker.chain.arrays(), checker.solids) for q in Q]
+    assert free.tolist() == single
+    first = int(np.flatnonzero(~free)[0])
+    assert checker.free_prefix(Q) == first
+    a, b = np.array(READY), np.array(GOAL)
+    steps = int(np.ceil(np.abs(b - a).max() / 0.05))
+    done, total = kernel.segment_prefix(a, b, 0.05, checker.chain.arrays(), checker.solids,
+                                        np.zeros((0, 7)), 0.0)
+    samples = a + (np.arange(1, steps + 1)[:, None] / steps) * (b - a)
+    assert total == steps and done == checker.free_prefix(samples) < steps  # the wall
+
+
+@pytest.mark.parametrize("shape", [box_shape([0.3, 0.1, 0.2]), cylinder_shape(0.1, 0.4),
+                                   sphere_shape(0.15)])
+def test_a_dop_holds_its_shape_and_underestimates_distances(shape):
+    offsets = dop_offsets(shape)
+    rng = np.random.default_rng(5)
+    inside = rng.uniform(-0.3, 0.3, (4000, 3))
+    if shape.kind == "box":
+        true = np.abs(inside) - np.asarray(shape.dims) / 2
+        outside = np.linalg.norm(np.maximum(true, 0.0), axis=1) + np.minimum(true.max(1), 0.0)
+    elif shape.kind == "sphere":
+        outside = np.linalg.norm(inside, axis=1) - shape.dims[0]
+    else:
+        radial = np.linalg.norm(inside[:, :2], axis=1) - shape.dims[0]
+        axial = np.abs(inside[:, 2]) - shape.dims[1] / 2
+        outside = (np.hypot(np.maximum(radial, 0), np.maximum(axial, 0))
+                   + np.minimum(np.maximum(radial, axial), 0.0))
+    clearance = dop_clearance(inside, offsets)
+    assert np.all(clearance <= outside + 1e-12)  # never more than the true distance
+    assert np.all(clearance[outside <= 0] <= 1e-12)  # a point of the shape is in its DOP
+    if shape.kind == "box":  # a box is its own DOP: exact depth inside, exact off a face
+        face = (outside > 0) & ((np.abs(inside) > np.asarray(shape.dims) / 2).sum(1) == 1)
+        np.testing.assert_allclose(clearance[face], outside[face], atol=1e-12)
+        np.testing.assert_allclose(clearance[outside <= 0], outside[outside <= 0], atol=1e-12)
+
+
+def test_a_sampled_path_goes_around_the_wall_and_seeds_a_certified_solve(walled):
+    goal = np.array(GOAL)
+    found = sampled_path(walled, goal, time_limit=5.0, seed=7)
+    assert found.path is not None and len(found.path) >= 3  # not the blocked straight line
+    np.testing.assert_array_equal(found.path[0], READY)
+    np.testing.assert_array_equal(found.path[-1], goal)
+    checker = PostureChecker(walled)
+    search = Search(checker.chain.arrays(), checker.solids, *sampling_box(walled, goal))
+    ends = np.zeros((0, walled.n_dof))
+    for a, b in zip(found.path[:-1], found.path[1:], strict=True):
+        assert segment_free(search, ends, a, b)
+    lower, upper = sampling_box(walled, goal)
+    assert np.all(found.path >= lower) and np.all(found.path <= upper)
+    again = sampled_path(walled, goal, time_limit=5.0, seed=7)
+    np.testing.assert_array_equal(again.path, found.path)  # a seed repeats its path
+    result = casplan.solve(walled, x_init=polyline(found.path, walled.n_steps), waypoints=[])
+    assert result.success and result.safe
+
+
+def test_the_search_stops_at_its_time_limit(panda):
+    """The hand inside a box at the goal: no path, and the search gives up on time."""
+    goal = [0.0, 0.0, 0.0, -0.3, 0.0, 0.5, 0.785]
+    hand = panda.kinematics(PANDA_ARM).link_transform_numeric("panda_hand", goal)[:3, 3]
+    box = {"name": "box", "type": "box", "size": [0.3, 0.3, 0.3],
+           "pose": {"xyz": hand.tolist()}}
+    problem = _problem(panda, PANDA_ARM, READY, goal, [box])
+    found = sampled_path(problem, np.array(goal), time_limit=0.6)
+    assert found.path is None and found.rounds > 0
+    assert found.seconds < 0.6 + 0.5
+
+
+def test_a_path_waypoint_is_a_start_through_its_nodes(walled):
+    via = np.array([[0.5, -0.5, 0.0, -2.0, 0.0, 1.6, 0.785],
+                    [1.0, 0.0, 0.0, -1.8, 0.0, 1.8, 0.785]])
+    labels = list(starts(walled, None, [via, via[0]]))
+    assert [label for label, _ in labels] == ["straight_line", "path 0", "waypoint 1"]
+    path = labels[1][1]
+    assert path.shape == (walled.n_steps, walled.n_dof)
+    for node in (READY, *via, GOAL):  # every node is a row
+        assert np.abs(path - node).max(axis=1).min() < 1e-12
+    with pytest.raises(casplan.SpecError, match=r"init_info.waypoints\[0\]"):
+        list(starts(walled, None, [np.zeros((2, 3))]))
+
+
+def test_a_polyline_shares_its_rows_by_segment_length():
+    nodes = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]])
+    rows = polyline(nodes, 9)  # 8 intervals: 6 on the long segment, 2 on the short one
+    assert rows.shape == (9, 2)
+    np.testing.assert_allclose(rows[6], [3.0, 0.0])
+    np.testing.assert_allclose(rows[[0, -1]], nodes[[0, -1]])
+    assert np.abs(np.diff(rows, axis=0)).max() == pytest.approx(0.5)
+    many = polyline(np.array([[0.0], [1.0], [0.0], [1.0], [0.0]]), 3)  # more segments than rows
+    np.testing.assert_allclose(many[:, 0], [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(polyline(nodes[:1], 4), np.zeros((4, 2)))
+
+
+def test_the_benchmark_searches_each_sampled_path_only_when_it_is_needed(walled):
+    """``casplan bench``'s sampled starts: one search per start taken, each with its own seed,
+    none once the budget (less the solve's reserve) is spent, none when switched off."""
+    import time
+    from types import SimpleNamespace
+
+    from casplan.bench.runner import SOLVE_RESERVE, _sampled
+    from casplan.bench.settings import BenchSettings
+
+    problem = SimpleNamespace(goal=GOAL, key="test/walled/0")
+    settings = BenchSettings(sampled_paths=2, sampled_path_time=3.0)
+    sources: list[str] = []
+    paths = _sampled(walled, problem, settings, sources, time.perf_counter() + 30.0)
+    assert sources == []  # nothing searched before a start is asked for
+    first = next(paths)
+    assert len(sources) == 1 and sources[0].startswith("sampled path 0")
+    second = next(paths)
+    assert sources[1].startswith("sampled path 1") and not np.array_equal(first, second)
+    assert next(paths, None) is None
+    late = _sampled(walled, problem, settings, sources, time.perf_counter() + SOLVE_RESERVE)
+    assert next(late, None) is None and len(sources) == 2
+    off = _sampled(walled, problem, BenchSettings(sampled_paths=0), sources,
+                   time.perf_counter() + 30.0)
+    assert next(off, None) is None
