@@ -27,6 +27,9 @@ TABLE = {"name": "table", "type": "box", "size": [1.2, 1.2, 0.04], "pose": {"xyz
 POST = {"name": "post", "type": "cylinder", "radius": 0.05, "length": 0.8,
         "pose": {"xyz": [0.3, -0.35, 0.4]}}
 MANIPS = {"panda": PANDA_ARM, "ur5": "manipulator", "fetch": "arm_with_torso"}
+OTHER_JOINTS = {"panda": {"base_x": 0.05, "base_yaw": 0.4}, "ur5": {"base_y": -0.05},
+                "fetch": {"base_x": 0.05, "base_yaw": -0.5}}
+"""DOFs outside the group (the base) set away from zero: the compiled chain must read them."""
 
 
 def _problem(robot: casplan.Robot, manip: str, start, goal, obstacles: list[dict]
@@ -54,6 +57,7 @@ def walled(panda) -> casplan.Problem:
 
 def _robot_problem(name: str) -> casplan.Problem:
     robot = casplan.Robot.load(data.robot_urdf(name))
+    robot.set_joint_values(OTHER_JOINTS[name])
     kin = robot.kinematics(MANIPS[name])
     lower, upper = np.clip(kin.lower, -np.pi, np.pi), np.clip(kin.upper, -np.pi, np.pi)
     middle = list((lower + upper) / 2)
@@ -79,6 +83,20 @@ def test_compiled_kinematics_equal_casadi(name):
     checker = PostureChecker(problem)
     assert checker.chain is not None
     Q = _postures(problem, 50, seed=1)
+    reference = problem.collision.poser.poses_many(Q, problem.collision.params)
+    compiled = np.array([kernel.link_poses(q, checker.chain.arrays()) for q in Q])
+    np.testing.assert_allclose(compiled, reference, atol=1e-12)
+
+
+def test_compiled_kinematics_read_the_joints_outside_the_group():
+    """The PR2's right arm hangs from its torso: the torso's value (a parameter) moves it."""
+    robot = casplan.Robot.load("pr2")
+    robot.set_joint_values({"torso_lift_joint": 0.2, "l_shoulder_pan_joint": 0.5})
+    kin = robot.kinematics("right_arm")
+    middle = list((np.clip(kin.lower, -np.pi, np.pi) + np.clip(kin.upper, -np.pi, np.pi)) / 2)
+    problem = _problem(robot, "right_arm", middle, middle, [TABLE])
+    checker = PostureChecker(problem)
+    Q = _postures(problem, 20, seed=6)
     reference = problem.collision.poser.poses_many(Q, problem.collision.params)
     compiled = np.array([kernel.link_poses(q, checker.chain.arrays()) for q in Q])
     np.testing.assert_allclose(compiled, reference, atol=1e-12)
@@ -250,3 +268,50 @@ def test_the_benchmark_searches_each_sampled_path_only_when_it_is_needed(walled)
     off = _sampled(walled, problem, BenchSettings(sampled_paths=0), sources,
                    time.perf_counter() + 30.0)
     assert next(off, None) is None
+
+
+def _two_boxes(turn: float, gap: float) -> tuple[np.ndarray, tuple]:
+    """Link poses (1, 1, 4, 4) and solids: a 0.2 m cube on a moving link, turned ``turn`` about
+    z, its face ``gap`` [m] from the corner edge of a fixed 0.2 m cube turned by 45°."""
+    from casplan.sampling.bodies import DIRECTIONS
+    from casplan.sampling.checker import pack_solids
+
+    cube = box_shape([0.2, 0.2, 0.2])
+    fixed = np.eye(4)
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    fixed[:2, :2] = [[c, -s], [s, c]]  # its edge at x = 0.1 √2 points along +x
+    moving = np.eye(4)
+    c, s = np.cos(turn), np.sin(turn)
+    moving[:2, :2] = [[c, -s], [s, c]]
+    normal = moving[:3, 0]  # the moving cube's face −x faces the fixed cube
+    moving[:3, 3] = np.array([0.1 * np.sqrt(2), 0, 0]) + (0.1 + gap) * normal
+    S = pack_solids([(0, np.eye(4), cube), (-1, fixed, cube)])
+    solids = (S.link, S.T, np.zeros(1, np.int64), np.ones(1, np.int64), S.centre, S.radius,
+              S.inflate, S.offsets, S.points, S.start, S.count, DIRECTIONS, np.zeros(1))
+    return moving[None, None], solids
+
+
+@pytest.mark.parametrize("turn", [0.0, 0.3])
+def test_either_shapes_axes_can_separate_a_pair(turn):
+    """A cube's face 1 cm from another's edge: clear — along the moving cube's own face
+    normal when it is turned off the fixed cube's 26 directions (0.3 rad) — and touching at
+    1 cm overlap."""
+    for gap, touching in ((0.01, False), (-0.01, True)):
+        T, solids = _two_boxes(turn, gap)
+        assert kernel.first_collision(T, solids, False)[0] == touching
+
+
+def test_a_segment_may_leave_a_touching_end_within_near(walled):
+    """From a posture inside the wall, samples within ``near`` of it count as free; with
+    ``near`` 0 the first sample already touches."""
+    checker = PostureChecker(walled)
+    a, b = np.array(READY), np.array(GOAL)
+    samples = a + np.linspace(0, 1, 81)[:, None] * (b - a)
+    bad = np.flatnonzero(~checker.free(samples))
+    run = bad[: np.argmax(np.diff(np.append(bad, bad[-1] + 2)) > 1) + 1]  # the first run
+    inside = samples[run[len(run) // 2]]
+    assert not checker.free(inside[None])[0]
+    args = (checker.chain.arrays(), checker.solids)
+    assert kernel.segment_prefix(inside, b, 0.02, *args, inside[None], 0.0)[0] == 0
+    done, _ = kernel.segment_prefix(inside, b, 0.02, *args, inside[None], 0.1)
+    assert done >= int(0.1 / 0.02)
