@@ -1,9 +1,9 @@
-"""Sampling-based seeds for the optimizer: batched approximate posture checks and RRT-Connect.
+"""Sampling-based seeds for the optimizer: a fast approximate posture check and RRT-Connect.
 
-:class:`PostureChecker` checks many postures at once against spheres and 26-DOPs
-(:mod:`casplan.sampling.bodies`); :func:`sampled_path` plans a joint-space path with
-RRT-Connect over it and shortens it, as a multi-start's initial trajectory
-(:mod:`casplan.sampling.rrt`).
+:class:`PostureChecker` checks postures against obstacles and the robot's own links (link hulls
+against 26-DOPs, :mod:`casplan.sampling.bodies`, in loops compiled with numba,
+:mod:`casplan.sampling.kernel`); :func:`sampled_path` plans a joint-space path with RRT-Connect
+over it (:mod:`casplan.sampling.rrt`) and shortens it, as a multi-start's initial trajectory.
 """
 
 from casplan.sampling.checker import PostureChecker

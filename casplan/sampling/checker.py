@@ -128,15 +128,12 @@ class PostureChecker:
             if world.entries[i].shape.link in moving:
                 pairs.append((solid_of(i), solid_of(j)))
         self._solids = pack_solids(solids)
-        self.names = {v: world.entries[k].shape.link for k, v in index.items()}
         arr = np.array(pairs, dtype=np.int64).reshape(-1, 2)
         self._a, self._b = arr[:, 0], arr[:, 1]
         self._margins = np.full(len(pairs), float(margin))
         self._margins[obstacle_pairs:] = margin - SELF_TOLERANCE
         self.chain = unroll(problem.kinematics, self._poser.links, self._params)
         """The moving links' kinematics for the compiled loops (None: the root moves)."""
-        self.checks = 0
-        """Postures checked so far."""
 
     @property
     def n_pairs(self) -> int:
@@ -159,7 +156,6 @@ class PostureChecker:
     def free(self, Q: np.ndarray) -> np.ndarray:
         """(n,) True where posture Q[i] (n, n_dof) clears everything by ``margin``."""
         Q = np.atleast_2d(np.asarray(Q, float))
-        self.checks += len(Q)
         if not self.n_pairs or not len(Q):
             return np.ones(len(Q), dtype=bool)
         return ~np.concatenate([self._hits(Q[s:s + BATCH], False)
@@ -172,7 +168,5 @@ class PostureChecker:
         for s in range(0, len(Q) if self.n_pairs else 0, BATCH):
             bad = np.flatnonzero(self._hits(Q[s:s + BATCH], True))
             if len(bad):
-                self.checks += s + int(bad[0]) + 1
                 return s + int(bad[0])
-        self.checks += len(Q)
         return len(Q)

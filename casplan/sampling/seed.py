@@ -1,7 +1,7 @@
 """A sampled path as a multi-start's initial trajectory.
 
 :func:`sampled_path` plans start → goal with RRT-Connect (:mod:`casplan.sampling.rrt`) over the
-batched approximate check (:class:`~casplan.sampling.checker.PostureChecker`), shortcuts it, and
+compiled approximate check (:class:`~casplan.sampling.checker.PostureChecker`), shortcuts it, and
 returns its nodes; :func:`casplan.initial.polyline` lays them on the trajectory's waypoints. The
 optimizer then repairs what the approximation missed and the certificate decides success — a
 sampled path is a start, never a result.
