@@ -11,15 +11,14 @@ from casplan import data
 from casplan.collision.shapes import box_shape, cylinder_shape, sphere_shape
 from casplan.initial import polyline
 from casplan.sampling import PostureChecker, kernel, sampled_path
-from casplan.sampling.bodies import dop_clearance, dop_offsets
+from casplan.sampling.bodies import DIRECTIONS, dop_offsets
 from casplan.sampling.checker import SELF_TOLERANCE
 from casplan.sampling.rrt import Search, segment_free
 from casplan.sampling.seed import sampling_box
 from casplan.solving import starts
 
-PANDA_ARM = "+".join(f"panda_joint{i}" for i in range(1, 8))
-READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
-GOAL = [1.2, 0.3, 0.0, -1.6, 0.0, 1.9, 0.785]
+from .test_waypoints import GOAL, PANDA_ARM, READY, arm_problem
+
 WALL = {"name": "wall", "type": "box", "size": [0.5, 0.04, 0.7],
         "pose": {"xyz": [0.45, 0.2, 0.45]}}
 """A wall across the straight line READY → GOAL (the hand passes through it halfway)."""
@@ -34,15 +33,7 @@ OTHER_JOINTS = {"panda": {"base_x": 0.05, "base_yaw": 0.4}, "ur5": {"base_y": -0
 
 def _problem(robot: casplan.Robot, manip: str, start, goal, obstacles: list[dict]
              ) -> casplan.Problem:
-    return casplan.compile({
-        "robot": {"urdf": str(robot.urdf_path), "start": list(start)},
-        "scene": {"obstacles": obstacles},
-        "basic_info": {"n_steps": 12, "manip": manip},
-        "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}},
-                  {"type": "collision", "params": {"coeffs": [20], "dist_pen": [0.03]}}],
-        "constraints": [{"type": "joint", "params": {"vals": list(goal)}}],
-        "init_info": {"type": "straight_line", "endpoint": list(goal)},
-    }, robot)
+    return arm_problem(robot, manip, start, goal, obstacles, n_steps=12)
 
 
 @pytest.fixture(scope="module")
@@ -179,7 +170,7 @@ def test_a_dop_holds_its_shape_and_underestimates_distances(shape):
         axial = np.abs(inside[:, 2]) - shape.dims[1] / 2
         outside = (np.hypot(np.maximum(radial, 0), np.maximum(axial, 0))
                    + np.minimum(np.maximum(radial, axial), 0.0))
-    clearance = dop_clearance(inside, offsets)
+    clearance = (inside @ DIRECTIONS.T - offsets).max(axis=1)  # max_f (u_f · y − h_f)
     assert np.all(clearance <= outside + 1e-12)  # never more than the true distance
     assert np.all(clearance[outside <= 0] <= 1e-12)  # a point of the shape is in its DOP
     if shape.kind == "box":  # a box is its own DOP: exact depth inside, exact off a face
@@ -273,7 +264,6 @@ def test_the_benchmark_searches_each_sampled_path_only_when_it_is_needed(walled)
 def _two_boxes(turn: float, gap: float) -> tuple[np.ndarray, tuple]:
     """Link poses (1, 1, 4, 4) and solids: a 0.2 m cube on a moving link, turned ``turn`` about
     z, its face ``gap`` [m] from the corner edge of a fixed 0.2 m cube turned by 45°."""
-    from casplan.sampling.bodies import DIRECTIONS
     from casplan.sampling.checker import pack_solids
 
     cube = box_shape([0.2, 0.2, 0.2])
@@ -286,9 +276,8 @@ def _two_boxes(turn: float, gap: float) -> tuple[np.ndarray, tuple]:
     normal = moving[:3, 0]  # the moving cube's face −x faces the fixed cube
     moving[:3, 3] = np.array([0.1 * np.sqrt(2), 0, 0]) + (0.1 + gap) * normal
     S = pack_solids([(0, np.eye(4), cube), (-1, fixed, cube)])
-    solids = (S.link, S.T, np.zeros(1, np.int64), np.ones(1, np.int64), S.centre, S.radius,
-              S.inflate, S.offsets, S.points, S.start, S.count, DIRECTIONS, np.zeros(1))
-    return moving[None, None], solids
+    return moving[None, None], S.kernel_arrays(np.zeros(1, np.int64), np.ones(1, np.int64),
+                                               np.zeros(1))
 
 
 @pytest.mark.parametrize("turn", [0.0, 0.3])

@@ -19,12 +19,14 @@ WALL = {"name": "block", "type": "box", "size": [0.12, 0.12, 0.12],
 """A block where the hand is halfway along the straight line READY → GOAL."""
 
 
-def _problem(robot: casplan.Robot, manip: str, start, goal, obstacles: list[dict],
-             waypoints: list | None = None) -> casplan.Problem:
+def arm_problem(robot: casplan.Robot, manip: str, start, goal, obstacles: list[dict],
+                waypoints: list | None = None, n_steps: int = 10) -> casplan.Problem:
+    """A joint-goal problem of ``manip`` among ``obstacles``: joint velocity, collision cost
+    (20, 3 cm), a straight-line start and the waypoints given."""
     return casplan.compile({
         "robot": {"urdf": str(robot.urdf_path), "start": list(start)},
         "scene": {"obstacles": obstacles},
-        "basic_info": {"n_steps": 10, "manip": manip},
+        "basic_info": {"n_steps": n_steps, "manip": manip},
         "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}},
                   {"type": "collision", "params": {"coeffs": [20], "dist_pen": [0.03]}}],
         "constraints": [{"type": "joint", "params": {"vals": list(goal)}}],
@@ -57,7 +59,7 @@ def test_ranked_waypoints_are_free_distinct_and_ranked_by_their_paths(panda):
     """Through the block the straight line collides; the ranked postures are collision-free,
     within the limits, pairwise distinct, ordered by the clearance their paths lack (then
     length), and the best path lacks less than the straight line."""
-    problem = _problem(panda, PANDA_ARM, READY, GOAL, [WALL])
+    problem = arm_problem(panda, PANDA_ARM, READY, GOAL, [WALL])
     goal = np.array(GOAL)
     found = ranked_waypoints(problem, goal, count=4, samples=24, seed=3)
     assert 2 <= len(found) <= 4
@@ -81,7 +83,7 @@ def test_named_postures_come_first_with_three_yaw_variants(panda):
     from them."""
     from casplan.waypoints import named_postures
 
-    problem = _problem(panda, PANDA_ARM, READY, GOAL, [WALL])
+    problem = arm_problem(panda, PANDA_ARM, READY, GOAL, [WALL])
     goal = np.array(GOAL)
     named = named_postures(problem, goal, 4)
     assert [c.source for c in named[:3]] == [f"srdf ready, yaw at the {k}"
@@ -102,7 +104,7 @@ def test_named_postures_come_first_with_three_yaw_variants(panda):
 def test_srdf_postures_and_their_yaw_variants_are_candidates(panda):
     from casplan.waypoints import candidates
 
-    problem = _problem(panda, PANDA_ARM, READY, GOAL, [])
+    problem = arm_problem(panda, PANDA_ARM, READY, GOAL, [])
     found = dict(candidates(problem, np.array(GOAL), samples=0, seed=0))
     assert {"srdf ready", "srdf ready, yaw at the mean", "srdf extended"} <= set(found)
     assert found["srdf ready, yaw at the mean"][0] == pytest.approx((READY[0] + GOAL[0]) / 2)
@@ -116,10 +118,10 @@ def test_a_callable_waypoint_source_is_asked_only_when_the_first_start_fails(pan
         calls.append(1)
         return [np.array(READY)]
 
-    free = _problem(panda, PANDA_ARM, READY, GOAL, [])
+    free = arm_problem(panda, PANDA_ARM, READY, GOAL, [])
     result = casplan.solve(free, waypoints=source)
     assert result.success and calls == [] and len(result.attempts) == 1
-    blocked = _problem(panda, PANDA_ARM, READY, GOAL, [WALL])
+    blocked = arm_problem(panda, PANDA_ARM, READY, GOAL, [WALL])
     stop_at_once = casplan.SQPParams(max_iter=1, max_merit_coeff_increases=1)
     result = casplan.solve(blocked, waypoints=source, escalate=0, params=stop_at_once)
     assert not result.attempts[0]["success"]  # one step cannot clear the block
@@ -138,7 +140,7 @@ def test_a_solve_without_its_check_stops_at_the_first_feasible_start(panda):
         calls.append(1)
         return [np.array(READY)]
 
-    free = _problem(panda, PANDA_ARM, READY, GOAL, [])
+    free = arm_problem(panda, PANDA_ARM, READY, GOAL, [])
     result = casplan.solve(free, waypoints=source, check=False)
     assert result.feasible and result.safe is None and not result.success
     assert calls == [] and len(result.attempts) == 1 and "check" not in result.timings

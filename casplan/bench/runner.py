@@ -236,14 +236,16 @@ def lost_row(problem: BenchProblem, status: str, reason: str, seconds: float) ->
             "wall_time": seconds}
 
 
-def preload(sources: list[dict]) -> None:
-    """Load these robots into the worker's cache (run in each new worker)."""
-    from casplan.sampling.kernel import warm_up
+def preload(sources: list[dict], sampling: bool = False) -> None:
+    """Load these robots into the worker's cache, and with ``sampling`` the compiled loops of
+    the sampled paths (run in each new worker)."""
+    from casplan.sampling.checker import warm_up
 
     warnings.simplefilter("ignore")
     for source in sources:
         _robot(source)
-    warm_up()
+    if sampling:
+        warm_up()
 
 
 class BenchInterrupted(KeyboardInterrupt):
@@ -306,10 +308,10 @@ def _run(todo: list[BenchProblem], settings: BenchSettings, workers: int | None,
     tasks = [(p.to_dict(), settings.model_dump()) for p in todo]
     sources = list({json.dumps(p.robot, sort_keys=True): p.robot for p in todo}.values())
     work = functools.partial(guarded, task)
-    init = functools.partial(preload, sources)
+    init = functools.partial(preload, sources, settings.sampled_paths > 0)
     deadline = settings.time_limit + settings.kill_after
     if settings.sampled_paths > 0:
-        from casplan.sampling.kernel import warm_up
+        from casplan.sampling.checker import warm_up
 
         warm_up()  # compiled here once: the workers then load numba's cache
     if ray_address is None:

@@ -27,8 +27,3 @@ def dop_offsets(shape: Shape) -> np.ndarray:
     eye = np.eye(4)
     return np.array([shape.support(eye, u) for u in DIRECTIONS])
 
-
-def dop_clearance(y: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """max_f (u_f · y − h_f) for points y (m, 3) and DOP offsets (26,) [m]: at most each
-    point's distance to the DOP (so to the shape), its depth (negative) inside the DOP."""
-    return (np.atleast_2d(y) @ DIRECTIONS.T - offsets).max(axis=1)

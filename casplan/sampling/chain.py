@@ -48,20 +48,22 @@ class Chain:
     frames: np.ndarray
 
     def arrays(self) -> tuple[np.ndarray, ...]:
-        """The arrays in the order the compiled kernels take them."""
+        """The arrays in the order the compiled kernels take them (C-contiguous: numba
+        compiles one version per memory layout)."""
         return tuple(np.ascontiguousarray(a) for a in (
             self.parent, self.origin, self.axis, self.kind, self.dof, self.mult, self.offset,
             self.root, self.frames))
 
 
-def _value(kin: Kinematics, joint: JointModel, p: np.ndarray) -> tuple[int, float, float]:
-    """(dof index or −1, multiplier, offset) of a movable joint's value."""
-    dofs, params = list(kin.dofs), list(kin.parameter_names)
+def _value(joint: JointModel, dofs: dict[str, int], constants: dict[str, float]
+           ) -> tuple[int, float, float]:
+    """(dof index or −1, multiplier, offset) of a movable joint's value, ``dofs`` the group's
+    DOF indices and ``constants`` the other DOFs' values."""
 
     def of(name: str) -> tuple[int, float]:
         if name in dofs:
-            return dofs.index(name), 0.0
-        return -1, float(p[params.index(name)]) if name in params else 0.0
+            return dofs[name], 0.0
+        return -1, constants.get(name, 0.0)
 
     if joint.mimic is None:
         k, const = of(joint.name)
@@ -82,6 +84,8 @@ def unroll(kin: Kinematics, links: list[str], p: np.ndarray) -> Chain | None:
     moved = kin.link_transform_numeric(tree.root, q0 + 0.37, p)
     if not np.allclose(root, moved):
         return None
+    dofs = {name: k for k, name in enumerate(kin.dofs)}
+    constants = {name: float(v) for name, v in zip(kin.parameter_names, p, strict=True)}
     frame = {tree.root: 0}
     rows: list[tuple] = []
     for link in links:
@@ -90,7 +94,7 @@ def unroll(kin: Kinematics, links: list[str], p: np.ndarray) -> Chain | None:
                 continue
             kind = FIXED if not joint.movable else (
                 PRISMATIC if joint.type == "prismatic" else REVOLUTE)
-            k, mult, offset = _value(kin, joint, p) if kind != FIXED else (-1, 0.0, 0.0)
+            k, mult, offset = _value(joint, dofs, constants) if kind != FIXED else (-1, 0.0, 0.0)
             rows.append((frame[joint.parent], joint.origin, joint.axis, kind, k, mult, offset))
             frame[joint.child] = len(rows)
     columns = list(zip(*rows, strict=True)) if rows else [()] * 7

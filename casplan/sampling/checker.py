@@ -28,9 +28,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from casplan.sampling import kernel
 from casplan.sampling.bodies import DIRECTIONS, dop_offsets
-from casplan.sampling.chain import unroll
-from casplan.sampling.kernel import first_collision
+from casplan.sampling.chain import Chain, unroll
 
 if TYPE_CHECKING:
     from casplan.collision.shapes import Shape
@@ -67,6 +67,14 @@ class Solids:
     offsets: np.ndarray
     centre: np.ndarray
     radius: np.ndarray
+
+    def kernel_arrays(self, pair_a: np.ndarray, pair_b: np.ndarray, margins: np.ndarray
+                      ) -> tuple[np.ndarray, ...]:
+        """The solids and the checked pairs (a, b, margin [m]) in the order the compiled loops
+        take them (:mod:`casplan.sampling.kernel`)."""
+        return tuple(np.ascontiguousarray(a) for a in (
+            self.link, self.T, pair_a, pair_b, self.centre, self.radius, self.inflate,
+            self.offsets, self.points, self.start, self.count, DIRECTIONS, margins))
 
 
 def pack_solids(items: list[tuple[int, np.ndarray, Shape]]) -> Solids:
@@ -127,31 +135,21 @@ class PostureChecker:
                 int(j), int(i))
             if world.entries[i].shape.link in moving:
                 pairs.append((solid_of(i), solid_of(j)))
-        self._solids = pack_solids(solids)
         arr = np.array(pairs, dtype=np.int64).reshape(-1, 2)
-        self._a, self._b = arr[:, 0], arr[:, 1]
-        self._margins = np.full(len(pairs), float(margin))
-        self._margins[obstacle_pairs:] = margin - SELF_TOLERANCE
+        margins = np.full(len(pairs), float(margin))
+        margins[obstacle_pairs:] = margin - SELF_TOLERANCE
+        self.n_pairs = len(pairs)
+        """Checked (moving shape, body) pairs."""
+        self.solids = pack_solids(solids).kernel_arrays(arr[:, 0], arr[:, 1], margins)
+        """The solids and pairs as the compiled loops take them (:mod:`casplan.sampling.kernel`)."""
         self.chain = unroll(problem.kinematics, self._poser.links, self._params)
         """The moving links' kinematics for the compiled loops (None: the root moves)."""
-
-    @property
-    def n_pairs(self) -> int:
-        """Checked (moving shape, body) pairs."""
-        return len(self._a)
-
-    @property
-    def solids(self) -> tuple[np.ndarray, ...]:
-        """The arrays of the compiled kernels (:mod:`casplan.sampling.kernel`)."""
-        S = self._solids
-        return tuple(np.ascontiguousarray(a) for a in (
-            S.link, S.T, self._a, self._b, S.centre, S.radius, S.inflate, S.offsets, S.points,
-            S.start, S.count, DIRECTIONS, self._margins))
 
     def _hits(self, Q: np.ndarray, stop: bool) -> np.ndarray:
         """(n,) True where a posture has a pair closer than its margin (``stop``: none marked
         after the first)."""
-        return first_collision(self._poser.poses_many(Q, self._params), self.solids, stop)
+        return kernel.first_collision(self._poser.poses_many(Q, self._params), self.solids,
+                                      stop)
 
     def free(self, Q: np.ndarray) -> np.ndarray:
         """(n,) True where posture Q[i] (n, n_dof) clears everything by ``margin``."""
@@ -170,3 +168,27 @@ class PostureChecker:
             if len(bad):
                 return s + int(bad[0])
         return len(Q)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) the compiled loops on a one-joint model of two
+    cubes, so that the first real search is not charged for it (some 20 s when the cache is
+    cold, ~0.4 s to load)."""
+    from casplan.collision.shapes import box_shape
+
+    cube, far = box_shape([0.2, 0.2, 0.2]), np.eye(4)
+    far[0, 3] = 5.0
+    one = np.ones(1, np.int64)
+    solids = pack_solids([(0, np.eye(4), cube), (-1, far, cube)]).kernel_arrays(
+        0 * one, one, np.zeros(1))
+    chain = Chain(0 * one, np.eye(4)[None], np.array([[0.0, 0.0, 1.0]]), one, 0 * one,
+                  np.ones(1), np.zeros(1), np.eye(4), one).arrays()
+    kernel.first_collision(np.array([kernel.link_poses(np.zeros(1), chain)]), solids, True)
+    nodes = np.zeros((2, 4, 1))
+    nodes[1, 0, 0] = 1.0
+    kernel.seed_random(0)
+    kernel.rrt_rounds(nodes, np.full((2, 4), -1, np.int64), np.ones(2, np.int64),
+                      np.array([-1.0]), np.array([1.0]), 0.4, 0.05, 0.5, 0, 1, chain, solids,
+                      0.0)
+    kernel.segment_prefix(np.zeros(1), np.ones(1), 0.05, chain, solids, np.zeros((2, 1)), 0.0)
+    kernel.posture_touching(np.zeros(1), chain, solids)

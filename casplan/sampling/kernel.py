@@ -299,29 +299,3 @@ def rrt_rounds(nodes: np.ndarray, parent: np.ndarray, sizes: np.ndarray, lower: 
             return r + 1, -1, -1
     return rounds, -1, -1
 
-
-def warm_up() -> None:
-    """Compile (or load from numba's disk cache) every loop above on a one-joint model, so the
-    first real search is not charged for it (some 10–20 s when the cache is cold)."""
-    from casplan.sampling.bodies import DIRECTIONS
-
-    eye = np.eye(4)
-    chain = (np.zeros(1, np.int64), eye[None].copy(), np.array([[0.0, 0.0, 1.0]]),
-             np.ones(1, np.int64), np.zeros(1, np.int64), np.ones(1), np.zeros(1), eye.copy(),
-             np.ones(1, np.int64))
-    cube = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
-    far = eye.copy()
-    far[0, 3] = 5.0
-    offsets = np.full((2, 26), 0.1 * np.sqrt(3.0))
-    solids = (np.array([0, -1], np.int64), np.array([eye, far]), np.zeros(1, np.int64),
-              np.ones(1, np.int64), np.zeros((2, 3)), np.full(2, 0.2), np.zeros(2), offsets,
-              np.vstack([cube, cube]), np.array([0, 8], np.int64), np.array([8, 8], np.int64),
-              np.ascontiguousarray(DIRECTIONS), np.zeros(1))
-    first_collision(np.array([link_poses(np.zeros(1), chain)]), solids, True)
-    nodes = np.zeros((2, 4, 1))
-    nodes[1, 0, 0] = 1.0
-    seed_random(0)
-    rrt_rounds(nodes, np.full((2, 4), -1, np.int64), np.ones(2, np.int64), np.array([-1.0]),
-               np.array([1.0]), 0.4, 0.05, 0.5, 0, 1, chain, solids, 0.0)
-    segment_prefix(np.zeros(1), np.ones(1), 0.05, chain, solids, np.zeros((2, 1)), 0.0)
-    posture_touching(np.zeros(1), chain, solids)

@@ -33,12 +33,10 @@ SegmentCheck = Callable[[np.ndarray, np.ndarray], bool]
 
 @dataclass(frozen=True)
 class Planned:
-    """An RRT-Connect outcome: the path (k, n_dof) or None, and what it took."""
+    """An RRT-Connect outcome: the path (k, n_dof) or None, and the rounds it took."""
 
     path: np.ndarray | None
     rounds: int
-    seconds: float
-    nodes: int
 
 
 @dataclass(frozen=True)
@@ -87,7 +85,7 @@ def rrt_connect(search: Search, start: np.ndarray, goal: np.ndarray, seed: int,
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     ends = np.array([start, goal])
     if segment_free(search, ends, start, goal):
-        return Planned(ends, 0, time.perf_counter() - t0, 2)
+        return Planned(ends, 0)
     nodes = np.zeros((2, CAPACITY, len(start)))
     nodes[0, 0], nodes[1, 0] = start, goal
     parent = np.full((2, CAPACITY), -1, dtype=np.int64)
@@ -101,8 +99,8 @@ def rrt_connect(search: Search, start: np.ndarray, goal: np.ndarray, seed: int,
         rounds += done
         if a >= 0:
             path = _branch(nodes[0], parent[0], a)[::-1] + _branch(nodes[1], parent[1], b)
-            return Planned(np.array(path), rounds, time.perf_counter() - t0, int(sizes.sum()))
-    return Planned(None, rounds, time.perf_counter() - t0, int(sizes.sum()))
+            return Planned(np.array(path), rounds)
+    return Planned(None, rounds)
 
 
 def segment_free(search: Search, ends: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:

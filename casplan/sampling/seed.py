@@ -69,9 +69,9 @@ def sampled_path(problem: Problem, goal: np.ndarray, time_limit: float = 2.0, se
     checker = PostureChecker(problem, margin)
     if checker.chain is None:
         return SampledPath(None, 0, time.perf_counter() - t0)
-    ends = np.array([start, goal])
-    touching = [kernel.posture_touching(q, checker.chain.arrays(), checker.solids) for q in ends]
-    search = Search(checker.chain.arrays(), checker.solids, *sampling_box(problem, goal),
+    ends, chain = np.array([start, goal]), checker.chain.arrays()
+    touching = [kernel.posture_touching(q, chain, checker.solids) for q in ends]
+    search = Search(chain, checker.solids, *sampling_box(problem, goal),
                     step=STEP, resolution=RESOLUTION, near=NEAR if any(touching) else 0.0)
     planned = rrt_connect(search, start, goal, seed, time_limit)
     path = planned.path
