@@ -277,6 +277,11 @@ class Kinematics:
         """The robot's joint tree."""
         return self._tree
 
+    @property
+    def base(self) -> VirtualBase:
+        """The robot's virtual base (between the world and :attr:`tree`'s root)."""
+        return self._robot.base
+
     def parameter_values(self) -> np.ndarray:
         """The robot's current values of :attr:`parameter_names` (read at call time)."""
         return self._robot.joint_values(self.parameter_names)

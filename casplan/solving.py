@@ -8,7 +8,8 @@ the check proved it collision-free; otherwise the check's finding is a warning i
 
 - **Starts.** With waypoint postures (``init_info.waypoints`` or ``waypoints=``), a failed first
   attempt is followed by start → waypoint → goal starts, as the original benchmark does, until
-  one succeeds; the result records every attempt and which one won.
+  one succeeds; then, with ``init_info.sampled_paths``, by starts along sampled paths
+  (RRT-Connect, :mod:`casplan.sampling`). The result records every attempt and which one won.
 - **Escalation.** A start whose result fails the dense check but lacks little clearance in the
   model (:data:`ESCALATION_MAX_DEFICIT`) is re-solved from that result with the collision
   terms' weights ×10 (a per-group weight factor of the view, as tesseract's
@@ -201,6 +202,29 @@ def starts(problem: Problem, x_init: np.ndarray | None, waypoints: Waypoints
         yield (f"waypoint {i}", waypoint_path(first[0], wp, first[-1], problem.n_steps))
 
 
+def spec_waypoints(problem: Problem, x_init: np.ndarray | None, budget: Budget) -> Waypoints:
+    """The spec's further starts: ``init_info.waypoints``, then — with ``init_info.
+    sampled_paths`` — that many sampled paths from the start to the first init's last posture
+    (:func:`casplan.sampling.seed.sampled_starts`, seeds 0, 1 …), each searched only when the
+    start before failed and never into the budget's last second."""
+    info = problem.spec.raw.init_info
+    if not info.sampled_paths:
+        return info.waypoints
+
+    def more() -> Iterator[Any]:
+        from casplan.sampling.seed import sampled_starts
+
+        yield from info.waypoints
+        first = problem.x_init if x_init is None else np.asarray(x_init, float)
+        goal = first.reshape(problem.n_steps, problem.n_dof)[-1]
+        deadline = None if budget.limit is None else budget.t0 + budget.limit
+        for path, _ in sampled_starts(problem, goal, info.sampled_paths,
+                                      info.sampled_path_time, deadline=deadline):
+            yield path[1:-1]
+
+    return more
+
+
 def collision_deficit(problem: Problem, result: Result) -> float:
     """The clearance a result's collision rows lack [m]: per collision cost term its cost over
     its largest row weight (Σ max(0, margin − d)), per constraint term its largest violation."""
@@ -304,8 +328,9 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
         callback: Called after each accepted step with (record, x); returning False stops.
             The viewer's interactive mode is such a callback
             (:func:`casplan.viewer.interactive_callback`).
-        waypoints: Postures (n_dof each) for further starts (default: ``init_info.waypoints``),
-            or paths' via postures ((k, n_dof) each, e.g. a sampled path's inner nodes,
+        waypoints: Postures (n_dof each) for further starts (default: ``init_info.waypoints``
+            and ``init_info.sampled_paths``, :func:`spec_waypoints`), or paths' via postures
+            ((k, n_dof) each, e.g. a sampled path's inner nodes,
             :func:`casplan.sampling.sampled_path`), or a function returning them, called only
             if the first start fails.
         time_limit: Seconds for all attempts together; each attempt gets what is left, and no
@@ -330,7 +355,8 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
     budget = Budget(time_limit, time.perf_counter())
     escalations = problem.spec.raw.solver.collision_escalation if escalate is None else escalate
     attempts = _Attempts(problem, run, parameters, budget, escalations, check)
-    waypoints = problem.spec.raw.init_info.waypoints if waypoints is None else waypoints
+    if waypoints is None:
+        waypoints = spec_waypoints(problem, x_init, budget)
     result: Result | None = None
     for label, start in starts(problem, x_init, waypoints):
         if result is not None and budget.spent():

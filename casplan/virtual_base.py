@@ -22,16 +22,26 @@ def _rows(rows: Sequence[Sequence[float | ca.SX]]) -> ca.SX:
     return ca.vertcat(*[ca.horzcat(*row) for row in rows])
 
 
+Motion = tuple[str, str, tuple[float, float, float]]
+"""(DOF name, ``prismatic`` or ``revolute``, unit axis): one factor of a base's transform."""
+
+X_AXIS, Y_AXIS, Z_AXIS = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
+
+
 class VirtualBase(Protocol):
     """A virtual base between the world and the URDF root, whose coordinates are DOFs.
 
     Attributes:
         kind: ``planar`` or ``floating``.
         dofs: The DOF names, in canonical order.
+        motions: The transform as elementary motions applied in order from the world, one per
+            DOF: (DOF name, ``prismatic`` or ``revolute``, unit axis in the frame so far) —
+            ``T_world_root`` is their product (compiled forward kinematics read it).
     """
 
     kind: str
     dofs: tuple[str, ...]
+    motions: tuple[Motion, ...]
 
     def transform(self, sym: Mapping[str, ca.SX]) -> ca.SX:
         """World pose of the root link (4x4 SX) from the base DOF symbols in ``sym``."""
@@ -50,6 +60,8 @@ class PlanarBase:
 
     kind = "planar"
     dofs: tuple[str, ...] = PLANAR_DOFS
+    motions: tuple[Motion, ...] = (("base_x", "prismatic", X_AXIS), ("base_y", "prismatic", Y_AXIS),
+                                   ("base_yaw", "revolute", Z_AXIS))
 
     def transform(self, sym: Mapping[str, ca.SX]) -> ca.SX:
         """World pose of the root link (4x4 SX) from the base DOF symbols in ``sym``."""
@@ -84,6 +96,14 @@ class FloatingBase:
         "base_yaw",
         "base_pitch",
         "base_roll",
+    )
+    motions: tuple[Motion, ...] = (
+        ("base_x", "prismatic", X_AXIS),
+        ("base_y", "prismatic", Y_AXIS),
+        ("base_z", "prismatic", Z_AXIS),
+        ("base_yaw", "revolute", Z_AXIS),
+        ("base_pitch", "revolute", Y_AXIS),
+        ("base_roll", "revolute", X_AXIS),
     )
 
     def transform(self, sym: Mapping[str, ca.SX]) -> ca.SX:

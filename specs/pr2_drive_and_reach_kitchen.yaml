@@ -41,6 +41,10 @@ constraints:
       link: r_gripper_tool_frame
 init_info:
   type: ik
+  # when the straight drive ends against the table's edge, start again along sampled paths
+  # (RRT-Connect over base, torso and arm; see casplan.sampling)
+  sampled_paths: 3
+  sampled_path_time: 3.0
   link: r_gripper_tool_frame
   xyz: [0.4, 1.0, 0.9]
   wxyz: [0, 0, 0, 1]

@@ -64,6 +64,29 @@ def test_a_plane_of_points_becomes_few_boxes_containing_every_point():
     assert inside.any(axis=1).all()
 
 
+def test_fitted_boxes_hold_their_points_and_no_more_than_padding_beyond():
+    """``fit``: each merged box shrinks to its points: a noisy table top in 5 cm voxels is
+    a few boxes no thicker than its points plus the padding (the voxels were up to 10 cm),
+    every point inside, and every box inside its voxel box grown by the padding."""
+    rng = np.random.default_rng(3)
+    u, v = np.meshgrid(np.linspace(0.013, 1.013, 60), np.linspace(0.021, 0.52, 30))
+    points = np.column_stack([u.ravel(), v.ravel(), 0.731 + rng.normal(0, 0.002, u.size)])
+    voxels = g.voxel_boxes(points, 0.05, padding=0.01)
+    fitted = g.voxel_boxes(points, 0.05, padding=0.01, fit=True)
+    assert len(fitted) == len(voxels) <= 4
+    for (V, _), (W, _) in zip(fitted, voxels, strict=True):
+        assert (V.min(axis=0) >= W.min(axis=0) - 1e-12).all()
+        assert (V.max(axis=0) <= W.max(axis=0) + 1e-12).all()
+    lo = np.array([V.min(axis=0) for V, _ in fitted])
+    hi = np.array([V.max(axis=0) for V, _ in fitted])
+    inside = ((points[:, None] >= lo + 0.01 - 1e-12) & (points[:, None] <= hi - 0.01 + 1e-12))
+    assert inside.all(-1).any(axis=1).all()  # inside even without the padding
+    thickness = hi[:, 2] - lo[:, 2]
+    assert thickness.max() <= np.ptp(points[:, 2]) + 0.02 + 1e-12 < 0.05
+    single = g.voxel_boxes(np.array([[0.3, 0.3, 0.3]]), 0.05, fit=True)
+    np.testing.assert_allclose(np.ptp(single[0][0], axis=0), g.MIN_EXTENT)
+
+
 def test_organized_mesh_drops_depth_discontinuities():
     depth = np.full((10, 12), 2.0)
     depth[:, 6:] = 3.0  # a step of 1 m

@@ -974,3 +974,33 @@ def test_self_pairs_of_unchanged_relative_pose_reuse_their_query(talos, monkeypa
             for field in ("point_a", "point_b", "normal", "point_a_local", "point_b_local"):
                 np.testing.assert_allclose(getattr(found[key], field), getattr(c, field),
                                            atol=1e-9)
+
+
+def test_compiled_swept_bounds_equal_the_numpy_formula() -> None:
+    """The compiled first filter keeps the pairs the projection bounds leave, in shape-major
+    order, with the same bounds: AABB gap and the gaps along each piece's axes."""
+    from casplan.collision.pairs import aabb_gap
+    from casplan.collision.swept_bounds import swept_candidates
+
+    rng = np.random.default_rng(4)
+    E, M, u = 7, 40, 5
+    lo = rng.uniform(-1.0, 1.0, (E, u))
+    hi = lo + rng.uniform(0.0, 1.0, (E, u))
+    piece_lo = rng.uniform(-1.0, 1.0, (M, 3))
+    piece_hi = piece_lo + rng.uniform(0.0, 0.8, (M, 3))
+    index = rng.integers(0, u, 3 * M)
+    axis_lo = rng.uniform(-1.5, 1.0, 3 * M)
+    axis_hi = axis_lo + rng.uniform(0.0, 1.5, 3 * M)
+    reach = rng.uniform(0.0, 0.05, E)
+    box = aabb_gap(lo[:, None, :3], hi[:, None, :3], piece_lo[None], piece_hi[None])
+    gap = np.maximum(axis_lo - hi[:, index], lo[:, index] - axis_hi)
+    bound = np.maximum(box, gap.reshape(E, M, 3).max(axis=2))
+    kept = (bound - reach[:, None] < 0.1) | (bound <= 0.0)
+    low = np.where(bound > 0.0, bound - reach[:, None], -np.inf)
+    shapes, pieces, bounds = swept_candidates(lo, hi, piece_lo, piece_hi, index, axis_lo,
+                                              axis_hi, reach, 0.1)
+    I, J = np.nonzero(kept)
+    assert 0 < len(I) < E * M and (bound <= 0.0).any()
+    np.testing.assert_array_equal(shapes, I)
+    np.testing.assert_array_equal(pieces, J)
+    np.testing.assert_allclose(bounds, low[I, J], rtol=0, atol=1e-15)

@@ -42,6 +42,14 @@ def panda() -> casplan.Robot:
 
 
 @pytest.fixture(scope="module")
+def panda_on_wheels() -> casplan.Robot:
+    """The Panda on a planar base (x, y, yaw), its arm held at READY."""
+    robot = casplan.Robot.load(data.robot_urdf("panda"), base="planar")
+    robot.set_joint_values(dict(zip(robot.kinematics(PANDA_ARM).dofs, READY, strict=True)))
+    return robot
+
+
+@pytest.fixture(scope="module")
 def walled(panda) -> casplan.Problem:
     return _problem(panda, PANDA_ARM, READY, GOAL, [WALL, TABLE, POST])
 
@@ -93,13 +101,41 @@ def test_compiled_kinematics_read_the_joints_outside_the_group():
     np.testing.assert_allclose(compiled, reference, atol=1e-12)
 
 
-def test_a_root_that_moves_with_the_dofs_is_not_unrolled():
-    robot = casplan.Robot.load(data.robot_urdf("panda"), base="planar")
-    problem = _problem(robot, PANDA_ARM + "+base", [*READY, 0, 0, 0], [*GOAL, 0, 0, 0],
-                       [TABLE])
-    assert PostureChecker(problem).chain is None
-    found = sampled_path(problem, np.array([*GOAL, 0, 0, 0]), time_limit=0.5)
-    assert found.path is None and found.rounds == 0
+@pytest.mark.parametrize(("base", "manip"), [("planar", PANDA_ARM + "+base"),
+                                              ("floating", PANDA_ARM + "+floating_base")])
+def test_compiled_kinematics_move_with_the_base(base, manip):
+    """A base among the DOFs is the chain's first joints (prismatic x, y (z), revolute yaw
+    (pitch, roll)): the poses still equal CasADi's, the base's values far from zero."""
+    robot = casplan.Robot.load(data.robot_urdf("panda"), base=base)
+    n_base = 3 if base == "planar" else 6
+    ends = [*READY, *([0.0] * n_base)]
+    problem = _problem(robot, manip, ends, ends, [TABLE])
+    Q = _postures(problem, 30, seed=8)
+    Q[:, 7:] = np.random.default_rng(9).uniform(-2.0, 2.0, (30, n_base))
+    checker = PostureChecker(problem)
+    reference = problem.collision.poser.poses_many(Q, problem.collision.params)
+    compiled = np.array([kernel.link_poses(q, checker.chain.arrays()) for q in Q])
+    np.testing.assert_allclose(compiled, reference, atol=1e-12)
+
+
+def test_a_base_is_sampled_around_a_wall_within_reach_of_its_ends(panda_on_wheels):
+    """The base alone drives 2 m past a wall that blocks the straight line: the path leaves
+    the line, each of its segments is free, and the base stays within BASE_PAD of the box of
+    its start and goal."""
+    wall = {"name": "wall", "type": "box", "size": [0.2, 1.2, 1.5],
+            "pose": {"xyz": [1.0, 0.0, 0.75]}}
+    start, goal = [0.0, 0.0, 0.0], [2.0, 0.0, 0.0]
+    problem = _problem(panda_on_wheels, "base", start, goal, [wall])
+    found = sampled_path(problem, np.array(goal), time_limit=5.0, seed=3)
+    assert found.path is not None and len(found.path) >= 3
+    assert np.abs(found.path[:, 1]).max() > 0.6  # around the wall's end, not through it
+    lower, upper = sampling_box(problem, np.array(goal))
+    np.testing.assert_allclose([lower[0], upper[0], lower[1], upper[1]], [-1, 3, -1, 1])
+    assert ((found.path >= lower - 1e-12) & (found.path <= upper + 1e-12)).all()
+    checker = PostureChecker(problem)
+    for a, b in zip(found.path[:-1], found.path[1:], strict=True):
+        steps = int(np.ceil(np.abs(b - a).max() / 0.02)) + 1
+        assert checker.free(np.linspace(a, b, steps)).all()
 
 
 @pytest.mark.parametrize("name", ["panda", "ur5", "fetch"])
@@ -241,8 +277,9 @@ def test_the_benchmark_searches_each_sampled_path_only_when_it_is_needed(walled)
     import time
     from types import SimpleNamespace
 
-    from casplan.bench.runner import SOLVE_RESERVE, _sampled
+    from casplan.bench.runner import _sampled
     from casplan.bench.settings import BenchSettings
+    from casplan.sampling.seed import SOLVE_RESERVE
 
     problem = SimpleNamespace(goal=GOAL, key="test/walled/0")
     settings = BenchSettings(sampled_paths=2, sampled_path_time=3.0)
@@ -304,3 +341,76 @@ def test_a_segment_may_leave_a_touching_end_within_near(walled):
     assert kernel.segment_prefix(inside, b, 0.02, *args, inside[None], 0.0)[0] == 0
     done, _ = kernel.segment_prefix(inside, b, 0.02, *args, inside[None], 0.1)
     assert done >= int(0.1 / 0.02)
+
+
+@pytest.fixture(scope="module")
+def pr2_in_rubble() -> casplan.Problem:
+    """The PR2 planning base, torso and right arm among 80 small boxes: enough pieces to be
+    clustered, and every link pair moves (the base moves them all)."""
+    robot = casplan.Robot.load("pr2")
+    kin = robot.kinematics("rightarm+torso+base")
+    rng = np.random.default_rng(11)
+    rubble = [{"name": f"stone{k}", "type": "box", "size": [0.08, 0.08, 0.08],
+               "pose": {"xyz": [float(v) for v in rng.uniform([-3.0, -3.0, 0.2],
+                                                              [3.0, 3.0, 1.8])]}}
+              for k in range(80)]
+    middle = (np.clip(kin.lower, -np.pi, np.pi) + np.clip(kin.upper, -np.pi, np.pi)) / 2
+    middle[-3:] = 0.0
+    return _problem(robot, "rightarm+torso+base", middle, middle, rubble)
+
+
+def _pr2_postures(problem: casplan.Problem, count: int) -> np.ndarray:
+    Q = _postures(problem, count, seed=12)
+    Q[:, -3:] = np.random.default_rng(13).uniform([-1, -1, -np.pi], [1, 1, np.pi], (count, 3))
+    return Q
+
+
+def test_blocks_skip_only_pairs_that_are_apart(pr2_in_rubble, monkeypatch):
+    """Clustered pieces and link-pair blocks answer exactly as every pair tested one by one."""
+    from casplan.sampling import blocks
+    from casplan.sampling import checker as checker_module
+
+    layered = PostureChecker(pr2_in_rubble)
+    Q = _pr2_postures(pr2_in_rubble, 300)
+    free = layered.free(Q)
+    monkeypatch.setattr(blocks, "CLUSTER_FROM", 10**9)
+    monkeypatch.setattr(checker_module, "lay_link_pairs",
+                        lambda layout, pairs, owner, sphere: layout.block(pairs))
+    flat = PostureChecker(pr2_in_rubble)
+    assert len(flat.solids[13]) == 2 < len(layered.solids[13])  # obstacles + links, or many
+    assert flat.n_pairs == layered.n_pairs
+    np.testing.assert_array_equal(flat.free(Q), free)
+    assert 0.1 < free.mean() < 0.9
+
+
+def test_pairs_the_dofs_do_not_move_are_checked_once(pr2_in_rubble, monkeypatch):
+    """Links only the base moves (head, left arm, the base's own) keep their relative pose:
+    such pairs clear at the start are left out, and the answers do not change."""
+    from casplan.sampling import checker as checker_module
+
+    fewer = PostureChecker(pr2_in_rubble)
+    Q = _pr2_postures(pr2_in_rubble, 300)
+    monkeypatch.setattr(checker_module, "varying_pairs", lambda pairs, *args: pairs)
+    every = PostureChecker(pr2_in_rubble)
+    assert fewer.n_pairs < every.n_pairs
+    np.testing.assert_array_equal(fewer.free(Q), every.free(Q))
+
+
+def test_a_spec_asks_for_sampled_starts_after_its_waypoints(panda):
+    """``init_info.sampled_paths``: after the straight line through a wide wall fails (the
+    goal hand grazes it), one start along each sampled path asked for; none without."""
+    wide = {**WALL, "size": [0.6, 0.04, 0.8], "pose": {"xyz": [0.45, 0.2, 0.4]}}
+    spec = _problem(panda, PANDA_ARM, READY, GOAL, [wide, TABLE, POST]).spec.raw.model_dump(
+        exclude_none=True)
+    spec["init_info"].update(sampled_paths=2, sampled_path_time=3.0)
+    problem = casplan.compile(spec, panda)
+    result = casplan.solve(problem)
+    labels = [a["init"] for a in result.attempts]
+    assert labels[0] == "straight_line" and not result.attempts[0]["success"]
+    assert [k for k in labels if k in ("path 0", "path 1", "path 2")] == ["path 0", "path 1"]
+    spec["init_info"]["sampled_paths"] = 0
+    result = casplan.solve(casplan.compile(spec, panda))
+    assert not [a for a in result.attempts if a["init"].startswith("path")]
+    spec["init_info"]["sampled_paths"] = -1
+    with pytest.raises(casplan.SpecError, match=r"init_info\.sampled_paths"):
+        casplan.compile(spec, panda)

@@ -132,30 +132,21 @@ def _waypoints(compiled, problem: BenchProblem, settings: BenchSettings, sources
     return find
 
 
-SOLVE_RESERVE = 1.0
-"""Seconds of the budget a sampled path's search leaves for the solve from it."""
-
-
 def _sampled(compiled, problem: BenchProblem, settings: BenchSettings, sources: list[str],
              deadline: float) -> Iterator[np.ndarray]:
     """The inner nodes of up to ``settings.sampled_paths`` sampled paths start → goal
-    (:func:`casplan.sampling.sampled_path`, seeds from the problem's key on), one per start,
-    each searched only when the start before failed, for at most ``sampled_path_time`` and
-    never into the last :data:`SOLVE_RESERVE` seconds of the budget; a search that finds
-    nothing (or the straight line) gives no start."""
-    from casplan.sampling import sampled_path
+    (:func:`casplan.sampling.seed.sampled_starts`, seeds from the problem's key on, each
+    searched only when the start before failed, for at most ``sampled_path_time`` and never
+    into the budget's last :data:`~casplan.sampling.seed.SOLVE_RESERVE` seconds)."""
+    from casplan.sampling.seed import sampled_starts
     from casplan.waypoints import problem_seed
 
-    for k in range(settings.sampled_paths):
-        seconds = min(settings.sampled_path_time, deadline - time.perf_counter() - SOLVE_RESERVE)
-        if seconds <= 0:
-            return
-        found = sampled_path(compiled, np.asarray(problem.goal, float), seconds,
-                             problem_seed(problem.key) + k)
-        if found.path is not None and len(found.path) >= 3:
-            sources.append(f"sampled path {k} ({len(found.path)} nodes, {found.rounds} rounds, "
-                           f"{found.seconds:.2f} s)")
-            yield found.path[1:-1]
+    found = sampled_starts(compiled, np.asarray(problem.goal, float), settings.sampled_paths,
+                           settings.sampled_path_time, problem_seed(problem.key), deadline)
+    for k, (path, search) in enumerate(found):
+        sources.append(f"sampled path {k} ({len(path)} nodes, {search.rounds} rounds, "
+                       f"{search.seconds:.2f} s)")
+        yield path[1:-1]
 
 
 def _path_metrics(traj: np.ndarray) -> dict:

@@ -154,7 +154,7 @@ def build_pieces(cloud: PointCloud) -> list:
 
     if cloud.representation == "boxes":
         return geometry.voxel_boxes(cloud.cloud(), cloud.voxel_size, cloud.min_points,
-                                    cloud.padding)
+                                    cloud.padding, fit=True)
     seen, faces = geometry.organized_mesh(cloud.organized(smooth=True), cloud.max_edge)
     V, F = geometry.decimate(seen, faces, cloud.max_faces)
     assert cloud.camera_pose is not None

@@ -14,8 +14,10 @@ a surface's last pixel and its true edge (one pixel, z / f: 1.1 cm at 3 m for a 
 - ``boxes``: the points fall into cubic voxels of edge ``voxel_size`` [m]; occupied voxels
   (holding at least ``min_points`` points: fewer is sensor noise) are merged greedily into
   larger boxes (runs along x, then equal runs along y, then along z), so a table top is a few
-  boxes, not thousands. Cheap to build; the normals of a contact are those of
-  a box face, poor guidance out of a collision.
+  boxes, not thousands; each box then shrinks to the bounding box of the points it holds (a
+  voxel reaches up to ``voxel_size`` past the surface in it: 5 cm voxels made a table 10 cm
+  wider, and a passage beside it too narrow). Cheap to build; the normals of a contact are
+  those of a box face, poor guidance out of a collision.
 - ``mesh``: neighbouring pixels of the organized image are joined into triangles (two per pixel
   quad, dropped where an edge is longer than ``max_edge`` — a depth discontinuity — or a vertex
   is missing or on the floor), the mesh is decimated (quadric simplification,
@@ -125,9 +127,14 @@ def merge_voxels(occupied: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     return boxes
 
 
+MIN_EXTENT = 1e-3
+"""Thinnest fitted box [m] (the points of a box may lie in a plane, or be one point)."""
+
+
 def voxel_boxes(points: np.ndarray, voxel_size: float, min_points: int = 1,
-                padding: float = 0.0) -> list[Piece]:
-    """Merged voxel boxes of the points (N, 3) [m], each grown by ``padding`` [m] on every side;
+                padding: float = 0.0, fit: bool = False) -> list[Piece]:
+    """Merged voxel boxes of the points (N, 3) [m] — with ``fit``, each shrunk to the points
+    in it (no thinner than :data:`MIN_EXTENT`) — grown by ``padding`` [m] on every side;
     voxels holding fewer than ``min_points`` points are left empty (module docstring)."""
     if not voxel_size > 0:
         raise CasplanError(f"voxel_size must be > 0, got {voxel_size}")
@@ -143,8 +150,28 @@ def voxel_boxes(points: np.ndarray, voxel_size: float, min_points: int = 1,
     cells, counts = np.unique(index, axis=0, return_counts=True)
     grid = np.zeros(tuple(shape), bool)
     grid[tuple(cells[counts >= min_points].T)] = True
-    return [box_piece(origin + lo * voxel_size - padding, origin + hi * voxel_size + padding)
-            for lo, hi in merge_voxels(grid)]
+    merged = merge_voxels(grid)
+    if not fit:
+        return [box_piece(origin + lo * voxel_size - padding, origin + hi * voxel_size + padding)
+                for lo, hi in merged]
+    owner = np.full(tuple(shape), -1, np.int64)
+    for k, (lo, hi) in enumerate(merged):
+        owner[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = k
+    box = owner[tuple(index.T)]
+    held = box >= 0
+    lo, hi = fitted_bounds(P[held], box[held], len(merged))
+    middle, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, MIN_EXTENT / 2) + padding
+    return [box_piece(m - h, m + h) for m, h in zip(middle, half, strict=True)]
+
+
+def fitted_bounds(points: np.ndarray, box: np.ndarray, count: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (count, 3): per box the bounding box of the points (N, 3) it holds
+    (``box`` (N,): each point's box; every box holds one at least)."""
+    lo, hi = np.full((count, 3), np.inf), np.full((count, 3), -np.inf)
+    np.minimum.at(lo, box, points)
+    np.maximum.at(hi, box, points)
+    return lo, hi
 
 
 # ----------------------------------------------------------------------------- mesh

@@ -63,8 +63,9 @@ import fcl
 import numpy as np
 
 from casplan.collision.distance import NORMAL_EPS, contact_normal, pair_distance
-from casplan.collision.pairs import aabb_gap, fallback_normal
+from casplan.collision.pairs import fallback_normal
 from casplan.collision.shapes import convex_geometry
+from casplan.collision.swept_bounds import swept_candidates
 from casplan.errors import CasplanError
 
 if TYPE_CHECKING:
@@ -615,7 +616,7 @@ def swept_contacts(
     T0 = np.array([poses0[k] for k in names], dtype=float)
     T1 = np.array([poses1[k] for k in names], dtype=float)
     caches = _pose_caches(world, T0, T1, tag)
-    found, low = _candidates(world, (T0, T1), cores, caches, max_distance)
+    I, J, low = _candidates(world, (T0, T1), cores, caches, max_distance)
     first, second = caches
     clouds: dict[int, Cloud] = {}
 
@@ -630,8 +631,7 @@ def swept_contacts(
         return _pair_contact(world, entries[i], cloud, (T0[i], T1[i]), caches, max_distance,
                              row)
 
-    I, J = np.nonzero(found)
-    pairs = zip(low[I, J].tolist(), zip(I.tolist(), J.tolist(), strict=True), strict=True)
+    pairs = zip(low.tolist(), zip(I.tolist(), J.tolist(), strict=True), strict=True)
     return nearest(pairs, measure, limit)
 
 
@@ -641,22 +641,19 @@ def _candidates(
     cores: _Cores,
     caches: tuple[_PoseCache, _PoseCache],
     max_distance: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(shapes, pieces) mask of the pairs that the exact projection bounds do not rule out,
-    and the pairs' lower bounds on the swept distance (−inf where the boxes overlap).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(shapes, pieces, bounds) of the pairs that the exact projection bounds do not rule out,
+    shape-major, with the pairs' lower bounds on the swept distance (−inf where the boxes
+    overlap).
 
-    For every shape and piece at once: the gap of the swept core points' world AABB to the
-    piece's, and the largest gap of their projections on the piece box's axes.
+    For every shape and piece: the gap of the swept core points' world AABB to the piece's,
+    and the largest gap of their projections on the piece box's axes
+    (:func:`casplan.collision.swept_bounds.swept_candidates`).
     """
     axes, index, o_lo, o_hi = world.obstacles.frames()
     first, second = caches
     _, lo0, hi0 = first.place(T[0], cores, axes)
     _, lo1, hi1 = second.place(T[1], cores, axes)
-    lo, hi = np.minimum(lo0, lo1), np.maximum(hi0, hi1)
-    box = aabb_gap(
-        lo[:, None, :3], hi[:, None, :3], world.obstacle_lo[None], world.obstacle_hi[None]
-    )
-    gap = np.maximum(o_lo - hi[:, index], lo[:, index] - o_hi)
-    bound = np.maximum(box, gap.reshape(len(lo), -1, 3).max(axis=2))  # unsigned, of the cores
-    low = np.where(bound > 0.0, bound - cores.reach, -np.inf)
-    return (bound - cores.reach < max_distance) | (bound <= 0.0), low
+    return swept_candidates(np.minimum(lo0, lo1), np.maximum(hi0, hi1), world.obstacle_lo,
+                            world.obstacle_hi, index, o_lo, o_hi, cores.reach.reshape(-1),
+                            float(max_distance))

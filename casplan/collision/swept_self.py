@@ -198,6 +198,21 @@ class _PairTable:
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
         self.corners = c[:, None, :] + signs[None] * h[:, None, :]
         self.lo, self.hi = c - h, c + h
+        self._sides: dict[tuple[frozenset[str], bytes], tuple[np.ndarray, np.ndarray]] = {}
+
+    def sides(self, I: np.ndarray, J: np.ndarray, moving: frozenset[str]
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B): of the pairs (I, J) with a moving link, the shape swept (the one with fewer
+        core points) and the other; cached per pair list and moving set."""
+        key = (moving, I.tobytes() + J.tobytes())
+        if key not in self._sides:
+            links = self.links
+            use = np.array([links[i] in moving or links[j] in moving
+                            for i, j in zip(I, J, strict=True)], dtype=bool)
+            I, J = I[use], J[use]
+            swap = self.size[I] > self.size[J]  # sweep the shape with fewer core points
+            self._sides[key] = (np.where(swap, J, I), np.where(swap, I, J))
+        return self._sides[key]
 
 
 def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, np.ndarray],
@@ -205,15 +220,10 @@ def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, n
                 ) -> list[tuple[float, _Pair]]:
     """(lower bound on the swept distance, pair) of the self pairs with a moving link that the
     sphere and box bounds do not rule out."""
-    I, J = world.self_pairs()
-    links = table.links
-    use = np.array([links[i] in moving or links[j] in moving for i, j in zip(I, J, strict=True)],
-                   dtype=bool)
-    I, J = I[use], J[use]
-    if I.size == 0:
+    A, B = table.sides(*world.self_pairs(), frozenset(moving))
+    if A.size == 0:
         return []
-    swap = table.size[I] > table.size[J]  # sweep the shape with fewer core points
-    A, B = np.where(swap, J, I), np.where(swap, I, J)
+    links = table.links
     T0 = np.array([poses0[k] if k in poses0 else world.link_poses[k] for k in links])
     T1 = np.array([poses1[k] if k in poses1 else world.link_poses[k] for k in links])
     rel0, rel1 = _inverse(T0[B]) @ T0[A], _inverse(T1[B]) @ T1[A]

@@ -4,9 +4,11 @@ The CasADi kinematics (:class:`casplan.kinematics.Kinematics`) is the reference;
 same chain unrolled for numba: every joint on the way from the root to the requested links, in
 order (a parent before its children), with its origin, axis, type and where its value comes from
 — a DOF ``q[k]`` (times a mimic's multiplier, plus its offset) or a constant (a joint outside
-the group, read from the parameters when the chain is built). A chain whose root moves with the
-group (a planar base among the DOFs) is not unrolled: :func:`unroll` returns None and callers
-keep the CasADi poses.
+the group, read from the parameters when the chain is built). When the group holds a DOF of the
+virtual base, the base comes first as its elementary motions
+(:attr:`casplan.virtual_base.VirtualBase.motions`: a planar base is a prismatic x, a prismatic y
+and a revolute z joint from the world) and moves the chain like any joint; otherwise the root's
+world pose is a constant of the chain.
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ class Chain:
         kind: (J,) FIXED, REVOLUTE (or continuous) or PRISMATIC.
         dof: (J,) the DOF index driving the joint, or −1 for a constant.
         mult, offset: (J,) value = mult · q[dof] + offset (offset alone when dof = −1).
-        root: (4, 4) world pose of the root.
+        root: (4, 4) world pose of frame 0: the URDF root's, or the identity when the base's
+            motions are the first joints.
         frames: (L,) frame index of each requested link.
     """
 
@@ -75,19 +78,29 @@ def _value(joint: JointModel, dofs: dict[str, int], constants: dict[str, float]
     return (k, float(mult), float(offset)) if k >= 0 else (-1, 0.0, mult * const + offset)
 
 
-def unroll(kin: Kinematics, links: list[str], p: np.ndarray) -> Chain | None:
-    """The chain of ``links`` at parameter values ``p``, or None when the root moves with the
-    group's DOFs."""
+def _base_rows(kin: Kinematics, dofs: dict[str, int], constants: dict[str, float]
+               ) -> list[tuple]:
+    """The virtual base's motions as chain rows from the world (frame 0) to the URDF root."""
+    rows: list[tuple] = []
+    for name, motion, axis in kin.base.motions:
+        kind = PRISMATIC if motion == "prismatic" else REVOLUTE
+        k = dofs.get(name, -1)
+        rows.append((len(rows), np.eye(4), axis, kind, k, 1.0 if k >= 0 else 0.0,
+                     0.0 if k >= 0 else constants.get(name, 0.0)))
+    return rows
+
+
+def unroll(kin: Kinematics, links: list[str], p: np.ndarray) -> Chain:
+    """The chain of ``links`` at parameter values ``p`` (the base's motions first when the
+    group moves the base)."""
     tree = kin.tree
-    q0 = np.zeros(kin.n_dof)
-    root = kin.link_transform_numeric(tree.root, q0, p)
-    moved = kin.link_transform_numeric(tree.root, q0 + 0.37, p)
-    if not np.allclose(root, moved):
-        return None
     dofs = {name: k for k, name in enumerate(kin.dofs)}
     constants = {name: float(v) for name, v in zip(kin.parameter_names, p, strict=True)}
-    frame = {tree.root: 0}
-    rows: list[tuple] = []
+    if set(kin.base.dofs) & set(dofs):
+        rows, root = _base_rows(kin, dofs, constants), np.eye(4)
+    else:
+        rows, root = [], kin.link_transform_numeric(tree.root, np.zeros(kin.n_dof), p)
+    frame = {tree.root: len(rows)}
     for link in links:
         for joint in tree.path(link):
             if joint.child in frame:
@@ -103,5 +116,14 @@ def unroll(kin: Kinematics, links: list[str], p: np.ndarray) -> Chain | None:
                  np.array(columns[2], float).reshape(-1, 3),
                  np.array(columns[3], dtype=np.int64), np.array(columns[4], dtype=np.int64),
                  np.array(columns[5], float), np.array(columns[6], float),
-                 np.asarray(root, float),
-                 np.array([frame[k] for k in links], dtype=np.int64))
+                 np.asarray(root, float), np.array([frame[k] for k in links], dtype=np.int64))
+
+
+def driven_joints(chain: Chain) -> list[frozenset[int]]:
+    """Per frame, the chain's joints driven by a DOF on the way from frame 0 to it. Two frames
+    with the same set keep their relative pose whatever the DOFs (the joints between them,
+    through their common ancestor, are the sets' symmetric difference)."""
+    sets: list[frozenset[int]] = [frozenset()]
+    for j, (parent, dof) in enumerate(zip(chain.parent, chain.dof, strict=True)):
+        sets.append(sets[parent] | {j} if dof >= 0 else sets[parent])
+    return sets

@@ -29,8 +29,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from casplan.sampling import kernel
+from casplan.sampling.blocks import Layout, Spheres, enclosing, lay_link_pairs, lay_obstacle_pairs
 from casplan.sampling.bodies import DIRECTIONS, dop_offsets
-from casplan.sampling.chain import Chain, unroll
+from casplan.sampling.chain import Chain, driven_joints, unroll
 
 if TYPE_CHECKING:
     from casplan.collision.shapes import Shape
@@ -68,13 +69,39 @@ class Solids:
     centre: np.ndarray
     radius: np.ndarray
 
-    def kernel_arrays(self, pair_a: np.ndarray, pair_b: np.ndarray, margins: np.ndarray
+    def kernel_arrays(self, pair_a: np.ndarray, pair_b: np.ndarray, margins: np.ndarray,
+                      blocks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                       ) -> tuple[np.ndarray, ...]:
         """The solids and the checked pairs (a, b, margin [m]) in the order the compiled loops
-        take them (:mod:`casplan.sampling.kernel`)."""
+        take them (:mod:`casplan.sampling.kernel`), in ``blocks`` (end, side a, side b:
+        :meth:`casplan.sampling.blocks.Layout.arrays`; default one block of every pair, never
+        skipped)."""
+        if blocks is None:
+            blocks = (np.array([len(pair_a)]), np.full(1, -1), np.full(1, -1))
         return tuple(np.ascontiguousarray(a) for a in (
             self.link, self.T, pair_a, pair_b, self.centre, self.radius, self.inflate,
-            self.offsets, self.points, self.start, self.count, DIRECTIONS, margins))
+            self.offsets, self.points, self.start, self.count, DIRECTIONS, margins,
+            *(np.asarray(b, np.int64) for b in blocks)))
+
+    def with_spheres(self, spheres: Spheres) -> Solids:
+        """These solids and the bounding spheres after them (no core points; the loops test
+        them only as blocks' sides, :mod:`casplan.sampling.blocks`)."""
+        n = len(spheres.link)
+        return Solids(
+            np.concatenate([self.link, np.array(spheres.link, np.int64)]),
+            np.concatenate([self.T, np.tile(np.eye(4), (n, 1, 1))]), self.points,
+            np.concatenate([self.start, np.full(n, len(self.points), np.int64)]),
+            np.concatenate([self.count, np.zeros(n, np.int64)]),
+            np.concatenate([self.inflate, np.zeros(n)]),
+            np.concatenate([self.offsets, np.full((n, 26), np.inf)]),
+            np.concatenate([self.centre, np.array(spheres.centre, float).reshape(-1, 3)]),
+            np.concatenate([self.radius, np.array(spheres.radius, float)]))
+
+    def carried_centres(self, index: np.ndarray) -> np.ndarray:
+        """(k, 3) bounding-sphere centres of solids ``index`` in their carrier's frame: their
+        link's for a moving solid, the world's for a fixed one [m]."""
+        T = self.T[np.asarray(index, np.int64)]
+        return np.einsum("nij,nj->ni", T[:, :3, :3], self.centre[index]) + T[:, :3, 3]
 
 
 def pack_solids(items: list[tuple[int, np.ndarray, Shape]]) -> Solids:
@@ -91,6 +118,46 @@ def pack_solids(items: list[tuple[int, np.ndarray, Shape]]) -> Solids:
         np.array([dop_offsets(s) for _, _, s in items]).reshape(-1, 26),
         np.array([c for c, _ in boxes], dtype=float).reshape(-1, 3),
         np.array([float(np.linalg.norm(h)) for _, h in boxes], dtype=float))
+
+
+def varying_pairs(pairs: list[tuple[int, int]], solids: Solids, chain: Chain,
+                  start: np.ndarray, margin: float) -> list[tuple[int, int]]:
+    """The link pairs to check at every posture: those whose relative pose the DOFs change,
+    and those whose pose they do not change that touch at ``start`` (and so everywhere; the
+    others are clear everywhere). A base among the DOFs moves every link, but two links
+    the base alone moves (the PR2's head and left arm when it plans its right arm and base)
+    never move relative to each other."""
+    driven = driven_joints(chain)
+    frame = {int(k): int(f) for k, f in enumerate(chain.frames)}
+
+    def fixed_together(a: int, b: int) -> bool:
+        la, lb = int(solids.link[a]), int(solids.link[b])
+        return la >= 0 and lb >= 0 and driven[frame[la]] == driven[frame[lb]]
+
+    still = [p for p in pairs if fixed_together(*p)]
+    if not still:
+        return pairs
+    arr = np.array(still, dtype=np.int64)
+    probe = solids.kernel_arrays(arr[:, 0], arr[:, 1], np.full(len(still), margin))
+    touching = kernel.pairs_touching(start, chain.arrays(), probe)
+    kept = {p for p, hit in zip(still, touching, strict=True) if hit}
+    return [p for p in pairs if p in kept or not fixed_together(*p)]
+
+
+def link_spheres(solids: Solids, pairs: list[tuple[int, int]], owner: dict[int, str],
+                 spheres: Spheres) -> dict[str, int]:
+    """``link → sphere index`` for :func:`~casplan.sampling.blocks.lay_link_pairs`: a sphere per
+    link holding the bounding spheres of its solids in ``pairs``, carried like them."""
+    members: dict[str, set[int]] = {}
+    for pair in pairs:
+        for s in pair:
+            members.setdefault(owner[s], set()).add(s)
+    index = {}
+    for link, solid_set in members.items():
+        chosen = np.array(sorted(solid_set), np.int64)
+        centre, radius = enclosing(solids.carried_centres(chosen), solids.radius[chosen])
+        index[link] = spheres.add(int(solids.link[chosen[0]]), centre, radius)
+    return index
 
 
 class PostureChecker:
@@ -123,27 +190,37 @@ class PostureChecker:
                                entry.shape.shape))
             return index[slot]
 
-        pairs: list[tuple[int, int]] = []
-        movers = [e.slot for e in world.entries if e.shape.link in moving]
+        pieces = []
         for piece in world.obstacle_entries:
-            b = len(solids)
+            pieces.append(len(solids))
             solids.append((-1, piece.obstacle.T_world, piece.shape))
-            pairs += [(solid_of(s), b) for s in movers if world.entries[s].shape.role != "self"]
-        obstacle_pairs = len(pairs)
+        movers = [solid_of(e.slot) for e in world.entries
+                  if e.shape.link in moving and e.shape.role != "self"]
+        own: list[tuple[int, int]] = []
         for i, j in zip(*world.self_pairs(), strict=True) if self_collision else ():
             i, j = (int(i), int(j)) if world.entries[int(i)].shape.link in moving else (
                 int(j), int(i))
             if world.entries[i].shape.link in moving:
-                pairs.append((solid_of(i), solid_of(j)))
-        arr = np.array(pairs, dtype=np.int64).reshape(-1, 2)
-        margins = np.full(len(pairs), float(margin))
-        margins[obstacle_pairs:] = margin - SELF_TOLERANCE
-        self.n_pairs = len(pairs)
-        """Checked (moving shape, body) pairs."""
-        self.solids = pack_solids(solids).kernel_arrays(arr[:, 0], arr[:, 1], margins)
-        """The solids and pairs as the compiled loops take them (:mod:`casplan.sampling.kernel`)."""
+                own.append((solid_of(i), solid_of(j)))
         self.chain = unroll(problem.kinematics, self._poser.links, self._params)
-        """The moving links' kinematics for the compiled loops (None: the root moves)."""
+        """The moving links' kinematics for the compiled loops."""
+        packed = pack_solids(solids)
+        own = varying_pairs(own, packed, self.chain, np.asarray(problem.start, float),
+                            margin - SELF_TOLERANCE)
+        owner = {s: world.entries[slot].shape.link for slot, s in index.items()}
+        layout, spheres = Layout(), Spheres(len(solids))
+        lay_obstacle_pairs(layout, spheres, packed.carried_centres(np.array(pieces, np.int64)),
+                           packed.radius[pieces], movers, pieces)
+        obstacle_pairs = len(layout.pairs)
+        lay_link_pairs(layout, own, owner, link_spheres(packed, own, owner, spheres))
+        arr = np.array(layout.pairs, dtype=np.int64).reshape(-1, 2)
+        margins = np.full(len(arr), float(margin))
+        margins[obstacle_pairs:] = margin - SELF_TOLERANCE
+        self.n_pairs = len(arr)
+        """Checked (moving shape, body) pairs."""
+        self.solids = packed.with_spheres(spheres).kernel_arrays(
+            arr[:, 0], arr[:, 1], margins, layout.arrays())
+        """The solids and pairs as the compiled loops take them (:mod:`casplan.sampling.kernel`)."""
 
     def _hits(self, Q: np.ndarray, stop: bool) -> np.ndarray:
         """(n,) True where a posture has a pair closer than its margin (``stop``: none marked

@@ -7,7 +7,8 @@ posture. The tests and their bounds are :mod:`casplan.sampling.checker`'s; the k
 :mod:`casplan.sampling.chain`'s; the search is :mod:`casplan.sampling.rrt`'s.
 
 ``chain`` is :meth:`Chain.arrays` and ``solids`` the checker's arrays: (solid link, solid frame,
-pair a, pair b, centre, radius, inflate, offsets, points, start, count, directions, margins).
+pair a, pair b, centre, radius, inflate, offsets, points, start, count, directions, margins,
+block end, block side a, block side b): the pairs in consecutive blocks.
 """
 
 from __future__ import annotations
@@ -128,36 +129,67 @@ def _pair_clear(W: np.ndarray, A: int, B: int, centre: np.ndarray, radius: np.nd
 
 
 @njit(cache=True)
-def _frames_of(T: np.ndarray, link: np.ndarray, local: np.ndarray, W: np.ndarray) -> None:
-    """W[s] = T[link[s]] @ local[s] for a solid on a moving link, local[s] when fixed."""
-    for s in range(link.shape[0]):
+def _scratch(solids: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(W (solids, 4, 4), c (solids, 3), moving solids): world frames and bounding-sphere
+    centres with the fixed solids' filled in once, and the indices of those to place per
+    posture (:func:`_place`)."""
+    link, local, centre = solids[0], solids[1], solids[4]
+    m = link.shape[0]
+    W, c = np.empty((m, 4, 4)), np.empty((m, 3))
+    for s in range(m):
         if link[s] < 0:
             W[s] = local[s]
-        else:
-            _mul(T[link[s]], local[s], W[s])
+            _centre(W, centre, s, c)
+    return W, c, np.flatnonzero(link >= 0)
 
 
 @njit(cache=True)
-def _touching(W: np.ndarray, solids: tuple) -> bool:
-    """Whether some checked pair is closer than its margin at solid frames W (pairs whose
-    bounding spheres are apart by the margin skip the finer tests)."""
+def _centre(W: np.ndarray, centre: np.ndarray, s: int, c: np.ndarray) -> None:
+    """c[s] = W[s] · centre[s] (solid s's bounding-sphere centre in the world)."""
+    for r in range(3):
+        c[s, r] = (W[s, r, 0] * centre[s, 0] + W[s, r, 1] * centre[s, 1]
+                   + W[s, r, 2] * centre[s, 2] + W[s, r, 3])
+
+
+@njit(cache=True)
+def _place(T: np.ndarray, solids: tuple, W: np.ndarray, c: np.ndarray, moving: np.ndarray
+           ) -> None:
+    """W[s] = T[link[s]] @ local[s] and its centre c[s] for the moving solids s at link poses
+    T (links, 4, 4)."""
+    link, local, centre = solids[0], solids[1], solids[4]
+    for s in moving:
+        _mul(T[link[s]], local[s], W[s])
+        _centre(W, centre, s, c)
+
+
+@njit(cache=True)
+def _touching(W: np.ndarray, c: np.ndarray, solids: tuple) -> bool:
+    """Whether some checked pair is closer than its margin at solid frames W (centres c). The
+    pairs come in blocks (:mod:`casplan.sampling.blocks`); a block is skipped whole when the
+    spheres of its two sides are apart by the margin, and within a block the pairs whose
+    bounding spheres are apart skip the finer tests."""
     _, _, pair_a, pair_b, centre, radius, inflate, offsets, points, start, count, \
-        directions, margins = solids
-    m = W.shape[0]
-    c = np.empty((m, 3))
-    for s in range(m):
-        for r in range(3):
-            c[s, r] = (W[s, r, 0] * centre[s, 0] + W[s, r, 1] * centre[s, 1]
-                       + W[s, r, 2] * centre[s, 2] + W[s, r, 3])
-    for k in range(pair_a.shape[0]):
-        A, B = pair_a[k], pair_b[k]
-        reach = radius[A] + radius[B] + margins[k]
-        d2 = (c[A, 0] - c[B, 0]) ** 2 + (c[A, 1] - c[B, 1]) ** 2 + (c[A, 2] - c[B, 2]) ** 2
-        if reach < 0.0 or d2 >= reach * reach:
-            continue
-        if not _pair_clear(W, A, B, centre, radius, inflate, offsets, points, start, count,
-                           directions, margins[k]):
-            return True
+        directions, margins, block_end, side_a, side_b = solids
+    first = 0
+    for b in range(block_end.shape[0]):
+        end = block_end[b]
+        A, B = side_a[b], side_b[b]
+        if B >= 0:
+            reach = radius[A] + radius[B] + margins[first]
+            d2 = (c[A, 0] - c[B, 0]) ** 2 + (c[A, 1] - c[B, 1]) ** 2 + (c[A, 2] - c[B, 2]) ** 2
+            if reach < 0.0 or d2 >= reach * reach:
+                first = end
+                continue
+        for k in range(first, end):
+            A, B = pair_a[k], pair_b[k]
+            reach = radius[A] + radius[B] + margins[k]
+            d2 = (c[A, 0] - c[B, 0]) ** 2 + (c[A, 1] - c[B, 1]) ** 2 + (c[A, 2] - c[B, 2]) ** 2
+            if reach < 0.0 or d2 >= reach * reach:
+                continue
+            if not _pair_clear(W, A, B, centre, radius, inflate, offsets, points, start,
+                               count, directions, margins[k]):
+                return True
+        first = end
     return False
 
 
@@ -165,25 +197,45 @@ def _touching(W: np.ndarray, solids: tuple) -> bool:
 def first_collision(T: np.ndarray, solids: tuple, stop: bool) -> np.ndarray:
     """(n,) True where the postures with link poses T (n, L, 4, 4) touch; with ``stop`` the
     postures after the first that does are left False."""
-    link, local = solids[0], solids[1]
     n = T.shape[0]
     hit = np.zeros(n, dtype=np.bool_)
-    W = np.empty((link.shape[0], 4, 4))
+    W, c, moving = _scratch(solids)
     for i in range(n):
-        _frames_of(T[i], link, local, W)
-        hit[i] = _touching(W, solids)
+        _place(T[i], solids, W, c, moving)
+        hit[i] = _touching(W, c, solids)
         if hit[i] and stop:
             return hit
     return hit
 
 
 @njit(cache=True)
+def pairs_touching(q: np.ndarray, chain: tuple, solids: tuple) -> np.ndarray:
+    """(pairs,) whether each checked pair is closer than its margin at posture q (every pair
+    tested, the blocks ignored)."""
+    _, _, pair_a, pair_b, centre, radius, inflate, offsets, points, start, count, \
+        directions, margins = solids[:13]
+    W, c, moving = _scratch(solids)
+    _place(link_poses(q, chain), solids, W, c, moving)
+    out = np.zeros(pair_a.shape[0], dtype=np.bool_)
+    for k in range(pair_a.shape[0]):
+        out[k] = not _pair_clear(W, pair_a[k], pair_b[k], centre, radius, inflate, offsets,
+                                 points, start, count, directions, margins[k])
+    return out
+
+
+@njit(cache=True)
 def posture_touching(q: np.ndarray, chain: tuple, solids: tuple) -> bool:
     """Whether posture q touches (compiled kinematics)."""
-    link, local = solids[0], solids[1]
-    W = np.empty((link.shape[0], 4, 4))
-    _frames_of(link_poses(q, chain), link, local, W)
-    return _touching(W, solids)
+    W, c, moving = _scratch(solids)
+    return _posture_touching(q, chain, solids, W, c, moving)
+
+
+@njit(cache=True)
+def _posture_touching(q: np.ndarray, chain: tuple, solids: tuple, W: np.ndarray,
+                      c: np.ndarray, moving: np.ndarray) -> bool:
+    """:func:`posture_touching` in the frames of a :func:`_scratch`."""
+    _place(link_poses(q, chain), solids, W, c, moving)
+    return _touching(W, c, solids)
 
 
 @njit(cache=True)
@@ -203,6 +255,15 @@ def segment_prefix(a: np.ndarray, b: np.ndarray, resolution: float, chain: tuple
     """(free, steps): the samples a + (k / steps)(b − a), k = 1 … steps (steps = ⌈|b − a|∞ /
     resolution⌉), free in order before the first that touches (postures within ``near`` of a
     row of ``ends`` count as free)."""
+    W, c, moving = _scratch(solids)
+    return _segment_prefix(a, b, resolution, chain, solids, ends, near, W, c, moving)
+
+
+@njit(cache=True)
+def _segment_prefix(a: np.ndarray, b: np.ndarray, resolution: float, chain: tuple,
+                    solids: tuple, ends: np.ndarray, near: float, W: np.ndarray,
+                    c: np.ndarray, moving: np.ndarray) -> tuple[int, int]:
+    """:func:`segment_prefix` in the frames of a :func:`_scratch`."""
     gap = 0.0
     for j in range(a.shape[0]):
         gap = max(gap, abs(b[j] - a[j]))
@@ -211,7 +272,7 @@ def segment_prefix(a: np.ndarray, b: np.ndarray, resolution: float, chain: tuple
     for k in range(1, steps + 1):
         for j in range(a.shape[0]):
             q[j] = a[j] + (b[j] - a[j]) * (k / steps)
-        if not _near(q, ends, near) and posture_touching(q, chain, solids):
+        if not _near(q, ends, near) and _posture_touching(q, chain, solids, W, c, moving):
             return k - 1, steps
     return steps, steps
 
@@ -239,7 +300,7 @@ def _nearest(nodes: np.ndarray, size: int, q: np.ndarray) -> int:
 @njit(cache=True)
 def _grow(nodes: np.ndarray, parent: np.ndarray, sizes: np.ndarray, t: int, target: np.ndarray,
           step: float, whole: bool, resolution: float, chain: tuple, solids: tuple,
-          ends: np.ndarray, near: float) -> tuple[int, bool]:
+          ends: np.ndarray, near: float, scratch: tuple) -> tuple[int, bool]:
     """Grow tree t toward ``target`` — one step, or (``whole``) all the way — as far as the
     segment is free; (last node added or −1, target reached)."""
     i = _nearest(nodes[t], sizes[t], target)
@@ -248,7 +309,8 @@ def _grow(nodes: np.ndarray, parent: np.ndarray, sizes: np.ndarray, t: int, targ
     for j in range(a.shape[0]):
         gap = max(gap, abs(target[j] - a[j]))
     b = target.copy() if (whole or gap <= step) else a + (target - a) * (step / gap)
-    free, steps = segment_prefix(a, b, resolution, chain, solids, ends, near)
+    W, c, moving = scratch
+    free, steps = _segment_prefix(a, b, resolution, chain, solids, ends, near, W, c, moving)
     if free == 0:
         return -1, False
     end = a + (b - a) * (free / steps)
@@ -278,6 +340,7 @@ def rrt_rounds(nodes: np.ndarray, parent: np.ndarray, sizes: np.ndarray, lower: 
     ends = np.empty((2, n))
     ends[0], ends[1] = nodes[0, 0], nodes[1, 0]
     target = np.empty(n)
+    scratch = _scratch(solids)
     for r in range(rounds):
         t = (first + r) % 2
         if np.random.random() < local:
@@ -288,11 +351,11 @@ def rrt_rounds(nodes: np.ndarray, parent: np.ndarray, sizes: np.ndarray, lower: 
             for j in range(n):
                 target[j] = lower[j] + np.random.random() * (upper[j] - lower[j])
         new, _ = _grow(nodes, parent, sizes, t, target, step, False, resolution, chain,
-                       solids, ends, near)
+                       solids, ends, near, scratch)
         if new < 0:
             continue
         met, reached = _grow(nodes, parent, sizes, 1 - t, nodes[t, new].copy(), step, True,
-                             resolution, chain, solids, ends, near)
+                             resolution, chain, solids, ends, near, scratch)
         if reached:
             return r + 1, (new if t == 0 else met), (met if t == 0 else new)
         if sizes[0] == nodes.shape[1] or sizes[1] == nodes.shape[1]:

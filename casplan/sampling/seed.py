@@ -10,6 +10,7 @@ sampled path is a start, never a result.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -41,12 +42,25 @@ class SampledPath:
     seconds: float
 
 
+SOLVE_RESERVE = 1.0
+"""Seconds before a deadline that :func:`sampled_starts` leaves to the solve from its path."""
+BASE_PAD = 1.0
+"""How far the base may leave the box of its start and goal positions [m]."""
+
+
 def sampling_box(problem: Problem, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The joint limits, continuous joints in [−π, π], widened to hold the start and goal."""
+    """The joint limits, continuous joints (and the base's angles) in [−π, π], the base's
+    position within :data:`BASE_PAD` of the box of start and goal; widened to hold both."""
+    kin = problem.kinematics
     ends = np.vstack([np.asarray(problem.start, float), goal])
-    lower = np.minimum(np.clip(problem.kinematics.lower, -np.pi, np.pi), ends.min(axis=0))
-    upper = np.maximum(np.clip(problem.kinematics.upper, -np.pi, np.pi), ends.max(axis=0))
-    return lower, upper
+    lower = np.clip(kin.lower, -np.pi, np.pi)
+    upper = np.clip(kin.upper, -np.pi, np.pi)
+    for name, motion, _ in kin.base.motions:
+        if motion == "prismatic" and name in kin.dofs:
+            k = kin.dofs.index(name)
+            lower[k] = max(kin.lower[k], ends[:, k].min() - BASE_PAD)
+            upper[k] = min(kin.upper[k], ends[:, k].max() + BASE_PAD)
+    return np.minimum(lower, ends.min(axis=0)), np.maximum(upper, ends.max(axis=0))
 
 
 def sampled_path(problem: Problem, goal: np.ndarray, time_limit: float = 2.0, seed: int = 0,
@@ -61,14 +75,11 @@ def sampled_path(problem: Problem, goal: np.ndarray, time_limit: float = 2.0, se
         margin: Clearance every pair must keep [m].
 
     Returns:
-        The path, or None in ``path`` when none was found in time or the robot's root moves
-        with the DOFs (a planar base: the compiled kinematics do not cover it).
+        The path, or None in ``path`` when none was found in time.
     """
     t0 = time.perf_counter()
     start, goal = np.asarray(problem.start, float), np.asarray(goal, float)
     checker = PostureChecker(problem, margin)
-    if checker.chain is None:
-        return SampledPath(None, 0, time.perf_counter() - t0)
     ends, chain = np.array([start, goal]), checker.chain.arrays()
     touching = [kernel.posture_touching(q, chain, checker.solids) for q in ends]
     search = Search(chain, checker.solids, *sampling_box(problem, goal),
@@ -79,3 +90,22 @@ def sampled_path(problem: Problem, goal: np.ndarray, time_limit: float = 2.0, se
         path = shortcut(path, lambda a, b: segment_free(search, ends, a, b),
                         np.random.default_rng(seed))
     return SampledPath(path, planned.rounds, time.perf_counter() - t0)
+
+
+def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: float,
+                   seed: int = 0, deadline: float | None = None
+                   ) -> Iterator[tuple[np.ndarray, SampledPath]]:
+    """(path, its search) of up to ``count`` sampled paths start → goal, searched one at a
+    time as the caller asks (a multi-start asks for the next only when the start before
+    failed), with seeds ``seed``, ``seed + 1`` …; each search gets ``time_limit`` seconds,
+    and none runs into the last :data:`SOLVE_RESERVE` seconds before ``deadline`` (a
+    ``time.perf_counter()`` value). A search that finds nothing, or only the straight
+    segment, yields nothing."""
+    for k in range(count):
+        seconds = time_limit if deadline is None else min(
+            time_limit, deadline - time.perf_counter() - SOLVE_RESERVE)
+        if seconds <= 0:
+            return
+        found = sampled_path(problem, goal, seconds, seed + k)
+        if found.path is not None and len(found.path) >= 3:
+            yield found.path, found

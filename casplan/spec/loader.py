@@ -142,7 +142,8 @@ def _check_init(init: InitInfo) -> None:
             "init_info.type",
             f"unknown init type '{init.type}'{hint}; known: {', '.join(INIT_TYPES)}",
         )
-    given = {k for k, v in init if v is not None and k not in ("type", "waypoints")}
+    every_type = ("type", "waypoints", "sampled_paths", "sampled_path_time")
+    given = {k for k, v in init if v is not None and k not in every_type}
     needed = {
         "stationary": set(),
         "straight_line": {"endpoint"},

@@ -30,6 +30,7 @@ from casplan.spec.numbers import (
     PathText,
     Position,
     Quaternion,
+    Seconds,
     Values,
 )
 
@@ -90,6 +91,12 @@ class InitInfo(StrictModel):
     waypoints: Values[Values[Joint]] = Field(default_factory=list)
     """Multi-start: if the first init does not give a safe solution, try start → waypoint →
     goal through each of these postures (n_dof values), the waypoint at row (n_steps − 1) // 2."""
+    sampled_paths: Count = Field(default=0, le=100)
+    """Multi-start, after the waypoints: up to this many RRT-Connect paths from the start to the
+    first init's last posture over a fast approximate collision check
+    (:func:`casplan.sampling.sampled_path`), each searched only when the start before failed."""
+    sampled_path_time: Seconds = 3.0
+    """Seconds for each sampled path's search (never past the solve's ``time_limit``)."""
 
 
 class RobotSpec(StrictModel):

@@ -15,6 +15,7 @@ positions, lengths [m]    ``|v| ≤ 1e4`` (lengths > 0)       :data:`MAX_LENGTH`
 safety margins [m]        ``|d| ≤ 10``                      :data:`MAX_MARGIN`
 joint values [rad or m]   ``|q| ≤ 1e4``                     :data:`MAX_JOINT`
 waypoints, timesteps      ≤ 10 000                         :data:`MAX_STEPS`
+durations [s]             0 < t ≤ 3600                     :data:`MAX_SECONDS`
 quaternions (w, x, y, z)  1e-6 ≤ ‖q‖ ≤ 1e4 (normalized)     :data:`MAX_QUAT_NORM`
 names / paths             ≤ 256 / 4096 characters          :data:`MAX_NAME`, :data:`MAX_PATH`
 ========================  ===============================  ==========================
@@ -46,6 +47,8 @@ MAX_JOINT = 1e4
 """Largest joint value or joint step in magnitude [rad or m]."""
 MAX_STEPS = 10_000
 """Largest number of waypoints, and so of any timestep index."""
+MAX_SECONDS = 3600.0
+"""Longest duration a spec may give (a search's time) [s]."""
 MIN_QUAT_NORM, MAX_QUAT_NORM = 1e-6, 1e4
 """Range of a quaternion's norm (it is normalized; outside, it is a typo or a zero)."""
 MAX_NAME = 256
@@ -98,6 +101,8 @@ Timestep = Annotated[Int, Field(ge=-MAX_STEPS, le=MAX_STEPS)]
 where n_steps is known)."""
 Count = Annotated[Int, Field(ge=0, le=MAX_STEPS)]
 """A count of steps or an index (a DOF column), 0 … :data:`MAX_STEPS`."""
+Seconds = Annotated[Float, Field(gt=0, le=MAX_SECONDS)]
+"""A duration [s], 0 < t ≤ :data:`MAX_SECONDS`."""
 Name = Annotated[str, Field(max_length=MAX_NAME)]
 """A name (link, joint, obstacle, type)."""
 PathText = Annotated[str, Field(max_length=MAX_PATH)]
