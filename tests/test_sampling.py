@@ -398,16 +398,18 @@ def test_pairs_the_dofs_do_not_move_are_checked_once(pr2_in_rubble, monkeypatch)
 
 def test_a_spec_asks_for_sampled_starts_after_its_waypoints(panda):
     """``init_info.sampled_paths``: after the straight line through a wide wall fails (the
-    goal hand grazes it), one start along each sampled path asked for; none without."""
+    goal hand grazes it) and the spec's waypoint too, one start along each sampled path asked
+    for; none without."""
     wide = {**WALL, "size": [0.6, 0.04, 0.8], "pose": {"xyz": [0.45, 0.2, 0.4]}}
     spec = _problem(panda, PANDA_ARM, READY, GOAL, [wide, TABLE, POST]).spec.raw.model_dump(
         exclude_none=True)
-    spec["init_info"].update(sampled_paths=2, sampled_path_time=3.0)
+    spec["init_info"].update(sampled_paths=2, sampled_path_time=3.0, waypoints=[READY])
     problem = casplan.compile(spec, panda)
     result = casplan.solve(problem)
     labels = [a["init"] for a in result.attempts]
     assert labels[0] == "straight_line" and not result.attempts[0]["success"]
-    assert [k for k in labels if k in ("path 0", "path 1", "path 2")] == ["path 0", "path 1"]
+    firsts = [k for k in labels if k in ("waypoint 0", "path 0", "path 1", "path 2")]
+    assert firsts == ["waypoint 0", "path 0", "path 1"]  # the spec's waypoints first
     spec["init_info"]["sampled_paths"] = 0
     result = casplan.solve(casplan.compile(spec, panda))
     assert not [a for a in result.attempts if a["init"].startswith("path")]

@@ -228,13 +228,15 @@ def lost_row(problem: BenchProblem, status: str, reason: str, seconds: float) ->
 
 
 def preload(sources: list[dict], sampling: bool = False) -> None:
-    """Load these robots into the worker's cache, and with ``sampling`` the compiled loops of
-    the sampled paths (run in each new worker)."""
+    """Load these robots into the worker's cache, the collision rows' compiled filter, and with
+    ``sampling`` the compiled loops of the sampled paths (run in each new worker)."""
+    from casplan.collision.swept_bounds import warm_up as warm_up_bounds
     from casplan.sampling.checker import warm_up
 
     warnings.simplefilter("ignore")
     for source in sources:
         _robot(source)
+    warm_up_bounds()
     if sampling:
         warm_up()
 
@@ -301,10 +303,13 @@ def _run(todo: list[BenchProblem], settings: BenchSettings, workers: int | None,
     work = functools.partial(guarded, task)
     init = functools.partial(preload, sources, settings.sampled_paths > 0)
     deadline = settings.time_limit + settings.kill_after
+    from casplan.collision.swept_bounds import warm_up as warm_up_bounds
+
+    warm_up_bounds()  # compiled here once: the workers then load numba's cache
     if settings.sampled_paths > 0:
         from casplan.sampling.checker import warm_up
 
-        warm_up()  # compiled here once: the workers then load numba's cache
+        warm_up()
     if ray_address is None:
         run_tasks(ProcessBackend(work, init), tasks, workers or os.cpu_count() or 1, deadline,
                   finished, lost)

@@ -55,3 +55,10 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
                 bounds[n] = bound - reach[s] if bound > 0.0 else -np.inf
                 n += 1
     return shapes[:n], pieces[:n], bounds[:n]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) :func:`swept_candidates` for the arrays the
+    collision rows pass, so that no solve is charged for it."""
+    one, three = np.zeros((1, 3)), np.zeros(3)
+    swept_candidates(one, one, one, one, np.zeros(3, np.int64), three, three, np.zeros(1), 0.1)

@@ -210,8 +210,9 @@ def first_collision(T: np.ndarray, solids: tuple, stop: bool) -> np.ndarray:
 
 @njit(cache=True)
 def pairs_touching(q: np.ndarray, chain: tuple, solids: tuple) -> np.ndarray:
-    """(pairs,) whether each checked pair is closer than its margin at posture q (every pair
-    tested, the blocks ignored)."""
+    """(pairs,) whether each checked pair is closer than its margin at posture q by the finer
+    tests alone (the blocks and the bounding spheres skipped: a pair the spheres would clear
+    may come out touching, never the other way)."""
     _, _, pair_a, pair_b, centre, radius, inflate, offsets, points, start, count, \
         directions, margins = solids[:13]
     W, c, moving = _scratch(solids)
