@@ -1004,3 +1004,8 @@ def test_compiled_swept_bounds_equal_the_numpy_formula() -> None:
     np.testing.assert_array_equal(shapes, I)
     np.testing.assert_array_equal(pieces, J)
     np.testing.assert_allclose(bounds, low[I, J], rtol=0, atol=1e-15)
+    overlapping = np.nonzero(bound <= 0.0)  # kept whatever the margin, even a negative one
+    shapes, pieces, _ = swept_candidates(lo, hi, piece_lo, piece_hi, index, axis_lo, axis_hi,
+                                         reach, -1.0)
+    np.testing.assert_array_equal(shapes, overlapping[0])
+    np.testing.assert_array_equal(pieces, overlapping[1])

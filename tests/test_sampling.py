@@ -102,12 +102,16 @@ def test_compiled_kinematics_read_the_joints_outside_the_group():
 
 
 @pytest.mark.parametrize(("base", "manip"), [("planar", PANDA_ARM + "+base"),
-                                              ("floating", PANDA_ARM + "+floating_base")])
+                                              ("floating", PANDA_ARM + "+floating_base"),
+                                              ("floating", PANDA_ARM + "+base")])
 def test_compiled_kinematics_move_with_the_base(base, manip):
     """A base among the DOFs is the chain's first joints (prismatic x, y (z), revolute yaw
-    (pitch, roll)): the poses still equal CasADi's, the base's values far from zero."""
+    (pitch, roll)), those outside the group constants: the poses still equal CasADi's, the
+    base's values far from zero."""
     robot = casplan.Robot.load(data.robot_urdf("panda"), base=base)
-    n_base = 3 if base == "planar" else 6
+    if manip.endswith("+base") and base == "floating":  # z, pitch and roll held, not planned
+        robot.set_joint_values({"base_z": 0.3, "base_pitch": 0.2, "base_roll": -0.1})
+    n_base = 3 if manip.endswith("+base") else 6
     ends = [*READY, *([0.0] * n_base)]
     problem = _problem(robot, manip, ends, ends, [TABLE])
     Q = _postures(problem, 30, seed=8)
@@ -396,6 +400,21 @@ def test_pairs_the_dofs_do_not_move_are_checked_once(pr2_in_rubble, monkeypatch)
     np.testing.assert_array_equal(fewer.free(Q), every.free(Q))
 
 
+def test_pairs_the_dofs_do_not_move_touching_at_the_start_stay_checked():
+    """The base alone moves: every link pair keeps its pose, so the only pairs left are those
+    touching at the start — the PR2's left gripper pushed into its base — and they touch at
+    every posture."""
+    robot = casplan.Robot.load("pr2")
+    robot.set_joint_values(dict(zip(robot.kinematics("leftarm").dofs,
+                                    [-0.342, 0.764, 1.751, -0.893, -0.731, -0.006, 3.021],
+                                    strict=True)))
+    problem = _problem(robot, "base", [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [])
+    checker = PostureChecker(problem)
+    assert 0 < checker.n_pairs <= 4
+    Q = np.random.default_rng(14).uniform([-2, -2, -np.pi], [2, 2, np.pi], (50, 3))
+    assert not checker.free(Q).any()
+
+
 def test_a_spec_asks_for_sampled_starts_after_its_waypoints(panda):
     """``init_info.sampled_paths``: after the straight line through a wide wall fails (the
     goal hand grazes it) and the spec's waypoint too, one start along each sampled path asked
@@ -408,8 +427,8 @@ def test_a_spec_asks_for_sampled_starts_after_its_waypoints(panda):
     result = casplan.solve(problem)
     labels = [a["init"] for a in result.attempts]
     assert labels[0] == "straight_line" and not result.attempts[0]["success"]
-    firsts = [k for k in labels if k in ("waypoint 0", "path 0", "path 1", "path 2")]
-    assert firsts == ["waypoint 0", "path 0", "path 1"]  # the spec's waypoints first
+    firsts = [k for k in labels if k in ("waypoint 0", "path 1", "path 2", "path 3")]
+    assert firsts == ["waypoint 0", "path 1", "path 2"]  # the further starts numbered in order
     spec["init_info"]["sampled_paths"] = 0
     result = casplan.solve(casplan.compile(spec, panda))
     assert not [a for a in result.attempts if a["init"].startswith("path")]
