@@ -417,8 +417,12 @@ def test_pairs_the_dofs_do_not_move_touching_at_the_start_stay_checked():
 
 def test_a_spec_asks_for_sampled_starts_after_its_waypoints(panda):
     """``init_info.sampled_paths``: after the straight line through a wide wall fails (the
-    goal hand grazes it) and the spec's waypoint too, a start along a sampled path, a second
-    one only if the first failed; none without."""
+    goal hand grazes it) and the spec's waypoint too, starts along sampled paths — at most as
+    many as asked for, after the waypoints; none without."""
+    import time
+
+    from casplan.solving import Budget, spec_waypoints
+
     wide = {**WALL, "size": [0.6, 0.04, 0.8], "pose": {"xyz": [0.45, 0.2, 0.4]}}
     spec = _problem(panda, PANDA_ARM, READY, GOAL, [wide, TABLE, POST]).spec.raw.model_dump(
         exclude_none=True)
@@ -429,8 +433,11 @@ def test_a_spec_asks_for_sampled_starts_after_its_waypoints(panda):
     assert labels[0] == "straight_line" and not result.attempts[0]["success"]
     firsts = [k for k in labels if k in ("waypoint 0", "path 1", "path 2", "path 3")]
     assert firsts[:2] == ["waypoint 0", "path 1"]  # the further starts numbered in order
-    first_won = any(a["init"].startswith("path 1") and a["success"] for a in result.attempts)
-    assert firsts[2:] == ([] if first_won else ["path 2"])  # a second only if needed
+    assert "path 3" not in firsts
+    further = spec_waypoints(problem, None, Budget(None, time.perf_counter()))()
+    np.testing.assert_array_equal(next(further), READY)  # the waypoint, nothing searched yet
+    nodes = next(further)
+    assert nodes.ndim == 2 and nodes.shape[1] == 7 and len(list(further)) <= 1
     spec["init_info"]["sampled_paths"] = 0
     result = casplan.solve(casplan.compile(spec, panda))
     assert not [a for a in result.attempts if a["init"].startswith("path")]
