@@ -34,9 +34,7 @@ def main(scene: str = "bookshelf_small", index: int = 6) -> casplan.Result:
     assert found.path is not None, "no sampled path in 3 s"
     print(f"sampled path: {len(found.path)} nodes, {found.rounds} rounds, {found.seconds:.2f} s")
     result = casplan.solve(problem, waypoints=[found.path[1:-1]])  # a path's inner nodes
-    print(result.summary())
-    for attempt in result.attempts:
-        print(f"  attempt {attempt['init']:<14} {attempt['status']:<24} safe={attempt['safe']}")
+    print(result.summary())  # every start tried, and which one won
     assert result.success, result.safety
     return result
 

@@ -269,3 +269,4 @@ def warm_up() -> None:
                       0.0)
     kernel.segment_prefix(np.zeros(1), np.ones(1), 0.05, chain, solids, np.zeros((2, 1)), 0.0)
     kernel.posture_touching(np.zeros(1), chain, solids)
+    kernel.pairs_touching(np.zeros(1), chain, solids)

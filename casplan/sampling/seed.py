@@ -63,6 +63,31 @@ def sampling_box(problem: Problem, goal: np.ndarray) -> tuple[np.ndarray, np.nda
     return np.minimum(lower, ends.min(axis=0)), np.maximum(upper, ends.max(axis=0))
 
 
+def search_for(problem: Problem, goal: np.ndarray, margin: float = 0.0) -> Search:
+    """The RRT-Connect search of a problem toward ``goal``: its compiled check (the checker is
+    built here, the costly part with many obstacle pieces: ~0.8 s for the 1462 boxes of the
+    drive-and-reach), the sampling box, and ``near`` when the start or goal touches."""
+    checker = PostureChecker(problem, margin)
+    chain = checker.chain.arrays()
+    ends = np.array([np.asarray(problem.start, float), np.asarray(goal, float)])
+    touching = [kernel.posture_touching(q, chain, checker.solids) for q in ends]
+    return Search(chain, checker.solids, *sampling_box(problem, goal),
+                  step=STEP, resolution=RESOLUTION, near=NEAR if any(touching) else 0.0)
+
+
+def _searched(search: Search, start: np.ndarray, goal: np.ndarray, time_limit: float,
+              seed: int, t0: float) -> SampledPath:
+    """One seed's RRT-Connect path start → goal over ``search``, shortcut (``t0``: when the
+    work began, for :attr:`SampledPath.seconds`)."""
+    ends = np.array([start, goal])
+    planned = rrt_connect(search, start, goal, seed, time_limit)
+    path = planned.path
+    if path is not None:
+        path = shortcut(path, lambda a, b: segment_free(search, ends, a, b),
+                        np.random.default_rng(seed))
+    return SampledPath(path, planned.rounds, time.perf_counter() - t0)
+
+
 def sampled_path(problem: Problem, goal: np.ndarray, time_limit: float = 2.0, seed: int = 0,
                  margin: float = 0.0) -> SampledPath:
     """A shortcut RRT-Connect path from the problem's start to ``goal`` (module docstring).
@@ -79,17 +104,7 @@ def sampled_path(problem: Problem, goal: np.ndarray, time_limit: float = 2.0, se
     """
     t0 = time.perf_counter()
     start, goal = np.asarray(problem.start, float), np.asarray(goal, float)
-    checker = PostureChecker(problem, margin)
-    ends, chain = np.array([start, goal]), checker.chain.arrays()
-    touching = [kernel.posture_touching(q, chain, checker.solids) for q in ends]
-    search = Search(chain, checker.solids, *sampling_box(problem, goal),
-                    step=STEP, resolution=RESOLUTION, near=NEAR if any(touching) else 0.0)
-    planned = rrt_connect(search, start, goal, seed, time_limit)
-    path = planned.path
-    if path is not None:
-        path = shortcut(path, lambda a, b: segment_free(search, ends, a, b),
-                        np.random.default_rng(seed))
-    return SampledPath(path, planned.rounds, time.perf_counter() - t0)
+    return _searched(search_for(problem, goal, margin), start, goal, time_limit, seed, t0)
 
 
 def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: float,
@@ -97,15 +112,20 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
                    ) -> Iterator[tuple[np.ndarray, SampledPath]]:
     """(path, its search) of up to ``count`` sampled paths start → goal, searched one at a
     time as the caller asks (a multi-start asks for the next only when the start before
-    failed), with seeds ``seed``, ``seed + 1`` …; each search gets ``time_limit`` seconds,
-    and none runs into the last :data:`SOLVE_RESERVE` seconds before ``deadline`` (a
-    ``time.perf_counter()`` value). A search that finds nothing, or only the straight
-    segment, yields nothing."""
+    failed), with seeds ``seed``, ``seed + 1`` …, over one :func:`search_for` built at the
+    first ask; each search gets ``time_limit`` seconds, and none runs into the last
+    :data:`SOLVE_RESERVE` seconds before ``deadline`` (a ``time.perf_counter()`` value). A
+    search that finds nothing, or only the straight segment, yields nothing."""
+    start, goal = np.asarray(problem.start, float), np.asarray(goal, float)
+    search: Search | None = None
     for k in range(count):
+        t0 = time.perf_counter()
         seconds = time_limit if deadline is None else min(
-            time_limit, deadline - time.perf_counter() - SOLVE_RESERVE)
+            time_limit, deadline - t0 - SOLVE_RESERVE)
         if seconds <= 0:
             return
-        found = sampled_path(problem, goal, seconds, seed + k)
+        if search is None:
+            search = search_for(problem, goal)
+        found = _searched(search, start, goal, seconds, seed + k, t0)
         if found.path is not None and len(found.path) >= 3:
             yield found.path, found
