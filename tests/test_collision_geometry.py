@@ -1009,3 +1009,55 @@ def test_compiled_swept_bounds_equal_the_numpy_formula() -> None:
                                          reach, -1.0)
     np.testing.assert_array_equal(shapes, overlapping[0])
     np.testing.assert_array_equal(pieces, overlapping[1])
+
+
+def test_compiled_self_bounds_equal_the_numpy_formula() -> None:
+    """The compiled self-pair filter keeps, in pair order, the pairs whose sphere bound
+    ``dist(c_b, [c′₀, c′₁]) − r_a − r_b`` is below the margin and whose box gap is below it (or
+    overlapping), with the larger bound and a's poses in b's frame — as the NumPy formulas."""
+    from casplan.collision.pairs import aabb_gap
+    from casplan.collision.swept_bounds import self_candidates
+
+    rng = np.random.default_rng(8)
+    L, n, K = 5, 12, 40
+
+    def pose() -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        if np.linalg.det(T[:3, :3]) < 0:
+            T[:3, 0] *= -1
+        T[:3, 3] = rng.uniform(-0.4, 0.4, 3)
+        return T
+
+    T0, T1 = np.array([pose() for _ in range(L)]), np.array([pose() for _ in range(L)])
+    T1[0] = T0[0]  # a link that does not move: a sphere bound along a point, not a segment
+    owner = rng.integers(0, L, n)
+    centre = rng.uniform(-0.1, 0.1, (n, 3))
+    radius = rng.uniform(0.02, 0.15, n)
+    half = rng.uniform(0.02, 0.1, (n, 3))
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    corners = centre[:, None, :] + signs[None] * half[:, None, :]
+    lo, hi = centre - half, centre + half
+    A, B = rng.integers(0, n, K), rng.integers(0, n, K)
+    rel0 = np.linalg.inv(T0[owner[B]]) @ T0[owner[A]]
+    rel1 = np.linalg.inv(T1[owner[B]]) @ T1[owner[A]]
+    c0 = np.einsum("kij,kj->ki", rel0[:, :3, :3], centre[A]) + rel0[:, :3, 3]
+    c1 = np.einsum("kij,kj->ki", rel1[:, :3, :3], centre[A]) + rel1[:, :3, 3]
+    ab, c = c1 - c0, centre[B]
+    den = np.einsum("ij,ij->i", ab, ab)
+    s = np.where(den > 1e-18, np.einsum("ij,ij->i", c - c0, ab) / np.maximum(den, 1e-18), 0.0)
+    gap = np.linalg.norm(c - (c0 + np.clip(s, 0, 1)[:, None] * ab), axis=1) - radius[A] - radius[B]
+    P = np.concatenate([corners[A] @ rel0[:, :3, :3].transpose(0, 2, 1) + rel0[:, None, :3, 3],
+                        corners[A] @ rel1[:, :3, :3].transpose(0, 2, 1) + rel1[:, None, :3, 3]],
+                       axis=1)
+    box = aabb_gap(P.min(axis=1), P.max(axis=1), lo[B], hi[B])
+    margin = 0.05
+    kept = np.flatnonzero((gap < margin) & ((box < margin) | (box <= 0.0)))
+    low = np.maximum(gap, np.where(box > 0.0, box, -np.inf))[kept]
+    keep, bound, r0, r1 = self_candidates(T0, T1, owner, A, B, centre, radius, corners, lo, hi,
+                                          margin)
+    assert 0 < len(kept) < K and (box[kept] <= 0.0).any() and (box[kept] > 0.0).any()
+    np.testing.assert_array_equal(keep, kept)
+    np.testing.assert_allclose(bound, low, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r0, rel0[kept], atol=1e-12)
+    np.testing.assert_allclose(r1, rel1[kept], atol=1e-12)

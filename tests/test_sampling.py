@@ -331,6 +331,68 @@ def test_either_shapes_axes_can_separate_a_pair(turn):
         assert kernel.first_collision(T, solids, False)[0] == touching
 
 
+def _random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def test_the_descent_gap_is_a_tight_lower_bound_where_fixed_axes_are_not():
+    """Two boxes at random orientations, 0–3 cm apart by FCL (or overlapping): the descent's
+    gap never exceeds the true distance and is within 0.1 mm of it when apart, and is negative
+    when they overlap (up to 2 cm); the 26 axes of one box leave more than 5 mm on some."""
+    import fcl
+
+    rng = np.random.default_rng(11)
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    half_a, half_b = np.array([0.2, 0.05, 0.03]), np.array([0.1, 0.1, 0.04])
+    points = np.vstack([signs * half_a, signs * half_b])
+    offsets_b = dop_offsets(box_shape(2 * half_b))
+    loose = apart = overlapping = 0
+    while apart < 40 or overlapping < 10:
+        R, t = _random_rotation(rng), rng.uniform(-0.3, 0.3, 3)
+        request = fcl.DistanceRequest(enable_signed_distance=True)
+        true = fcl.distance(fcl.CollisionObject(fcl.Box(*(2 * half_a)), fcl.Transform(R, t)),
+                            fcl.CollisionObject(fcl.Box(*(2 * half_b)), fcl.Transform()),
+                            request, fcl.DistanceResult())
+        if not -0.02 < true < 0.03:
+            continue
+        apart, overlapping = apart + (true > 0.0), overlapping + (true <= 0.0)
+        toward = tuple(t)
+        gap = kernel._descent_gap(R, t, points, 0, 8, 8, 8, toward, np.inf)
+        assert gap <= true + 1e-9
+        if true > 0.0:
+            assert gap >= true - 1e-4
+            fixed = kernel._best_gap(R, t, points, 0, 8, offsets_b, DIRECTIONS, np.inf)
+            loose += fixed < true - 5e-3
+        else:
+            assert gap < 0.0
+    assert loose >= 5
+
+
+def test_pairs_within_the_margin_at_an_end_are_held_only_to_touching(walled):
+    """A posture of the straight line 0.5–3 cm from the wall is not free at a 4 cm margin,
+    but is with itself among the ends: the pairs closer than the margin there (not all pairs)
+    are held to touching (0, link pairs −SELF_TOLERANCE), the rest and the blocks keep theirs,
+    and a posture inside the wall still touches."""
+    line = np.linspace(READY, GOAL, 60)
+    distances = [_fcl_distances(walled, q)[0] for q in line]
+    q = next(q for q, d in zip(line, distances, strict=True) if 0.005 < d < 0.03)
+    inside = next(q for q, d in zip(line, distances, strict=True) if d < 0.0)
+    plain = PostureChecker(walled, margin=0.04)
+    relaxed = PostureChecker(walled, margin=0.04, ends=q[None])
+    assert not plain.free(q[None])[0] and relaxed.free(q[None])[0]
+    assert not relaxed.free(inside[None])[0]
+    near = kernel.pairs_touching(q, plain.chain.arrays(), plain.solids)
+    before, after = plain.solids[12], relaxed.solids[12]
+    assert 0 < near.sum() < len(near)
+    assert np.all(np.isin(after[near], [0.0, -SELF_TOLERANCE]))
+    np.testing.assert_array_equal(after[~near], before[~near])
+    np.testing.assert_array_equal(relaxed.solids[16], plain.solids[16])
+
+
 def test_a_segment_may_leave_a_touching_end_within_near(walled):
     """From a posture inside the wall, samples within ``near`` of it count as free; with
     ``near`` 0 the first sample already touches."""
@@ -444,3 +506,32 @@ def test_a_spec_asks_for_sampled_starts_after_its_waypoints(panda):
     spec["init_info"]["sampled_paths"] = -1
     with pytest.raises(casplan.SpecError, match=r"init_info\.sampled_paths"):
         casplan.compile(spec, panda)
+
+
+def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touching(walled,
+                                                                                     monkeypatch):
+    """Around the wall there is room: the first path's nodes keep CLEARANCE from every
+    obstacle (FCL). When the clearance search finds nothing in its share of the time, the same
+    seed searches again at margin 0 for the rest, and that path is yielded."""
+    from casplan.sampling import seed as seed_module
+
+    goal = np.array(GOAL)
+    path, found = next(seed_module.sampled_starts(walled, goal, 1, 4.0, seed=3))
+    assert len(path) >= 3 and found.path is path
+    assert min(_fcl_distances(walled, q)[0] for q in path) >= seed_module.CLEARANCE - 1e-9
+    calls = []
+    real = seed_module._searched
+
+    def searched(search, start, end, seconds, seed, t0):
+        margin = float(search.solids[12][0])
+        calls.append((margin, seconds, seed))
+        if margin > 0.0:
+            return seed_module.SampledPath(None, 0, 0.0)
+        return real(search, start, end, seconds, seed, t0)
+
+    monkeypatch.setattr(seed_module, "_searched", searched)
+    path, _ = next(seed_module.sampled_starts(walled, goal, 1, 4.0, seed=3))
+    assert len(path) >= 3
+    (m0, s0, k0), (m1, s1, k1) = calls
+    assert m0 == seed_module.CLEARANCE and s0 == pytest.approx(4.0 * seed_module.CLEARANCE_SHARE)
+    assert m1 == 0.0 and 4.0 - s0 - 0.5 < s1 <= 4.0 and k0 == k1 == 3

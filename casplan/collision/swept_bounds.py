@@ -6,7 +6,9 @@ points' world AABB to the piece's, and the largest gap of their projections on t
 axes — and keeps the pairs it does not rule out. In NumPy that is a dozen (shapes × pieces × 3)
 temporaries per segment: ~4 ms a segment against the thousand boxes of a depth image (0.1 s of
 every evaluation of a 24-waypoint drive-and-reach). This loop computes the same bounds, in the
-same order, without them.
+same order, without them. :func:`self_candidates` does the same for the swept self pairs'
+filter (:func:`casplan.collision.swept_self._candidates`: ~0.4 ms a segment in NumPy for the
+Panda's few dozen pairs, a tenth of its solve time).
 """
 
 from __future__ import annotations
@@ -57,8 +59,98 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
     return shapes[:n], pieces[:n], bounds[:n]
 
 
+@njit(cache=True)
+def _relative(T: np.ndarray, b: int, a: int, out: np.ndarray) -> None:
+    """out = T[b]⁻¹ T[a] for rigid transforms T (n, 4, 4): a's pose in b's frame."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = T[b, 0, r] * T[a, 0, c] + T[b, 1, r] * T[a, 1, c] + T[b, 2, r] * T[a, 2, c]
+        out[r, 3] = (T[b, 0, r] * (T[a, 0, 3] - T[b, 0, 3]) + T[b, 1, r] * (T[a, 1, 3] - T[b, 1, 3])
+                     + T[b, 2, r] * (T[a, 2, 3] - T[b, 2, 3]))
+    out[3, 0] = out[3, 1] = out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True)
+def _apply(M: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
+    for r in range(3):
+        out[r] = M[r, 0] * p[0] + M[r, 1] * p[1] + M[r, 2] * p[2] + M[r, 3]
+
+
+@njit(cache=True)
+def self_candidates(T0: np.ndarray, T1: np.ndarray, owner: np.ndarray, A: np.ndarray,
+                    B: np.ndarray, centre: np.ndarray, radius: np.ndarray, corners: np.ndarray,
+                    lo: np.ndarray, hi: np.ndarray, max_distance: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(pair, lower bound, rel₀, rel₁) of the self pairs (A[k] swept, B[k] fixed in its frame)
+    the sphere and box bounds leave, in pair order.
+
+    Args:
+        T0, T1: (L, 4, 4) world poses of the links at the two poses.
+        owner: (n,) the link (index into T0, T1) of each shape.
+        A, B: (K,) the swept shape and the other of each pair.
+        centre, radius: (n, 3), (n,) bounding spheres in the link frames [m].
+        corners: (n, 8, 3) corners of each shape's link-frame box; ``lo``, ``hi`` (n, 3) the
+            box [m].
+        max_distance: Pairs whose bound reaches this are left out [m].
+
+    Returns:
+        The kept pairs' indices into A (m,), their bound (m,) — the larger of the sphere
+        bound ``dist(c_b, [c′₀, c′₁]) − r_a − r_b`` and the gap of the box around a's corners
+        at both poses to b's box (when positive) — and a's pose in b's frame at each pose
+        (m, 4, 4).
+    """
+    K = A.shape[0]
+    keep = np.empty(K, np.int64)
+    low = np.empty(K)
+    rel0 = np.empty((K, 4, 4))
+    rel1 = np.empty((K, 4, 4))
+    c0, c1, p = np.empty(3), np.empty(3), np.empty(3)
+    box_lo, box_hi = np.empty(3), np.empty(3)
+    n = 0
+    for k in range(K):
+        a, b = A[k], B[k]
+        _relative(T0, owner[b], owner[a], rel0[n])
+        _relative(T1, owner[b], owner[a], rel1[n])
+        _apply(rel0[n], centre[a], c0)
+        _apply(rel1[n], centre[a], c1)
+        den = s = 0.0
+        for r in range(3):
+            den += (c1[r] - c0[r]) ** 2
+            s += (centre[b, r] - c0[r]) * (c1[r] - c0[r])
+        s = min(max(s / den, 0.0), 1.0) if den > 1e-18 else 0.0
+        g2 = 0.0
+        for r in range(3):
+            g2 += (centre[b, r] - c0[r] - s * (c1[r] - c0[r])) ** 2
+        gap = np.sqrt(g2) - radius[a] - radius[b]
+        if gap >= max_distance:
+            continue
+        box_lo[:] = np.inf
+        box_hi[:] = -np.inf
+        for rel in (rel0[n], rel1[n]):
+            for i in range(8):
+                _apply(rel, corners[a, i], p)
+                for r in range(3):
+                    box_lo[r] = min(box_lo[r], p[r])
+                    box_hi[r] = max(box_hi[r], p[r])
+        b2 = 0.0
+        for r in range(3):
+            d = max(lo[b, r] - box_hi[r], box_lo[r] - hi[b, r], 0.0)
+            b2 += d * d
+        box = np.sqrt(b2)
+        if box > 0.0 and box >= max_distance:
+            continue
+        keep[n], low[n] = k, max(gap, box if box > 0.0 else -np.inf)
+        n += 1
+    return keep[:n], low[:n], rel0[:n], rel1[:n]
+
+
 def warm_up() -> None:
-    """Compile (or load from numba's disk cache) :func:`swept_candidates` for the arrays the
-    collision rows pass, so that no solve is charged for it."""
+    """Compile (or load from numba's disk cache) :func:`swept_candidates` and
+    :func:`self_candidates` for the arrays the collision rows pass, so that no solve is charged
+    for them."""
     one, three = np.zeros((1, 3)), np.zeros(3)
     swept_candidates(one, one, one, one, np.zeros(3, np.int64), three, three, np.zeros(1), 0.1)
+    poses, pair = np.tile(np.eye(4), (2, 1, 1)), np.zeros(1, np.int64)
+    self_candidates(poses, poses, np.arange(2), pair, pair + 1, np.zeros((2, 3)), np.ones(2),
+                    np.zeros((2, 8, 3)), np.zeros((2, 3)), np.zeros((2, 3)), 0.1)

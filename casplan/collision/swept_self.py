@@ -39,7 +39,7 @@ import fcl
 import numpy as np
 
 from casplan.collision.distance import pair_distance
-from casplan.collision.pairs import aabb_gap, link_boxes
+from casplan.collision.pairs import link_boxes
 from casplan.collision.swept import (
     ALPHA_GAP,
     Cloud,
@@ -49,6 +49,7 @@ from casplan.collision.swept import (
     support_from,
     swept_alpha,
 )
+from casplan.collision.swept_bounds import self_candidates
 
 if TYPE_CHECKING:
     from casplan.collision.pairs import LinkEntry
@@ -149,35 +150,6 @@ class SelfSweepCache:
         return result
 
 
-def _inverse(T: np.ndarray) -> np.ndarray:
-    """Inverses of rigid transforms (..., 4, 4)."""
-    out = np.zeros_like(T)
-    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    out[..., :3, :3] = Rt
-    out[..., :3, 3] = -(Rt @ T[..., :3, 3:4])[..., 0]
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def _segment_gap(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances (K,) of points c from segments [a, b] (all (K, 3))."""
-    ab = b - a
-    den = np.einsum("ij,ij->i", ab, ab)
-    s = np.where(den > 1e-18, np.einsum("ij,ij->i", c - a, ab) / np.maximum(den, 1e-18), 0.0)
-    closest = a + np.clip(s, 0.0, 1.0)[:, None] * ab
-    return np.linalg.norm(c - closest, axis=1)
-
-
-def _box_gap(rel0: np.ndarray, rel1: np.ndarray, corners: np.ndarray, lo: np.ndarray,
-             hi: np.ndarray) -> np.ndarray:
-    """Lower bounds (K,) of the swept distance: the gap between the box in b's frame around
-    a's box corners (K, 8, 3) at both poses and b's link-frame box (lo, hi) (K, 3)."""
-    P = np.concatenate([corners @ rel0[:, :3, :3].transpose(0, 2, 1) + rel0[:, None, :3, 3],
-                        corners @ rel1[:, :3, :3].transpose(0, 2, 1) + rel1[:, None, :3, 3]],
-                       axis=1)
-    return aabb_gap(P.min(axis=1), P.max(axis=1), lo, hi)
-
-
 @dataclass(frozen=True)
 class _Pair:
     a: LinkEntry
@@ -191,6 +163,9 @@ class _PairTable:
 
     def __init__(self, entries: list[LinkEntry]) -> None:
         self.links = [e.shape.link for e in entries]
+        self.names = list(dict.fromkeys(self.links))
+        """The links of the entries, each once; ``owner`` (n,) each entry's index among them."""
+        self.owner = np.array([self.names.index(k) for k in self.links], dtype=np.int64)
         self.size = np.array([len(e.shape.vertices) for e in entries])
         self.centre = np.array([e.shape.center for e in entries])
         self.radius = np.array([e.shape.radius for e in entries])
@@ -219,27 +194,20 @@ def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, n
                 poses1: Mapping[str, np.ndarray], moving: set[str], max_distance: float
                 ) -> list[tuple[float, _Pair]]:
     """(lower bound on the swept distance, pair) of the self pairs with a moving link that the
-    sphere and box bounds do not rule out."""
+    sphere and box bounds (:func:`casplan.collision.swept_bounds.self_candidates`) do not rule
+    out."""
     A, B = table.sides(*world.self_pairs(), frozenset(moving))
     if A.size == 0:
         return []
-    links = table.links
-    T0 = np.array([poses0[k] if k in poses0 else world.link_poses[k] for k in links])
-    T1 = np.array([poses1[k] if k in poses1 else world.link_poses[k] for k in links])
-    rel0, rel1 = _inverse(T0[B]) @ T0[A], _inverse(T1[B]) @ T1[A]
-    ca = table.centre[A]
-    c0 = (rel0[:, :3, :3] @ ca[:, :, None])[:, :, 0] + rel0[:, :3, 3]
-    c1 = (rel1[:, :3, :3] @ ca[:, :, None])[:, :, 0] + rel1[:, :3, 3]
-    gap = _segment_gap(table.centre[B], c0, c1) - table.radius[A] - table.radius[B]
-    keep = np.flatnonzero(gap < max_distance)
-    box = _box_gap(rel0[keep], rel1[keep], table.corners[A[keep]], table.lo[B[keep]],
-                   table.hi[B[keep]])
-    near = (box < max_distance) | (box <= 0.0)
-    low = np.maximum(gap[keep], np.where(box > 0.0, box, -np.inf))[near]
-    keep = keep[near]
+    placed = world.link_poses
+    T0 = np.array([poses0[k] if k in poses0 else placed[k] for k in table.names])
+    T1 = np.array([poses1[k] if k in poses1 else placed[k] for k in table.names])
+    keep, low, rel0, rel1 = self_candidates(T0, T1, table.owner, A, B, table.centre,
+                                            table.radius, table.corners, table.lo, table.hi,
+                                            max_distance)
     entries = world.entries
-    return [(float(b), _Pair(entries[A[k]], entries[B[k]], rel0[k], rel1[k]))
-            for b, k in zip(low.tolist(), keep.tolist(), strict=True)]
+    return [(b, _Pair(entries[A[k]], entries[B[k]], rel0[n], rel1[n]))
+            for n, (b, k) in enumerate(zip(low.tolist(), keep.tolist(), strict=True))]
 
 
 def _pair_contact(pair: _Pair, cache: SelfSweepCache, max_distance: float,

@@ -13,10 +13,14 @@ each pair by the first of these tests that clears it:
    ``min_A u · x − max_B u · x`` bounds the distance from below; the axes tried are the 26
    directions in each shape's frame (the other shape's points projected, its own extent its
    support values h_f). The pair is clear when a tried axis's gap is at least ``margin``.
+4. **Descent.** Where no fixed axis separates them, the axes of a few steps of
+   Gilbert–Johnson–Keerthi's distance iteration on the two cores: the last axis's gap is the
+   cores' distance to 0.1 mm. (Two of the UR5's hulls 31 mm apart at its home posture seemed
+   touching to the 26 axes, which closed every path out of it.)
 
 A pair found clear is clear (every test is a lower bound of the distance); a pair found touching
-may be a few millimetres apart when no tried axis separates it, so the check errs toward "not
-free" — except for link pairs, which may seem to overlap by :data:`SELF_TOLERANCE`. About 10–20
+may be a fraction of a millimetre apart, so the check errs toward "not free" — except for link
+pairs, which may seem to overlap by :data:`SELF_TOLERANCE`. About 10–20
 µs a posture (Fetch, UR5, Panda in the MotionBenchMaker scenes), against ~0.5 ms for FCL's
 distances from Python. It seeds a planner; nothing it says is a safety claim.
 """
@@ -78,10 +82,14 @@ class Solids:
         skipped)."""
         if blocks is None:
             blocks = (np.array([len(pair_a)]), np.full(1, -1), np.full(1, -1))
+        ends = np.asarray(blocks[0], np.int64)
+        firsts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
+        block_margin = (np.maximum.reduceat(np.asarray(margins, float), firsts)
+                        if len(margins) else np.zeros(len(ends)))
         return tuple(np.ascontiguousarray(a) for a in (
             self.link, self.T, pair_a, pair_b, self.centre, self.radius, self.inflate,
             self.offsets, self.points, self.start, self.count, DIRECTIONS, margins,
-            *(np.asarray(b, np.int64) for b in blocks)))
+            *(np.asarray(b, np.int64) for b in blocks), block_margin))
 
     def with_spheres(self, spheres: Spheres) -> Solids:
         """These solids and the bounding spheres after them (no core points; the loops test
@@ -165,12 +173,16 @@ class PostureChecker:
 
     Args:
         problem: The compiled problem (robot, scene, ACM, DOFs, fixed parameters).
-        margin: Clearance every pair must have [m].
+        margin: Clearance every pair must have [m] (link pairs: less
+            :data:`SELF_TOLERANCE`).
         self_collision: Check the link pairs too (else obstacles only).
+        ends: Postures (k, n_dof) — a path's start and goal — at which a pair may be closer
+            than ``margin``: such a pair is held only to touching (``margin`` 0, link pairs
+            −:data:`SELF_TOLERANCE`) everywhere, so that a path can leave its ends.
     """
 
-    def __init__(self, problem: Problem, margin: float = 0.0, self_collision: bool = True
-                 ) -> None:
+    def __init__(self, problem: Problem, margin: float = 0.0, self_collision: bool = True,
+                 ends: np.ndarray | None = None) -> None:
         context = problem.collision
         world = context.world
         world.sync_obstacles()
@@ -221,6 +233,20 @@ class PostureChecker:
         self.solids = packed.with_spheres(spheres).kernel_arrays(
             arr[:, 0], arr[:, 1], margins, layout.arrays())
         """The solids and pairs as the compiled loops take them (:mod:`casplan.sampling.kernel`)."""
+        if ends is not None and margin > 0.0:
+            floor = np.zeros(len(arr))
+            floor[obstacle_pairs:] = -SELF_TOLERANCE
+            self._relax(np.atleast_2d(np.asarray(ends, float)), floor)
+
+    def _relax(self, ends: np.ndarray, floor: np.ndarray) -> None:
+        """Lower to ``floor`` the margins of the pairs closer than theirs at a posture of
+        ``ends`` (the blocks keep their margins: a block skipped is still apart)."""
+        chain, margins = self.chain.arrays(), self.solids[12]
+        near = np.zeros(len(margins), dtype=bool)
+        for q in ends:
+            near |= kernel.pairs_touching(q, chain, self.solids)
+        relaxed = np.where(near, np.minimum(margins, floor), margins)
+        self.solids = (*self.solids[:12], relaxed, *self.solids[13:])
 
     def _hits(self, Q: np.ndarray, stop: bool) -> np.ndarray:
         """(n,) True where a posture has a pair closer than its margin (``stop``: none marked

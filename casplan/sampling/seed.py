@@ -46,6 +46,11 @@ SOLVE_RESERVE = 1.0
 """Seconds before a deadline that :func:`sampled_starts` leaves to the solve from its path."""
 BASE_PAD = 1.0
 """How far the base may leave the box of its start and goal positions [m]."""
+CLEARANCE = 0.02
+"""Clearance [m] the pairs keep along the paths of :func:`sampled_starts` (those closer at the
+start or goal are only kept from touching)."""
+CLEARANCE_SHARE = 0.25
+"""Share of a search's time spent looking for a path with :data:`CLEARANCE`."""
 
 
 def sampling_box(problem: Problem, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -67,9 +72,9 @@ def search_for(problem: Problem, goal: np.ndarray, margin: float = 0.0) -> Searc
     """The RRT-Connect search of a problem toward ``goal``: its compiled check (the checker is
     built here, the costly part with many obstacle pieces: ~0.8 s for the 1462 boxes of the
     drive-and-reach), the sampling box, and ``near`` when the start or goal touches."""
-    checker = PostureChecker(problem, margin)
-    chain = checker.chain.arrays()
     ends = np.array([np.asarray(problem.start, float), np.asarray(goal, float)])
+    checker = PostureChecker(problem, margin, ends=ends)
+    chain = checker.chain.arrays()
     touching = [kernel.posture_touching(q, chain, checker.solids) for q in ends]
     return Search(chain, checker.solids, *sampling_box(problem, goal),
                   step=STEP, resolution=RESOLUTION, near=NEAR if any(touching) else 0.0)
@@ -108,24 +113,40 @@ def sampled_path(problem: Problem, goal: np.ndarray, time_limit: float = 2.0, se
 
 
 def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: float,
-                   seed: int = 0, deadline: float | None = None
+                   seed: int = 0, deadline: float | None = None, margin: float = CLEARANCE
                    ) -> Iterator[tuple[np.ndarray, SampledPath]]:
     """(path, its search) of up to ``count`` sampled paths start → goal, searched one at a
     time as the caller asks (a multi-start asks for the next only when the start before
-    failed), with seeds ``seed``, ``seed + 1`` …, over one :func:`search_for` built at the
-    first ask; each search gets ``time_limit`` seconds, and none runs into the last
-    :data:`SOLVE_RESERVE` seconds before ``deadline`` (a ``time.perf_counter()`` value). A
-    search that finds nothing, or only the straight segment, yields nothing."""
+    failed), with seeds ``seed``, ``seed + 1`` …; each search gets ``time_limit`` seconds, and
+    none runs into the last :data:`SOLVE_RESERVE` seconds before ``deadline`` (a
+    ``time.perf_counter()`` value). A search that finds nothing, or only the straight segment,
+    yields nothing.
+
+    Each search first looks for a path that keeps ``margin`` [m] from everything not closer
+    at the start or goal (the checker's ``ends``), for :data:`CLEARANCE_SHARE` of its time,
+    then for one that only does not touch: the optimizer's margins start nearly met where
+    there is room, and narrow ways (the Fetch's shelves) are still found. The two
+    :func:`search_for` are built at their first use."""
     start, goal = np.asarray(problem.start, float), np.asarray(goal, float)
-    search: Search | None = None
+    searches: dict[float, Search] = {}
+
+    def search(m: float) -> Search:
+        if m not in searches:
+            searches[m] = search_for(problem, goal, m)
+        return searches[m]
+
     for k in range(count):
         t0 = time.perf_counter()
         seconds = time_limit if deadline is None else min(
             time_limit, deadline - t0 - SOLVE_RESERVE)
         if seconds <= 0:
             return
-        if search is None:
-            search = search_for(problem, goal)
-        found = _searched(search, start, goal, seconds, seed + k, t0)
+        tries = [(margin, CLEARANCE_SHARE * seconds), (0.0, 0.0)] if margin > 0.0 else [
+            (0.0, 0.0)]
+        for m, share in tries:
+            left = share or seconds - (time.perf_counter() - t0)
+            found = _searched(search(m), start, goal, left, seed + k, t0)
+            if found.path is not None:
+                break
         if found.path is not None and len(found.path) >= 3:
             yield found.path, found
