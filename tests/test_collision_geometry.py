@@ -1019,22 +1019,22 @@ def test_compiled_self_bounds_equal_the_numpy_formula() -> None:
     from casplan.collision.swept_bounds import self_candidates
 
     rng = np.random.default_rng(8)
-    L, n, K = 5, 12, 40
+    L, n, K = 5, 12, 400
 
     def pose() -> np.ndarray:
         T = np.eye(4)
         T[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
         if np.linalg.det(T[:3, :3]) < 0:
             T[:3, 0] *= -1
-        T[:3, 3] = rng.uniform(-0.4, 0.4, 3)
+        T[:3, 3] = rng.uniform(-0.8, 0.8, 3)
         return T
 
     T0, T1 = np.array([pose() for _ in range(L)]), np.array([pose() for _ in range(L)])
     T1[0] = T0[0]  # a link that does not move: a sphere bound along a point, not a segment
     owner = rng.integers(0, L, n)
     centre = rng.uniform(-0.1, 0.1, (n, 3))
-    radius = rng.uniform(0.02, 0.15, n)
-    half = rng.uniform(0.02, 0.1, (n, 3))
+    radius = rng.uniform(0.0, 0.3, n)  # not always bounding: either bound may decide
+    half = rng.uniform(0.01, 0.2, (n, 3))
     signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
     corners = centre[:, None, :] + signs[None] * half[:, None, :]
     lo, hi = centre - half, centre + half
@@ -1046,18 +1046,44 @@ def test_compiled_self_bounds_equal_the_numpy_formula() -> None:
     ab, c = c1 - c0, centre[B]
     den = np.einsum("ij,ij->i", ab, ab)
     s = np.where(den > 1e-18, np.einsum("ij,ij->i", c - c0, ab) / np.maximum(den, 1e-18), 0.0)
-    gap = np.linalg.norm(c - (c0 + np.clip(s, 0, 1)[:, None] * ab), axis=1) - radius[A] - radius[B]
+
+    def sphere_bound(s: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(c - (c0 + s[:, None] * ab), axis=1) - radius[A] - radius[B]
+
     P = np.concatenate([corners[A] @ rel0[:, :3, :3].transpose(0, 2, 1) + rel0[:, None, :3, 3],
                         corners[A] @ rel1[:, :3, :3].transpose(0, 2, 1) + rel1[:, None, :3, 3]],
                        axis=1)
     box = aabb_gap(P.min(axis=1), P.max(axis=1), lo[B], hi[B])
-    margin = 0.05
-    kept = np.flatnonzero((gap < margin) & ((box < margin) | (box <= 0.0)))
-    low = np.maximum(gap, np.where(box > 0.0, box, -np.inf))[kept]
-    keep, bound, r0, r1 = self_candidates(T0, T1, owner, A, B, centre, radius, corners, lo, hi,
-                                          margin)
-    assert 0 < len(kept) < K and (box[kept] <= 0.0).any() and (box[kept] > 0.0).any()
-    np.testing.assert_array_equal(keep, kept)
-    np.testing.assert_allclose(bound, low, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(r0, rel0[kept], atol=1e-12)
-    np.testing.assert_allclose(r1, rel1[kept], atol=1e-12)
+
+    def expected(gap: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        kept = np.flatnonzero((gap < margin) & ((box < margin) | (box <= 0.0)))
+        return kept, np.maximum(gap, np.where(box > 0.0, box, -np.inf))[kept]
+
+    gap = sphere_bound(np.clip(s, 0.0, 1.0))
+    for margin in (0.05, -0.05):  # overlapping boxes kept at a negative margin too
+        kept, low = expected(gap, margin)
+        keep, bound, r0, r1 = self_candidates(T0, T1, owner, A, B, centre, radius, corners, lo,
+                                              hi, margin)
+        assert 0 < len(kept) < K and (box[kept] <= 0.0).any()
+        assert margin < 0 or (box[kept] > 0.0).any()
+        np.testing.assert_array_equal(keep, kept)
+        np.testing.assert_allclose(bound, low, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r0, rel0[kept], atol=1e-12)
+        np.testing.assert_allclose(r1, rel1[kept], atol=1e-12)
+    # a's centre moves 0 → 0.2 m along x, b's sits 0.3 m past either end: the segment's end,
+    # not the line through it, is the nearest point (sphere bound 0.28 m above the box gap's
+    # 0.2 m when the spheres are 1 cm)
+    corner = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.05
+    for b_at in (0.5, -0.3):
+        poses = np.tile(np.eye(4), (2, 2, 1, 1))
+        poses[1, 0, 0, 3] = 0.2  # link 0 (a) at pose 1
+        poses[:, 1, 0, 3] = b_at
+        keep, bound, _, _ = self_candidates(
+            poses[0], poses[1], np.arange(2), np.zeros(1, np.int64), np.ones(1, np.int64),
+            np.zeros((2, 3)), np.full(2, 0.01), np.array([corner, corner]),
+            np.full((2, 3), -0.05), np.full((2, 3), 0.05), 0.3)
+        np.testing.assert_allclose(bound, [0.28], atol=1e-12)
+        assert len(self_candidates(
+            poses[0], poses[1], np.arange(2), np.zeros(1, np.int64), np.ones(1, np.int64),
+            np.zeros((2, 3)), np.full(2, 0.01), np.array([corner, corner]),
+            np.full((2, 3), -0.05), np.full((2, 3), 0.05), 0.25)[0]) == 0

@@ -14,7 +14,7 @@ from casplan.sampling import PostureChecker, kernel, sampled_path
 from casplan.sampling.bodies import DIRECTIONS, dop_offsets
 from casplan.sampling.checker import SELF_TOLERANCE
 from casplan.sampling.rrt import Search, segment_free
-from casplan.sampling.seed import sampling_box
+from casplan.sampling.seed import sampling_box, search_for
 from casplan.solving import starts
 
 from .test_waypoints import GOAL, PANDA_ARM, READY, arm_problem
@@ -372,25 +372,30 @@ def test_the_descent_gap_is_a_tight_lower_bound_where_fixed_axes_are_not():
     assert loose >= 5
 
 
-def test_pairs_within_the_margin_at_an_end_are_held_only_to_touching(walled):
+def test_pairs_within_the_margin_at_an_end_are_held_only_to_touching(walled, panda):
     """A posture of the straight line 0.5–3 cm from the wall is not free at a 4 cm margin,
     but is with itself among the ends: the pairs closer than the margin there (not all pairs)
     are held to touching (0, link pairs −SELF_TOLERANCE), the rest and the blocks keep theirs,
-    and a posture inside the wall still touches."""
+    and a posture inside the wall still touches; a search from that posture leaves it
+    without ``near``."""
     line = np.linspace(READY, GOAL, 60)
     distances = [_fcl_distances(walled, q)[0] for q in line]
     q = next(q for q, d in zip(line, distances, strict=True) if 0.005 < d < 0.03)
     inside = next(q for q, d in zip(line, distances, strict=True) if d < 0.0)
     plain = PostureChecker(walled, margin=0.04)
-    relaxed = PostureChecker(walled, margin=0.04, ends=q[None])
+    relaxed = PostureChecker(walled, margin=0.04, ends=np.array([q, READY]))  # q not last
     assert not plain.free(q[None])[0] and relaxed.free(q[None])[0]
     assert not relaxed.free(inside[None])[0]
     near = kernel.pairs_touching(q, plain.chain.arrays(), plain.solids)
+    near |= kernel.pairs_touching(np.array(READY), plain.chain.arrays(), plain.solids)
     before, after = plain.solids[12], relaxed.solids[12]
-    assert 0 < near.sum() < len(near)
-    assert np.all(np.isin(after[near], [0.0, -SELF_TOLERANCE]))
+    floor = np.where(before == 0.04, 0.0, -SELF_TOLERANCE)  # obstacle pairs, link pairs
+    assert 0 < near.sum() < len(near) and len(np.unique(floor[near])) == 2
+    np.testing.assert_array_equal(after[near], floor[near])
     np.testing.assert_array_equal(after[~near], before[~near])
     np.testing.assert_array_equal(relaxed.solids[16], plain.solids[16])
+    from_q = _problem(panda, PANDA_ARM, list(q), GOAL, [WALL, TABLE, POST])
+    assert search_for(from_q, np.array(GOAL), 0.04).near == 0.0  # the start does not touch
 
 
 def test_a_segment_may_leave_a_touching_end_within_near(walled):
@@ -431,22 +436,45 @@ def _pr2_postures(problem: casplan.Problem, count: int) -> np.ndarray:
     return Q
 
 
-def test_blocks_skip_only_pairs_that_are_apart(pr2_in_rubble, monkeypatch):
-    """Clustered pieces and link-pair blocks answer exactly as every pair tested one by one."""
+@pytest.mark.parametrize("margin", [0.0, 0.05])
+def test_blocks_skip_only_pairs_that_are_apart(pr2_in_rubble, monkeypatch, margin):
+    """Clustered pieces and link-pair blocks answer exactly as every pair tested one by one —
+    also with a margin and the pairs within it at some ends held to touching, so that a
+    block's pairs have margins of both kinds."""
     from casplan.sampling import blocks
     from casplan.sampling import checker as checker_module
 
-    layered = PostureChecker(pr2_in_rubble)
     Q = _pr2_postures(pr2_in_rubble, 300)
+    ends = Q[:40] if margin else None
+    layered = PostureChecker(pr2_in_rubble, margin, ends=ends)
     free = layered.free(Q)
+    if margin:
+        assert len(np.unique(layered.solids[12])) == 4  # margin, less the tolerance, 0, −tol
     monkeypatch.setattr(blocks, "CLUSTER_FROM", 10**9)
     monkeypatch.setattr(checker_module, "lay_link_pairs",
                         lambda layout, pairs, owner, sphere: layout.block(pairs))
-    flat = PostureChecker(pr2_in_rubble)
+    flat = PostureChecker(pr2_in_rubble, margin, ends=ends)
     assert len(flat.solids[13]) == 2 < len(layered.solids[13])  # obstacles + links, or many
     assert flat.n_pairs == layered.n_pairs
     np.testing.assert_array_equal(flat.free(Q), free)
     assert 0.1 < free.mean() < 0.9
+
+
+def test_a_block_is_skipped_by_the_largest_margin_of_its_pairs():
+    """Two balls 18 cm apart (their bounding spheres 3.4 cm), one block holding their pair
+    twice, held to touching (margin 0) and to 20 cm: the block's spheres are apart by 0 but not
+    by 20 cm, so it is not skipped, and the second pair touches; with 3 cm for the second, the
+    block is skipped."""
+    from casplan.sampling.checker import pack_solids
+
+    ball, other = sphere_shape(0.1), np.eye(4)
+    other[0, 3] = 0.38
+    pairs, block = np.zeros(2, np.int64), (np.array([2]), np.array([0]), np.array([1]))
+    packed = pack_solids([(0, np.eye(4), ball), (-1, other, ball)])
+    assert 0.38 - 2 * packed.radius[0] == pytest.approx(0.0336, abs=1e-4)
+    for margins, touching in (([0.0, 0.2], True), ([0.0, 0.03], False)):
+        solids = packed.kernel_arrays(pairs, pairs + 1, np.array(margins), block)
+        assert kernel.first_collision(np.eye(4)[None, None], solids, False)[0] == touching
 
 
 def test_pairs_the_dofs_do_not_move_are_checked_once(pr2_in_rubble, monkeypatch):
@@ -513,6 +541,8 @@ def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touchi
     """Around the wall there is room: the first path's nodes keep CLEARANCE from every
     obstacle (FCL). When the clearance search finds nothing in its share of the time, the same
     seed searches again at margin 0 for the rest, and that path is yielded."""
+    import time
+
     from casplan.sampling import seed as seed_module
 
     goal = np.array(GOAL)
@@ -526,7 +556,8 @@ def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touchi
         margin = float(search.solids[12][0])
         calls.append((margin, seconds, seed))
         if margin > 0.0:
-            return seed_module.SampledPath(None, 0, 0.0)
+            time.sleep(0.2)
+            return seed_module.SampledPath(None, 0, 0.2)
         return real(search, start, end, seconds, seed, t0)
 
     monkeypatch.setattr(seed_module, "_searched", searched)
@@ -534,4 +565,4 @@ def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touchi
     assert len(path) >= 3
     (m0, s0, k0), (m1, s1, k1) = calls
     assert m0 == seed_module.CLEARANCE and s0 == pytest.approx(4.0 * seed_module.CLEARANCE_SHARE)
-    assert m1 == 0.0 and 4.0 - s0 - 0.5 < s1 <= 4.0 and k0 == k1 == 3
+    assert m1 == 0.0 and 3.0 < s1 <= 4.0 - 0.2 and k0 == k1 == 3  # the rest of the time
