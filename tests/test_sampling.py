@@ -13,6 +13,7 @@ from casplan.initial import polyline
 from casplan.sampling import PostureChecker, kernel, sampled_path
 from casplan.sampling.bodies import DIRECTIONS, dop_offsets
 from casplan.sampling.checker import SELF_TOLERANCE
+from casplan.sampling.descent import descent_gap
 from casplan.sampling.rrt import Search, segment_free
 from casplan.sampling.seed import sampling_box, search_for
 from casplan.solving import starts
@@ -361,7 +362,7 @@ def test_the_descent_gap_is_a_tight_lower_bound_where_fixed_axes_are_not():
             continue
         apart, overlapping = apart + (true > 0.0), overlapping + (true <= 0.0)
         toward = tuple(t)
-        gap = kernel._descent_gap(R, t, points, 0, 8, 8, 8, toward, np.inf)
+        gap = descent_gap(R, t, points, 0, 8, 8, 8, toward, np.inf)
         assert gap <= true + 1e-9
         if true > 0.0:
             assert gap >= true - 1e-4

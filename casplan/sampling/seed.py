@@ -49,7 +49,7 @@ BASE_PAD = 1.0
 CLEARANCE = 0.02
 """Clearance [m] the pairs keep along the paths of :func:`sampled_starts` (those closer at the
 start or goal are only kept from touching)."""
-CLEARANCE_SHARE = 0.25
+CLEARANCE_SHARE = 0.1
 """Share of a search's time spent looking for a path with :data:`CLEARANCE`."""
 
 
