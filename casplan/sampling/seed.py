@@ -141,10 +141,11 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
             time_limit, deadline - t0 - SOLVE_RESERVE)
         if seconds <= 0:
             return
-        tries = [(margin, CLEARANCE_SHARE * seconds), (0.0, 0.0)] if margin > 0.0 else [
-            (0.0, 0.0)]
+        tries: list[tuple[float, float | None]] = [(0.0, None)]  # None: the rest of the time
+        if margin > 0.0:
+            tries.insert(0, (margin, CLEARANCE_SHARE * seconds))
         for m, share in tries:
-            left = share or seconds - (time.perf_counter() - t0)
+            left = share if share is not None else seconds - (time.perf_counter() - t0)
             found = _searched(search(m), start, goal, left, seed + k, t0)
             if found.path is not None:
                 break
