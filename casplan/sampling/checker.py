@@ -14,9 +14,10 @@ each pair by the first of these tests that clears it:
    directions in each shape's frame (the other shape's points projected, its own extent its
    support values h_f). The pair is clear when a tried axis's gap is at least ``margin``.
 4. **Descent.** Where no fixed axis separates them, the axes of a few steps of
-   Gilbert–Johnson–Keerthi's distance iteration on the two cores: the last axis's gap is the
-   cores' distance to 0.1 mm. (Two of the UR5's hulls 31 mm apart at its home posture seemed
-   touching to the 26 axes, which closed every path out of it.)
+   Gilbert–Johnson–Keerthi's distance iteration on the two cores: the last axis's gap is, when
+   the steps converge, the cores' distance to 0.1 mm. (A hull of the UR5's arm and a box of the
+   scene, 31 mm apart at its home posture, seemed touching to the 26 axes, which closed every
+   path out of it.)
 
 A pair found clear is clear (every test is a lower bound of the distance); a pair found touching
 may be a fraction of a millimetre apart, so the check errs toward "not free" — except for link
