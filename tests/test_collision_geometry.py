@@ -1021,15 +1021,10 @@ def test_compiled_self_bounds_equal_the_numpy_formula() -> None:
     rng = np.random.default_rng(8)
     L, n, K = 5, 12, 400
 
-    def pose() -> np.ndarray:
-        T = np.eye(4)
-        T[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
-        if np.linalg.det(T[:3, :3]) < 0:
-            T[:3, 0] *= -1
-        T[:3, 3] = rng.uniform(-0.8, 0.8, 3)
-        return T
+    def placed() -> np.ndarray:
+        return pose(Rotation.random(random_state=rng).as_matrix(), rng.uniform(-0.8, 0.8, 3))
 
-    T0, T1 = np.array([pose() for _ in range(L)]), np.array([pose() for _ in range(L)])
+    T0, T1 = np.array([placed() for _ in range(L)]), np.array([placed() for _ in range(L)])
     T1[0] = T0[0]  # a link that does not move: a sphere bound along a point, not a segment
     owner = rng.integers(0, L, n)
     centre = rng.uniform(-0.1, 0.1, (n, 3))

@@ -332,19 +332,12 @@ def test_either_shapes_axes_can_separate_a_pair(turn):
         assert kernel.first_collision(T, solids, False)[0] == touching
 
 
-def _random_rotation(rng: np.random.Generator) -> np.ndarray:
-    q = rng.normal(size=4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
 def test_the_descent_gap_is_a_tight_lower_bound_where_fixed_axes_are_not():
     """Two boxes at random orientations, 0–3 cm apart by FCL (or overlapping): the descent's
     gap never exceeds the true distance and is within 0.1 mm of it when apart, and is negative
     when they overlap (up to 2 cm); the 26 axes of one box leave more than 5 mm on some."""
     import fcl
+    from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(11)
     signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
@@ -353,7 +346,7 @@ def test_the_descent_gap_is_a_tight_lower_bound_where_fixed_axes_are_not():
     offsets_b = dop_offsets(box_shape(2 * half_b))
     loose = apart = overlapping = 0
     while apart < 40 or overlapping < 10:
-        R, t = _random_rotation(rng), rng.uniform(-0.3, 0.3, 3)
+        R, t = Rotation.random(random_state=rng).as_matrix(), rng.uniform(-0.3, 0.3, 3)
         request = fcl.DistanceRequest(enable_signed_distance=True)
         true = fcl.distance(fcl.CollisionObject(fcl.Box(*(2 * half_a)), fcl.Transform(R, t)),
                             fcl.CollisionObject(fcl.Box(*(2 * half_b)), fcl.Transform()),
@@ -567,3 +560,18 @@ def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touchi
     (m0, s0, k0), (m1, s1, k1) = calls
     assert m0 == seed_module.CLEARANCE and s0 == pytest.approx(4.0 * seed_module.CLEARANCE_SHARE)
     assert m1 == 0.0 and 3.0 < s1 <= 4.0 - 0.2 and k0 == k1 == 3  # the rest of the time
+
+
+def test_a_checker_at_a_smaller_margin_answers_as_one_built_there(walled):
+    """``at_margin`` reuses the solids: at 0 (and at 4 cm with the ends held) it answers as a
+    checker built at that margin, and a margin above its own is an error."""
+    wide = PostureChecker(walled, margin=0.04)
+    Q = _postures(walled, 200, seed=21)
+    for margin, ends in ((0.0, None), (0.04, Q[:5])):
+        fresh = PostureChecker(walled, margin=margin, ends=ends)
+        reused = wide.at_margin(margin, ends)
+        np.testing.assert_array_equal(reused.free(Q), fresh.free(Q))
+        np.testing.assert_array_equal(reused.solids[12], fresh.solids[12])
+    assert 0.0 < wide.at_margin(0.0).free(Q).mean() != wide.free(Q).mean()
+    with pytest.raises(ValueError, match="above"):
+        wide.at_margin(0.05)

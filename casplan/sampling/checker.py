@@ -28,6 +28,7 @@ distances from Python. It seeds a planner; nothing it says is a safety claim.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -48,6 +49,15 @@ SELF_TOLERANCE = 0.01
 """How far the link pairs may seem to overlap [m]: the tried axes leave the gap of two link
 hulls a few millimetres short where they nearly touch (the Fetch's tucked arm, 5 mm from its
 torso, seemed 3 mm inside it), which closed the way out of such postures."""
+
+
+def block_margins(margins: np.ndarray, block_end: np.ndarray) -> np.ndarray:
+    """(blocks,) the largest margin of each block's pairs (block k: pairs ``block_end[k − 1]``
+    to ``block_end[k] − 1``) [m]."""
+    ends = np.asarray(block_end, np.int64)
+    firsts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
+    return (np.maximum.reduceat(np.asarray(margins, float), firsts) if len(margins)
+            else np.zeros(len(ends)))
 
 
 @dataclass(frozen=True)
@@ -83,14 +93,10 @@ class Solids:
         skipped)."""
         if blocks is None:
             blocks = (np.array([len(pair_a)]), np.full(1, -1), np.full(1, -1))
-        ends = np.asarray(blocks[0], np.int64)
-        firsts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
-        block_margin = (np.maximum.reduceat(np.asarray(margins, float), firsts)
-                        if len(margins) else np.zeros(len(ends)))
         return tuple(np.ascontiguousarray(a) for a in (
             self.link, self.T, pair_a, pair_b, self.centre, self.radius, self.inflate,
             self.offsets, self.points, self.start, self.count, DIRECTIONS, margins,
-            *(np.asarray(b, np.int64) for b in blocks), block_margin))
+            *(np.asarray(b, np.int64) for b in blocks), block_margins(margins, blocks[0])))
 
     def with_spheres(self, spheres: Spheres) -> Solids:
         """These solids and the bounding spheres after them (no core points; the loops test
@@ -227,27 +233,47 @@ class PostureChecker:
         obstacle_pairs = len(layout.pairs)
         lay_link_pairs(layout, own, owner, link_spheres(packed, own, owner, spheres))
         arr = np.array(layout.pairs, dtype=np.int64).reshape(-1, 2)
-        margins = np.full(len(arr), float(margin))
-        margins[obstacle_pairs:] = margin - SELF_TOLERANCE
+        self._obstacle_pairs = obstacle_pairs
         self.n_pairs = len(arr)
         """Checked (moving shape, body) pairs."""
         self.solids = packed.with_spheres(spheres).kernel_arrays(
-            arr[:, 0], arr[:, 1], margins, layout.arrays())
+            arr[:, 0], arr[:, 1], self._margins(margin), layout.arrays())
         """The solids and pairs as the compiled loops take them (:mod:`casplan.sampling.kernel`)."""
         if ends is not None and margin > 0.0:
-            floor = np.zeros(len(arr))
-            floor[obstacle_pairs:] = -SELF_TOLERANCE
-            self._relax(np.atleast_2d(np.asarray(ends, float)), floor)
+            self._relax(np.atleast_2d(np.asarray(ends, float)))
 
-    def _relax(self, ends: np.ndarray, floor: np.ndarray) -> None:
-        """Lower to ``floor`` the margins of the pairs closer than theirs at a posture of
-        ``ends`` (the blocks keep their margins: a block skipped is still apart)."""
+    def _margins(self, margin: float) -> np.ndarray:
+        """(pairs,) ``margin`` for the obstacle pairs, less :data:`SELF_TOLERANCE` for the
+        link pairs after them [m]."""
+        margins = np.full(self.n_pairs, float(margin))
+        margins[self._obstacle_pairs:] = margin - SELF_TOLERANCE
+        return margins
+
+    def _relax(self, ends: np.ndarray) -> None:
+        """Lower to touching (0, link pairs −:data:`SELF_TOLERANCE`) the margins of the pairs
+        closer than theirs at a posture of ``ends`` (the blocks keep their margins: a block
+        skipped is still apart)."""
         chain, margins = self.chain.arrays(), self.solids[12]
         near = np.zeros(len(margins), dtype=bool)
         for q in ends:
             near |= kernel.pairs_touching(q, chain, self.solids)
-        relaxed = np.where(near, np.minimum(margins, floor), margins)
+        relaxed = np.where(near, np.minimum(margins, self._margins(0.0)), margins)
         self.solids = (*self.solids[:12], relaxed, *self.solids[13:])
+
+    def at_margin(self, margin: float, ends: np.ndarray | None = None) -> PostureChecker:
+        """This check at a ``margin`` no larger than its own (and ``ends`` as the
+        constructor's), its solids, pairs and blocks reused: only the margins change. (A
+        larger one could need link pairs the constructor left out as constant and clear.)"""
+        if margin > self.margin:
+            raise ValueError(f"margin {margin} above the checker's {self.margin}")
+        other = copy.copy(self)
+        margins = self._margins(margin)
+        other.margin = margin
+        other.solids = (*self.solids[:12], margins, *self.solids[13:16],
+                        block_margins(margins, self.solids[13]))
+        if ends is not None and margin > 0.0:
+            other._relax(np.atleast_2d(np.asarray(ends, float)))
+        return other
 
     def _hits(self, Q: np.ndarray, stop: bool) -> np.ndarray:
         """(n,) True where a posture has a pair closer than its margin (``stop``: none marked

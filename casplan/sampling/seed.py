@@ -68,12 +68,16 @@ def sampling_box(problem: Problem, goal: np.ndarray) -> tuple[np.ndarray, np.nda
     return np.minimum(lower, ends.min(axis=0)), np.maximum(upper, ends.max(axis=0))
 
 
-def search_for(problem: Problem, goal: np.ndarray, margin: float = 0.0) -> Search:
-    """The RRT-Connect search of a problem toward ``goal``: its compiled check (the checker is
-    built here, the costly part with many obstacle pieces: ~0.8 s for the 1462 boxes of the
-    drive-and-reach), the sampling box, and ``near`` when the start or goal touches."""
+def search_for(problem: Problem, goal: np.ndarray, margin: float = 0.0,
+               built: PostureChecker | None = None) -> Search:
+    """The RRT-Connect search of a problem toward ``goal``: its compiled check at ``margin``
+    (pairs closer at the start or goal held only to touching: the checker's ``ends``), the
+    sampling box, and ``near`` when the start or goal touches. The checker is built here —
+    the costly part with many obstacle pieces: ~0.8 s for the 1462 boxes of the
+    drive-and-reach — unless ``built`` (at a margin no smaller) is given."""
     ends = np.array([np.asarray(problem.start, float), np.asarray(goal, float)])
-    checker = PostureChecker(problem, margin, ends=ends)
+    checker = (PostureChecker(problem, margin, ends=ends) if built is None
+               else built.at_margin(margin, ends))
     chain = checker.chain.arrays()
     touching = [kernel.posture_touching(q, chain, checker.solids) for q in ends]
     return Search(chain, checker.solids, *sampling_box(problem, goal),
@@ -125,14 +129,17 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
     Each search first looks for a path that keeps ``margin`` [m] from everything not closer
     at the start or goal (the checker's ``ends``), for :data:`CLEARANCE_SHARE` of its time,
     then for one that only does not touch: the optimizer's margins start nearly met where
-    there is room, and narrow ways (the Fetch's shelves) are still found. The two
-    :func:`search_for` are built at their first use."""
+    there is room, and narrow ways (the Fetch's shelves) are still found. One checker serves
+    both searches, each built at its first use."""
     start, goal = np.asarray(problem.start, float), np.asarray(goal, float)
     searches: dict[float, Search] = {}
+    checker: list[PostureChecker] = []  # built once, at the first (largest) margin
 
     def search(m: float) -> Search:
         if m not in searches:
-            searches[m] = search_for(problem, goal, m)
+            if not checker:
+                checker.append(PostureChecker(problem, max(margin, 0.0)))
+            searches[m] = search_for(problem, goal, m, checker[0])
         return searches[m]
 
     for k in range(count):
