@@ -3,6 +3,7 @@ cache, collision worlds (discrete and swept) and scene files."""
 
 from __future__ import annotations
 
+import collections
 import math
 from pathlib import Path
 
@@ -391,9 +392,11 @@ def _qp_distance(points: np.ndarray, T: np.ndarray, size) -> float:
     return float(np.linalg.norm(M @ z - c))
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("kind", ["box", "cylinder"])
-def test_swept_distances_are_certified_exact(panda: Robot, kind: str) -> None:
-    """Swept distances answered through a pose's discrete result or a reduced cloud are exact.
+def test_swept_distances_are_certified_exact(panda: Robot, kind: str, compiled: bool) -> None:
+    """Swept distances answered by the compiled pass (GJK), or through FCL — a pose's discrete
+    result or a reduced cloud — are exact.
 
     For every contact: between the plane bound along the reported normal (a lower bound on the
     true distance) and the smallest of FCL's own answers (the whole cloud's and the two poses',
@@ -411,8 +414,9 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str) -> None:
         start = Obstacle("o", "cylinder", radius=0.04, length=0.25, T_world=pose(t=(9.0, 0, 0)))
     scene = Scene([start])
     world = CollisionWorld(panda, scene)
+    world.swept.compiled = compiled
     before = dict(world.swept.stats)
-    checked = certified = truths = 0
+    checked = certified = truths = separated = separated_certified = 0
     for trial in range(40):
         q0 = rng.uniform(lower, upper)
         q1 = q0 + rng.normal(size=7) * rng.choice([0.02, 0.1, 0.25])
@@ -429,10 +433,12 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str) -> None:
             n = c.normal
             plane = -piece.shape.support(T_obs, -n) - float((A @ n).max())  # <= the truth
             assert np.linalg.norm(n) == pytest.approx(1.0)
-            upper = min(whole, c.distance0, c.distance1)  # FCL's own answers (upper bounds)
-            assert plane - 1e-9 <= c.distance <= upper + 1e-6, trial  # (EPA: to ~1e-7)
+            fcl_bound = min(whole, c.distance0, c.distance1)  # FCL's answers (upper bounds)
+            assert plane - 1e-9 <= c.distance <= fcl_bound + 1e-6, trial  # (EPA: to ~1e-7)
+            separated += c.distance > 1e-6
             if c.distance <= plane + 1e-6:  # certified: exact to 1e-6
                 certified += 1
+                separated_certified += c.distance > 1e-6
                 if kind == "box" and c.distance > 1e-3 and truths < 12:
                     truth = _qp_distance(A, T_obs, size)
                     assert c.distance == pytest.approx(truth, abs=1e-6), (trial, truth)
@@ -441,7 +447,71 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str) -> None:
     assert checked > 20 and certified > (0.9 if kind == "box" else 0.5) * checked
     assert truths > 5 or kind != "box"
     used = {k: world.swept.stats[k] - before[k] for k in before}
-    assert used["discrete"] > 0 and used["reduced"] > 0  # both shortcuts were exercised
+    if compiled:  # every separated pair is the compiled pass's (GJK), and exact
+        assert used["compiled"] == separated > 20 and separated_certified == separated
+    else:
+        assert used["discrete"] > 0 and used["reduced"] > 0  # both shortcuts were exercised
+        assert used["compiled"] == 0
+
+
+@pytest.mark.parametrize("model", ["panda.urdf", "panda_spherized.urdf"])
+def test_the_compiled_swept_pass_is_exact_and_never_above_fcl(tmp_path: Path, model: str
+                                                              ) -> None:
+    """Against every obstacle kind (box, sphere, capsule, cylinder, a mesh's hull), for hulls and
+    spheres (inflated cores): the compiled pass finds the pairs FCL finds, its distance is the
+    plane bound along its normal (exact) and never above FCL's, its witness points are a
+    distance apart along the normal, and its pose distances hold the swept one."""
+    robot = Robot.load(PANDA / model)
+    mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.06)
+    mesh.export(tmp_path / "ball.stl")
+    scene = Scene([
+        Obstacle("box", "box", size=(0.3, 0.05, 0.25), T_world=pose(rot(1), (0.45, 0.1, 0.5))),
+        Obstacle("ball", "sphere", radius=0.05, T_world=pose(t=(0.3, -0.3, 0.6))),
+        Obstacle("pill", "capsule", radius=0.03, length=0.3,
+                 T_world=pose(rot(2), (0.2, 0.35, 0.4))),
+        Obstacle("can", "cylinder", radius=0.04, length=0.2,
+                 T_world=pose(rot(3), (0.5, -0.1, 0.3))),
+        Obstacle("hull", "mesh", file=str(tmp_path / "ball.stl"),
+                 T_world=pose(t=(0.1, 0.4, 0.8))),
+    ])
+    compiled, reference = CollisionWorld(robot, scene), CollisionWorld(robot, scene)
+    reference.swept.compiled = False
+    kin = robot.kinematics(ARM)
+    lower, upper = robot.dof_limits(ARM)
+    links = [k for k in compiled.links if k != "panda_link0"]
+    rng = np.random.default_rng(5)
+    margin, matched = 0.1, collections.Counter()
+    for _ in range(40):
+        q0 = rng.uniform(lower, upper)
+        q1 = q0 + rng.normal(size=7) * rng.choice([0.05, 0.2])
+        P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
+        P1 = {k: kin.link_transform_numeric(k, q1) for k in links}
+        got = {(c.link, c.shape, c.obstacle): c for c in compiled.swept_contacts(P0, P1, margin)}
+        want = {(c.link, c.shape, c.obstacle): c for c in reference.swept_contacts(P0, P1, margin)}
+        assert {k for k, c in want.items() if c.distance < margin - 1e-5} <= set(got)
+        for key, c in got.items():
+            f = want.get(key)
+            assert f is not None or c.distance > margin - 1e-5
+            if c.distance <= 1e-6:  # penetrating: FCL's answer in both
+                continue
+            entry = next(e for e in compiled.obstacle_entries if e.obstacle.name == key[2])
+            shape = compiled.shapes[key[0]][key[1]]
+            A = np.vstack([shape.vertices @ P[key[0]][:3, :3].T + P[key[0]][:3, 3]
+                           for P in (P0, P1)])
+            n = c.normal
+            plane = (-entry.shape.support(entry.obstacle.T_world, -n) - float((A @ n).max())
+                     - shape.inflate)
+            assert np.linalg.norm(n) == pytest.approx(1.0)
+            assert c.distance == pytest.approx(plane, abs=1e-7)  # exact
+            np.testing.assert_allclose(c.point_obstacle - c.point_link, c.distance * n,
+                                       atol=1e-7)
+            assert c.distance - 1e-9 <= min(c.distance0, c.distance1)
+            assert 0.0 <= c.alpha <= 1.0
+            if f is not None:
+                assert c.distance <= f.distance + 1e-6
+                assert c.distance0 <= f.distance0 + 1e-6 and c.distance1 <= f.distance1 + 1e-6
+                matched[entry.shape.kind] += 1
+    assert set(matched) == {"box", "sphere", "capsule", "cylinder", "convex"}, matched
 
 
 def test_swept_results_follow_moving_obstacles(panda: Robot) -> None:

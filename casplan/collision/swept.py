@@ -66,6 +66,14 @@ from casplan.collision.distance import NORMAL_EPS, contact_normal, pair_distance
 from casplan.collision.pairs import fallback_normal
 from casplan.collision.shapes import convex_geometry
 from casplan.collision.swept_bounds import swept_candidates
+from casplan.collision.swept_compiled import (
+    ASK_FCL,
+    FIELDS,
+    NEAR,
+    PieceCores,
+    measure_pairs,
+    piece_cores,
+)
 from casplan.errors import CasplanError
 
 if TYPE_CHECKING:
@@ -99,13 +107,21 @@ class SweptState:
         stats: Counts: swept pairs answered by a pose's discrete result (``discrete``), by a
             reduced cloud (``reduced``), extra rounds (``retry``), reduced results FCL left
             short of the plane bound (``uncertified``: the whole cloud is asked too), queries of
-            the whole cloud (``full``).
+            the whole cloud (``full``), contacts from the compiled pass (``compiled``).
+        compiled: Measure the pairs of separated cores in the compiled pass
+            (:mod:`casplan.collision.swept_compiled`); False: every pair through FCL as below
+            (the reference the compiled pass is tested against).
+        pieces: The obstacle pieces' world cores for the compiled pass (rebuilt when the
+            obstacles' version changes).
     """
 
     def __init__(self) -> None:
         self.cores: dict[tuple[str, ...], tuple] = {}
         self.last: _PoseCache | None = None
-        self.stats = {"discrete": 0, "reduced": 0, "retry": 0, "uncertified": 0, "full": 0}
+        self.stats = {"discrete": 0, "reduced": 0, "retry": 0, "uncertified": 0, "full": 0,
+                      "compiled": 0}
+        self.compiled = True
+        self.pieces: PieceCores | None = None
 
 
 class SweptWorld(Protocol):
@@ -221,6 +237,9 @@ class _Cores:
     points: np.ndarray
     counts: list[int]
     reach: np.ndarray  # (E, 1): inflation radius + core excess
+    counts_array: np.ndarray  # (E,) the counts, for the compiled pass
+    inflate: np.ndarray  # (E,) inflation radii [m]
+    exact: np.ndarray  # (E,) False where the core is not exact (cylinders)
 
 
 def _selection(world: SweptWorld, links: list[str]) -> tuple:
@@ -244,7 +263,9 @@ def _cores(entries: list[LinkEntry]) -> _Cores:
         points[k] = e.shape.vertices[0][:, None]
         points[k, :, : counts[k]] = e.shape.vertices.T
     reach = np.array([[e.shape.inflate + e.shape.shape.excess] for e in entries])
-    return _Cores(points, counts, reach)
+    inflate = np.array([e.shape.inflate for e in entries], dtype=float)
+    exact = np.array([e.shape.shape.excess == 0.0 for e in entries])
+    return _Cores(points, counts, reach, np.array(counts, dtype=np.int64), inflate, exact)
 
 
 @dataclass(eq=False, slots=True)
@@ -619,6 +640,10 @@ def swept_contacts(
     I, J, low = _candidates(world, (T0, T1), cores, caches, max_distance)
     first, second = caches
     clouds: dict[int, Cloud] = {}
+    found: list[SweptContact] = []
+    if world.swept.compiled and I.size:
+        found, rest = _measured(world, entries, cores, caches, (T0, T1), (I, J), max_distance)
+        I, J, low = I[rest], J[rest], low[rest]
 
     def measure(pair: tuple[int, int]) -> SweptContact | None:
         i, row = pair
@@ -632,7 +657,48 @@ def swept_contacts(
                              row)
 
     pairs = zip(low.tolist(), zip(I.tolist(), J.tolist(), strict=True), strict=True)
-    return nearest(pairs, measure, limit)
+    if not found:
+        return nearest(pairs, measure, limit)
+    found += [c for _, pair in pairs if (c := measure(pair)) is not None]
+    if limit is not None and len(found) > limit:
+        found = sorted(found, key=lambda c: c.distance)[:limit]
+    return found
+
+
+def _measured(
+    world: SweptWorld,
+    entries: list[LinkEntry],
+    cores: _Cores,
+    caches: tuple[_PoseCache, _PoseCache],
+    T: tuple[np.ndarray, np.ndarray],
+    pairs: tuple[np.ndarray, np.ndarray],
+    max_distance: float,
+) -> tuple[list[SweptContact], np.ndarray]:
+    """The contacts of the candidate pairs that the compiled pass measures
+    (:func:`casplan.collision.swept_compiled.measure_pairs`), and the indices of the others
+    (touching cores, a core that is not exact), which FCL measures."""
+    pieces = world.swept.pieces
+    if pieces is None or pieces.version != world.obstacles.version:
+        pieces = world.swept.pieces = piece_cores(world.obstacle_entries,
+                                                  world.obstacles.version)
+    I, J = pairs
+    values, status = np.empty((I.size, FIELDS)), np.empty(I.size, np.int64)
+    assert caches[0].points is not None and caches[1].points is not None  # placed
+    measure_pairs(caches[0].points, caches[1].points, cores.counts_array, cores.inflate,
+                  cores.exact, T[0], T[1], I, J, pieces.kind, pieces.points, pieces.first,
+                  pieces.count, pieces.radius, pieces.cylinder, float(max_distance), values,
+                  status)
+    near = np.flatnonzero(status == NEAR)
+    world.swept.stats["compiled"] += near.size
+    found = []
+    for p, row in zip(near.tolist(), values[near].tolist(), strict=True):
+        i, j = int(I[p]), int(J[p])
+        head = (entries[i].shape.link, entries[i].shape.index,
+                world.obstacle_entries[j].obstacle.name, world.obstacle_entries[j].index)
+        v = values[p]
+        found.append(SweptContact(*head, row[0], v[1:4], v[4:7], v[7:10], v[10:13], v[13:16],
+                                  row[16], row[17], row[18]))
+    return found, np.flatnonzero(status == ASK_FCL)
 
 
 def _candidates(

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from casplan.collision.gjk import keep_carriers, nearest_in_simplex
+
 DESCENT_STEPS = 24
 """Most GJK steps of :func:`descent_gap`."""
 DESCENT_TOLERANCE = 1e-4
@@ -47,89 +49,6 @@ def _support_difference(R: np.ndarray, t: np.ndarray, points: np.ndarray, first_
 
 
 @njit(cache=True)
-def _solve3(G: np.ndarray, b: np.ndarray, m: int, out: np.ndarray) -> bool:
-    """Solve G μ = b for the leading m × m block (m ≤ 3) by Cramer's rule into ``out``;
-    False when G is near singular (relative to its diagonal)."""
-    scale = 0.0
-    for r in range(m):
-        scale = max(scale, G[r, r])
-    if m == 1:
-        if G[0, 0] <= 1e-24:  # two points within 1e-12 m
-            return False
-        out[0] = b[0] / G[0, 0]
-        return True
-    if m == 2:
-        det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
-        if abs(det) <= 1e-12 * scale * scale:
-            return False
-        out[0] = (b[0] * G[1, 1] - G[0, 1] * b[1]) / det
-        out[1] = (G[0, 0] * b[1] - b[0] * G[1, 0]) / det
-        return True
-    det = (G[0, 0] * (G[1, 1] * G[2, 2] - G[1, 2] * G[2, 1])
-           - G[0, 1] * (G[1, 0] * G[2, 2] - G[1, 2] * G[2, 0])
-           + G[0, 2] * (G[1, 0] * G[2, 1] - G[1, 1] * G[2, 0]))
-    if abs(det) <= 1e-12 * scale * scale * scale:
-        return False
-    for c in range(3):
-        M = G.copy()
-        for r in range(3):
-            M[r, c] = b[r]
-        out[c] = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
-                  - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
-                  + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])) / det
-    return True
-
-
-@njit(cache=True)
-def _nearest_in_simplex(S: np.ndarray, k: int, v: np.ndarray) -> int:
-    """The point v of conv(S[:k]) (k ≤ 4 points) nearest the origin; S keeps, in front, only
-    the vertices that carry it, and their number is returned. Every face is tried (its affine
-    hull's nearest point, kept when its barycentric weights are all positive): the hull's
-    nearest point is the smallest of those."""
-    G, b, mu = np.zeros((3, 3)), np.zeros(3), np.zeros(3)
-    best, best_mask = np.inf, 1
-    best_v = np.zeros(3)
-    idx = np.zeros(4, np.int64)
-    for mask in range(1, 1 << k):
-        m = 0
-        for i in range(k):
-            if mask & (1 << i):
-                idx[m] = i
-                m += 1
-        s0 = S[idx[0]]
-        for r in range(m - 1):
-            er = S[idx[r + 1]] - s0
-            b[r] = -(er[0] * s0[0] + er[1] * s0[1] + er[2] * s0[2])
-            for c in range(m - 1):
-                ec = S[idx[c + 1]] - s0
-                G[r, c] = er[0] * ec[0] + er[1] * ec[1] + er[2] * ec[2]
-        if m > 1 and not _solve3(G, b, m - 1, mu):
-            continue
-        weight0, ok = 1.0, True
-        for r in range(m - 1):
-            weight0 -= mu[r]
-            ok = ok and mu[r] > 0.0
-        if not (ok and weight0 > 0.0) and m > 1:
-            continue
-        p0, p1, p2 = s0[0], s0[1], s0[2]
-        for r in range(m - 1):
-            e = S[idx[r + 1]] - s0
-            p0, p1, p2 = p0 + mu[r] * e[0], p1 + mu[r] * e[1], p2 + mu[r] * e[2]
-        norm2 = p0 * p0 + p1 * p1 + p2 * p2
-        if norm2 < best:
-            best, best_mask = norm2, mask
-            best_v[0], best_v[1], best_v[2] = p0, p1, p2
-    v[:] = best_v
-    m = 0
-    kept = S.copy()
-    for i in range(k):
-        if best_mask & (1 << i):
-            S[m] = kept[i]
-            m += 1
-    return m
-
-
-@njit(cache=True)
 def descent_gap(R: np.ndarray, t: np.ndarray, points: np.ndarray, first_a: int, count_a: int,
                  first_b: int, count_b: int, toward: tuple, need: float) -> float:
     """Largest gap ``min_D û · z`` of the cores' difference D (:func:`_support_difference`)
@@ -139,7 +58,7 @@ def descent_gap(R: np.ndarray, t: np.ndarray, points: np.ndarray, first_a: int, 
     Each axis's gap is a lower bound of the cores' distance, as any unit axis's is: the steps
     only make it tight where the 26 fixed axes are not (two hulls at an odd angle)."""
     v, z = np.empty(3), np.empty(3)
-    S = np.empty((4, 3))
+    S, weights = np.empty((4, 3)), np.empty(4)
     v[0], v[1], v[2] = toward[0], toward[1], toward[2]
     k, best = 0, -np.inf
     for _ in range(DESCENT_STEPS):
@@ -154,5 +73,5 @@ def descent_gap(R: np.ndarray, t: np.ndarray, points: np.ndarray, first_a: int, 
         if norm - gap < DESCENT_TOLERANCE or k == 4:  # v is D's nearest point, to tolerance
             return best
         S[k] = z
-        k = _nearest_in_simplex(S, k + 1, v)
+        k = keep_carriers(S, k + 1, nearest_in_simplex(S, k + 1, v, weights))
     return best
