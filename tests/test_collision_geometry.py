@@ -514,6 +514,52 @@ def test_the_compiled_swept_pass_is_exact_and_never_above_fcl(tmp_path: Path, mo
     assert set(matched) == {"box", "sphere", "capsule", "cylinder", "convex"}, matched
 
 
+@pytest.mark.parametrize("model", ["panda.urdf", "panda_spherized.urdf"])
+def test_the_compiled_self_pass_is_exact_and_never_above_fcl(model: str) -> None:
+    """Swept self pairs of a folding arm (hulls, and spheres): the compiled pass finds the
+    pairs FCL finds, its distance is the plane bound along its normal in b's frame (exact) and
+    never above FCL's, and its pose distances (asked for) hold the swept one."""
+    robot = Robot.load(PANDA / model)
+    compiled, reference = CollisionWorld(robot, Scene()), CollisionWorld(robot, Scene())
+    reference.self_sweeps.compiled = False
+    kin = robot.kinematics(ARM)
+    links = [k for k in compiled.links if k != "panda_link0"]
+    shapes = {(e.shape.link, e.shape.index): e.shape for e in compiled.entries}
+    rng = np.random.default_rng(8)
+    margin, matched = 0.05, 0
+    for _ in range(30):
+        q0 = np.array(READY) + rng.normal(size=7) * 0.3
+        q0[3], q0[5] = -3.0, 3.4  # the elbow and the wrist folded: the hand near the arm
+        q1 = q0 + rng.normal(size=7) * 0.1
+        P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
+        P1 = {k: kin.link_transform_numeric(k, q1) for k in links}
+        got, want = ({(c.link, c.shape, c.other, c.other_shape): c for c in
+                      w.swept_self_contacts(P0, P1, margin, links, (True, True))}
+                     for w in (compiled, reference))
+        assert {k for k, c in want.items() if c.distance < margin - 1e-5} <= set(got)
+        for key, c in got.items():
+            f = want.get(key)
+            assert f is not None or c.distance > margin - 1e-5
+            if c.distance <= 1e-6:  # touching cores: FCL's answer in both
+                continue
+            a, b = shapes[key[:2]], shapes[key[2:]]
+            rel = [np.linalg.solve(P[key[2]], P[key[0]]) for P in (P0, P1)]
+            A = np.vstack([a.vertices @ T[:3, :3].T + T[:3, 3] for T in rel])
+            n = c.normal
+            plane = (float((b.vertices @ n).min()) - float((A @ n).max()) - a.inflate
+                     - b.inflate)
+            assert c.distance == pytest.approx(plane, abs=1e-7)  # exact
+            assert c.distance - 1e-9 <= min(c.distance0, c.distance1)
+            np.testing.assert_allclose(rel[0][:3, :3] @ c.p0_a + rel[0][:3, 3], c.p0_b,
+                                       atol=1e-9)
+            assert 0.0 <= c.alpha <= 1.0
+            if f is not None:
+                assert c.distance <= f.distance + 1e-6
+                assert c.distance0 <= f.distance0 + 1e-6 and c.distance1 <= f.distance1 + 1e-6
+                matched += 1
+    assert compiled.self_sweeps.stats["compiled"] > 0 and matched > 10, matched
+
+
 def test_swept_results_follow_moving_obstacles(panda: Robot) -> None:
     """Consecutive segments reuse the shared pose's results, but never after the scene moves."""
     scene = Scene([Obstacle("wall", "box", size=(0.05, 1, 1), T_world=pose(t=(0.45, 0, 0.5)))])

@@ -657,9 +657,17 @@ def swept_contacts(
                              row)
 
     pairs = zip(low.tolist(), zip(I.tolist(), J.tolist(), strict=True), strict=True)
+    return completed(found, pairs, measure, limit)
+
+
+def completed(found: list[M], pairs: Iterable[tuple[float, P]],
+              measure: Callable[[P], M | None], limit: int | None) -> list[M]:
+    """The compiled pass's contacts ``found`` and those ``measure`` gives of the other
+    candidate ``pairs`` (lower bound, pair): the ``limit`` closest (all when None), as
+    :func:`nearest` over every pair would give them."""
     if not found:
         return nearest(pairs, measure, limit)
-    found += [c for _, pair in pairs if (c := measure(pair)) is not None]
+    found = found + [m for _, pair in pairs if (m := measure(pair)) is not None]
     if limit is not None and len(found) > limit:
         found = sorted(found, key=lambda c: c.distance)[:limit]
     return found

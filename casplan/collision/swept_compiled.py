@@ -152,6 +152,46 @@ def _pose_distance(P: np.ndarray, count: int, kind: int, B: np.ndarray, count_b:
 
 
 @njit(cache=True)
+def _swept_pair(cloud: np.ndarray, size: int, inflate: float, kind: int, B: np.ndarray,
+                count_b: int, cyl: np.ndarray, radius_b: float, max_distance: float,
+                n: np.ndarray, pl: np.ndarray, pb: np.ndarray, p0: np.ndarray,
+                p1: np.ndarray, result: np.ndarray) -> int:
+    """One swept pair: the core points ``cloud[:, :size]`` at pose 0 and ``cloud[:, size:2
+    size]`` at pose 1 (radius ``inflate``) against B (see :func:`gjk_distance`, radius
+    ``radius_b``).
+
+    Writes, for a :data:`NEAR` pair: the normal ``n``, the witness points ``pl`` (on the
+    swept shape) and ``pb`` (on B), the support points ``p0``, ``p1`` (in the cloud's frame),
+    and ``result`` = (d, α, d0, d1). Returns FAR, NEAR or ASK_FCL.
+    """
+    work = np.empty(7)
+    radii = inflate + radius_b
+    found = gjk_distance(cloud, 2 * size, kind, B, count_b, cyl, work, max_distance + radii)
+    if found == TOUCHING:
+        return ASK_FCL
+    d = work[0] - radii
+    if found == BEYOND or d >= max_distance:
+        return FAR
+    for r in range(3):
+        n[r] = (work[4 + r] - work[1 + r]) / work[0]
+        pl[r] = work[1 + r] + inflate * n[r]
+        pb[r] = work[4 + r] - radius_b * n[r]
+    d0 = _pose_distance(cloud[:, :size], size, kind, B, count_b, cyl, radii, work)
+    d1 = _pose_distance(cloud[:, size:], size, kind, B, count_b, cyl, radii, work)
+    if np.isnan(d0) or np.isnan(d1):
+        return ASK_FCL
+    level0 = _support(cloud[:, :size], size, n, inflate, p0)
+    level1 = _support(cloud[:, size:], size, n, inflate, p1)
+    alpha = _alpha(p0, p1, pl, level0, level1)
+    if level0 - level1 > ALPHA_GAP:  # pose 0 alone supports: the witness lies on it
+        p0[:] = pl
+    elif level1 - level0 > ALPHA_GAP:
+        p1[:] = pl
+    result[0], result[1], result[2], result[3] = d, alpha, d0, d1
+    return NEAR
+
+
+@njit(cache=True)
 def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: np.ndarray,
                   exact: np.ndarray, T0: np.ndarray, T1: np.ndarray, I: np.ndarray,
                   J: np.ndarray, kind: np.ndarray, points: np.ndarray, first: np.ndarray,
@@ -170,8 +210,8 @@ def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: n
         values: (p, FIELDS) written for :data:`NEAR` pairs (see :data:`FIELDS`).
         status: (p,) written: FAR, NEAR or ASK_FCL.
     """
-    out, n = np.empty(7), np.empty(3)
-    pl, p0, p1 = np.empty(3), np.empty(3), np.empty(3)
+    n, pl, pb, p0, p1, result = (np.empty(3), np.empty(3), np.empty(3), np.empty(3),
+                                 np.empty(3), np.empty(4))
     cloud = np.empty((3, 2 * P0.shape[2]))
     filled = -1
     for p in range(I.size):
@@ -184,37 +224,66 @@ def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: n
             cloud[:, :size] = P0[i, :, :size]
             cloud[:, size:2 * size] = P1[i, :, :size]
             filled = i
-        B = points[:, first[j]:first[j] + count[j]]
-        radii = inflate[i] + radius[j]
-        found = gjk_distance(cloud, 2 * size, kind[j], B, count[j], cylinder[j], out,
-                             max_distance + radii)
-        if found == TOUCHING:
-            status[p] = ASK_FCL
+        status[p] = _swept_pair(cloud[:, :2 * size], size, inflate[i], kind[j],
+                                points[:, first[j]:first[j] + count[j]], count[j],
+                                cylinder[j], radius[j], max_distance, n, pl, pb, p0, p1,
+                                result)
+        if status[p] != NEAR:
             continue
-        d = out[0] - radii
-        if found == BEYOND or d >= max_distance:
-            status[p] = FAR
-            continue
-        for r in range(3):
-            n[r] = (out[4 + r] - out[1 + r]) / out[0]
-            pl[r] = out[1 + r] + inflate[i] * n[r]
-            values[p, 4 + r] = out[4 + r] - radius[j] * n[r]
-        d0 = _pose_distance(P0[i], size, kind[j], B, count[j], cylinder[j], radii, out)
-        d1 = _pose_distance(P1[i], size, kind[j], B, count[j], cylinder[j], radii, out)
-        if np.isnan(d0) or np.isnan(d1):
-            status[p] = ASK_FCL
-            continue
-        level0 = _support(P0[i], size, n, inflate[i], p0)
-        level1 = _support(P1[i], size, n, inflate[i], p1)
-        alpha = _alpha(p0, p1, pl, level0, level1)
-        if level0 - level1 > ALPHA_GAP:  # pose 0 alone supports: the witness lies on it
-            p0[:] = pl
-        elif level1 - level0 > ALPHA_GAP:
-            p1[:] = pl
-        values[p, 0] = d
+        values[p, 0] = result[0]
         values[p, 1:4] = pl
+        values[p, 4:7] = pb
         values[p, 7:10] = n
         _local(T0[i], p0, values[p, 10:13])
         _local(T1[i], p1, values[p, 13:16])
-        values[p, 16], values[p, 17], values[p, 18] = alpha, d0, d1
-        status[p] = NEAR
+        values[p, 16], values[p, 17], values[p, 18] = result[1], result[2], result[3]
+
+
+SELF_FIELDS = 19
+"""Values per self pair: d, normal (3, in b's frame), the support points at pose 0 in a's and
+b's frame (3 + 3), at pose 1 (3 + 3), α, d0, d1."""
+
+
+@njit(cache=True)
+def _placed(rel: np.ndarray, V: np.ndarray, count: int, out: np.ndarray) -> None:
+    """``out[:, :count] = R V + t`` for the pose ``rel`` (4, 4) and link-frame points V."""
+    for c in range(count):
+        for r in range(3):
+            out[r, c] = (rel[r, 0] * V[0, c] + rel[r, 1] * V[1, c] + rel[r, 2] * V[2, c]
+                         + rel[r, 3])
+
+
+@njit(cache=True)
+def measure_self_pairs(rel0: np.ndarray, rel1: np.ndarray, A: np.ndarray, B: np.ndarray,
+                       points: np.ndarray, first: np.ndarray, count: np.ndarray,
+                       inflate: np.ndarray, exact: np.ndarray, max_distance: float,
+                       values: np.ndarray, status: np.ndarray) -> None:
+    """Measure the swept self pairs (A[p], B[p]): shape a's core at the poses ``rel0[p]`` and
+    ``rel1[p]`` in b's link frame, against b's core (both cores link-frame columns of
+    ``points``, ``first`` … ``count``, radii ``inflate``; ``exact`` False for a core left to
+    FCL). Writes ``values`` (p, SELF_FIELDS) and ``status`` as :func:`measure_pairs`."""
+    n, pl, pb, p0, p1, result = (np.empty(3), np.empty(3), np.empty(3), np.empty(3),
+                                 np.empty(3), np.empty(4))
+    cyl = np.zeros(8)
+    cloud = np.empty((3, 2 * int(count.max()) if count.size else 2))
+    for p in range(A.size):
+        a, b = A[p], B[p]
+        if not (exact[a] and exact[b]):
+            status[p] = ASK_FCL
+            continue
+        size = count[a]
+        V = points[:, first[a]:first[a] + size]
+        _placed(rel0[p], V, size, cloud)
+        _placed(rel1[p], V, size, cloud[:, size:])
+        status[p] = _swept_pair(cloud[:, :2 * size], size, inflate[a], POINTS,
+                                points[:, first[b]:first[b] + count[b]], count[b], cyl,
+                                inflate[b], max_distance, n, pl, pb, p0, p1, result)
+        if status[p] != NEAR:
+            continue
+        values[p, 0] = result[0]
+        values[p, 1:4] = n
+        _local(rel0[p], p0, values[p, 4:7])
+        values[p, 7:10] = p0
+        _local(rel1[p], p1, values[p, 10:13])
+        values[p, 13:16] = p1
+        values[p, 16], values[p, 17], values[p, 18] = result[1], result[2], result[3]

@@ -23,10 +23,13 @@ Pairs are the world's self pairs (not allowed by the ACM) with at least one link
 pruned by the bound ``dist(c_b, [c'₀, c'₁]) − r_a − r_b`` of the bounding spheres (c'_k: a's
 centre in b's frame at pose k), which holds for the swept hull since it lies in the capsule of
 a's bounding sphere, then by the gap between b's link-frame box and the box (in b's frame)
-around a's box corners at both poses. A pair that passes is answered as an obstacle pair is
-(:func:`casplan.collision.swept.pair_result`): by the nearer pose's discrete result when the
-plane bound along its normal certifies it, else by a (reduced) point-cloud query; each pair's
-discrete result at a pose is reused by the next piece that starts there.
+around a's box corners at both poses. A pair that passes is measured in one compiled pass
+with the obstacle pairs' GJK (:func:`casplan.collision.swept_compiled.measure_self_pairs`)
+where both cores are exact and apart; the others (touching cores) are answered as an obstacle
+pair is through FCL (:func:`casplan.collision.swept.pair_result`): by the nearer pose's
+discrete result when the plane bound along its normal certifies it, else by a (reduced)
+point-cloud query; each pair's discrete result at a pose is reused by the next piece that
+starts there.
 """
 
 from __future__ import annotations
@@ -44,12 +47,13 @@ from casplan.collision.swept import (
     ALPHA_GAP,
     Cloud,
     Target,
-    nearest,
+    completed,
     pair_result,
     support_from,
     swept_alpha,
 )
 from casplan.collision.swept_bounds import self_candidates
+from casplan.collision.swept_compiled import ASK_FCL, NEAR, SELF_FIELDS, measure_self_pairs
 
 if TYPE_CHECKING:
     from casplan.collision.pairs import LinkEntry
@@ -109,8 +113,12 @@ class SelfSweepCache:
         self._moving: dict[int, tuple[fcl.CollisionObject, object]] = {}
         self._last: dict[tuple[int, int], tuple[bytes, tuple]] = {}
         self.table: _PairTable | None = None
-        self.stats = {"discrete": 0, "reduced": 0, "retry": 0, "uncertified": 0, "full": 0}
+        self.stats = {"discrete": 0, "reduced": 0, "retry": 0, "uncertified": 0, "full": 0,
+                      "compiled": 0}
         """Counts of the swept answers, as :class:`casplan.collision.swept.SweptState`'s."""
+        self.compiled = True
+        """Measure the pairs of separated cores in the compiled pass
+        (:func:`casplan.collision.swept_compiled.measure_self_pairs`); False: all through FCL."""
 
     def target(self, entry: LinkEntry) -> tuple[Target, object]:
         """Entry's shape at its pose in its own link frame, as a swept pair's target (and its
@@ -173,6 +181,13 @@ class _PairTable:
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
         self.corners = c[:, None, :] + signs[None] * h[:, None, :]
         self.lo, self.hi = c - h, c + h
+        self.points = np.ascontiguousarray(np.hstack([e.shape.vertices.T for e in entries])
+                                           if entries else np.zeros((3, 1)))
+        """(3, total) every entry's link-frame core points, stacked (the compiled pass)."""
+        self.first = np.concatenate([[0], np.cumsum(self.size)[:-1]]).astype(np.int64)
+        self.count = self.size.astype(np.int64)
+        self.inflate = np.array([e.shape.inflate for e in entries], dtype=float)
+        self.exact = np.array([e.shape.shape.excess == 0.0 for e in entries], dtype=bool)
         self._sides: dict[tuple[frozenset[str], bytes], tuple[np.ndarray, np.ndarray]] = {}
 
     def sides(self, I: np.ndarray, J: np.ndarray, moving: frozenset[str]
@@ -192,22 +207,42 @@ class _PairTable:
 
 def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, np.ndarray],
                 poses1: Mapping[str, np.ndarray], moving: set[str], max_distance: float
-                ) -> list[tuple[float, _Pair]]:
-    """(lower bound on the swept distance, pair) of the self pairs with a moving link that the
-    sphere and box bounds (:func:`casplan.collision.swept_bounds.self_candidates`) do not rule
-    out."""
+                ) -> tuple[np.ndarray, ...]:
+    """(a, b, lower bound on the swept distance, rel₀, rel₁) of the self pairs with a moving
+    link that the sphere and box bounds (:func:`casplan.collision.swept_bounds.
+    self_candidates`) do not rule out."""
     A, B = table.sides(*world.self_pairs(), frozenset(moving))
     if A.size == 0:
-        return []
+        return A, B, np.zeros(0), np.zeros((0, 4, 4)), np.zeros((0, 4, 4))
     placed = world.link_poses
     T0 = np.array([poses0[k] if k in poses0 else placed[k] for k in table.names])
     T1 = np.array([poses1[k] if k in poses1 else placed[k] for k in table.names])
     keep, low, rel0, rel1 = self_candidates(T0, T1, table.owner, A, B, table.centre,
                                             table.radius, table.corners, table.lo, table.hi,
                                             max_distance)
-    entries = world.entries
-    return [(b, _Pair(entries[A[k]], entries[B[k]], rel0[n], rel1[n]))
-            for n, (b, k) in enumerate(zip(low.tolist(), keep.tolist(), strict=True))]
+    return A[keep], B[keep], low, rel0, rel1
+
+
+def _measured(entries: list[LinkEntry], table: _PairTable, cache: SelfSweepCache,
+              candidates: tuple[np.ndarray, ...], max_distance: float,
+              need: tuple[bool, bool]) -> tuple[list[SweptSelfContact], np.ndarray]:
+    """The contacts of the candidate pairs the compiled pass measures
+    (:func:`casplan.collision.swept_compiled.measure_self_pairs`), and the indices of the
+    others (touching cores, a core that is not exact), which FCL measures."""
+    A, B, _, rel0, rel1 = candidates
+    values, status = np.empty((A.size, SELF_FIELDS)), np.empty(A.size, np.int64)
+    measure_self_pairs(np.ascontiguousarray(rel0), np.ascontiguousarray(rel1), A, B,
+                       table.points, table.first, table.count, table.inflate, table.exact,
+                       float(max_distance), values, status)
+    near = np.flatnonzero(status == NEAR)
+    cache.stats["compiled"] += near.size
+    found = []
+    for p, row in zip(near.tolist(), values[near].tolist(), strict=True):
+        a, b, v = entries[int(A[p])].shape, entries[int(B[p])].shape, values[p]
+        ends = (row[17] if need[0] else None, row[18] if need[1] else None)
+        found.append(SweptSelfContact(a.link, a.index, b.link, b.index, row[0], v[1:4],
+                                      v[4:7], v[7:10], v[10:13], v[13:16], row[16], *ends))
+    return found, np.flatnonzero(status == ASK_FCL)
 
 
 def _pair_contact(pair: _Pair, cache: SelfSweepCache, max_distance: float,
@@ -258,5 +293,15 @@ def swept_self_contacts(world: SelfSweptWorld, cache: SelfSweepCache,
     """
     if cache.table is None:
         cache.table = _PairTable(world.entries)
-    pairs = _candidates(world, cache.table, poses0, poses1, set(links), max_distance)
-    return nearest(pairs, lambda p: _pair_contact(p, cache, max_distance, need), limit)
+    candidates = _candidates(world, cache.table, poses0, poses1, set(links), max_distance)
+    found: list[SweptSelfContact] = []
+    if cache.compiled and candidates[0].size:
+        found, rest = _measured(world.entries, cache.table, cache, candidates, max_distance,
+                                need)
+        candidates = tuple(x[rest] for x in candidates)
+    A, B, low, rel0, rel1 = candidates
+    entries = world.entries
+    pairs = [(bound, _Pair(entries[A[n]], entries[B[n]], rel0[n], rel1[n]))
+             for n, bound in enumerate(low.tolist())]
+    return completed(found, pairs, lambda p: _pair_contact(p, cache, max_distance, need),
+                     limit)
