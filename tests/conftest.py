@@ -25,6 +25,16 @@ TUTORIAL_REQUEST = {
 """The tutorial's arm_to_joint_target request, without the collision cost."""
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_collision_loops() -> None:
+    """The collision rows' compiled loops are compiled (or loaded from numba's cache) before
+    any test, as ``casplan bench`` does: cold, that takes seconds, which would otherwise fall
+    inside the first solve's time limit."""
+    from casplan.collision.swept_bounds import warm_up
+
+    warm_up()
+
+
 @pytest.fixture(scope="session")
 def pr2_model() -> casplan.Robot:
     robot = casplan.Robot.load("pr2")

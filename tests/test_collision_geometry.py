@@ -560,6 +560,59 @@ def test_the_compiled_self_pass_is_exact_and_never_above_fcl(model: str) -> None
     assert compiled.self_sweeps.stats["compiled"] > 0 and matched > 10, matched
 
 
+@pytest.mark.parametrize("model", ["panda.urdf", "panda_spherized.urdf"])
+def test_the_certificates_exact_distances_are_lower_bounds(model: str) -> None:
+    """The certificate's exact distance of a link shape (a hull, a sphere) to the obstacles
+    (and of two cores) is a lower bound of the truth (a QP's), within 2e-9 of it, with the
+    nearest piece; FCL's own answer is not a lower bound (libccd's GJK can stop long)."""
+    from casplan.certify.clearance import PairTable
+    from casplan.collision.core_distance import core_gap
+
+    sizes = [(0.3, 0.05, 0.25), (0.05, 0.6, 0.4), (0.2, 0.2, 0.02)]
+    scene = Scene([Obstacle(f"box{k}", "box", size=size, T_world=pose(rot(k + 20), t))
+                   for k, (size, t) in enumerate(zip(sizes, [(0.5, 0.1, 0.5), (0.1, 0.5, 0.4),
+                                                            (0.3, -0.3, 0.2)], strict=True))])
+    panda = Robot.load(PANDA / model)
+    world = CollisionWorld(panda, scene)
+    links = [k for k in world.links if k != "panda_link0"]
+    table = PairTable(world, links)
+    kin = panda.kinematics(ARM)
+    lower, upper = panda.dof_limits(ARM)
+    rng = np.random.default_rng(4)
+    static, boxes = table.static_poses(), [o.T_world for o in scene]
+    checked = fcl_long = 0
+    for _ in range(25):
+        q = rng.uniform(lower, upper)
+        T = np.array([kin.link_transform_numeric(k, q) for k in links])
+        pairs = np.arange(table.n_obstacle_pairs)
+        d, piece = table.exact(T, static, pairs)
+        for k in pairs.tolist():
+            entry = table.moving[table.obstacle_rows[k]]
+            shape = world.entries[entry].shape
+            Tl = T[links.index(shape.link)]
+            V = shape.vertices @ Tl[:3, :3].T + Tl[:3, 3]
+            truths = [_qp_distance(V, Tb, size) - shape.inflate
+                      for Tb, size in zip(boxes, sizes, strict=True)]
+            truth = min(truths)
+            if truth < 1e-4:  # touching or penetrating: FCL's depth
+                continue
+            assert truth - 2e-9 <= d[k] <= truth, (k, d[k], truth)
+            assert truths[piece[k]] == truth
+            box = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+            Tb = boxes[piece[k]]
+            corners = (box * np.asarray(sizes[piece[k]]) / 2.0) @ Tb[:3, :3].T + Tb[:3, 3]
+            gap = core_gap(np.ascontiguousarray(V.T), shape.inflate,
+                           np.ascontiguousarray(corners.T), 0.0)
+            assert truth - 2e-9 <= gap <= truth
+            obj = fcl.CollisionObject(shape.make_geometry(), fcl.Transform(
+                Tl[:3, :3] @ shape.T_link_shape[:3, :3], Tl[:3, :3] @ shape.T_link_shape[:3, 3]
+                + Tl[:3, 3]))
+            fcl_long += pair_distance(obj, world.obstacle_entries[piece[k]].obj)[0] > truth + 1e-6
+            checked += 1
+    assert checked > 50, checked
+    print(f"FCL above the truth by more than 1e-6 m: {fcl_long} of {checked}")
+
+
 def test_swept_results_follow_moving_obstacles(panda: Robot) -> None:
     """Consecutive segments reuse the shared pose's results, but never after the scene moves."""
     scene = Scene([Obstacle("wall", "box", size=(0.05, 1, 1), T_world=pose(t=(0.45, 0, 0.5)))])

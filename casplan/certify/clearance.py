@@ -12,9 +12,12 @@ Two kinds of bound, both ≤ the true signed distance:
   ``c ± |R| h``, obstacle pieces' world boxes) and, for pairs whose AABBs are near, the
   separating-axis gap of the oriented boxes (the world's second stage); for two link shapes also
   their bounding-sphere gap ``|c_a − c_b| − r_a − r_b``;
-- **exact**, for chosen pairs at one sample: FCL's signed distance (or the closed forms) of
-  :func:`casplan.collision.distance.pair_distance`; an obstacle pair takes the pieces in order of
-  their AABB gap and stops when the next gap exceeds the best distance found.
+- **exact**, for chosen pairs at one sample: the cores' distance by GJK, a proven lower bound
+  (:mod:`casplan.collision.core_distance`; FCL's own answer can be a few tenths of a
+  millimetre long), and FCL's penetration depth
+  (:func:`casplan.collision.distance.pair_distance`) where the cores touch; an obstacle pair
+  takes the pieces in order of their AABB gap and stops when the next gap exceeds the best
+  distance found.
 
 The certificate asks for exact distances only where the cheap bound does not close an interval.
 The link shapes get FCL objects of their own (the world's objects move lazily with the world's
@@ -28,8 +31,10 @@ import numpy as np
 
 from casplan.certify.motion import ShapePoints
 from casplan.certify.samples import PairMotion
+from casplan.collision.core_distance import TOUCH_FLAG, core_gap, nearest_piece
 from casplan.collision.distance import pair_distance
 from casplan.collision.pairs import aabb_gap, link_boxes, obb_gap, world_boxes
+from casplan.collision.swept import obstacle_cores
 from casplan.collision.world import CollisionWorld
 
 NEAR = 0.02
@@ -64,6 +69,10 @@ class PairTable:
         self.box_c, self.box_h = link_boxes(shapes)
         self.centre = np.array([s.center for s in shapes]).reshape(-1, 3)
         self.radius = np.array([s.radius for s in shapes], dtype=float)
+        self.cores = [np.ascontiguousarray(s.vertices.T) for s in shapes]
+        """Each entry's link-frame core points (3, n): they contain the shape but for the
+        radius ``inflate`` (:mod:`casplan.collision.core_distance`)."""
+        self.inflate = np.array([s.inflate for s in shapes], dtype=float)
         self.link_row = np.array([index.get(e.shape.link, -1) for e in entries], dtype=int)
         self._facing = np.flatnonzero([entries[i].shape.role != "self" for i in self.moving])
         self._objects: dict[int, tuple[fcl.CollisionObject, object]] = {}
@@ -238,16 +247,31 @@ class PairTable:
             lo, hi = world_boxes(Pm[0], self.box_c[entries], self.box_h[entries])[:2]
             w = self.world
             gaps = aabb_gap(lo[:, None], hi[:, None], w.obstacle_lo[None], w.obstacle_hi[None])
+            cores = obstacle_cores(w)
             for i, entry, row in zip(obstacle.tolist(), entries.tolist(), gaps, strict=True):
-                obj = self._place(T, static, entry, placed)
-                d[i], piece[i] = self._obstacle_distance(obj, entry, row)
+                d[i], piece[i] = nearest_piece(
+                    self._core(T, static, entry), self.inflate[entry],
+                    np.argsort(row, kind="stable"), row, cores.kind, cores.points, cores.first,
+                    cores.count, cores.radius, cores.cylinder)
+                if piece[i] == TOUCH_FLAG:  # touching cores: FCL's penetration depth
+                    obj = self._place(T, static, entry, placed)
+                    d[i], piece[i] = self._obstacle_distance(obj, entry, row)
         for i in np.flatnonzero(pairs >= n_obs).tolist():
             k = int(pairs[i]) - n_obs
             a, b = int(self.self_a[k]), int(self.self_b[k])
-            d[i] = pair_distance(self._place(T, static, a, placed),
-                                 self._place(T, static, b, placed), self._object(a)[1],
-                                 self._object(b)[1])[0]
+            d[i] = core_gap(self._core(T, static, a), self.inflate[a],
+                            self._core(T, static, b), self.inflate[b])
+            if np.isnan(d[i]):  # touching cores: FCL's penetration depth
+                d[i] = pair_distance(self._place(T, static, a, placed),
+                                     self._place(T, static, b, placed), self._object(a)[1],
+                                     self._object(b)[1])[0]
         return d, piece
+
+    def _core(self, T: np.ndarray, static: np.ndarray, entry: int) -> np.ndarray:
+        """(3, n) world core points of ``entry`` (moving links at T, else at ``static``)."""
+        row = self.link_row[entry]
+        pose = T[row] if row >= 0 else static[entry]
+        return pose[:3, :3] @ self.cores[entry] + pose[:3, 3:4]
 
     def _obstacle_distance(self, obj: fcl.CollisionObject, entry: int, gaps: np.ndarray
                            ) -> tuple[float, int]:

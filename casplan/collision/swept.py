@@ -673,6 +673,16 @@ def completed(found: list[M], pairs: Iterable[tuple[float, P]],
     return found
 
 
+def obstacle_cores(world: SweptWorld) -> PieceCores:
+    """The obstacle pieces' world cores for the compiled passes, rebuilt when the obstacles'
+    version changes."""
+    pieces = world.swept.pieces
+    if pieces is None or pieces.version != world.obstacles.version:
+        pieces = world.swept.pieces = piece_cores(world.obstacle_entries,
+                                                  world.obstacles.version)
+    return pieces
+
+
 def _measured(
     world: SweptWorld,
     entries: list[LinkEntry],
@@ -685,10 +695,7 @@ def _measured(
     """The contacts of the candidate pairs that the compiled pass measures
     (:func:`casplan.collision.swept_compiled.measure_pairs`), and the indices of the others
     (touching cores, a core that is not exact), which FCL measures."""
-    pieces = world.swept.pieces
-    if pieces is None or pieces.version != world.obstacles.version:
-        pieces = world.swept.pieces = piece_cores(world.obstacle_entries,
-                                                  world.obstacles.version)
+    pieces = obstacle_cores(world)
     I, J = pairs
     values, status = np.empty((I.size, FIELDS)), np.empty(I.size, np.int64)
     assert caches[0].points is not None and caches[1].points is not None  # placed

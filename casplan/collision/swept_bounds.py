@@ -146,9 +146,16 @@ def self_candidates(T0: np.ndarray, T1: np.ndarray, owner: np.ndarray, A: np.nda
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's disk cache) :func:`swept_candidates` and
-    :func:`self_candidates` for the arrays the collision rows pass, so that no solve is charged
-    for them."""
+    """Compile (or load from numba's disk cache) :func:`swept_candidates`,
+    :func:`self_candidates`, the compiled swept passes
+    (:func:`casplan.collision.swept_compiled.warm_up`) and the certificate's distances
+    (:func:`casplan.collision.core_distance.warm_up`) for the arrays the collision rows pass,
+    so that no solve is charged for them."""
+    from casplan.collision.core_distance import warm_up as warm_up_distances
+    from casplan.collision.swept_compiled import warm_up as warm_up_passes
+
+    warm_up_passes()
+    warm_up_distances()
     one, three = np.zeros((1, 3)), np.zeros(3)
     swept_candidates(one, one, one, one, np.zeros(3, np.int64), three, three, np.zeros(1), 0.1)
     poses, pair = np.tile(np.eye(4), (2, 1, 1)), np.zeros(1, np.int64)

@@ -287,3 +287,17 @@ def measure_self_pairs(rel0: np.ndarray, rel1: np.ndarray, A: np.ndarray, B: np.
         _local(rel1[p], p1, values[p, 10:13])
         values[p, 13:16] = p1
         values[p, 16], values[p, 17], values[p, 18] = result[1], result[2], result[3]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) both passes for the arrays the collision rows
+    pass, so that no solve is charged for them (cold: ~10 s)."""
+    cores, poses = np.zeros((1, 3, 1)), np.tile(np.eye(4), (1, 1, 1))
+    one, index = np.zeros(1), np.zeros(1, np.int64)
+    exact = np.ones(1, dtype=bool)
+    values, status = np.empty((1, FIELDS)), np.empty(1, np.int64)
+    measure_pairs(cores, cores, index + 1, one, exact, poses, poses, index, index,
+                  np.zeros(1, np.int64), np.zeros((3, 1)), index, index + 1, one,
+                  np.zeros((1, 8)), 0.1, values, status)
+    measure_self_pairs(poses, poses, index, index, np.ones((3, 1)), index, index + 1, one,
+                       exact, 0.1, np.empty((1, SELF_FIELDS)), status)
