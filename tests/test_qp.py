@@ -270,3 +270,27 @@ def test_available_backends_are_constructible() -> None:
     assert BACKENDS, "no QP backend installed"
     for name in BACKENDS:
         assert make_backend(name).name == name
+
+
+def test_cone_form_stacks_equalities_upper_and_negated_lower_rows() -> None:
+    """Clarabel's form of l ≤ Ax ≤ u: [A_E; A_U; −A_L] x + s = [u_E; u_U; −l_L], s ∈ {0} × ℝ₊,
+    rows in order within each block (a two-sided row in both inequality blocks, a free row in
+    none)."""
+    from casplan.qp.clarabel_backend import to_cone_form
+
+    rng = np.random.default_rng(3)
+    A = sp.random(9, 5, density=0.5, random_state=4, format="csc")
+    l = np.array([1.0, -np.inf, 0.0, -2.0, -np.inf, 3.0, -1.0, -np.inf, 0.5])
+    u = np.array([1.0, 2.0, np.inf, 2.0, np.inf, 3.0, 4.0, 1.0, np.inf])
+    qp = QP(sp.csc_matrix(sp.eye(5)), np.zeros(5), A, l, u)
+    before = A.copy()
+    form = to_cone_form(qp)
+    eq, up, lo = [0, 5], [1, 3, 6, 7], [2, 3, 6, 8]
+    assert (form.eq.tolist(), form.up.tolist(), form.lo.tolist()) == (eq, up, lo)
+    x = rng.normal(size=5)
+    Ax = A @ x
+    np.testing.assert_allclose(form.A @ x, np.concatenate([Ax[eq], Ax[up], -Ax[lo]]),
+                               atol=1e-14)
+    np.testing.assert_array_equal(form.b, np.concatenate([u[eq], u[up], -l[lo]]))
+    assert sp.issparse(form.A) and form.A.format == "csc" and form.A.has_sorted_indices
+    assert (before != qp.A).nnz == 0  # the QP's own matrix is untouched

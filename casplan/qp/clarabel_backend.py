@@ -108,15 +108,16 @@ def to_cone_form(qp: QP) -> _ConeForm:
     eq = np.flatnonzero(is_eq)
     up = np.flatnonzero(fin_u & ~is_eq)
     lo = np.flatnonzero(fin_l & ~is_eq)
-    A = qp.A.tocsr()
-    A_c = sp.vstack([A[eq], A[up], -A[lo]], format="csc")
+    A = qp.A.tocsr()[np.concatenate([eq, up, lo])]  # one row selection, rows in order
+    A.data[A.indptr[len(eq) + len(up)]:] *= -1.0  # the rows of A_L negated
+    A_c = A.tocsc()
     b = np.concatenate([qp.u[eq], qp.u[up], -qp.l[lo]])
     cones: list[Any] = []
     if len(eq):
         cones.append(clarabel.ZeroConeT(len(eq)))
     if len(up) + len(lo):
         cones.append(clarabel.NonnegativeConeT(len(up) + len(lo)))
-    return _ConeForm(A=sp.csc_matrix(A_c), b=b, cones=cones, eq=eq, up=up, lo=lo)
+    return _ConeForm(A=A_c, b=b, cones=cones, eq=eq, up=up, lo=lo)
 
 
 class ClarabelBackend:
