@@ -36,13 +36,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from casplan.blocks import DEFAULT_OPTIONS, BlockSource, EvalOptions
-from casplan.collision.kinematics import LinkJacobians, point_jacobian
+from casplan.collision.gradients import RowGradients
+from casplan.collision.kinematics import LinkJacobians
 from casplan.collision.pairs import Contact, link_boxes
 from casplan.collision.sagitta import PieceSagittas
 from casplan.collision.segments import (
     SegmentPoses,
     arc_pieces,
-    combine_gradient,
     sagittas,
     shape_corners,
 )
@@ -257,6 +257,7 @@ class CollisionBlock:
                               self._corners()) if segments is not None and self.sagitta else None
         values = np.full(self.n_rows, UNUSED)
         jac = np.zeros(self.jac_rows.size)
+        rows = RowGradients(self.n_dof)
         entry = 0
         seen: dict[tuple[str, int, bytes], list[Contact]] = {}
         for i, s in enumerate(self.slots):
@@ -274,14 +275,15 @@ class CollisionBlock:
                 margin = _margin(s, contact, extra)
                 values[s.first_row + k] = margin - contact.distance
                 start = entry + k * width
-                grad = self._gradient(s, contact, dT, segments, run_of.get(i))
+                self._request(rows, start, s, contact, dT, segments, run_of.get(i))
                 if links and margin == s.margin + extra:  # not clipped to a fixed endpoint
                     assert bulge is not None and isinstance(contact, Piece)
                     run = run_of[i]
                     for link in links:
-                        grad = grad + bulge.gradient(run, contact.j, link, self.n_dof)
-                jac[start : start + width] = grad
+                        jac[start : start + width] += bulge.gradient(run, contact.j, link,
+                                                                     self.n_dof)
             entry += s.count * width
+        rows.apply(jac)
         return values, jac
 
     def _bulge(self, contact: Found, bulge: PieceSagittas | None, run: int | None
@@ -340,41 +342,49 @@ class CollisionBlock:
                                     links=self.pair_links if within else self.jacobians.links)
         return _keep(found, s.count)
 
-    def _link_jacobian(self, dT: np.ndarray, step: int, link: str, point_local) -> np.ndarray:
+    def _point(self, rows: RowGradients, normal: np.ndarray, dT: np.ndarray, link: str,
+               point_local: np.ndarray) -> int | None:
+        """The point term of a link point at one pose (dT (n_links, 3, 4, n_dof)); None for a
+        link that does not move with the group."""
         index = self.jacobians.index.get(link)
-        if index is None:  # a link that does not move with the group
-            return np.zeros((3, self.n_dof))
-        return point_jacobian(dT[step, index], point_local)
+        return None if index is None else rows.point(normal, dT[index], point_local)
 
-    def _gradient(self, s: Slots, c: Found, dT: np.ndarray, segments: SegmentPoses | None,
-                  run: int | None) -> np.ndarray:
+    def _request(self, rows: RowGradients, start: int, s: Slots, c: Found, dT: np.ndarray,
+                 segments: SegmentPoses | None, run: int | None) -> None:
+        """Register the terms of one row's gradient (:mod:`casplan.collision.gradients`)."""
         if isinstance(c, Piece):
             assert segments is not None and run is not None
             x = c.contact
             T0, dT0 = segments.at(run, c.j)
             T1, dT1 = segments.at(run, c.j + 1)
-            if isinstance(x, SweptSelfContact):
-                g0 = self._relative_row(x, T0, dT0, x.p0_a, x.p0_b)
-                g1 = self._relative_row(x, T1, dT1, x.p1_a, x.p1_b)
+            if isinstance(x, SweptSelfContact):  # (B n)ᵀ (J_a(p) − J_b(p)) at each pose
+                n0 = self._other_rotation(x, T0) @ x.normal
+                n1 = self._other_rotation(x, T1) @ x.normal
+                rows.swept(start, (self._point(rows, n0, dT0, x.link, x.p0_a),
+                                   self._point(rows, n1, dT1, x.link, x.p1_a)), x.alpha, c.f0,
+                           c.f1)
+                rows.swept(start, (self._point(rows, n0, dT0, x.other, x.p0_b),
+                                   self._point(rows, n1, dT1, x.other, x.p1_b)), x.alpha,
+                           c.f0, c.f1, sign=-1.0)
             else:
-                g0 = x.normal @ self._link_jacobian(dT0[None], 0, x.link, x.p0_local)
-                g1 = x.normal @ self._link_jacobian(dT1[None], 0, x.link, x.p1_local)
-            return combine_gradient(x.alpha, c.f0, c.f1, g0, g1)
-        grad = c.normal @ self._link_jacobian(dT, s.step, c.link_a, c.point_a_local)
+                rows.swept(start, (self._point(rows, x.normal, dT0, x.link, x.p0_local),
+                                   self._point(rows, x.normal, dT1, x.link, x.p1_local)),
+                           x.alpha, c.f0, c.f1)
+            return
+        item = self._point(rows, c.normal, dT[s.step], c.link_a, c.point_a_local)
+        if item is not None:
+            rows.add(start, item, 1.0)
         if c.is_self:
-            grad = grad - c.normal @ self._link_jacobian(dT, s.step, c.name_b, c.point_b_local)
-        return grad
+            assert c.point_b_local is not None  # a self pair's
+            item = self._point(rows, c.normal, dT[s.step], c.name_b, c.point_b_local)
+            if item is not None:
+                rows.add(start, item, -1.0)
 
-
-    def _relative_row(self, x: SweptSelfContact, T: np.ndarray, dT: np.ndarray,
-                      p_a: np.ndarray, p_b: np.ndarray) -> np.ndarray:
-        """``(B n)ᵀ (J_a(p) − J_b(p))`` of a swept self contact at one pose (T, dT of the moving
-        links; a link that does not move keeps the world's pose)."""
+    def _other_rotation(self, x: SweptSelfContact, T: np.ndarray) -> np.ndarray:
+        """The world rotation of a swept self pair's link b at a pose (T of the moving links;
+        a link that does not move keeps the world's pose)."""
         index = self.jacobians.index.get(x.other)
-        R_b = (T[index] if index is not None else self.world.link_poses[x.other])[:3, :3]
-        n = R_b @ x.normal
-        J = self._link_jacobian(dT[None], 0, x.link, p_a)
-        return n @ (J - self._link_jacobian(dT[None], 0, x.other, p_b))
+        return (T[index] if index is not None else self.world.link_poses[x.other])[:3, :3]
 
 
 def _slots(params: SimpleNamespace, fixed: frozenset[int]) -> list[Slots]:

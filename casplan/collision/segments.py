@@ -115,10 +115,3 @@ class SegmentPoses:
             return self._T[t1], self._dT[t1]
         k = self._inner[(i, float(fs[j]))]
         return self._Ti[k], self._dTi[k]
-
-
-def combine_gradient(alpha: float, f0: float, f1: float, g0: np.ndarray,
-                     g1: np.ndarray) -> np.ndarray:
-    """The row's gradient on (q_t, q_{t+1}) from the sub-segment's two gradient rows."""
-    a, b = (1 - alpha) * g0, alpha * g1
-    return np.concatenate([a * (1 - f0) + b * (1 - f1), a * f0 + b * f1])
