@@ -395,8 +395,8 @@ def _qp_distance(points: np.ndarray, T: np.ndarray, size) -> float:
 @pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("kind", ["box", "cylinder"])
 def test_swept_distances_are_certified_exact(panda: Robot, kind: str, compiled: bool) -> None:
-    """Swept distances answered by the compiled pass (GJK), or through FCL — a pose's discrete
-    result or a reduced cloud — are exact.
+    """Swept distances answered by the compiled pass (GJK, EPA), or through FCL — a pose's
+    discrete result or a reduced cloud — are exact.
 
     For every contact: between the plane bound along the reported normal (a lower bound on the
     true distance) and the smallest of FCL's own answers (the whole cloud's and the two poses',
@@ -416,7 +416,7 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str, compiled: 
     world = CollisionWorld(panda, scene)
     world.swept.compiled = compiled
     before = dict(world.swept.stats)
-    checked = certified = truths = separated = separated_certified = 0
+    checked = certified = truths = separated = 0
     for trial in range(40):
         q0 = rng.uniform(lower, upper)
         q1 = q0 + rng.normal(size=7) * rng.choice([0.02, 0.1, 0.25])
@@ -438,7 +438,6 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str, compiled: 
             separated += c.distance > 1e-6
             if c.distance <= plane + 1e-6:  # certified: exact to 1e-6
                 certified += 1
-                separated_certified += c.distance > 1e-6
                 if kind == "box" and c.distance > 1e-3 and truths < 12:
                     truth = _qp_distance(A, T_obs, size)
                     assert c.distance == pytest.approx(truth, abs=1e-6), (trial, truth)
@@ -447,8 +446,10 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str, compiled: 
     assert checked > 20 and certified > (0.9 if kind == "box" else 0.5) * checked
     assert truths > 5 or kind != "box"
     used = {k: world.swept.stats[k] - before[k] for k in before}
-    if compiled:  # every separated pair is the compiled pass's (GJK), and exact
-        assert used["compiled"] == separated > 20 and separated_certified == separated
+    if compiled:  # the compiled pass's pairs (GJK apart, EPA overlapping) are exact: all of
+        # them for a box; a cylinder (smooth) can outlast EPA's steps, and FCL answers then
+        assert certified == checked and separated > 20
+        assert used["compiled"] == checked if kind == "box" else used["compiled"] > 0.95 * checked
     else:
         assert used["discrete"] > 0 and used["reduced"] > 0  # both shortcuts were exercised
         assert used["compiled"] == 0
@@ -458,9 +459,10 @@ def test_swept_distances_are_certified_exact(panda: Robot, kind: str, compiled: 
 def test_the_compiled_swept_pass_is_exact_and_never_above_fcl(tmp_path: Path, model: str
                                                               ) -> None:
     """Against every obstacle kind (box, sphere, capsule, cylinder, a mesh's hull), for hulls and
-    spheres (inflated cores): the compiled pass finds the pairs FCL finds, its distance is the
-    plane bound along its normal (exact) and never above FCL's, its witness points are a
-    distance apart along the normal, and its pose distances hold the swept one."""
+    spheres (inflated cores), apart or overlapping: the compiled pass finds the pairs FCL
+    finds, its distance is the plane bound along its normal (exact) and never above FCL's, its
+    witness points are a distance apart along the normal, and its pose distances hold the
+    swept one."""
     robot = Robot.load(PANDA / model)
     mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.06)
     mesh.export(tmp_path / "ball.stl")
@@ -480,7 +482,7 @@ def test_the_compiled_swept_pass_is_exact_and_never_above_fcl(tmp_path: Path, mo
     lower, upper = robot.dof_limits(ARM)
     links = [k for k in compiled.links if k != "panda_link0"]
     rng = np.random.default_rng(5)
-    margin, matched = 0.1, collections.Counter()
+    margin, matched, overlapping = 0.1, collections.Counter(), 0
     for _ in range(40):
         q0 = rng.uniform(lower, upper)
         q1 = q0 + rng.normal(size=7) * rng.choice([0.05, 0.2])
@@ -492,7 +494,7 @@ def test_the_compiled_swept_pass_is_exact_and_never_above_fcl(tmp_path: Path, mo
         for key, c in got.items():
             f = want.get(key)
             assert f is not None or c.distance > margin - 1e-5
-            if c.distance <= 1e-6:  # penetrating: FCL's answer in both
+            if abs(c.distance) <= 1e-6:  # touching: FCL's answer in both
                 continue
             entry = next(e for e in compiled.obstacle_entries if e.obstacle.name == key[2])
             shape = compiled.shapes[key[0]][key[1]]
@@ -511,14 +513,17 @@ def test_the_compiled_swept_pass_is_exact_and_never_above_fcl(tmp_path: Path, mo
                 assert c.distance <= f.distance + 1e-6
                 assert c.distance0 <= f.distance0 + 1e-6 and c.distance1 <= f.distance1 + 1e-6
                 matched[entry.shape.kind] += 1
+                overlapping += c.distance < 0.0
     assert set(matched) == {"box", "sphere", "capsule", "cylinder", "convex"}, matched
+    assert overlapping > 0  # (test_swept_distances_are_certified_exact has ~100 more)
 
 
 @pytest.mark.parametrize("model", ["panda.urdf", "panda_spherized.urdf"])
 def test_the_compiled_self_pass_is_exact_and_never_above_fcl(model: str) -> None:
-    """Swept self pairs of a folding arm (hulls, and spheres): the compiled pass finds the
-    pairs FCL finds, its distance is the plane bound along its normal in b's frame (exact) and
-    never above FCL's, and its pose distances (asked for) hold the swept one."""
+    """Swept self pairs of a folding arm (hulls, and spheres), apart or overlapping: the
+    compiled pass finds the pairs FCL finds, its distance is the plane bound along its normal
+    in b's frame (exact) and never above FCL's, and its pose distances (asked for) hold the
+    swept one."""
     robot = Robot.load(PANDA / model)
     compiled, reference = CollisionWorld(robot, Scene()), CollisionWorld(robot, Scene())
     reference.self_sweeps.compiled = False
@@ -526,9 +531,9 @@ def test_the_compiled_self_pass_is_exact_and_never_above_fcl(model: str) -> None
     links = [k for k in compiled.links if k != "panda_link0"]
     shapes = {(e.shape.link, e.shape.index): e.shape for e in compiled.entries}
     rng = np.random.default_rng(8)
-    margin, matched = 0.05, 0
+    margin, matched, overlapping = 0.05, 0, 0
     for _ in range(30):
-        q0 = np.array(READY) + rng.normal(size=7) * 0.3
+        q0 = np.array(READY) + rng.normal(size=7) * 0.8
         q0[3], q0[5] = -3.0, 3.4  # the elbow and the wrist folded: the hand near the arm
         q1 = q0 + rng.normal(size=7) * 0.1
         P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
@@ -540,10 +545,12 @@ def test_the_compiled_self_pass_is_exact_and_never_above_fcl(model: str) -> None
         for key, c in got.items():
             f = want.get(key)
             assert f is not None or c.distance > margin - 1e-5
-            if c.distance <= 1e-6:  # touching cores: FCL's answer in both
+            if abs(c.distance) <= 1e-6:  # touching cores: FCL's answer in both
                 continue
             a, b = shapes[key[:2]], shapes[key[2:]]
-            rel = [np.linalg.solve(P[key[2]], P[key[0]]) for P in (P0, P1)]
+            at = [{k: P.get(k, compiled.link_poses[k]) for k in (key[0], key[2])}
+                  for P in (P0, P1)]  # panda_link0 does not move
+            rel = [np.linalg.solve(T[key[2]], T[key[0]]) for T in at]
             A = np.vstack([a.vertices @ T[:3, :3].T + T[:3, 3] for T in rel])
             n = c.normal
             plane = (float((b.vertices @ n).min()) - float((A @ n).max()) - a.inflate
@@ -557,7 +564,9 @@ def test_the_compiled_self_pass_is_exact_and_never_above_fcl(model: str) -> None
                 assert c.distance <= f.distance + 1e-6
                 assert c.distance0 <= f.distance0 + 1e-6 and c.distance1 <= f.distance1 + 1e-6
                 matched += 1
+                overlapping += c.distance < 0.0
     assert compiled.self_sweeps.stats["compiled"] > 0 and matched > 10, matched
+    assert overlapping > 5, overlapping
 
 
 @pytest.mark.parametrize("model", ["panda.urdf", "panda_spherized.urdf"])

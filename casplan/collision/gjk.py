@@ -39,6 +39,8 @@ TOUCHING = 1
 """Status: touching or overlapping (or not converged): no distance."""
 BEYOND = 2
 """Status: a lower bound of the distance reached ``beyond``: no distance."""
+INSIDE = 3
+"""Status of :func:`gjk_simplex`: the origin inside a tetrahedron of D (the sets overlap)."""
 
 POINTS = 0
 """Kind of B: a point set (``B`` (3, count) columns)."""
@@ -150,7 +152,7 @@ def keep_carriers(S: np.ndarray, k: int, mask: int) -> int:
 
 
 @njit(cache=True)
-def _support_points(P: np.ndarray, count: int, u0: float, u1: float, u2: float,
+def support_points(P: np.ndarray, count: int, u0: float, u1: float, u2: float,
                     out: np.ndarray) -> None:
     """The column of P[:, :count] maximising u · p, written to ``out``."""
     best, j = -np.inf, 0
@@ -179,12 +181,14 @@ def _support_cylinder(cyl: np.ndarray, u0: float, u1: float, u2: float,
 
 
 @njit(cache=True)
-def _support_b(kind: int, B: np.ndarray, count: int, cyl: np.ndarray, u0: float, u1: float,
+def support_b(kind: int, B: np.ndarray, count: int, cyl: np.ndarray, u0: float, u1: float,
                u2: float, out: np.ndarray) -> None:
+    """The point of B (a point set or a cylinder, see :func:`gjk_distance`) maximising u · p,
+    written to ``out``."""
     if kind == CYLINDER:
         _support_cylinder(cyl, u0, u1, u2, out)
     else:
-        _support_points(B, count, u0, u1, u2, out)
+        support_points(B, count, u0, u1, u2, out)
 
 
 @njit(cache=True)
@@ -204,9 +208,20 @@ def gjk_distance(A: np.ndarray, count_a: int, kind: int, B: np.ndarray, count_b:
         :data:`SEPARATED`, :data:`TOUCHING` or :data:`BEYOND`.
     """
     W, PA, PB = np.empty((4, 3)), np.empty((4, 3)), np.empty((4, 3))
+    found = gjk_simplex(A, count_a, kind, B, count_b, cyl, out, beyond, W, PA, PB)
+    return TOUCHING if found == INSIDE else found
+
+
+@njit(cache=True)
+def gjk_simplex(A: np.ndarray, count_a: int, kind: int, B: np.ndarray, count_b: int,
+                cyl: np.ndarray, out: np.ndarray, beyond: float, W: np.ndarray,
+                PA: np.ndarray, PB: np.ndarray) -> int:
+    """:func:`gjk_distance`, and :data:`INSIDE` when the origin lies inside a tetrahedron of
+    D's support points: then its vertices ``W`` (4, 3) and their points on A and B (``PA``,
+    ``PB``) start a penetration depth (:mod:`casplan.collision.epa`)."""
     weights, v, a, bb = np.empty(4), np.empty(3), np.empty(3), np.empty(3)
     # the first point of D: A's first column minus B's support toward it
-    _support_b(kind, B, count_b, cyl, A[0, 0], A[1, 0], A[2, 0], bb)
+    support_b(kind, B, count_b, cyl, A[0, 0], A[1, 0], A[2, 0], bb)
     for r in range(3):
         v[r] = A[r, 0] - bb[r]
     k = 0
@@ -214,8 +229,8 @@ def gjk_distance(A: np.ndarray, count_a: int, kind: int, B: np.ndarray, count_b:
         vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
         if vv < TOUCH * TOUCH:
             return TOUCHING
-        _support_points(A, count_a, -v[0], -v[1], -v[2], a)
-        _support_b(kind, B, count_b, cyl, v[0], v[1], v[2], bb)
+        support_points(A, count_a, -v[0], -v[1], -v[2], a)
+        support_b(kind, B, count_b, cyl, v[0], v[1], v[2], bb)
         w0, w1, w2 = a[0] - bb[0], a[1] - bb[1], a[2] - bb[2]
         vw, norm = v[0] * w0 + v[1] * w1 + v[2] * w2, np.sqrt(vv)
         if vw >= beyond * norm:
@@ -233,7 +248,7 @@ def gjk_distance(A: np.ndarray, count_a: int, kind: int, B: np.ndarray, count_b:
         PB[k, 0], PB[k, 1], PB[k, 2] = bb[0], bb[1], bb[2]
         mask = nearest_in_simplex(W, k + 1, v, weights)  # weights: of the kept, in order
         if mask == 15:  # the origin inside the tetrahedron: the sets overlap
-            return TOUCHING
+            return INSIDE
         keep_carriers(PA, k + 1, mask)
         keep_carriers(PB, k + 1, mask)
         k = keep_carriers(W, k + 1, mask)

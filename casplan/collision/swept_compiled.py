@@ -8,18 +8,19 @@ distance is
 
     d = \\operatorname{dist}(\\operatorname{conv}(P_0 ∪ P_1), B_{core}) - r_{link} - r_{piece},
 
-exact while the cores are apart (a core inflated by a ball of radius r: the distance of the
-inflated sets is the cores' minus r, separated or penetrating); the witness points move by the
-radii along the unit normal ``n`` from the link to the piece. The discrete distances ``d0``,
+exact for cores apart (GJK) or overlapping (EPA, :mod:`casplan.collision.epa`) — a core
+inflated by a ball of radius r: the signed distance of the inflated sets is the cores' minus r,
+separated or penetrating; the witness points move by the radii along the unit normal ``n`` from
+the link to the piece. The discrete distances ``d0``,
 ``d1`` at the poses are the same with ``P0`` or ``P1`` alone, and the support points and α are
 those of :func:`casplan.collision.swept._swept_contact` (the module docstring of
 :mod:`casplan.collision.swept`): the mean of the core points within ``SUPPORT_TOL`` of the
 largest projection on ``n`` (plus ``r_link n``), the witness itself where one pose alone
 supports the hull.
 
-Pairs whose cores touch or overlap, and link shapes whose core is not exact (cylinders: a
-circumscribed prism), are left to FCL (:data:`ASK_FCL`): their signed distance needs a
-penetration depth.
+Pairs whose cores touch (within GJK's :data:`casplan.collision.gjk.TOUCH`, where the normal is
+undefined, or where EPA cannot tell), and link shapes whose core is not exact (cylinders: a
+circumscribed prism), are left to FCL (:data:`ASK_FCL`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from casplan.collision.gjk import BEYOND, CYLINDER, POINTS, SEPARATED, TOUCHING, gjk_distance
+from casplan.collision.epa import signed_distance
+from casplan.collision.gjk import BEYOND, CYLINDER, POINTS, TOUCH, TOUCHING
 
 ALPHA_GAP = 0.01
 """Support difference [m] beyond which α is 0 or 1 (as in :mod:`casplan.collision.swept`)."""
@@ -146,7 +148,7 @@ def _local(T: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
 def _pose_distance(P: np.ndarray, count: int, kind: int, B: np.ndarray, count_b: int,
                    cyl: np.ndarray, radii: float, out: np.ndarray) -> float:
     """Signed distance of one pose's core (minus the radii) to the piece; nan when touching."""
-    if gjk_distance(P, count, kind, B, count_b, cyl, out) != SEPARATED:
+    if signed_distance(P, count, kind, B, count_b, cyl, out) == TOUCHING:
         return np.nan
     return out[0] - radii
 
@@ -157,7 +159,7 @@ def _swept_pair(cloud: np.ndarray, size: int, inflate: float, kind: int, B: np.n
                 n: np.ndarray, pl: np.ndarray, pb: np.ndarray, p0: np.ndarray,
                 p1: np.ndarray, result: np.ndarray) -> int:
     """One swept pair: the core points ``cloud[:, :size]`` at pose 0 and ``cloud[:, size:2
-    size]`` at pose 1 (radius ``inflate``) against B (see :func:`gjk_distance`, radius
+    size]`` at pose 1 (radius ``inflate``) against B (see :func:`signed_distance`, radius
     ``radius_b``).
 
     Writes, for a :data:`NEAR` pair: the normal ``n``, the witness points ``pl`` (on the
@@ -166,8 +168,8 @@ def _swept_pair(cloud: np.ndarray, size: int, inflate: float, kind: int, B: np.n
     """
     work = np.empty(7)
     radii = inflate + radius_b
-    found = gjk_distance(cloud, 2 * size, kind, B, count_b, cyl, work, max_distance + radii)
-    if found == TOUCHING:
+    found = signed_distance(cloud, 2 * size, kind, B, count_b, cyl, work, max_distance + radii)
+    if found == TOUCHING or abs(work[0]) < TOUCH:
         return ASK_FCL
     d = work[0] - radii
     if found == BEYOND or d >= max_distance:
