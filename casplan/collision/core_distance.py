@@ -5,8 +5,10 @@ link cylinder, a core that contains it — so ``dist(core_a, core_b) − r_a −
 shapes' distance. GJK (:func:`casplan.collision.gjk.gjk_distance`) stops with the cores'
 distance within :data:`casplan.collision.gjk.TOLERANCE` of a proven lower bound, which is
 subtracted: what these return is a lower bound, never FCL's estimate (libccd's GJK can report
-a distance up to a few tenths of a millimetre long). Touching cores (a penetration depth is
-needed) are reported as such, for FCL to answer.
+a distance up to a few tenths of a millimetre long). A bound below 0 proves nothing (neither
+clearance nor contact): touching cores, shapes within :data:`casplan.collision.gjk.TOLERANCE`
+of touching and overlapping radii are reported as touching, for FCL to answer (a signed
+distance, its penetration depth where they overlap).
 
 Used by the safety certificate (:mod:`casplan.certify.clearance`), whose sample distances must
 be lower bounds.
@@ -30,8 +32,9 @@ def nearest_piece(V: np.ndarray, inflate: float, order: np.ndarray, gaps: np.nda
     """(lower bound of the distance to the nearest piece [m], that piece) of the world core V
     (3, n) with radius ``inflate``: the pieces in ``order`` (by their box ``gaps``, a lower
     bound each), stopping at the first whose gap exceeds the best bound found (branch and
-    bound: every piece not measured is farther than it). ``(0.0, TOUCH_FLAG)`` when the core
-    touches a piece's. The pieces: :class:`casplan.collision.swept_compiled.PieceCores`."""
+    bound: every piece not measured is farther than it). ``(0.0, TOUCH_FLAG)`` when a piece's
+    bound is below 0 (see the module docstring). The pieces:
+    :class:`casplan.collision.swept_compiled.PieceCores`."""
     out = np.empty(7)
     best, nearest = np.inf, -1
     for j in order:
@@ -45,6 +48,8 @@ def nearest_piece(V: np.ndarray, inflate: float, order: np.ndarray, gaps: np.nda
         if found == BEYOND:
             continue
         d = out[0] - TOLERANCE - radii
+        if d < 0.0:  # within TOLERANCE of touching, or inside a radius: FCL tells
+            return 0.0, TOUCH_FLAG
         if d < best:
             best, nearest = d, j
     return best, nearest
@@ -52,12 +57,13 @@ def nearest_piece(V: np.ndarray, inflate: float, order: np.ndarray, gaps: np.nda
 
 @njit(cache=True)
 def core_gap(Va: np.ndarray, ra: float, Vb: np.ndarray, rb: float) -> float:
-    """Lower bound of the distance [m] of two world cores (3, n) with radii; nan when they
-    touch."""
+    """Lower bound of the distance [m] of two world cores (3, n) with radii; nan when it is
+    below 0 (see the module docstring)."""
     out = np.empty(7)
     if gjk_distance(Va, Va.shape[1], POINTS, Vb, Vb.shape[1], np.zeros(8), out) == TOUCHING:
         return np.nan
-    return out[0] - TOLERANCE - ra - rb
+    d = out[0] - TOLERANCE - ra - rb
+    return d if d >= 0.0 else np.nan  # within TOLERANCE of touching, or inside the radii
 
 
 def warm_up() -> None:
