@@ -170,6 +170,15 @@ def test_touching_is_not_proven(tmp_path: Path) -> None:
     assert report.samples <= 2000
 
 
+def test_exact_touching_is_no_contact(tmp_path: Path) -> None:
+    """The end sphere resting on the pin (a distance of ~1e-17 m in floating point): the
+    cores' lower bound is 1e-9 m below 0 (GJK's tolerance), which proves no contact — FCL's
+    distance decides, and the report is no contact (found by hypothesis below)."""
+    pin = (REACH - R_LINK - R_PIN, 0.0, 0.03)  # the end sphere's centre is at x = REACH
+    report = trajectory_is_safe(np.zeros((2, 3)), _problem(_arm(tmp_path), pin))
+    assert report.first_collision is None or report.first_collision["depth"] <= 1e-12
+
+
 def test_certificate_parameters_are_respected(tmp_path: Path) -> None:
     problem = _problem(_arm(tmp_path), _pin_at(0.3, -0.02))
     traj = np.array([[0.0, 0.0, 0.0], [0.6, 0.0, 0.0]])

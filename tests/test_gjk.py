@@ -80,3 +80,24 @@ def test_far_pairs_stop_at_the_bound_and_overlaps_are_reported() -> None:
     assert signed_distance(cube, 8, POINTS, inner, 8, np.zeros(8), out) == PENETRATING
     assert out[0] == pytest.approx(-0.15, abs=1e-9)  # move 0.15 m along x to separate
     np.testing.assert_allclose((out[4:7] - out[1:4]) / out[0], [1.0, 0, 0], atol=1e-9)  # A→B
+
+
+def test_core_bounds_subtract_both_radii_and_take_the_nearest_piece() -> None:
+    """Two spheres (cores: their centres) 0.5 m apart, radii 0.1 and 0.15; a capsule core (a
+    segment) against two sphere pieces: lower bounds within 2e-9 of the truth, never above."""
+    from casplan.collision.core_distance import TOUCH_FLAG, core_gap, nearest_piece
+
+    a, b = np.zeros((3, 1)), np.array([[0.5], [0.0], [0.0]])
+    assert 0.25 - 2e-9 <= core_gap(a, 0.1, b, 0.15) <= 0.25
+    assert np.isnan(core_gap(a, 0.3, b, 0.25))  # overlapping radii: FCL's to tell
+    segment = np.array([[0.0, 0.0], [0.0, 0.0], [-0.2, 0.2]])
+    pieces = np.array([[0.6, 0.0], [0.0, 0.3], [0.0, 0.0]])  # sphere centres, radii below
+    radius = np.array([0.05, 0.1])
+    index = np.zeros(2, np.int64)
+    gaps = np.zeros(2)  # no box bound: both pieces are measured
+    d, j = nearest_piece(segment, 0.05, np.arange(2), gaps, index, pieces, np.arange(2),
+                         index + 1, radius, np.zeros((2, 8)))
+    assert j == 1 and 0.15 - 2e-9 <= d <= 0.15  # 0.3 - 0.05 - 0.1 (the other: 0.5)
+    d, j = nearest_piece(segment, 0.2, np.arange(2), gaps, index, pieces, np.arange(2),
+                         index + 1, radius, np.zeros((2, 8)))
+    assert j == TOUCH_FLAG  # 0.3 - 0.2 - 0.1 = 0: no proven sign

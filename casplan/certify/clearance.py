@@ -14,8 +14,8 @@ Two kinds of bound, both ≤ the true signed distance:
   their bounding-sphere gap ``|c_a − c_b| − r_a − r_b``;
 - **exact**, for chosen pairs at one sample: the cores' distance by GJK, a proven lower bound
   (:mod:`casplan.collision.core_distance`; FCL's own answer can be a few tenths of a
-  millimetre long), and FCL's penetration depth
-  (:func:`casplan.collision.distance.pair_distance`) where the cores touch; an obstacle pair
+  millimetre long), and FCL's signed distance (:func:`casplan.collision.distance.pair_distance`)
+  where that bound is below 0 (touching, or overlapping); an obstacle pair
   takes the pieces in order of their AABB gap and stops when the next gap exceeds the best
   distance found.
 
@@ -253,7 +253,7 @@ class PairTable:
                     self._core(T, static, entry), self.inflate[entry],
                     np.argsort(row, kind="stable"), row, cores.kind, cores.points, cores.first,
                     cores.count, cores.radius, cores.cylinder)
-                if piece[i] == TOUCH_FLAG:  # touching cores: FCL's penetration depth
+                if piece[i] == TOUCH_FLAG:  # a bound below 0 proves nothing: FCL tells
                     obj = self._place(T, static, entry, placed)
                     d[i], piece[i] = self._obstacle_distance(obj, entry, row)
         for i in np.flatnonzero(pairs >= n_obs).tolist():
@@ -261,7 +261,7 @@ class PairTable:
             a, b = int(self.self_a[k]), int(self.self_b[k])
             d[i] = core_gap(self._core(T, static, a), self.inflate[a],
                             self._core(T, static, b), self.inflate[b])
-            if np.isnan(d[i]):  # touching cores: FCL's penetration depth
+            if np.isnan(d[i]):  # a bound below 0 proves nothing: FCL tells
                 d[i] = pair_distance(self._place(T, static, a, placed),
                                      self._place(T, static, b, placed), self._object(a)[1],
                                      self._object(b)[1])[0]

@@ -1,5 +1,11 @@
 """Continuous collision: the swept hull of each link shape between two poses vs obstacles.
 
+**Compiled pass.** The candidate pairs (step 1 below) are measured first in one compiled call
+(:mod:`casplan.collision.swept_compiled`: GJK where the cores are apart, EPA where they
+overlap, exact to 1e-9 m). Only the pairs it leaves — cores touching within 0.1 µm, a link
+cylinder's prism core — take the FCL path described here, which is also the reference the
+compiled pass is tested against (``SweptState.compiled = False``).
+
 For a polyhedral shape with link-frame core points ``V`` the swept hull between poses ``T0`` and
 ``T1`` is ``conv(T0 V ∪ T1 V)``, queried as a point-cloud ``fcl.Convex`` (no qhull; python-fcl
 0.7.0.11's Convex support is a maximum over its vertices). A sphere sweeps the capsule between
@@ -108,7 +114,7 @@ class SweptState:
             reduced cloud (``reduced``), extra rounds (``retry``), reduced results FCL left
             short of the plane bound (``uncertified``: the whole cloud is asked too), queries of
             the whole cloud (``full``), contacts from the compiled pass (``compiled``).
-        compiled: Measure the pairs of separated cores in the compiled pass
+        compiled: Measure the pairs of exact cores in the compiled pass
             (:mod:`casplan.collision.swept_compiled`); False: every pair through FCL as below
             (the reference the compiled pass is tested against).
         pieces: The obstacle pieces' world cores for the compiled pass (rebuilt when the

@@ -24,12 +24,12 @@ pruned by the bound ``dist(c_b, [c'₀, c'₁]) − r_a − r_b`` of the boundin
 centre in b's frame at pose k), which holds for the swept hull since it lies in the capsule of
 a's bounding sphere, then by the gap between b's link-frame box and the box (in b's frame)
 around a's box corners at both poses. A pair that passes is measured in one compiled pass
-with the obstacle pairs' GJK (:func:`casplan.collision.swept_compiled.measure_self_pairs`)
-where both cores are exact and apart; the others (touching cores) are answered as an obstacle
-pair is through FCL (:func:`casplan.collision.swept.pair_result`): by the nearer pose's
-discrete result when the plane bound along its normal certifies it, else by a (reduced)
-point-cloud query; each pair's discrete result at a pose is reused by the next piece that
-starts there.
+with the obstacle pairs' GJK and EPA (:func:`casplan.collision.swept_compiled.
+measure_self_pairs`) where both cores are exact; the others (touching cores, a cylinder's
+prism core) are answered as an obstacle pair is through FCL
+(:func:`casplan.collision.swept.pair_result`): by the nearer pose's discrete result when the
+plane bound along its normal certifies it, else by a (reduced) point-cloud query; each pair's
+discrete result at a pose is reused by the next piece that starts there.
 """
 
 from __future__ import annotations
@@ -117,7 +117,7 @@ class SelfSweepCache:
                       "compiled": 0}
         """Counts of the swept answers, as :class:`casplan.collision.swept.SweptState`'s."""
         self.compiled = True
-        """Measure the pairs of separated cores in the compiled pass
+        """Measure the pairs of exact cores in the compiled pass
         (:func:`casplan.collision.swept_compiled.measure_self_pairs`); False: all through FCL."""
 
     def target(self, entry: LinkEntry) -> tuple[Target, object]:
