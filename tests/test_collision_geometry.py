@@ -1170,6 +1170,14 @@ def test_compiled_swept_bounds_equal_the_numpy_formula() -> None:
     axis_lo = rng.uniform(-1.5, 1.0, 3 * M)
     axis_hi = axis_lo + rng.uniform(0.0, 1.5, 3 * M)
     reach = rng.uniform(0.0, 0.05, E)
+    extra = np.random.default_rng(5)  # the last 20 again, moved 0–3 m out: some past them all
+    shift = extra.uniform(0.0, 3.0, (20, 1))
+    piece_lo = np.vstack([piece_lo, piece_lo[20:] + shift])
+    piece_hi = np.vstack([piece_hi, piece_hi[20:] + shift])
+    index = np.concatenate([index, index[60:]])
+    axis_lo = np.concatenate([axis_lo, axis_lo[60:] + np.repeat(shift[:, 0], 3)])
+    axis_hi = np.concatenate([axis_hi, axis_hi[60:] + np.repeat(shift[:, 0], 3)])
+    M += 20
     box = aabb_gap(lo[:, None, :3], hi[:, None, :3], piece_lo[None], piece_hi[None])
     gap = np.maximum(axis_lo - hi[:, index], lo[:, index] - axis_hi)
     bound = np.maximum(box, gap.reshape(E, M, 3).max(axis=2))
@@ -1179,9 +1187,16 @@ def test_compiled_swept_bounds_equal_the_numpy_formula() -> None:
                                               axis_hi, reach, 0.1)
     I, J = np.nonzero(kept)
     assert 0 < len(I) < E * M and (bound <= 0.0).any()
+    assert 0 < len(set(J.tolist()) & set(range(40, M))) < 20  # some moved ones kept
     np.testing.assert_array_equal(shapes, I)
     np.testing.assert_array_equal(pieces, J)
     np.testing.assert_allclose(bounds, low[I, J], rtol=0, atol=1e-15)
+    # a piece 0.12 m past a shape of reach 0.05: its bound 0.07 m is within the 0.1 margin
+    one, piece = np.array([[0.0, 0.0, 0.0, 1.0, 1.0, 1.0]]), np.array([[1.12, 0.0, 0.0]])
+    kept_one = swept_candidates(one[:, :3], one[:, 3:], piece, piece + 0.5, np.arange(3),
+                                np.array([1.12, 0.0, 0.0]), np.array([1.62, 0.5, 0.5]),
+                                np.array([0.05]), 0.1)
+    assert kept_one[1].tolist() == [0] and kept_one[2][0] == pytest.approx(0.07)
     overlapping = np.nonzero(bound <= 0.0)  # kept whatever the margin, even a negative one
     shapes, pieces, _ = swept_candidates(lo, hi, piece_lo, piece_hi, index, axis_lo, axis_hi,
                                          reach, -1.0)

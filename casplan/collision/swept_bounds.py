@@ -37,13 +37,14 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
         shape (K,), piece (K,) and their bound on the swept distance (K,) [m]: the core
         bound minus the reach, −inf where the boxes overlap (every pair kept then).
     """
-    E, M = lo.shape[0], piece_lo.shape[0]
-    shapes = np.empty(E * M, np.int64)
-    pieces = np.empty(E * M, np.int64)
-    bounds = np.empty(E * M)
+    E = lo.shape[0]
+    near = _near_pieces(lo, hi, piece_lo, piece_hi, reach, max_distance)
+    shapes = np.empty(E * near.size, np.int64)
+    pieces = np.empty(E * near.size, np.int64)
+    bounds = np.empty(E * near.size)
     n = 0
     for s in range(E):
-        for j in range(M):
+        for j in near:
             g2 = 0.0
             for k in range(3):
                 d = max(piece_lo[j, k] - hi[s, k], lo[s, k] - piece_hi[j, k], 0.0)
@@ -57,6 +58,33 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
                 bounds[n] = bound - reach[s] if bound > 0.0 else -np.inf
                 n += 1
     return shapes[:n], pieces[:n], bounds[:n]
+
+
+@njit(cache=True)
+def _near_pieces(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece_hi: np.ndarray,
+                 reach: np.ndarray, max_distance: float) -> np.ndarray:
+    """The pieces (ascending) whose AABB gap to the box around every shape's world extent,
+    minus the largest reach, is below ``max_distance``: every other pair's AABB gap, a lower
+    bound of its ``bound``, already rules it out (a scene of a thousand voxel boxes keeps the
+    few near the links before the pairs are bounded one by one)."""
+    E, M = lo.shape[0], piece_lo.shape[0]
+    box_lo, box_hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for s in range(E):
+        for k in range(3):
+            box_lo[k] = min(box_lo[k], lo[s, k])
+            box_hi[k] = max(box_hi[k], hi[s, k])
+    largest = reach.max() if E else 0.0
+    keep = np.empty(M, np.int64)
+    n = 0
+    for j in range(M):
+        g2 = 0.0
+        for k in range(3):
+            d = max(piece_lo[j, k] - box_hi[k], box_lo[k] - piece_hi[j, k], 0.0)
+            g2 += d * d
+        if g2 == 0.0 or np.sqrt(g2) - largest < max_distance:
+            keep[n] = j
+            n += 1
+    return keep[:n]
 
 
 @njit(cache=True)
