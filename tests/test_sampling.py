@@ -274,6 +274,10 @@ def test_a_read_only_posture_compiles_no_other_variant(walled):
     frozen.setflags(write=False)
     segment_free(search, frozen, frozen[0], frozen[1])
     assert len(kernel.segment_prefix.signatures) == variants
+    PostureChecker(walled, 0.02, ends=frozen)  # the ends' pairs measured at each posture
+    variants = len(kernel.pairs_touching.signatures)
+    PostureChecker(walled, 0.02, ends=frozen)
+    assert len(kernel.pairs_touching.signatures) == variants == 1
 
 
 def test_the_tree_with_fewer_nodes_extends():

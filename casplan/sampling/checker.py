@@ -154,7 +154,8 @@ def varying_pairs(pairs: list[tuple[int, int]], solids: Solids, chain: Chain,
         return pairs
     arr = np.array(still, dtype=np.int64)
     probe = solids.kernel_arrays(arr[:, 0], arr[:, 1], np.full(len(still), margin))
-    touching = kernel.pairs_touching(start, chain.arrays(), probe)
+    touching = kernel.pairs_touching(np.array(start, float), chain.arrays(), probe)  # a copy:
+    # a frozen problem's read-only start would compile another variant (seconds, cold)
     kept = {p for p, hit in zip(still, touching, strict=True) if hit}
     return [p for p in pairs if p in kept or not fixed_together(*p)]
 
@@ -255,7 +256,7 @@ class PostureChecker:
         skipped is still apart)."""
         chain, margins = self.chain.arrays(), self.solids[12]
         near = np.zeros(len(margins), dtype=bool)
-        for q in ends:
+        for q in np.array(ends, float):  # a copy, writable (as for varying_pairs' start)
             near |= kernel.pairs_touching(q, chain, self.solids)
         relaxed = np.where(near, np.minimum(margins, self._margins(0.0)), margins)
         self.solids = (*self.solids[:12], relaxed, *self.solids[13:])
