@@ -333,3 +333,40 @@ def test_an_obstacle_added_after_a_certificate_is_certified_against(pr2_model) -
     report = trajectory_is_safe(X, problem)
     assert not report.safe and report.first_collision["other"] == "box"
     assert len(table.motions) == 2
+
+
+def _numpy_floor(ca, cb, la, lb, A, L):
+    """The interval floor's closed form as NumPy expressions (the compiled loop's reference)."""
+    from casplan.certify.motion import MAX_EXPONENT, TINY_SPEED
+
+    la, lb = np.maximum(la, TINY_SPEED), np.maximum(lb, TINY_SPEED)
+    x = A * L
+    small = x < 1e-4
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        E = np.exp(np.minimum(x, MAX_EXPONENT))
+        Ap = np.where(small, 1.0, A)
+        B = Ap * (ca - cb) + la - lb
+        root = np.sqrt(B * B + 4.0 * la * lb * E)
+        u = np.clip(np.where(B >= 0, (B + root) / (2.0 * la), 2.0 * lb * E / (root - B)), 1.0, E)
+        curved = np.minimum(ca - la * (u - 1.0) / Ap, cb - lb * (E / u - 1.0) / Ap)
+        ga, gb = la * E, lb * E
+        s = np.clip((ca - cb + gb * L) / (ga + gb), 0.0, L)
+        straight = np.minimum(ca - ga * s, cb - gb * (L - s))
+    return np.where(x > MAX_EXPONENT, -np.inf, np.where(small, straight, curved))
+
+
+def test_the_compiled_interval_floor_equals_the_closed_form() -> None:
+    """Element by element and broadcast as NumPy would: straight (A L < 1e-4), curved, split
+    (A L > 30) and unknown (−inf) ends, speeds of 0."""
+    rng = np.random.default_rng(2)
+    n, K = 50, 9
+    ca, cb = rng.uniform(-0.05, 0.3, (n, K)), rng.uniform(-0.05, 0.3, (n, K))
+    ca[3, :4] = -np.inf
+    la, lb = rng.uniform(0.0, 2.0, (n, K)), rng.uniform(0.0, 2.0, (n, K))
+    la[5] = 0.0
+    A = rng.choice([0.0, 1e-6, 0.5, 3.0, 80.0], (n, K))
+    L = rng.uniform(0.0, 1.0, (n, 1))  # broadcast over the pairs
+    got = interval_floor(ca, cb, la, lb, A, L)
+    assert got.shape == (n, K)
+    np.testing.assert_allclose(got, _numpy_floor(ca, cb, la, lb, A, L), rtol=1e-12, atol=1e-15)
+    assert np.isneginf(got).any() and (got > 0).any()

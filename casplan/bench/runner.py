@@ -249,8 +249,10 @@ def lost_row(problem: BenchProblem, status: str, reason: str, seconds: float) ->
 
 
 def preload(sources: list[dict], sampling: bool = False) -> None:
-    """Load these robots into the worker's cache, the collision rows' compiled filter, and with
-    ``sampling`` the compiled loops of the sampled paths (run in each new worker)."""
+    """Load these robots into the worker's cache, the collision rows' and the certificate's
+    compiled loops, and with ``sampling`` those of the sampled paths (run in each new
+    worker)."""
+    from casplan.certify.motion import warm_up as warm_up_floors
     from casplan.collision.swept_bounds import warm_up as warm_up_bounds
     from casplan.sampling.checker import warm_up
 
@@ -258,6 +260,7 @@ def preload(sources: list[dict], sampling: bool = False) -> None:
     for source in sources:
         _robot(source)
     warm_up_bounds()
+    warm_up_floors()
     if sampling:
         warm_up()
 
@@ -324,9 +327,11 @@ def _run(todo: list[BenchProblem], settings: BenchSettings, workers: int | None,
     work = functools.partial(guarded, task)
     init = functools.partial(preload, sources, settings.sampled_paths > 0)
     deadline = settings.time_limit + settings.kill_after
+    from casplan.certify.motion import warm_up as warm_up_floors
     from casplan.collision.swept_bounds import warm_up as warm_up_bounds
 
     warm_up_bounds()  # compiled here once: the workers then load numba's cache
+    warm_up_floors()
     if settings.sampled_paths > 0:
         from casplan.sampling.checker import warm_up
 

@@ -56,6 +56,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 if TYPE_CHECKING:
     from casplan.collision.robot_geometry import LinkShape
@@ -277,21 +278,41 @@ def interval_floor(ca: np.ndarray, cb: np.ndarray, la: np.ndarray, lb: np.ndarra
     ``E = e^{AL}`` the crossing solves ``Λ_a u² − B u − Λ_b E = 0``,
     ``B = A (c_a − c_b) + Λ_a − Λ_b``; for ``AL < 1e-4`` the speeds are raised to their bound
     ``Λ e^{AL}`` and the crossing is linear. ``AL >`` :data:`MAX_EXPONENT` gives −inf (split).
-    Broadcasts over its arguments.
+    Broadcasts over its arguments; element by element in a compiled loop (a NumPy expression of
+    a dozen temporaries took half of the PR2's certificates).
     """
-    la, lb = np.maximum(la, TINY_SPEED), np.maximum(lb, TINY_SPEED)
-    x = A * L
-    small = x < 1e-4
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        E = np.exp(np.minimum(x, MAX_EXPONENT))
-        Ap = np.where(small, 1.0, A)
-        B = Ap * (ca - cb) + la - lb
-        root = np.sqrt(B * B + 4.0 * la * lb * E)
-        u = np.where(B >= 0, (B + root) / (2.0 * la), 2.0 * lb * E / (root - B))
-        u = np.clip(u, 1.0, E)
-        curved = np.minimum(ca - la * (u - 1.0) / Ap, cb - lb * (E / u - 1.0) / Ap)
-        ga, gb = la * E, lb * E
-        s = np.clip((ca - cb + gb * L) / (ga + gb), 0.0, L)
-        straight = np.minimum(ca - ga * s, cb - gb * (L - s))
-    out = np.where(small, straight, curved)
-    return np.where(x > MAX_EXPONENT, -np.inf, out)
+    arrays = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (ca, cb, la, lb, A, L)))
+    a, b, c, d, e, f = (np.ascontiguousarray(v).reshape(-1) for v in arrays)
+    out = np.empty(a.size)
+    _floors(a, b, c, d, e, f, out)
+    return out.reshape(arrays[0].shape)
+
+
+@njit(cache=True)
+def _floors(ca: np.ndarray, cb: np.ndarray, la: np.ndarray, lb: np.ndarray, A: np.ndarray,
+            L: np.ndarray, out: np.ndarray) -> None:
+    """:func:`interval_floor` of flat arrays of one length, into ``out``."""
+    for i in range(out.size):
+        x = A[i] * L[i]
+        if x > MAX_EXPONENT:
+            out[i] = -np.inf
+            continue
+        a, b = max(la[i], TINY_SPEED), max(lb[i], TINY_SPEED)
+        E = np.exp(x)
+        if x < 1e-4:  # the speeds at their bound Λ e^{AL}: a linear crossing
+            ga, gb = a * E, b * E
+            s = min(max((ca[i] - cb[i] + gb * L[i]) / (ga + gb), 0.0), L[i])
+            out[i] = min(ca[i] - ga * s, cb[i] - gb * (L[i] - s))
+            continue
+        B = A[i] * (ca[i] - cb[i]) + a - b
+        root = np.sqrt(B * B + 4.0 * a * b * E)
+        u = (B + root) / (2.0 * a) if B >= 0 else 2.0 * b * E / (root - B)
+        u = min(max(u, 1.0), E)
+        out[i] = min(ca[i] - a * (u - 1.0) / A[i], cb[i] - b * (E / u - 1.0) / A[i])
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) the interval floor's loop, so that no check
+    is charged for it."""
+    one = np.ones(1)
+    interval_floor(one, one, one, one, one, one)
