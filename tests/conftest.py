@@ -30,11 +30,9 @@ def compiled_collision_loops() -> None:
     """The collision rows' compiled loops are compiled (or loaded from numba's cache) before
     any test, as ``casplan bench`` does: cold, that takes seconds, which would otherwise fall
     inside the first solve's time limit."""
-    from casplan.certify.motion import warm_up as warm_up_floors
-    from casplan.collision.swept_bounds import warm_up
+    from casplan.solving import warm_up
 
     warm_up()
-    warm_up_floors()
 
 
 @pytest.fixture(scope="session")

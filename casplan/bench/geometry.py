@@ -40,17 +40,16 @@ import numpy as np
 
 from casplan.bench import bench_parser
 from casplan.bench.report import write_json
-from casplan.certify.motion import warm_up as warm_up_floors
 from casplan.check import SafetyReport, trajectory_is_safe
 from casplan.cloud import REPRESENTATIONS, PointCloud, clear_cache
 from casplan.cloud.simulate import KINECT_QVGA, camera_pose, depth_image
-from casplan.collision.swept_bounds import warm_up as warm_up_bounds
 from casplan.compiler import compile as compile_problem
 from casplan.errors import CasplanError
 from casplan.robot import Robot
 from casplan.sampling.checker import warm_up
 from casplan.scene import Obstacle, Scene
 from casplan.solving import solve
+from casplan.solving import warm_up as warm_up_solve
 from casplan.spec import load_spec
 
 SPEC = "pr2_drive_and_reach_kitchen.yaml"
@@ -181,8 +180,7 @@ def main(argv: list[str]) -> int:
     robot = Robot.load("pr2")
     spec = load_spec(spec_path())
     warm_up()  # the compiled loops (~20 s the first time after an install) are not timed
-    warm_up_bounds()
-    warm_up_floors()
+    warm_up_solve()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         images, true_scene = camera_images(robot, spec, args.seed, tuple(args.pans))

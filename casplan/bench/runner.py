@@ -252,15 +252,13 @@ def preload(sources: list[dict], sampling: bool = False) -> None:
     """Load these robots into the worker's cache, the collision rows' and the certificate's
     compiled loops, and with ``sampling`` those of the sampled paths (run in each new
     worker)."""
-    from casplan.certify.motion import warm_up as warm_up_floors
-    from casplan.collision.swept_bounds import warm_up as warm_up_bounds
     from casplan.sampling.checker import warm_up
+    from casplan.solving import warm_up as warm_up_solve
 
     warnings.simplefilter("ignore")
     for source in sources:
         _robot(source)
-    warm_up_bounds()
-    warm_up_floors()
+    warm_up_solve()
     if sampling:
         warm_up()
 
@@ -327,11 +325,9 @@ def _run(todo: list[BenchProblem], settings: BenchSettings, workers: int | None,
     work = functools.partial(guarded, task)
     init = functools.partial(preload, sources, settings.sampled_paths > 0)
     deadline = settings.time_limit + settings.kill_after
-    from casplan.certify.motion import warm_up as warm_up_floors
-    from casplan.collision.swept_bounds import warm_up as warm_up_bounds
+    from casplan.solving import warm_up as warm_up_solve
 
-    warm_up_bounds()  # compiled here once: the workers then load numba's cache
-    warm_up_floors()
+    warm_up_solve()  # compiled here once: the workers then load numba's cache
     if settings.sampled_paths > 0:
         from casplan.sampling.checker import warm_up
 

@@ -22,7 +22,7 @@ from numba import njit
 from casplan.collision.gjk import BEYOND, POINTS, TOLERANCE, TOUCHING, gjk_distance
 
 TOUCH_FLAG = -1
-"""The piece index :func:`nearest_piece` returns for touching cores."""
+"""The piece index :func:`nearest_piece` returns when a bound is below 0 (FCL to tell)."""
 
 
 @njit(cache=True)

@@ -16,9 +16,9 @@ Bergen, *Collision Detection in Interactive 3D Environments* §4.3).
 
 A is a point set (the core points of a link shape, or the swept cloud of both poses); B is a
 point set or a cylinder (its exact support: ``c + sign(a·u) h a + r (u − (a·u) a) / |u − (a·u)
-a|``). Sets that touch or overlap (``|v|`` below :data:`TOUCH` [m], or the origin inside a
-tetrahedron of D) are reported as such: their signed distance needs a penetration depth, which
-is left to FCL's EPA.
+a|``). Sets that touch (``|v|`` below :data:`TOUCH` [m]) or overlap (the origin inside a
+tetrahedron of D) are reported as such: an overlap's depth is
+:func:`casplan.collision.epa.signed_distance`'s.
 """
 
 from __future__ import annotations

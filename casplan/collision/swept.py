@@ -73,9 +73,11 @@ from casplan.collision.pairs import fallback_normal
 from casplan.collision.shapes import convex_geometry
 from casplan.collision.swept_bounds import swept_candidates
 from casplan.collision.swept_compiled import (
+    ALPHA_GAP,
     ASK_FCL,
     FIELDS,
     NEAR,
+    SUPPORT_TOL,
     PieceCores,
     measure_pairs,
     piece_cores,
@@ -87,10 +89,6 @@ if TYPE_CHECKING:
     from casplan.collision.pairs import LinkEntry, ObstacleEntry
     from casplan.collision.robot_geometry import LinkShape
 
-SUPPORT_TOL = 1e-3
-"""Core points within this of the maximum support [m] are averaged into a support point."""
-ALPHA_GAP = 0.01
-"""Support difference [m] beyond which α is 0 or 1."""
 REDUCE_MIN = 48
 """Clouds of at most this many points are always queried whole."""
 SUPPORT_EXACT = 1e-9

@@ -1,4 +1,5 @@
-"""Swept obstacle pairs measured in one compiled pass (GJK, :mod:`casplan.collision.gjk`).
+"""Swept obstacle and self pairs measured in one compiled pass (GJK and EPA:
+:mod:`casplan.collision.gjk`, :mod:`casplan.collision.epa`).
 
 For a link shape with world core points ``P0`` (3, N) and ``P1`` at the two poses of a segment
 and an obstacle piece ``B`` (core points and radius, or a cylinder), the swept hull's signed
@@ -34,7 +35,8 @@ from casplan.collision.epa import signed_distance
 from casplan.collision.gjk import BEYOND, CYLINDER, POINTS, TOUCH, TOUCHING
 
 ALPHA_GAP = 0.01
-"""Support difference [m] beyond which α is 0 or 1 (as in :mod:`casplan.collision.swept`)."""
+"""Support difference [m] beyond which α is 0 or 1 (here and in the FCL path,
+:mod:`casplan.collision.swept`)."""
 SUPPORT_TOL = 1e-3
 """Core points within this of the largest support [m] are averaged into a support point."""
 

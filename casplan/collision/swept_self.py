@@ -44,7 +44,6 @@ import numpy as np
 from casplan.collision.distance import pair_distance
 from casplan.collision.pairs import link_boxes
 from casplan.collision.swept import (
-    ALPHA_GAP,
     Cloud,
     Target,
     completed,
@@ -53,7 +52,13 @@ from casplan.collision.swept import (
     swept_alpha,
 )
 from casplan.collision.swept_bounds import self_candidates
-from casplan.collision.swept_compiled import ASK_FCL, NEAR, SELF_FIELDS, measure_self_pairs
+from casplan.collision.swept_compiled import (
+    ALPHA_GAP,
+    ASK_FCL,
+    NEAR,
+    SELF_FIELDS,
+    measure_self_pairs,
+)
 
 if TYPE_CHECKING:
     from casplan.collision.pairs import LinkEntry
@@ -174,7 +179,7 @@ class _PairTable:
         self.names = list(dict.fromkeys(self.links))
         """The links of the entries, each once; ``owner`` (n,) each entry's index among them."""
         self.owner = np.array([self.names.index(k) for k in self.links], dtype=np.int64)
-        self.size = np.array([len(e.shape.vertices) for e in entries])
+        self.size = np.array([len(e.shape.vertices) for e in entries], dtype=np.int64)
         self.centre = np.array([e.shape.center for e in entries])
         self.radius = np.array([e.shape.radius for e in entries])
         c, h = link_boxes([e.shape for e in entries])
@@ -185,7 +190,6 @@ class _PairTable:
                                            if entries else np.zeros((3, 1)))
         """(3, total) every entry's link-frame core points, stacked (the compiled pass)."""
         self.first = np.concatenate([[0], np.cumsum(self.size)[:-1]]).astype(np.int64)
-        self.count = self.size.astype(np.int64)
         self.inflate = np.array([e.shape.inflate for e in entries], dtype=float)
         self.exact = np.array([e.shape.shape.excess == 0.0 for e in entries], dtype=bool)
         self._sides: dict[tuple[frozenset[str], bytes], tuple[np.ndarray, np.ndarray]] = {}
@@ -232,7 +236,7 @@ def _measured(entries: list[LinkEntry], table: _PairTable, cache: SelfSweepCache
     A, B, _, rel0, rel1 = candidates
     values, status = np.empty((A.size, SELF_FIELDS)), np.empty(A.size, np.int64)
     measure_self_pairs(np.ascontiguousarray(rel0), np.ascontiguousarray(rel1), A, B,
-                       table.points, table.first, table.count, table.inflate, table.exact,
+                       table.points, table.first, table.size, table.inflate, table.exact,
                        float(max_distance), values, status)
     near = np.flatnonzero(status == NEAR)
     cache.stats["compiled"] += near.size
