@@ -3,6 +3,8 @@ check against FCL's distances, RRT-Connect paths, and their use as a solve's sta
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from casplan.sampling import PostureChecker, kernel, sampled_path
 from casplan.sampling.bodies import DIRECTIONS, dop_offsets
 from casplan.sampling.checker import SELF_TOLERANCE
 from casplan.sampling.descent import descent_gap
-from casplan.sampling.rrt import Search, segment_free
+from casplan.sampling.rrt import segment_free
 from casplan.sampling.seed import sampling_box, search_for
 from casplan.solving import starts
 
@@ -236,9 +238,8 @@ def test_a_sampled_path_goes_around_the_wall_and_seeds_a_certified_solve(walled)
     assert found.path is not None and len(found.path) >= 3  # not the blocked straight line
     np.testing.assert_array_equal(found.path[0], READY)
     np.testing.assert_array_equal(found.path[-1], goal)
-    checker = PostureChecker(walled)
-    search = Search(checker.chain.arrays(), checker.solids, *sampling_box(walled, goal))
-    ends = np.zeros((0, walled.n_dof))
+    search, ends = search_for(walled, goal), np.array([READY, goal])  # the path's own model
+    assert search.near == 0.0  # neither end touches: every sample counts
     for a, b in zip(found.path[:-1], found.path[1:], strict=True):
         assert segment_free(search, ends, a, b)
     lower, upper = sampling_box(walled, goal)
@@ -622,11 +623,38 @@ def test_a_blocked_straight_line_follows_the_first_sampled_path(walled, panda):
     assert casplan.solve(problem).attempts[0]["init"] == "straight_line"
 
 
+
+def test_a_straight_line_through_the_robot_itself_is_blocked():
+    """Blocked: more than BLOCKED_SHARE of the rows penetrate, or any row has a penetrating
+    pair of the robot's own links; one row through an obstacle, or a self pair only near, is
+    not."""
+    from types import SimpleNamespace
+
+    from casplan.collision.pairs import Contact
+    from casplan.sampling.seed import BLOCKED_SHARE, blocked
+
+    def contact(distance: float, is_self: bool) -> Contact:
+        zero = np.zeros(3)
+        return Contact("hand", "link0" if is_self else "wall", is_self, 0, 0, distance, zero,
+                       zero, np.array([1.0, 0.0, 0.0]), zero, zero if is_self else None)
+
+    def line(found: dict[int, list[Contact]]) -> bool:
+        collision = SimpleNamespace(contacts_at=lambda q, margin: found.get(int(q[0]), []))
+        return blocked(SimpleNamespace(collision=collision), np.arange(10.0)[:, None])
+
+    assert line({3: [contact(-0.01, True)]})
+    assert not line({3: [contact(-0.01, False)]})
+    assert not line({3: [contact(0.005, True), contact(-0.01, False)]})
+    over = int(BLOCKED_SHARE * 10) + 1
+    assert line({k: [contact(-0.01, False)] for k in range(over)})
+    assert not line({k: [contact(-0.01, False)] for k in range(over - 1)})
+
 def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touching(walled,
                                                                                      monkeypatch):
     """Around the wall there is room: the first path's nodes keep CLEARANCE from every
     obstacle (FCL). When the clearance search finds nothing in its share of the time, the same
-    seed searches again at margin 0 for the rest, and that path is yielded."""
+    seed searches again at margin 0 for the rest, and that path is yielded, pulled taut only
+    where it keeps CLEARANCE."""
     import time
 
     from casplan.sampling import seed as seed_module
@@ -638,20 +666,21 @@ def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touchi
     calls = []
     real = seed_module._searched
 
-    def searched(search, start, end, seconds, seed, t0):
+    def searched(search, start, end, seconds, seed, t0, taut):
         margin = float(search.solids[12][0])
-        calls.append((margin, seconds, seed))
+        calls.append((margin, seconds, seed, float(taut.solids[12][0])))
         if margin > 0.0:
             time.sleep(0.2)
             return seed_module.SampledPath(None, 0, 0.2)
-        return real(search, start, end, seconds, seed, t0)
+        return real(search, start, end, seconds, seed, t0, taut)
 
     monkeypatch.setattr(seed_module, "_searched", searched)
     path, _ = next(seed_module.sampled_starts(walled, goal, 1, 4.0, seed=3))
     assert len(path) >= 3
-    (m0, s0, k0), (m1, s1, k1) = calls
+    (m0, s0, k0, t0), (m1, s1, k1, t1) = calls
     assert m0 == seed_module.CLEARANCE and s0 == pytest.approx(4.0 * seed_module.CLEARANCE_SHARE)
     assert m1 == 0.0 and 3.0 < s1 <= 4.0 - 0.2 and k0 == k1 == 3  # the rest of the time
+    assert t0 == t1 == seed_module.CLEARANCE  # either path is pulled taut keeping CLEARANCE
 
 
 def test_a_checker_at_a_smaller_margin_answers_as_one_built_there(walled):
@@ -667,3 +696,53 @@ def test_a_checker_at_a_smaller_margin_answers_as_one_built_there(walled):
     assert 0.0 < wide.at_margin(0.0).free(Q).mean() != wide.free(Q).mean()
     with pytest.raises(ValueError, match="above"):
         wide.at_margin(0.05)
+
+
+
+def _slider_past_a_wall() -> tuple[tuple, tuple]:
+    """(chain, solids) of a 0.1 m cube on two prismatic joints (x, y) [m] and a wall 1 m wide
+    (x) and 4 m long (y) at the origin: the cube is clear where |x| ≥ 0.55 or |y| ≥ 2.05."""
+    from casplan.sampling.chain import PRISMATIC, Chain
+    from casplan.sampling.checker import pack_solids
+
+    two = np.ones(2)
+    chain = Chain(np.array([0, 1]), np.array([np.eye(4), np.eye(4)]),
+                  np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), np.full(2, PRISMATIC),
+                  np.array([0, 1]), two, 0 * two, np.eye(4), np.array([2])).arrays()
+    solids = pack_solids([(0, np.eye(4), box_shape([0.1, 0.1, 0.1])),
+                          (-1, np.eye(4), box_shape([1.0, 4.0, 0.1]))]).kernel_arrays(
+        np.array([0]), np.array([1]), np.zeros(1))
+    return chain, solids
+
+
+def test_partial_shortcuts_pull_a_detour_taut_around_an_obstacle():
+    """A detour over the wall's end, (−1.5, 0) → (−1.5, 3) → (1.5, 3) → (1.5, 0) (9 m), that
+    node-to-node shortcuts cannot shorten (no two non-adjacent nodes see each other): partial
+    shortcuts pull it to within 3 % of the shortest way round the corners (±0.55, 2.05) of
+    the wall grown by the cube (5.62 m), every segment free, the ends kept."""
+    from casplan.sampling.rrt import shortcut
+    from casplan.sampling.taut import partial_shortcuts
+
+    chain, solids = _slider_past_a_wall()
+    ends = np.array([[-1.5, 0.0], [1.5, 0.0]])
+
+    def free(a: np.ndarray, b: np.ndarray) -> bool:
+        done, steps = kernel.segment_prefix(np.array(a, float), np.array(b, float), 0.01, chain,
+                                            solids, ends, 0.0)
+        return bool(done == steps)
+
+    def length(path: np.ndarray) -> float:
+        return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+    detour = np.array([ends[0], [-1.5, 3.0], [1.5, 3.0], ends[1]])
+    assert length(shortcut(detour, free, np.random.default_rng(0))) == pytest.approx(9.0)
+    kernel.seed_random(0)
+    taut = partial_shortcuts(detour, 300, 0.04, 4, chain, solids, ends, 0.0)
+    shortest = 2 * np.hypot(0.95, 2.05) + 1.1
+    assert shortest - 1e-6 < length(taut) < 1.03 * shortest
+    np.testing.assert_array_equal(taut[[0, -1]], ends)
+    assert all(free(a, b) for a, b in itertools.pairwise(taut))
+    assert np.abs(np.diff(taut, axis=0)).max(axis=1).min() > 1e-9  # no node repeats
+    kernel.seed_random(0)
+    np.testing.assert_array_equal(partial_shortcuts(detour, 0, 0.04, 4, chain, solids, ends, 0.0),
+                                  detour)

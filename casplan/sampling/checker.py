@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from casplan.sampling import kernel
+from casplan.sampling import kernel, taut
 from casplan.sampling.blocks import Layout, Spheres, enclosing, lay_link_pairs, lay_obstacle_pairs
 from casplan.sampling.bodies import DIRECTIONS, dop_offsets
 from casplan.sampling.chain import Chain, driven_joints, unroll
@@ -322,5 +322,7 @@ def warm_up() -> None:
                       np.array([-1.0]), np.array([1.0]), 0.4, 0.05, 0.5, 0, 1, chain, solids,
                       0.0)
     kernel.segment_prefix(np.zeros(1), np.ones(1), 0.05, chain, solids, np.zeros((2, 1)), 0.0)
+    taut.partial_shortcuts(np.array([[0.0], [0.5], [1.0]]), 1, 0.05, 2, chain, solids,
+                           np.zeros((2, 1)), 0.0)
     kernel.posture_touching(np.zeros(1), chain, solids)
     kernel.pairs_touching(np.zeros(1), chain, solids)

@@ -1,10 +1,11 @@
 """A sampled path as a multi-start's initial trajectory.
 
 :func:`sampled_path` plans start → goal with RRT-Connect (:mod:`casplan.sampling.rrt`) over the
-compiled approximate check (:class:`~casplan.sampling.checker.PostureChecker`), shortcuts it, and
-returns its nodes; :func:`casplan.initial.polyline` lays them on the trajectory's waypoints. The
-optimizer then repairs what the approximation missed and the certificate decides success — a
-sampled path is a start, never a result.
+compiled approximate check (:class:`~casplan.sampling.checker.PostureChecker`), shortcuts it,
+pulls it taut (:mod:`casplan.sampling.taut`) and returns its nodes;
+:func:`casplan.initial.polyline` lays them on the trajectory's waypoints. The optimizer then
+repairs what the approximation missed and the certificate decides success — a sampled path is a
+start, never a result.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 from casplan.sampling import kernel
 from casplan.sampling.checker import PostureChecker
 from casplan.sampling.rrt import Search, rrt_connect, segment_free, shortcut
+from casplan.sampling.taut import partial_shortcuts
 
 if TYPE_CHECKING:
     from casplan.problem import Problem
@@ -30,6 +32,13 @@ STEP = 1.6
 """Longest RRT-Connect extension [rad or m, max norm]."""
 RESOLUTION = 0.1
 """Segment sampling of the checks [rad or m, max norm]."""
+PARTIAL_TRIES = 300
+"""Partial shortcuts tried per path (:mod:`casplan.sampling.taut`). On the Fetch dev set's
+first 15 problems per scene, where sampled paths start 85 % of the solves, 300 tries (against
+none) cut the median solve 0.65 → 0.54 s and the median path 8.6 → 7.8 rad; 100 tries 0.59 s."""
+
+TAUT_REFINE = 4
+"""The partial shortcuts check their segments at this many times a search's samples."""
 
 
 @dataclass(frozen=True)
@@ -90,15 +99,21 @@ def search_for(problem: Problem, goal: np.ndarray, margin: float = 0.0,
 
 
 def _searched(search: Search, start: np.ndarray, goal: np.ndarray, time_limit: float,
-              seed: int, t0: float) -> SampledPath:
-    """One seed's RRT-Connect path start → goal over ``search``, shortcut (``t0``: when the
-    work began, for :attr:`SampledPath.seconds`)."""
+              seed: int, t0: float, taut: Search | None = None) -> SampledPath:
+    """One seed's RRT-Connect path start → goal over ``search``, shortcut node to node and
+    then partially (:data:`PARTIAL_TRIES`) over ``taut`` (default ``search``): a search at a
+    margin pulls the path taut only where it keeps that margin. ``t0``: when the work began,
+    for :attr:`SampledPath.seconds`."""
     ends = np.array([start, goal])
     planned = rrt_connect(search, start, goal, seed, time_limit)
     path = planned.path
     if path is not None:
         path = shortcut(path, lambda a, b: segment_free(search, ends, a, b),
                         np.random.default_rng(seed))
+        pull = search if taut is None else taut
+        kernel.seed_random(seed)
+        path = partial_shortcuts(path, PARTIAL_TRIES, pull.resolution, TAUT_REFINE, pull.chain,
+                                 pull.solids, ends, pull.near)
     return SampledPath(path, planned.rounds, time.perf_counter() - t0)
 
 
@@ -135,9 +150,11 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
     Each search first looks for a path that keeps ``margin`` [m] from everything not closer
     at the start or goal (the checker's ``ends``), for :data:`CLEARANCE_SHARE` of its time,
     then for one that only does not touch: the optimizer's margins start nearly met where
-    there is room, and narrow ways (the Fetch's shelves) are still found. One checker serves
-    both searches: ``built`` (at a margin no smaller than ``margin``), else one built at the
-    first search."""
+    there is room, and narrow ways (the Fetch's shelves) are still found. Either path is
+    pulled taut (:mod:`casplan.sampling.taut`) only where it keeps ``margin``: pulled against
+    the shelves, the Fetch's paths through them left the optimizer no room to keep its own.
+    One checker serves both searches: ``built`` (at a margin no smaller than ``margin``), else
+    one built at the first search."""
     start, goal = np.asarray(problem.start, float), np.asarray(goal, float)
     searches: dict[float, Search] = {}
     checker: list[PostureChecker] = [] if built is None else [built]
@@ -160,7 +177,7 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
             tries.insert(0, (margin, CLEARANCE_SHARE * seconds))
         for m, share in tries:
             left = share if share is not None else seconds - (time.perf_counter() - t0)
-            found = _searched(search(m), start, goal, left, seed + k, t0)
+            found = _searched(search(m), start, goal, left, seed + k, t0, search(margin))
             if found.path is not None:
                 break
         if found.path is not None and len(found.path) >= 3:
@@ -168,11 +185,17 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
 
 
 def blocked(problem: Problem, rows: np.ndarray) -> bool:
-    """Whether more than :data:`BLOCKED_SHARE` of a trajectory's rows (n_steps, n_dof) have a
-    penetrating pair in the problem's collision model (FCL: ~0.5 ms a row, no compiled check
-    to build — ~0.4 s against the kitchen's 1000-odd pieces)."""
-    hits = [problem.collision.first_collision(q) is not None for q in np.asarray(rows, float)]
-    return float(np.mean(hits)) > BLOCKED_SHARE
+    """Whether a trajectory's rows (n_steps, n_dof) are *blocked* in the problem's collision
+    model: more than :data:`BLOCKED_SHARE` of them have a penetrating pair, or one of them has
+    a penetrating pair of the robot's own links (FCL: ~0.5 ms a row, no compiled check to
+    build — ~0.4 s against the kitchen's 1000-odd pieces).
+
+    A straight line through the robot's own body is one a local optimizer seldom untangles:
+    of the dev sets' straight lines below the share with a self-penetration (none of the
+    Panda's, 36 of the Fetch's, 32 of the UR5's), 14 % and 78 % solved as the first start."""
+    hits = [[c.is_self for c in problem.collision.contacts_at(q, 0.0) if c.distance < 0.0]
+            for q in np.asarray(rows, float)]
+    return float(np.mean([bool(h) for h in hits])) > BLOCKED_SHARE or any(map(any, hits))
 
 
 @dataclass

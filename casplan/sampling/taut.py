@@ -1,0 +1,111 @@
+"""Partial shortcutting of a sampled path, compiled (numba): the path pulled taut.
+
+An RRT's path, even with its nodes joined where they see each other
+(:func:`casplan.sampling.rrt.shortcut`), keeps the detours its nodes make inside a segment's
+reach. Partial shortcutting (Geraerts & Overmars, *Creating high-quality paths for motion
+planning*, IJRR 2007) draws two postures uniformly along the path's arc length s (Euclidean
+[rad or m]), on different segments, and joins them straight where that segment is free,
+replacing the path between them. Repeated, it pulls the path taut around the obstacles at the
+search's margin — and every solve that starts from the path has less to shorten.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from casplan.sampling.kernel import _near, _posture_touching, _scratch
+
+
+@njit(cache=True)
+def _arc(nodes: np.ndarray, size: int, out: np.ndarray) -> None:
+    """out[k] = arc length from node 0 to node k of the first ``size`` nodes."""
+    out[0] = 0.0
+    for k in range(1, size):
+        step = 0.0
+        for j in range(nodes.shape[1]):
+            step += (nodes[k, j] - nodes[k - 1, j]) ** 2
+        out[k] = out[k - 1] + np.sqrt(step)
+
+
+@njit(cache=True)
+def _point(nodes: np.ndarray, arc: np.ndarray, size: int, s: float, out: np.ndarray) -> int:
+    """The segment k (nodes k → k + 1) holding arc length s, its posture into ``out``."""
+    k = 0
+    while k < size - 2 and arc[k + 1] <= s:
+        k += 1
+    length = arc[k + 1] - arc[k]
+    t = 0.0 if length <= 0.0 else min(max((s - arc[k]) / length, 0.0), 1.0)
+    for j in range(nodes.shape[1]):
+        out[j] = nodes[k, j] + t * (nodes[k + 1, j] - nodes[k, j])
+    return k
+
+
+@njit(cache=True)
+def _differs(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether a and b differ by more than 1e-9 in a coordinate."""
+    for j in range(a.shape[0]):  # noqa: SIM110 (a loop numba compiles, no generator)
+        if abs(a[j] - b[j]) > 1e-9:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _free(a: np.ndarray, b: np.ndarray, resolution: float, refine: int, chain: tuple,
+          solids: tuple, ends: np.ndarray, near: float, scratch: tuple) -> bool:
+    """Whether the samples a + (k / m)(b − a), k = 1 … m, m = ``refine`` · ⌈|b − a|∞ /
+    resolution⌉, are free (within ``near`` of a row of ``ends``: free) — every sample of
+    :func:`casplan.sampling.kernel.segment_prefix` at ``resolution`` among them."""
+    gap = 0.0
+    for j in range(a.shape[0]):
+        gap = max(gap, abs(b[j] - a[j]))
+    steps = refine * max(int(np.ceil(gap / resolution)), 1)
+    q = np.empty(a.shape[0])
+    W, c, moving = scratch
+    for k in range(1, steps + 1):
+        for j in range(a.shape[0]):
+            q[j] = a[j] + (b[j] - a[j]) * (k / steps)
+        if not _near(q, ends, near) and _posture_touching(q, chain, solids, W, c, moving):
+            return False
+    return True
+
+
+@njit(cache=True)
+def partial_shortcuts(path: np.ndarray, tries: int, resolution: float, refine: int,
+                      chain: tuple, solids: tuple, ends: np.ndarray, near: float) -> np.ndarray:
+    """``tries`` partial shortcuts of ``path`` (k, n) (module docstring), each new segment
+    checked at ``refine`` times the samples of a search's check at ``resolution`` (:func:`_free`:
+    a taut path runs along the obstacles, where a search's samples pass between the touching
+    ones); the draws from numba's generator (:func:`casplan.sampling.kernel.seed_random`).
+    Returns the new nodes, the ends kept, no node repeating the one before."""
+    size, n = path.shape
+    nodes = np.empty((size + tries + 2, n))
+    nodes[:size] = path
+    spare = np.empty_like(nodes)
+    arc = np.empty(nodes.shape[0])
+    a, b = np.empty(n), np.empty(n)
+    scratch = _scratch(solids)
+    for _ in range(tries):
+        if size < 3:
+            break
+        _arc(nodes, size, arc)
+        s_a, s_b = np.random.random() * arc[size - 1], np.random.random() * arc[size - 1]
+        if s_b < s_a:
+            s_a, s_b = s_b, s_a
+        i, j = _point(nodes, arc, size, s_a, a), _point(nodes, arc, size, s_b, b)
+        if j <= i:
+            continue
+        if not _free(a, b, resolution, refine, chain, solids, ends, near, scratch):
+            continue
+        m = i + 1
+        spare[:m] = nodes[:m]
+        for q in (a, b):
+            if _differs(q, spare[m - 1]):
+                spare[m] = q
+                m += 1
+        for k in range(j + 1, size):
+            if _differs(nodes[k], spare[m - 1]):
+                spare[m] = nodes[k]
+                m += 1
+        nodes, spare, size = spare, nodes, m
+    return nodes[:size].copy()
