@@ -624,30 +624,33 @@ def test_a_blocked_straight_line_follows_the_first_sampled_path(walled, panda):
 
 
 
-def test_a_straight_line_through_the_robot_itself_is_blocked():
-    """Blocked: more than BLOCKED_SHARE of the rows penetrate, or any row has a penetrating
-    pair of the robot's own links; one row through an obstacle, or a self pair only near, is
-    not."""
+def test_a_straight_line_through_the_robots_still_body_is_blocked():
+    """Blocked: more than BLOCKED_SHARE of the rows penetrate, or any row has a moving link
+    penetrating one the DOFs do not move (the base); one row through an obstacle, two moving
+    links folding into each other, or a pair with the base only near, is not."""
     from types import SimpleNamespace
 
     from casplan.collision.pairs import Contact
     from casplan.sampling.seed import BLOCKED_SHARE, blocked
 
-    def contact(distance: float, is_self: bool) -> Contact:
-        zero = np.zeros(3)
-        return Contact("hand", "link0" if is_self else "wall", is_self, 0, 0, distance, zero,
-                       zero, np.array([1.0, 0.0, 0.0]), zero, zero if is_self else None)
+    def contact(distance: float, other: str) -> Contact:
+        zero, is_self = np.zeros(3), other != "wall"
+        return Contact("hand", other, is_self, 0, 0, distance, zero, zero,
+                       np.array([1.0, 0.0, 0.0]), zero, zero if is_self else None)
 
     def line(found: dict[int, list[Contact]]) -> bool:
-        collision = SimpleNamespace(contacts_at=lambda q, margin: found.get(int(q[0]), []))
+        collision = SimpleNamespace(contacts_at=lambda q, margin: found.get(int(q[0]), []),
+                                    moving_links=lambda: ["hand", "forearm"])
         return blocked(SimpleNamespace(collision=collision), np.arange(10.0)[:, None])
 
-    assert line({3: [contact(-0.01, True)]})
-    assert not line({3: [contact(-0.01, False)]})
-    assert not line({3: [contact(0.005, True), contact(-0.01, False)]})
+    assert line({3: [contact(-0.01, "base")]})
+    assert not line({3: [contact(-0.01, "wall")]})
+    assert not line({3: [contact(-0.01, "forearm")]})
+    assert not line({3: [contact(0.005, "base"), contact(-0.01, "wall")]})
     over = int(BLOCKED_SHARE * 10) + 1
-    assert line({k: [contact(-0.01, False)] for k in range(over)})
-    assert not line({k: [contact(-0.01, False)] for k in range(over - 1)})
+    assert line({k: [contact(-0.01, "wall")] for k in range(over)})
+    assert not line({k: [contact(-0.01, "forearm")] for k in range(over - 1)})
+
 
 def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touching(walled,
                                                                                      monkeypatch):
