@@ -32,10 +32,11 @@ STEP = 1.6
 """Longest RRT-Connect extension [rad or m, max norm]."""
 RESOLUTION = 0.1
 """Segment sampling of the checks [rad or m, max norm]."""
-PARTIAL_TRIES = 300
-"""Partial shortcuts tried per path (:mod:`casplan.sampling.taut`). On the Fetch dev set's
-first 15 problems per scene, where sampled paths start 85 % of the solves, 300 tries (against
-none) cut the median solve 0.65 → 0.54 s and the median path 8.6 → 7.8 rad; 100 tries 0.59 s."""
+PARTIAL_TRIES = 150
+"""Partial shortcuts tried per path (:mod:`casplan.sampling.taut`). On four problems per scene
+of the UR5 and Fetch dev sets, 50, 150 and 300 tries shortened the paths to 86 / 82 / 80 %
+(UR5) and 88 / 83 / 79 % (Fetch) of their length, at 14 / 44 / 86 ms (UR5) and 4 / 9 / 18 ms
+(Fetch) a path."""
 
 TAUT_REFINE = 4
 """The partial shortcuts check their segments at this many times a search's samples."""
