@@ -702,18 +702,20 @@ def test_a_checker_at_a_smaller_margin_answers_as_one_built_there(walled):
 
 
 
-def _slider_past_a_wall() -> tuple[tuple, tuple]:
-    """(chain, solids) of a 0.1 m cube on two prismatic joints (x, y) [m] and a wall 1 m wide
-    (x) and 4 m long (y) at the origin: the cube is clear where |x| ≥ 0.55 or |y| ≥ 2.05."""
+def _slider_past_a_wall(width: float = 1.0, x: float = 0.0) -> tuple[tuple, tuple]:
+    """(chain, solids) of a 0.1 m cube on two prismatic joints (x, y) [m] and a wall
+    ``width`` wide (x) and 4 m long (y) at (x, 0): with the defaults the cube is clear where
+    |x| ≥ 0.55 or |y| ≥ 2.05."""
     from casplan.sampling.chain import PRISMATIC, Chain
     from casplan.sampling.checker import pack_solids
 
-    two = np.ones(2)
+    two, wall = np.ones(2), np.eye(4)
+    wall[0, 3] = x
     chain = Chain(np.array([0, 1]), np.array([np.eye(4), np.eye(4)]),
                   np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), np.full(2, PRISMATIC),
                   np.array([0, 1]), two, 0 * two, np.eye(4), np.array([2])).arrays()
     solids = pack_solids([(0, np.eye(4), box_shape([0.1, 0.1, 0.1])),
-                          (-1, np.eye(4), box_shape([1.0, 4.0, 0.1]))]).kernel_arrays(
+                          (-1, wall, box_shape([width, 4.0, 0.1]))]).kernel_arrays(
         np.array([0]), np.array([1]), np.zeros(1))
     return chain, solids
 
@@ -745,7 +747,51 @@ def test_partial_shortcuts_pull_a_detour_taut_around_an_obstacle():
     assert shortest - 1e-6 < length(taut) < 1.03 * shortest
     np.testing.assert_array_equal(taut[[0, -1]], ends)
     assert all(free(a, b) for a, b in itertools.pairwise(taut))
-    assert np.abs(np.diff(taut, axis=0)).max(axis=1).min() > 1e-9  # no node repeats
     kernel.seed_random(0)
     np.testing.assert_array_equal(partial_shortcuts(detour, 0, 0.04, 4, chain, solids, ends, 0.0),
                                   detour)
+
+
+def test_a_shortcut_segment_is_checked_at_every_refined_sample_and_leaves_a_touching_end():
+    """(−1, 0) → (1, 0) at resolution 0.5, refined 4×: 16 samples 0.125 m apart, and a plate
+    0.05 m thick that only the first (k = 1, visited last, coarse to fine) touches. Within
+    ``near`` of an end a touching posture counts as free: a segment leaving the plate is."""
+    from casplan.sampling.kernel import _scratch
+    from casplan.sampling.taut import _free
+
+    chain, solids = _slider_past_a_wall(width=0.05, x=-0.875)
+    a, b, none = np.array([-1.0, 0.0]), np.array([1.0, 0.0]), np.zeros((0, 2))
+    scratch = _scratch(solids)
+    assert kernel.posture_touching(np.array([-0.875, 0.0]), chain, solids)
+    assert not _free(a, b, 0.5, 4, chain, solids, none, 0.0, scratch)
+    assert _free(a, b, 0.5, 2, chain, solids, none, 0.0, scratch)  # 8 samples pass the plate
+    leave, out = np.array([-0.93, 0.0]), np.array([-0.5, 0.0])  # samples 0.0215 m apart
+    assert not _free(leave, out, 0.1, 4, chain, solids, none, 0.0, scratch)
+    assert _free(leave, out, 0.1, 4, chain, solids, leave[None], 0.15, scratch)
+
+
+def test_a_path_found_touching_is_pulled_taut_only_where_it_keeps_the_margin(walled):
+    """A path searched at margin 0 and pulled taut over the CLEARANCE search: every segment
+    the partial shortcuts made (both ends new) keeps CLEARANCE; pulled over the search itself
+    it ends elsewhere, tighter."""
+    import time
+
+    from casplan.sampling import seed as seed_module
+    from casplan.sampling.rrt import rrt_connect, shortcut
+
+    start, goal = np.array(READY, float), np.array(GOAL, float)
+    ends = np.array([start, goal])
+    bare = seed_module.search_for(walled, goal, 0.0)
+    kept = seed_module.search_for(walled, goal, seed_module.CLEARANCE)
+    loose = seed_module._searched(bare, start, goal, 3.0, 5, time.perf_counter(), kept).path
+    tight = seed_module._searched(bare, start, goal, 3.0, 5, time.perf_counter()).path
+    planned = rrt_connect(bare, start, goal, 5, 3.0).path
+    nodes = shortcut(planned, lambda a, b: segment_free(bare, ends, a, b),
+                     np.random.default_rng(5))
+
+    def made(path: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        new = [np.abs(nodes - q).max(axis=1).min() > 1e-12 for q in path]
+        return [(path[k], path[k + 1]) for k in range(len(path) - 1) if new[k] and new[k + 1]]
+
+    assert made(loose) and all(segment_free(kept, ends, a, b) for a, b in made(loose))
+    assert not all(segment_free(kept, ends, a, b) for a, b in made(tight))

@@ -42,15 +42,6 @@ def _point(nodes: np.ndarray, arc: np.ndarray, size: int, s: float, out: np.ndar
 
 
 @njit(cache=True)
-def _differs(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether a and b differ by more than 1e-9 in a coordinate."""
-    for j in range(a.shape[0]):  # noqa: SIM110 (a loop numba compiles, no generator)
-        if abs(a[j] - b[j]) > 1e-9:
-            return True
-    return False
-
-
-@njit(cache=True)
 def _touches(a: np.ndarray, b: np.ndarray, t: float, q: np.ndarray, chain: tuple,
              solids: tuple, ends: np.ndarray, near: float, scratch: tuple) -> bool:
     """Whether the posture a + t (b − a) touches (within ``near`` of a row of ``ends``: no)."""
@@ -94,7 +85,7 @@ def partial_shortcuts(path: np.ndarray, tries: int, resolution: float, refine: i
     checked at ``refine`` times the samples of a search's check at ``resolution`` (:func:`_free`:
     a taut path runs along the obstacles, where a search's samples pass between the touching
     ones); the draws from numba's generator (:func:`casplan.sampling.kernel.seed_random`).
-    Returns the new nodes, the ends kept, no node repeating the one before."""
+    Returns the new nodes, the ends kept."""
     size, n = path.shape
     nodes = np.empty((size + tries + 2, n))
     nodes[:size] = path
@@ -114,15 +105,10 @@ def partial_shortcuts(path: np.ndarray, tries: int, resolution: float, refine: i
             continue
         if not _free(a, b, resolution, refine, chain, solids, ends, near, scratch):
             continue
-        m = i + 1
+        m = i + 1  # nodes 0 … i, a, b, nodes j + 1 …
         spare[:m] = nodes[:m]
-        for q in (a, b):
-            if _differs(q, spare[m - 1]):
-                spare[m] = q
-                m += 1
-        for k in range(j + 1, size):
-            if _differs(nodes[k], spare[m - 1]):
-                spare[m] = nodes[k]
-                m += 1
-        nodes, spare, size = spare, nodes, m
+        spare[m, :] = a
+        spare[m + 1, :] = b
+        spare[m + 2:m + 1 + size - j] = nodes[j + 1:size]
+        nodes, spare, size = spare, nodes, m + 1 + size - j
     return nodes[:size].copy()
