@@ -33,6 +33,7 @@ CHUNK = 200
 """Rounds per compiled call (the time limit is checked between calls)."""
 CAPACITY = 40_000
 """Nodes per tree at most."""
+
 SegmentCheck = Callable[[np.ndarray, np.ndarray], bool]
 """``free(a, b)``: whether the straight segment a → b is free."""
 

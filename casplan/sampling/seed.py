@@ -188,15 +188,15 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
 def blocked(problem: Problem, rows: np.ndarray) -> bool:
     """Whether a trajectory's rows (n_steps, n_dof) are *blocked* in the problem's collision
     model: more than :data:`BLOCKED_SHARE` of them have a penetrating pair, or one of them has
-    a link penetrating a link of the robot's the DOFs do not move (FCL: ~0.5 ms a row, no
-    compiled check to build — ~0.4 s against the kitchen's 1000-odd pieces).
+    a penetrating pair of the robot's own links of which one does not move with the DOFs (FCL:
+    ~0.5 ms a row, no compiled check to build — ~0.4 s against the kitchen's 1000-odd pieces).
 
     A straight line through the robot's own still body (the Fetch's arm through its base or
     torso) is one a local optimizer seldom untangles: of the Fetch dev set's straight lines
     below the share, 35 do so and 20 % of them solved as the first start (of the others
-    51 %); led by a sampled path their median fell 0.72 → 0.51 s. Two moving links folding
-    into each other (the UR5's forearm and wrist, 32 of its straight lines, 78 % solved first)
-    are not blocked: led by a path their median rose 0.29 → 0.54 s."""
+    51 %); led by a taut sampled path their median fell 0.72 → 0.51 s. Two moving links
+    folding into each other (the UR5's forearm and wrist, 32 of its straight lines, 78 % solved
+    first) do not block: led by a path their median rose 0.29 → 0.54 s."""
     moving = set(problem.collision.moving_links())
     hits = [[c.is_self and not {c.link_a, c.name_b} <= moving
              for c in problem.collision.contacts_at(q, 0.0) if c.distance < 0.0]
