@@ -45,11 +45,7 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
     n = 0
     for s in range(E):
         for j in near:
-            g2 = 0.0
-            for k in range(3):
-                d = max(piece_lo[j, k] - hi[s, k], lo[s, k] - piece_hi[j, k], 0.0)
-                g2 += d * d
-            bound = np.sqrt(g2)
+            bound = _box_gap(lo[s], hi[s], piece_lo[j], piece_hi[j])
             for k in range(3):
                 e, u = 3 * j + k, index[3 * j + k]
                 bound = max(bound, axis_lo[e] - hi[s, u], lo[s, u] - axis_hi[e])
@@ -58,6 +54,18 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
                 bounds[n] = bound - reach[s] if bound > 0.0 else -np.inf
                 n += 1
     return shapes[:n], pieces[:n], bounds[:n]
+
+
+@njit(cache=True)
+def _box_gap(lo: np.ndarray, hi: np.ndarray, other_lo: np.ndarray, other_hi: np.ndarray
+             ) -> float:
+    """The gap [m] between the axis-aligned boxes [lo, hi] and [other_lo, other_hi] (their
+    first three coordinates: the world axes); 0 where they overlap."""
+    g2 = 0.0
+    for k in range(3):
+        d = max(other_lo[k] - hi[k], lo[k] - other_hi[k], 0.0)
+        g2 += d * d
+    return np.sqrt(g2)
 
 
 @njit(cache=True)
@@ -77,11 +85,8 @@ def _near_pieces(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece_hi:
     keep = np.empty(M, np.int64)
     n = 0
     for j in range(M):
-        g2 = 0.0
-        for k in range(3):
-            d = max(piece_lo[j, k] - box_hi[k], box_lo[k] - piece_hi[j, k], 0.0)
-            g2 += d * d
-        if g2 == 0.0 or np.sqrt(g2) - largest < max_distance:
+        gap = _box_gap(box_lo, box_hi, piece_lo[j], piece_hi[j])
+        if gap == 0.0 or gap - largest < max_distance:
             keep[n] = j
             n += 1
     return keep[:n]

@@ -273,17 +273,32 @@ def _segment_prefix(a: np.ndarray, b: np.ndarray, resolution: float, chain: tupl
                     solids: tuple, ends: np.ndarray, near: float, W: np.ndarray,
                     c: np.ndarray, moving: np.ndarray) -> tuple[int, int]:
     """:func:`segment_prefix` in the frames of a :func:`_scratch`."""
+    steps = segment_steps(a, b, resolution)
+    q = np.empty(a.shape[0])
+    for k in range(1, steps + 1):
+        if sample_touches(a, b, k / steps, q, chain, solids, ends, near, W, c, moving):
+            return k - 1, steps
+    return steps, steps
+
+
+@njit(cache=True)
+def segment_steps(a: np.ndarray, b: np.ndarray, resolution: float) -> int:
+    """⌈|b − a|∞ / resolution⌉, at least 1: the samples of a segment's check."""
     gap = 0.0
     for j in range(a.shape[0]):
         gap = max(gap, abs(b[j] - a[j]))
-    steps = max(int(np.ceil(gap / resolution)), 1)
-    q = np.empty(a.shape[0])
-    for k in range(1, steps + 1):
-        for j in range(a.shape[0]):
-            q[j] = a[j] + (b[j] - a[j]) * (k / steps)
-        if not _near(q, ends, near) and _posture_touching(q, chain, solids, W, c, moving):
-            return k - 1, steps
-    return steps, steps
+    return max(int(np.ceil(gap / resolution)), 1)
+
+
+@njit(cache=True)
+def sample_touches(a: np.ndarray, b: np.ndarray, t: float, q: np.ndarray, chain: tuple,
+                   solids: tuple, ends: np.ndarray, near: float, W: np.ndarray, c: np.ndarray,
+                   moving: np.ndarray) -> bool:
+    """Whether the posture a + t (b − a) (written to ``q``) touches; within ``near`` of a row
+    of ``ends`` (max norm) it counts as free. In the frames of a :func:`_scratch`."""
+    for j in range(a.shape[0]):
+        q[j] = a[j] + (b[j] - a[j]) * t
+    return not _near(q, ends, near) and _posture_touching(q, chain, solids, W, c, moving)
 
 
 @njit(cache=True)

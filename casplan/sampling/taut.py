@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from casplan.sampling.kernel import _near, _posture_touching, _scratch
+from casplan.sampling.kernel import _scratch, sample_touches, segment_steps
 
 
 @njit(cache=True)
@@ -42,16 +42,6 @@ def _point(nodes: np.ndarray, arc: np.ndarray, size: int, s: float, out: np.ndar
 
 
 @njit(cache=True)
-def _touches(a: np.ndarray, b: np.ndarray, t: float, q: np.ndarray, chain: tuple,
-             solids: tuple, ends: np.ndarray, near: float, scratch: tuple) -> bool:
-    """Whether the posture a + t (b − a) touches (within ``near`` of a row of ``ends``: no)."""
-    for j in range(a.shape[0]):
-        q[j] = a[j] + (b[j] - a[j]) * t
-    W, c, moving = scratch
-    return not _near(q, ends, near) and _posture_touching(q, chain, solids, W, c, moving)
-
-
-@njit(cache=True)
 def _free(a: np.ndarray, b: np.ndarray, resolution: float, refine: int, chain: tuple,
           solids: tuple, ends: np.ndarray, near: float, scratch: tuple) -> bool:
     """Whether the samples a + (k / m)(b − a), k = 1 … m, m = ``refine`` · ⌈|b − a|∞ /
@@ -59,21 +49,19 @@ def _free(a: np.ndarray, b: np.ndarray, resolution: float, refine: int, chain: t
     ``resolution`` among them. Coarse to fine: the multiples of the largest power of two
     2ʲ ≤ m first, then the odd multiples of 2ʲ⁻¹, … 1 — most shortcuts tried are not free,
     and a coarse sample finds the obstacle first."""
-    gap = 0.0
-    for j in range(a.shape[0]):
-        gap = max(gap, abs(b[j] - a[j]))
-    steps = refine * max(int(np.ceil(gap / resolution)), 1)
+    steps = refine * segment_steps(a, b, resolution)
     q = np.empty(a.shape[0])
+    W, c, moving = scratch
     stride = 1
     while 2 * stride <= steps:
         stride *= 2
     for k in range(stride, steps + 1, stride):
-        if _touches(a, b, k / steps, q, chain, solids, ends, near, scratch):
+        if sample_touches(a, b, k / steps, q, chain, solids, ends, near, W, c, moving):
             return False
     while stride > 1:
         stride //= 2
         for k in range(stride, steps + 1, 2 * stride):
-            if _touches(a, b, k / steps, q, chain, solids, ends, near, scratch):
+            if sample_touches(a, b, k / steps, q, chain, solids, ends, near, W, c, moving):
                 return False
     return True
 
