@@ -1275,3 +1275,56 @@ def test_compiled_self_bounds_equal_the_numpy_formula() -> None:
         poses[:, 1, 0, 3] = b_at
         np.testing.assert_allclose(two_cubes(poses, 0.3)[1], [0.28], atol=1e-12)
         assert len(two_cubes(poses, 0.25)[0]) == 0
+
+
+def test_compiled_box_gaps_equal_the_numpy_formula() -> None:
+    """The compiled AABB gaps are the NumPy broadcast's, bit for bit; the near pairs are the
+    row-major nonzeros of its test (gap below the margin, or overlapping even at a negative
+    margin) over the rows asked for."""
+    from casplan.collision.box_gaps import box_gaps, near_box_pairs
+    from casplan.collision.pairs import aabb_gap
+
+    rng = np.random.default_rng(11)
+    N, M = 9, 60
+    lo, piece_lo = rng.uniform(-1.0, 1.0, (N, 3)), rng.uniform(-1.5, 1.5, (M, 3))
+    hi, piece_hi = lo + rng.uniform(0.0, 0.5, (N, 3)), piece_lo + rng.uniform(0.0, 0.3, (M, 3))
+    gap = aabb_gap(lo[:, None], hi[:, None], piece_lo[None], piece_hi[None])
+    np.testing.assert_array_equal(box_gaps(lo, hi, piece_lo, piece_hi), gap)
+    rows = rng.uniform(size=N) < 0.7
+    rows[:2] = True, False
+    for margin in (0.2, 0.0, -0.1):
+        I, J = near_box_pairs(lo, hi, piece_lo, piece_hi, rows, margin)
+        expected = np.nonzero(((gap < margin) | (gap <= 0.0)) & rows[:, None])
+        assert 0 < len(I) < N * M
+        np.testing.assert_array_equal(I, expected[0])
+        np.testing.assert_array_equal(J, expected[1])
+
+
+def test_compiled_self_pair_filter_equals_the_numpy_bounds() -> None:
+    """The compiled self-pair filter keeps, in order, the pairs whose bounding spheres are
+    within the margin and whose oriented boxes' separating-axis gap
+    (:func:`casplan.collision.pairs.obb_gap`) is below it or 0."""
+    from casplan.collision.box_gaps import near_self_pairs, obb_gap_one
+    from casplan.collision.pairs import obb_gap
+
+    rng = np.random.default_rng(12)
+    E, K = 30, 400
+    poses = np.array([pose(Rotation.random(random_state=rng).as_matrix(),
+                           rng.uniform(-0.6, 0.6, 3)) for _ in range(E)])
+    centres, halves = poses[:, :3, 3].copy(), rng.uniform(0.02, 0.25, (E, 3))
+    radii = np.linalg.norm(halves, axis=1) * rng.uniform(0.8, 1.0, E)  # not always bounding
+    I, J = rng.integers(0, E, K), rng.integers(0, E, K)
+    P = np.arange(K) * 3 + 1  # pair labels, kept as given
+    R = poses[:, :3, :3]
+    box = obb_gap(R[I], centres[I], halves[I], R[J], centres[J], halves[J])
+    one = np.array([obb_gap_one(R[i], centres[i], halves[i], R[j], centres[j], halves[j])
+                    for i, j in zip(I, J, strict=True)])
+    np.testing.assert_allclose(one, box, rtol=0, atol=1e-12)
+    sums = radii[I] + radii[J]
+    for margin in (0.1, 0.0, -0.05):
+        reach = sums + margin
+        sphere = (np.sum((centres[I] - centres[J]) ** 2, axis=1) < reach**2) & (reach > 0.0)
+        expected = P[sphere & ((box < margin) | (box <= 0.0))]
+        kept = near_self_pairs(P, I, J, sums, centres, poses, halves, margin)
+        assert 0 < len(kept) < sphere.sum() or margin < 0
+        np.testing.assert_array_equal(kept, expected)

@@ -31,6 +31,7 @@ import numpy as np
 
 from casplan.certify.motion import ShapePoints
 from casplan.certify.samples import PairMotion
+from casplan.collision.box_gaps import box_gaps
 from casplan.collision.core_distance import TOUCH_FLAG, core_gap, nearest_piece
 from casplan.collision.distance import pair_distance
 from casplan.collision.pairs import aabb_gap, link_boxes, obb_gap, world_boxes
@@ -195,8 +196,9 @@ class PairTable:
         """(n, K_obs, pieces) box gaps: AABB, and the oriented boxes' where the AABBs are near."""
         obstacles = self.world.obstacles
         m = self.moving[self.obstacle_rows]
-        gap = aabb_gap(lo[:, m, None], hi[:, m, None], obstacles.lo[None, None],
-                       obstacles.hi[None, None])
+        n, k = lo.shape[0], m.size
+        gap = box_gaps(lo[:, m].reshape(n * k, 3), hi[:, m].reshape(n * k, 3), obstacles.lo,
+                       obstacles.hi).reshape(n, k, len(obstacles.lo))
         near = np.nonzero(gap < NEAR)
         if near[0].size:
             s, e, j = near
@@ -246,7 +248,7 @@ class PairTable:
             Pm = T[self.link_row[entries]][None]  # (1, k, 4, 4)
             lo, hi = world_boxes(Pm[0], self.box_c[entries], self.box_h[entries])[:2]
             w = self.world
-            gaps = aabb_gap(lo[:, None], hi[:, None], w.obstacle_lo[None], w.obstacle_hi[None])
+            gaps = box_gaps(lo, hi, w.obstacle_lo, w.obstacle_hi)
             cores = obstacle_cores(w)
             for i, entry, row in zip(obstacle.tolist(), entries.tolist(), gaps, strict=True):
                 d[i], piece[i] = nearest_piece(

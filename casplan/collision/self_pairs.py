@@ -22,12 +22,12 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from casplan.collision.box_gaps import near_self_pairs
 from casplan.collision.distance import pair_distance
 from casplan.collision.pairs import (
     Contact,
     fallback_normal,
     normal_of,
-    obb_gap,
     to_local,
 )
 
@@ -152,17 +152,8 @@ class SelfPairs:
         """Indices of the pairs that the sphere and oriented-box bounds cannot rule out."""
         w = self.world
         P, radius_sums = self.subset(links, within)
-        I, J = self.I[P], self.J[P]
-        c = w.centres()
-        dc = c[I] - c[J]
-        reach = radius_sums + margin  # |c_i - c_j| - r_i - r_j < margin, squared
-        hits = (np.einsum("ij,ij->i", dc, dc) < reach * reach) & (reach > 0.0)
-        P, I, J = P[hits], I[hits], J[hits]
-        if P.size > 3:  # oriented boxes: long links' spheres overlap where their boxes do not
-            T, h = w.entry_poses, w.box_half_extents
-            box = obb_gap(T[I, :3, :3], c[I], h[I], T[J, :3, :3], c[J], h[J])
-            P = P[(box < margin) | (box <= 0.0)]
-        return P
+        return near_self_pairs(P, self.I[P], self.J[P], radius_sums, w.centres(),
+                               w.entry_poses, w.box_half_extents, margin)
 
     def contacts(self, margin: float, links: frozenset[str] | None = None,
                  within: bool = False) -> list[Contact]:

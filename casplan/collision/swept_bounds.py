@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from casplan.collision.box_gaps import box_gap
+
 
 @njit(cache=True)
 def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece_hi: np.ndarray,
@@ -45,7 +47,7 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
     n = 0
     for s in range(E):
         for j in near:
-            bound = _box_gap(lo[s], hi[s], piece_lo[j], piece_hi[j])
+            bound = box_gap(lo[s], hi[s], piece_lo[j], piece_hi[j])
             for k in range(3):
                 e, u = 3 * j + k, index[3 * j + k]
                 bound = max(bound, axis_lo[e] - hi[s, u], lo[s, u] - axis_hi[e])
@@ -54,18 +56,6 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
                 bounds[n] = bound - reach[s] if bound > 0.0 else -np.inf
                 n += 1
     return shapes[:n], pieces[:n], bounds[:n]
-
-
-@njit(cache=True)
-def _box_gap(lo: np.ndarray, hi: np.ndarray, other_lo: np.ndarray, other_hi: np.ndarray
-             ) -> float:
-    """The gap [m] between the axis-aligned boxes [lo, hi] and [other_lo, other_hi] (their
-    first three coordinates: the world axes); 0 where they overlap."""
-    g2 = 0.0
-    for k in range(3):
-        d = max(other_lo[k] - hi[k], lo[k] - other_hi[k], 0.0)
-        g2 += d * d
-    return np.sqrt(g2)
 
 
 @njit(cache=True)
@@ -85,7 +75,7 @@ def _near_pieces(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece_hi:
     keep = np.empty(M, np.int64)
     n = 0
     for j in range(M):
-        gap = _box_gap(box_lo, box_hi, piece_lo[j], piece_hi[j])
+        gap = box_gap(box_lo, box_hi, piece_lo[j], piece_hi[j])
         if gap == 0.0 or gap - largest < max_distance:
             keep[n] = j
             n += 1
@@ -184,11 +174,13 @@ def warm_up() -> None:
     (:func:`casplan.collision.swept_compiled.warm_up`) and the certificate's distances
     (:func:`casplan.collision.core_distance.warm_up`) for the arrays the collision rows pass,
     so that no solve is charged for them."""
+    from casplan.collision.box_gaps import warm_up as warm_up_boxes
     from casplan.collision.core_distance import warm_up as warm_up_distances
     from casplan.collision.swept_compiled import warm_up as warm_up_passes
 
     warm_up_passes()
     warm_up_distances()
+    warm_up_boxes()
     one, three = np.zeros((1, 3)), np.zeros(3)
     swept_candidates(one, one, one, one, np.zeros(3, np.int64), three, three, np.zeros(1), 0.1)
     poses, pair = np.tile(np.eye(4), (2, 1, 1)), np.zeros(1, np.int64)

@@ -29,13 +29,13 @@ import fcl
 import numpy as np
 
 from casplan.collision.acm import AllowedCollisionMatrix
+from casplan.collision.box_gaps import near_box_pairs
 from casplan.collision.distance import pair_distance
 from casplan.collision.obstacles import ObstacleSet
 from casplan.collision.pairs import (
     Contact,
     LinkEntry,
     ObstacleEntry,
-    aabb_gap,
     collect,
     fallback_normal,
     link_boxes,
@@ -356,19 +356,17 @@ class CollisionWorld:
     def _aabb_pairs(self, margin: float, links: list[str]) -> list[tuple]:
         """Narrow-phase results of the link–obstacle pairs whose AABBs are within ``margin``."""
         lo, hi, c = self.link_bounds()
-        bound = aabb_gap(
-            lo[:, None, :], hi[:, None, :], self.obstacle_lo[None], self.obstacle_hi[None]
-        )
-        hits = ((bound < margin) | (bound <= 0.0)) & self._against_obstacles[:, None]
+        rows = self._against_obstacles
         if len(links) != len(self.links):
             keep = self._keep.get(tuple(links))
             if keep is None:
                 keep = np.zeros(len(self.entries), dtype=bool)
                 for link in links:
                     keep[self._slots[link]] = True
+                keep &= self._against_obstacles
                 self._keep[tuple(links)] = keep
-            hits &= keep[:, None]
-        I, J = np.nonzero(hits)
+            rows = keep
+        I, J = near_box_pairs(lo, hi, self.obstacle_lo, self.obstacle_hi, rows, margin)
         if I.size > 3:  # the box test costs about two narrow-phase queries
             box = obb_gap(
                 self._T[I, :3, :3],

@@ -23,7 +23,12 @@ DIRECTIONS /= np.linalg.norm(DIRECTIONS, axis=1, keepdims=True)
 
 
 def dop_offsets(shape: Shape) -> np.ndarray:
-    """(26,) support values h(u_f) = max over the shape of u_f · y, in its own frame [m]."""
+    """(26,) support values h(u_f) = max over the shape of u_f · y, in its own frame [m]: a
+    convex piece's largest ``V u_f`` over its vertices V (one product for the 26 directions:
+    a depth image's thousand pieces are packed in milliseconds), another kind's
+    :meth:`~casplan.collision.shapes.Shape.support`."""
+    if shape.kind == "convex":
+        return (np.asarray(shape.vertices, float) @ DIRECTIONS.T).max(axis=0)
     eye = np.eye(4)
     return np.array([shape.support(eye, u) for u in DIRECTIONS])
 
