@@ -655,9 +655,9 @@ def test_a_straight_line_through_the_robots_still_body_is_blocked():
 def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touching(walled,
                                                                                      monkeypatch):
     """Around the wall there is room: the first path's nodes keep CLEARANCE from every
-    obstacle (FCL). When the clearance search finds nothing in its share of the time, the same
-    seed searches again at margin 0 for the rest, and that path is yielded, pulled taut only
-    where it keeps CLEARANCE."""
+    obstacle (FCL). When the clearance search finds nothing in its CLEARANCE_ROUNDS rounds,
+    the same seed searches again at margin 0, without a round limit, for the rest of the time,
+    and that path is yielded, pulled taut only where it keeps CLEARANCE."""
     import time
 
     from casplan.sampling import seed as seed_module
@@ -669,20 +669,21 @@ def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touchi
     calls = []
     real = seed_module._searched
 
-    def searched(search, start, end, seconds, seed, t0, taut):
+    def searched(search, start, end, seconds, seed, t0, taut, rounds):
         margin = float(search.solids[12][0])
-        calls.append((margin, seconds, seed, float(taut.solids[12][0])))
+        calls.append((margin, seconds, seed, float(taut.solids[12][0]), rounds))
         if margin > 0.0:
             time.sleep(0.2)
-            return seed_module.SampledPath(None, 0, 0.2)
-        return real(search, start, end, seconds, seed, t0, taut)
+            return seed_module.SampledPath(None, rounds, 0.2)
+        return real(search, start, end, seconds, seed, t0, taut, rounds)
 
     monkeypatch.setattr(seed_module, "_searched", searched)
     path, _ = next(seed_module.sampled_starts(walled, goal, 1, 4.0, seed=3))
     assert len(path) >= 3
-    (m0, s0, k0, t0), (m1, s1, k1, t1) = calls
-    assert m0 == seed_module.CLEARANCE and s0 == pytest.approx(4.0 * seed_module.CLEARANCE_SHARE)
-    assert m1 == 0.0 and 3.0 < s1 <= 4.0 - 0.2 and k0 == k1 == 3  # the rest of the time
+    (m0, s0, k0, t0, r0), (m1, s1, k1, t1, r1) = calls
+    assert m0 == seed_module.CLEARANCE and r0 == seed_module.CLEARANCE_ROUNDS
+    assert 3.9 < s0 <= 4.0 and m1 == 0.0 and r1 is None
+    assert 3.0 < s1 <= 4.0 - 0.2 and k0 == k1 == 3  # the rest of the time
     assert t0 == t1 == seed_module.CLEARANCE  # either path is pulled taut keeping CLEARANCE
 
 
@@ -718,6 +719,26 @@ def _slider_past_a_wall(width: float = 1.0, x: float = 0.0) -> tuple[tuple, tupl
                           (-1, wall, box_shape([width, 4.0, 0.1]))]).kernel_arrays(
         np.array([0]), np.array([1]), np.zeros(1))
     return chain, solids
+
+
+def test_a_round_budget_ends_the_search_at_the_same_answer_on_any_machine():
+    """RRT-Connect round the slider's wall: ``max_rounds`` ends a search within that many
+    rounds however much time is left, and a search the rounds end (or that finds its path
+    first) answers the same every time: the same seed, the same path."""
+    from casplan.sampling.rrt import Search, rrt_connect
+
+    chain, solids = _slider_past_a_wall()
+    search = Search(chain, solids, np.full(2, -3.0), np.full(2, 3.0), step=0.8,
+                    resolution=0.05)
+    start, goal = np.array([-1.5, 0.0]), np.array([1.5, 0.0])
+    cut = rrt_connect(search, start, goal, 2, 60.0, max_rounds=3)
+    assert cut.path is None and cut.rounds == 3
+    found = rrt_connect(search, start, goal, 2, 60.0, max_rounds=5000)
+    assert found.path is not None and 3 < found.rounds < 5000
+    again = rrt_connect(search, start, goal, 2, 60.0, max_rounds=found.rounds)
+    assert again.rounds == found.rounds
+    np.testing.assert_array_equal(again.path, found.path)
+    assert rrt_connect(search, start, goal, 2, 60.0, max_rounds=found.rounds - 1).path is None
 
 
 def test_partial_shortcuts_pull_a_detour_taut_around_an_obstacle():

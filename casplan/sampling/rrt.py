@@ -78,15 +78,17 @@ def _branch(nodes: np.ndarray, parent: np.ndarray, i: int) -> list[np.ndarray]:
 
 
 def rrt_connect(search: Search, start: np.ndarray, goal: np.ndarray, seed: int,
-                time_limit: float = 2.0) -> Planned:
+                time_limit: float = 2.0, max_rounds: int | None = None) -> Planned:
     """A free path start → goal by RRT-Connect (module docstring), or None when the time
-    runs out.
+    or the rounds run out.
 
     Args:
         search: The model and the search's parameters.
         start, goal: (n_dof,) the path's ends.
         seed: Seed of the random targets.
         time_limit: Seconds at most (checked every :data:`CHUNK` rounds).
+        max_rounds: Rounds at most (default: no limit). A search that the rounds, not the
+            time, end gives the same answer on any machine at any load.
     """
     t0 = time.perf_counter()
     start, goal = np.asarray(start, float), np.asarray(goal, float)
@@ -98,11 +100,13 @@ def rrt_connect(search: Search, start: np.ndarray, goal: np.ndarray, seed: int,
     parent = np.full((2, CAPACITY), -1, dtype=np.int64)
     sizes = np.ones(2, dtype=np.int64)
     kernel.seed_random(seed)
-    rounds = 0
-    while time.perf_counter() - t0 < time_limit and sizes.max() < CAPACITY:
+    rounds, most = 0, 2**62 if max_rounds is None else max_rounds
+    while (time.perf_counter() - t0 < time_limit and sizes.max() < CAPACITY
+           and rounds < most):
         done, a, b = kernel.rrt_rounds(nodes, parent, sizes, search.lower, search.upper,
-                                       search.step, search.resolution, LOCAL, rounds, CHUNK,
-                                       search.chain, search.solids, search.near)
+                                       search.step, search.resolution, LOCAL, rounds,
+                                       min(CHUNK, most - rounds), search.chain, search.solids,
+                                       search.near)
         rounds += done
         if a >= 0:
             path = _branch(nodes[0], parent[0], a)[::-1] + _branch(nodes[1], parent[1], b)

@@ -59,8 +59,12 @@ BASE_PAD = 1.0
 CLEARANCE = 0.02
 """Clearance [m] the pairs keep along the paths of :func:`sampled_starts` (those closer at the
 start or goal are only kept from touching)."""
-CLEARANCE_SHARE = 0.1
-"""Share of a search's time spent looking for a path with :data:`CLEARANCE`."""
+CLEARANCE_ROUNDS = 5000
+"""RRT-Connect rounds spent looking for a path with :data:`CLEARANCE` before the search at
+margin 0 (a budget of work, not of seconds: the same paths on any machine at any load). On
+eight problems per scene of the UR5 and Fetch dev sets the clearance searches that found a
+path took a median 66 (UR5) and 937 (Fetch) rounds, 90 % within 2064 and 5715; 5000 rounds
+take ~0.3 s on the UR5 and ~0.1 s on the Fetch, whose posture checks cost a third."""
 BLOCKED_SHARE = 0.5
 """A first init with a penetrating pair at more than this share of its waypoints is *blocked*:
 the first sampled path is tried before it (:func:`planned_starts`). Of the MotionBenchMaker dev
@@ -100,13 +104,14 @@ def search_for(problem: Problem, goal: np.ndarray, margin: float = 0.0,
 
 
 def _searched(search: Search, start: np.ndarray, goal: np.ndarray, time_limit: float,
-              seed: int, t0: float, taut: Search | None = None) -> SampledPath:
-    """One seed's RRT-Connect path start → goal over ``search``, shortcut node to node and
-    then partially (:data:`PARTIAL_TRIES`) over ``taut`` (default ``search``): a search at a
-    margin pulls the path taut only where it keeps that margin. ``t0``: when the work began,
-    for :attr:`SampledPath.seconds`."""
+              seed: int, t0: float, taut: Search | None = None,
+              max_rounds: int | None = None) -> SampledPath:
+    """One seed's RRT-Connect path start → goal over ``search`` (at most ``max_rounds``
+    rounds), shortcut node to node and then partially (:data:`PARTIAL_TRIES`) over ``taut``
+    (default ``search``): a search at a margin pulls the path taut only where it keeps that
+    margin. ``t0``: when the work began, for :attr:`SampledPath.seconds`."""
     ends = np.array([start, goal])
-    planned = rrt_connect(search, start, goal, seed, time_limit)
+    planned = rrt_connect(search, start, goal, seed, time_limit, max_rounds)
     path = planned.path
     if path is not None:
         path = shortcut(path, lambda a, b: segment_free(search, ends, a, b),
@@ -149,7 +154,7 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
     yields nothing.
 
     Each search first looks for a path that keeps ``margin`` [m] from everything not closer
-    at the start or goal (the checker's ``ends``), for :data:`CLEARANCE_SHARE` of its time,
+    at the start or goal (the checker's ``ends``), for :data:`CLEARANCE_ROUNDS` rounds,
     then for one that only does not touch: the optimizer's margins start nearly met where
     there is room, and narrow ways (the Fetch's shelves) are still found. Either path is
     pulled taut (:mod:`casplan.sampling.taut`) only where it keeps ``margin``: pulled against
@@ -173,12 +178,13 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
             time_limit, deadline - t0 - SOLVE_RESERVE)
         if seconds <= 0:
             return
-        tries: list[tuple[float, float | None]] = [(0.0, None)]  # None: the rest of the time
+        tries: list[tuple[float, int | None]] = [(0.0, None)]  # None: no round limit
         if margin > 0.0:
-            tries.insert(0, (margin, CLEARANCE_SHARE * seconds))
-        for m, share in tries:
-            left = share if share is not None else seconds - (time.perf_counter() - t0)
-            found = _searched(search(m), start, goal, left, seed + k, t0, search(margin))
+            tries.insert(0, (margin, CLEARANCE_ROUNDS))
+        for m, rounds in tries:
+            left = seconds - (time.perf_counter() - t0)
+            found = _searched(search(m), start, goal, left, seed + k, t0, search(margin),
+                              rounds)
             if found.path is not None:
                 break
         if found.path is not None and len(found.path) >= 3:
