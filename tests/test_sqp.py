@@ -208,3 +208,31 @@ def test_a_stalled_solve_is_abandoned_with_its_own_status():
     assert 3 <= res.iterations < 40
     off = SQP(circle_eq_problem(), SQPParams(max_iter=400)).solve(np.array([-0.3, -0.9]))
     assert off.status != SQPStatus.STALLED
+
+
+def pulled_off_problem() -> ToyProblem:
+    """min 10 (x0 − 2)² + x1² s.t. x0 = 0: the cost's pull at the optimum (40) is above
+    μ₀ = 20, so the ℓ1 merit's minimum at μ₀ is x0 = 1, a violation of 1; at 10 μ₀ it is x0 = 0."""
+    return ToyProblem(lambda x: [x[0] - 2, x[1], x[0]], lambda x: [[1, 0], [0, 1], [1, 0]],
+                      [RowKind.SQUARED, RowKind.SQUARED, RowKind.EQ], weights=[10, 1, 1])
+
+
+def test_a_round_whose_violation_stands_ends_early_and_the_penalty_rises():
+    """The pull drags x0 off its constraint: with patience 3 the first round ends after three
+    accepted steps (the violation above half its start's) and the second meets x0 = 0; without
+    patience the first round runs until it converges at x0 = 1. The last round is never cut."""
+    patient = SQP(pulled_off_problem(), SQPParams(penalty_patience=3)).solve(np.zeros(2))
+    assert patient.status == SQPStatus.CONVERGED and abs(patient.x[0]) < 1e-4
+
+    def accepted(res, round_index: int) -> int:
+        return sum(r.outcome == "accepted" and r.round == round_index for r in res.log)
+
+    assert accepted(patient, 0) == 3 and patient.mu[2] == pytest.approx(200.0)
+    off = SQP(pulled_off_problem(), SQPParams(penalty_patience=0)).solve(np.zeros(2))
+    assert off.status == SQPStatus.CONVERGED and abs(off.x[0]) < 1e-4
+    assert accepted(off, 0) > 3 and off.iterations > patient.iterations
+    last = SQP(pulled_off_problem(), SQPParams(max_merit_coeff_increases=1)).solve(np.zeros(2))
+    assert last.status == SQPStatus.PENALTY_ITERATION_LIMIT
+    assert accepted(last, 0) > 3 and last.max_violation == pytest.approx(1.0, abs=1e-3)
+    with pytest.raises(ValueError, match="penalty_patience"):
+        SQPParams(penalty_patience=-1)

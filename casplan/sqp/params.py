@@ -50,6 +50,17 @@ class SQPParams:
     way to the next one instead of running to the iteration cap."""
     stall_improve_frac: float = 0.01
     """Relative merit decrease over ``stall_iterations`` steps below which a solve is stalled."""
+    penalty_patience: int = 3
+    """End a penalty round early, and raise μ of those terms only, when a constraint term's
+    violation has *stood*: above 10 × ``cnt_tolerance`` (:data:`casplan.sqp.solver.STANDING`)
+    at each of this many accepted steps and not below what it was this many steps before (the
+    round's start counts); never in the last round; 0 turns it off (the original's rounds,
+    which end only when converged or at ``max_iter``). A μ too small for
+    a constraint's multiplier — a reach pose within the collision cost's distance of the
+    counter it reaches over, pushed off it at 20 per metre — leaves the violation standing
+    while the round spends its 40 steps on the costs: the 11-DOF drive-and-reach's second
+    start took 45 steps, 40 of them at a violation near 1 cm, where 10× μ met the pose in 5.
+    Casplan's addition to the sco algorithm."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -62,6 +73,8 @@ class SQPParams:
             raise ValueError("SQPParams needs 0 < trust_shrink_ratio < 1 ≤ trust_expand_ratio")
         if self.max_iter < 1 or self.max_merit_coeff_increases < 1:
             raise ValueError("SQPParams.max_iter and max_merit_coeff_increases must be ≥ 1")
+        if self.penalty_patience < 0:
+            raise ValueError("SQPParams.penalty_patience must be ≥ 0")
 
 
 def sqp_param_names() -> list[str]:

@@ -29,6 +29,11 @@ from casplan.sqp.params import SQPParams
 from casplan.sqp.project import project_point
 from casplan.sqp.result import IterationRecord, SQPResult, SQPStatus
 
+STANDING = 10.0
+"""A violation *stands* (:attr:`SQPParams.penalty_patience`) above this many
+``cnt_tolerance``: below it, a curved equality's ℓ1 steps wander a few tolerances off and
+back as they slide along it (the unit circle's: 1e-5 to 6e-4), which a higher μ only slows."""
+
 Callback = Callable[[IterationRecord, np.ndarray], bool | None]
 
 
@@ -101,6 +106,9 @@ class _Run:
         self.mu = np.where(rows.group_is_constraint, self.params.merit_error_coeff, 1.0)
         self.log: list[IterationRecord] = []
         self.n_qp = self.n_eval = self.iteration = 0
+        self.standing: np.ndarray | None = None
+        """The terms whose violation stood in the last round (``penalty_patience``)."""
+        self._model_violations = np.zeros(0)
         self.x_init = x_init
         self.x = x_init
         self.values: np.ndarray = np.zeros(0)
@@ -167,16 +175,21 @@ class _Run:
                 return SQPStatus.ITERATION_LIMIT, (
                     f"constraints satisfied, but the round reached max_iter = {pr.max_iter}"
                 )
+            if outcome == "violation_stands":  # the others' violations are still falling
+                violated &= self.standing
             self.mu = np.where(violated, self.mu * pr.merit_coeff_increase_ratio, self.mu)
         return SQPStatus.PENALTY_ITERATION_LIMIT, (
             f"constraints still violated after {pr.max_merit_coeff_increases} penalty rounds"
         )
 
     def _round(self, round_index: int) -> str:
-        """One convexify loop; returns 'converged' or 'iteration_limit'."""
+        """One convexify loop; returns 'converged', 'iteration_limit' or 'violation_stands'
+        (:attr:`SQPParams.penalty_patience`: :attr:`standing` then holds the terms whose
+        violation stood)."""
         box = self.params.trust_box_size
         merit = self.sqp.merit(self.values, self.mu)
-        history = [merit]
+        history, violations = [merit], [self._violations()]
+        patient = round_index < self.params.max_merit_coeff_increases - 1
         for _ in range(self.params.max_iter):
             step = self._trust_region(round_index, merit, box)
             if step is None:
@@ -184,7 +197,32 @@ class _Run:
             merit, box = step
             history.append(merit)
             self._check_stall(history)
+            violations.append(self._model_violations)
+            self.standing = self._standing(violations) if patient else None
+            if self.standing is not None and self.standing.any():
+                return "violation_stands"
         return "iteration_limit"
+
+    def _violations(self, values: np.ndarray | None = None) -> np.ndarray:
+        """(n_groups,) each term's largest violation of ``values`` (default: at the current
+        point) [m or rad]."""
+        return group_max(row_violations(self.values if values is None else values,
+                                        self.p.rows), self.p.rows)
+
+    def _standing(self, violations: list[np.ndarray]) -> np.ndarray | None:
+        """(n_groups,) whether each term's violation *stood* — in the model of each of the last
+        ``penalty_patience`` accepted steps above :data:`STANDING` × ``cnt_tolerance``, and at
+        the last not below its value that many steps before (``violations[0]``: the round's
+        start, exact) — or None before that many steps. The model's, not the exact violation:
+        a step along a curved constraint meets its linearization and leaves the constraint by
+        the curvature only, which a higher μ does not mend (it only shortens the steps); a μ
+        below the constraint's multiplier makes the model itself keep the violation."""
+        k = self.params.penalty_patience
+        if not 0 < k < len(violations):
+            return None
+        recent = np.array(violations[-k:])
+        above = (recent > STANDING * self.params.cnt_tolerance).all(axis=0)
+        return above & (violations[-1] >= violations[-1 - k])
 
     def _check_stall(self, history: list[float]) -> None:
         """Stop when the last ``stall_iterations`` accepted steps barely lowered the merit."""
@@ -222,6 +260,7 @@ class _Run:
                 box *= pr.trust_shrink_ratio
                 continue
             self._record(round_index, new_merit, approx, exact, box, "accepted")
+            self._model_violations = self._violations(model_values)
             self.x, self.values, self.jac = x_new, values_new, jac_new
             self.iteration += 1
             self._notify()
