@@ -77,6 +77,9 @@ class SafetyReport:
     joint_limit: dict | None = None
     certified_clearance: float | None = None
     unproven: dict | None = None
+    waypoints_only: bool = False
+    """Found by :func:`penetrating_waypoint` at a waypoint, without the search between them:
+    ``first_collision`` is a real contact but not necessarily the earliest."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -106,6 +109,31 @@ class SafetyReport:
         clear = ("nothing to collide with" if self.certified_clearance is None
                  else f"certified clearance {self.certified_clearance * 1e3:.2f} mm")
         return f"proven safe ({self.samples} samples, {clear})"
+
+
+def penetrating_waypoint(trajectory: Any, problem: Problem,
+                         tolerance: float = DISTANCE_TOLERANCE) -> SafetyReport | None:
+    """An unsafe report from the first waypoint where a checked pair (the certificate's: a
+    moving link against the obstacles or another link) penetrates deeper than ``tolerance``
+    [m] by FCL's signed distance, or None when no waypoint does — then only
+    :func:`trajectory_is_safe` can tell. ~1 ms a waypoint against a depth image's 1500 boxes,
+    where the certificate takes ~0.3 s to find the earliest contact of a trajectory through a
+    table (``first_collision`` here is the waypoint's deepest pair, not necessarily the
+    earliest contact: :attr:`SafetyReport.waypoints_only`).
+
+    Raises:
+        TrajectoryError: A trajectory that is not finite numbers of the right width.
+    """
+    traj = as_trajectory(trajectory, len(problem.dofs))
+    last = max(len(traj) - 2, 0)
+    for t, q in enumerate(traj):
+        deepest = problem.collision.first_collision(q)
+        if deepest is not None and deepest.distance < -tolerance:
+            contact = {"segment": min(t, last), "fraction": 0.0 if t <= last else 1.0,
+                       "link": deepest.link_a, "other": deepest.name_b,
+                       "depth": -deepest.distance}
+            return SafetyReport(False, t + 1, contact, deepest.distance, waypoints_only=True)
+    return None
 
 
 def collision_world(problem: Problem) -> CollisionWorld:

@@ -18,7 +18,10 @@ the check proved it collision-free; otherwise the check's finding is a warning i
   terms' weights ×10 (a per-group weight factor of the view, as tesseract's
   ``setConstraintMeritCoeff``) and swept segments in pieces of at most 0.25 rad — arguments of
   the attempt, never changes to the problem. A result deep in collision (a local minimum) goes
-  to the next start instead.
+  to the next start instead — told unsafe by the first waypoint found penetrating
+  (:func:`casplan.check.penetrating_waypoint`, milliseconds), not by the certificate's search
+  for the earliest contact (a third of a second for the drive-and-reach's straight drive
+  through the table), unless it is the result returned.
 - **Budget.** ``time_limit`` covers all attempts: each gets what is left, and none starts once
   it is spent.
 - **Time split.** Each SQP attempt's record (``result.attempts[i]["split"]``) holds its seconds
@@ -261,12 +264,16 @@ def collision_deficit(problem: Problem, result: Result) -> float:
     return total
 
 
-def check_result(problem: Problem, result: Result) -> Result:
-    """Run the dense check on a result and record it (a warning when success does not need it)."""
-    from casplan.check import trajectory_is_safe
+def check_result(problem: Problem, result: Result, waypoints_first: bool = False) -> Result:
+    """Run the dense check on a result and record it (a warning when success does not need it).
+    With ``waypoints_first``, a waypoint found penetrating
+    (:func:`casplan.check.penetrating_waypoint`) is the report, without the search."""
+    from casplan.check import penetrating_waypoint, trajectory_is_safe
 
     t0 = time.perf_counter()
-    report = trajectory_is_safe(result.trajectory, problem)
+    report = penetrating_waypoint(result.trajectory, problem) if waypoints_first else None
+    if report is None:
+        report = trajectory_is_safe(result.trajectory, problem)
     return record_check(result, report, time.perf_counter() - t0)
 
 
@@ -301,8 +308,9 @@ class _Attempts:
         factors = None if factor == 1.0 else self.problem.group_factors("collision", factor)
         view = self.problem.view(self.parameters, factors, sweep_step, reference)
         result = self.run(view, start.reshape(-1), self.budget.left())
-        if self.check:
-            result = check_result(self.problem, result)
+        if self.check:  # a start far in collision is told so at a waypoint (see solve)
+            far = collision_deficit(self.problem, result) > ESCALATION_MAX_DEFICIT
+            result = check_result(self.problem, result, waypoints_first=far)
         result.init = label
         summary = result.attempt_summary()
         summary["split"] = {k: result.timings.get(k, 0.0)
@@ -395,6 +403,8 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
             break
     assert result is not None  # there is always a first start
     result.attempts = attempts.record
+    if result.safety is not None and result.safety.get("waypoints_only"):
+        result = check_result(problem, result)  # the one returned: its earliest contact
     result.timings["total"] = time.perf_counter() - budget.t0
     return result
 

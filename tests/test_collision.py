@@ -199,3 +199,57 @@ def test_sphere_model_and_convex_pieces_work_in_problems(tmp_path, monkeypatch):
     assert len(problem.collision.world.shapes["base_link"]) > 1
     result = casplan.solve(problem)
     assert result.success
+
+
+def test_a_penetrating_waypoint_tells_a_start_unsafe_without_the_search(pr2):
+    """The straight line through a block penetrates at its middle waypoint: the first such
+    waypoint is the report (its deepest pair, waypoints_only); a line clear at its waypoints
+    (a wall between the two) is left to the certificate; the thin wall's line is None here."""
+    from casplan.check import penetrating_waypoint
+
+    problem = casplan.compile(_spec([_midway_box()]), pr2)
+    traj = problem.x_init.reshape(problem.n_steps, problem.n_dof)
+    report = penetrating_waypoint(traj, problem)
+    assert report is not None and not report.safe and report.waypoints_only
+    t = report.first_collision["segment"]
+    assert report.samples == t + 1 and report.first_collision["depth"] > 0
+    depths = [problem.collision.first_collision(q) for q in traj]
+    assert all(c is None for c in depths[:t]) and depths[t] is not None
+    assert report.first_collision["depth"] == pytest.approx(-depths[t].distance)
+    assert report.first_collision["other"] == "block"
+    assert penetrating_waypoint(traj[:1], problem) is None  # the start is clear
+    full = trajectory_is_safe(traj, problem)
+    assert not full.safe and not full.waypoints_only
+
+
+def test_a_start_far_in_collision_skips_the_search_unless_it_is_returned(monkeypatch):
+    """A big block around the goal's gripper and a collision cost too light to matter: every
+    start ends deep in collision (its rows lack more than ESCALATION_MAX_DEFICIT). The
+    certificate's search runs only for the result returned, whose report is then the
+    search's (earliest contact)."""
+    from casplan import check as check_module
+    from casplan.solving import ESCALATION_MAX_DEFICIT, collision_deficit
+
+    robot = casplan.Robot.load("pr2")
+    robot.set_joint_values([0.3], ["torso_lift_joint"])
+    T = robot.kinematics("rightarm").link_transform_numeric("r_wrist_roll_link", JOINT_TARGET)
+    block = {"name": "block", "type": "box", "size": [0.3, 0.3, 0.3],
+             "pose": {"xyz": T[:3, 3].tolist(), "wxyz": [1, 0, 0, 0]}}
+    light = [{"type": "joint_vel", "params": {"coeffs": [1]}},
+             {"type": "collision", "params": {"coeffs": [0.1], "dist_pen": [0.025]}}]
+    problem = casplan.compile(_spec([block], costs=light), robot)
+    searched = []
+    real = check_module.trajectory_is_safe
+
+    def counted(traj, prob, *args, **kwargs):
+        searched.append(np.array(traj))
+        return real(traj, prob, *args, **kwargs)
+
+    monkeypatch.setattr(check_module, "trajectory_is_safe", counted)
+    through = (np.asarray(JOINT_START) + np.asarray(JOINT_TARGET)) / 2  # the block's middle
+    result = casplan.solve(problem, waypoints=[through], escalate=0)
+    assert not result.success and len(result.attempts) == 2
+    assert not any(a["safe"] for a in result.attempts)
+    assert collision_deficit(problem, result) > ESCALATION_MAX_DEFICIT
+    assert len(searched) == 1 and np.array_equal(searched[0], result.trajectory)
+    assert not result.safety["waypoints_only"] and result.safety["first_collision"]

@@ -175,8 +175,8 @@ class _Run:
                 return SQPStatus.ITERATION_LIMIT, (
                     f"constraints satisfied, but the round reached max_iter = {pr.max_iter}"
                 )
-            if outcome == "violation_stands":  # the others' violations are still falling
-                violated &= self.standing
+            if outcome == "violation_stands" and self.standing is not None:
+                violated &= self.standing  # the others' violations are still falling
             self.mu = np.where(violated, self.mu * pr.merit_coeff_increase_ratio, self.mu)
         return SQPStatus.PENALTY_ITERATION_LIMIT, (
             f"constraints still violated after {pr.max_merit_coeff_increases} penalty rounds"
