@@ -52,10 +52,11 @@ class SQPParams:
     """Relative merit decrease over ``stall_iterations`` steps below which a solve is stalled."""
     penalty_patience: int = 3
     """End a penalty round early, and raise μ of those terms only, when a constraint term's
-    violation has *stood*: above 10 × ``cnt_tolerance`` (:data:`casplan.sqp.solver.STANDING`)
-    at each of this many accepted steps and not below what it was this many steps before (the
-    round's start counts); never in the last round; 0 turns it off (the original's rounds,
-    which end only when converged or at ``max_iter``). A μ too small for
+    violation has *stood*: in the model of each of this many accepted steps (what the QP
+    chose to leave, not what the constraint's curvature added) above 10 × ``cnt_tolerance``
+    (:data:`casplan.sqp.solver.STANDING`), and at the last not below what it was this many
+    steps before (the round's start counts); never in the last round; 0 turns it off (the
+    original's rounds, which end only when converged or at ``max_iter``). A μ too small for
     a constraint's multiplier — a reach pose within the collision cost's distance of the
     counter it reaches over, pushed off it at 20 per metre — leaves the violation standing
     while the round spends its 40 steps on the costs: the 11-DOF drive-and-reach's second
