@@ -218,6 +218,10 @@ def test_a_penetrating_waypoint_tells_a_start_unsafe_without_the_search(pr2):
     assert report.first_collision["depth"] == pytest.approx(-depths[t].distance)
     assert report.first_collision["other"] == "block"
     assert penetrating_waypoint(traj[:1], problem) is None  # the start is clear
+    deepest = max(-c.distance for c in depths if c is not None)
+    assert penetrating_waypoint(traj, problem, tolerance=deepest + 1e-4) is None
+    shallow = penetrating_waypoint(traj, problem, tolerance=-depths[t].distance - 1e-4)
+    assert shallow is not None and shallow.first_collision["segment"] == t
     full = trajectory_is_safe(traj, problem)
     assert not full.safe and not full.waypoints_only
 

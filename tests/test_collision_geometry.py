@@ -1290,8 +1290,9 @@ def test_compiled_box_gaps_equal_the_numpy_formula() -> None:
     hi, piece_hi = lo + rng.uniform(0.0, 0.5, (N, 3)), piece_lo + rng.uniform(0.0, 0.3, (M, 3))
     gap = aabb_gap(lo[:, None], hi[:, None], piece_lo[None], piece_hi[None])
     np.testing.assert_array_equal(box_gaps(lo, hi, piece_lo, piece_hi), gap)
-    rows = rng.uniform(size=N) < 0.7
-    rows[:2] = True, False
+    rows = np.ones(N, bool)
+    rows[np.argmax((gap < 0.2).sum(axis=1))] = False  # a box with near pieces, not asked
+    assert ((gap < 0.2) & ~rows[:, None]).any()
     for margin in (0.2, 0.0, -0.1):
         I, J = near_box_pairs(lo, hi, piece_lo, piece_hi, rows, margin)
         expected = np.nonzero(((gap < margin) | (gap <= 0.0)) & rows[:, None])
@@ -1321,7 +1322,7 @@ def test_compiled_self_pair_filter_equals_the_numpy_bounds() -> None:
                     for i, j in zip(I, J, strict=True)])
     np.testing.assert_allclose(one, box, rtol=0, atol=1e-12)
     sums = radii[I] + radii[J]
-    for margin in (0.1, 0.0, -0.05):
+    for margin in (0.1, 0.0, -0.05, -1.0):  # −1: no sphere reaches, overlapping boxes or not
         reach = sums + margin
         sphere = (np.sum((centres[I] - centres[J]) ** 2, axis=1) < reach**2) & (reach > 0.0)
         expected = P[sphere & ((box < margin) | (box <= 0.0))]

@@ -126,3 +126,23 @@ def test_certificate_pairs_are_their_definition(split):
                 and (a in moving or b in moving) and not acm.is_allowed(a, b)]
     assert expected
     assert list(zip(table.self_a.tolist(), table.self_b.tolist(), strict=True)) == expected
+
+
+def test_a_query_of_some_links_meets_obstacles_with_the_hull_only(split):
+    """Asked for the forearm alone, the world meets a ball at one of its covering pieces with
+    the hull, as a query of every link does — never with the pieces, which are checked against
+    the robot's other links only."""
+    world = split.collision.world
+    world.set_link_poses(split.collision.link_poses(np.asarray(FOLDED)))
+    piece = next(e for e in world.entries if e.shape.link == FOREARM and e.shape.role == "self")
+    T = world.link_poses[FOREARM] @ piece.shape.T_link_shape
+    centre = T[:3, :3] @ piece.shape.vertices.mean(axis=0) + T[:3, 3]
+    ball = {"name": "ball", "type": "sphere", "radius": 0.02, "pose": {"xyz": centre.tolist()}}
+    problem = _compile(FOLDED, "auto", [ball])
+    world = problem.collision.world
+    world.set_link_poses(problem.collision.link_poses(np.asarray(FOLDED)))
+    roles = {e.shape.index: e.shape.role for e in world.entries if e.shape.link == FOREARM}
+    alone = [c for c in world.contacts(0.01, self_collision=False, links=[FOREARM])]
+    every = [c for c in world.contacts(0.01, self_collision=False) if c.link_a == FOREARM]
+    assert alone and {roles[c.shape_a] for c in alone} == {"obstacles"}
+    assert sorted(c.shape_a for c in alone) == sorted(c.shape_a for c in every)

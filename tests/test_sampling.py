@@ -721,7 +721,7 @@ def _slider_past_a_wall(width: float = 1.0, x: float = 0.0) -> tuple[tuple, tupl
     return chain, solids
 
 
-def test_a_round_budget_ends_the_search_at_the_same_answer_on_any_machine():
+def test_a_round_budget_ends_the_search_at_the_same_answer_on_any_machine(monkeypatch):
     """RRT-Connect round the slider's wall: ``max_rounds`` ends a search within that many
     rounds however much time is left, and a search the rounds end (or that finds its path
     first) answers the same every time: the same seed, the same path."""
@@ -731,8 +731,16 @@ def test_a_round_budget_ends_the_search_at_the_same_answer_on_any_machine():
     search = Search(chain, solids, np.full(2, -3.0), np.full(2, 3.0), step=0.8,
                     resolution=0.05)
     start, goal = np.array([-1.5, 0.0]), np.array([1.5, 0.0])
+    calls = []
+    real = kernel.rrt_rounds
+
+    def counted(*args):
+        calls.append(args[9])  # the rounds asked for
+        return real(*args)
+
+    monkeypatch.setattr(kernel, "rrt_rounds", counted)
     cut = rrt_connect(search, start, goal, 2, 60.0, max_rounds=3)
-    assert cut.path is None and cut.rounds == 3
+    assert cut.path is None and cut.rounds == 3 and calls == [3]  # stopped by the rounds
     found = rrt_connect(search, start, goal, 2, 60.0, max_rounds=5000)
     assert found.path is not None and 3 < found.rounds < 5000
     again = rrt_connect(search, start, goal, 2, 60.0, max_rounds=found.rounds)

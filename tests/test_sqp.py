@@ -236,3 +236,36 @@ def test_a_round_whose_violation_stands_ends_early_and_the_penalty_rises():
     assert accepted(last, 0) > 3 and last.max_violation == pytest.approx(1.0, abs=1e-3)
     with pytest.raises(ValueError, match="penalty_patience"):
         SQPParams(penalty_patience=-1)
+
+
+def test_a_standing_violation_is_above_ten_tolerances_throughout_and_not_falling():
+    """The rule's truth table (patience 3, tolerance 1e-4: standing above 1e-3): the round's
+    start and three accepted steps' model violations."""
+    from casplan.sqp.solver import _Run
+
+    run = _Run(SQP(pulled_off_problem(), SQPParams(penalty_patience=3)), np.zeros(2), None,
+               np.inf)
+
+    def stands(*steps: float) -> bool | None:
+        found = run._standing([np.array([v]) for v in steps])
+        return None if found is None else bool(found[0])
+
+    assert stands(0.0, 0.01, 0.01) is None  # three steps not yet taken
+    assert stands(0.0, 0.01, 0.01, 0.01) and stands(0.01, 0.01, 0.01, 0.01)  # not falling
+    assert not stands(0.0, 5e-4, 0.01, 0.01)  # one step within ten tolerances
+    assert not stands(0.0, 5e-4, 5e-4, 5e-4)
+    assert not stands(0.02, 0.01, 0.01, 0.015)  # fell below the value three steps before
+    assert stands(0.0, 0.02, 0.0, 0.01, 0.01, 0.01)  # the last three steps count
+
+
+def test_only_the_standing_term_gets_a_higher_penalty():
+    """x0 pulled off its constraint, x1 = 0.5 reached step by step: when x0's violation stands
+    the round ends with x1's still falling (and above tolerance); only x0's μ rises."""
+    problem = ToyProblem(lambda x: [x[0] - 2, x[0], x[1] - 0.5],
+                         lambda x: [[1, 0], [1, 0], [0, 1]],
+                         [RowKind.SQUARED, RowKind.EQ, RowKind.EQ], weights=[10, 1, 1])
+    res = SQP(problem, SQPParams(penalty_patience=3)).solve(np.zeros(2))
+    first_round = [r for r in res.log if r.round == 0]
+    assert first_round[-1].max_violation > 1e-4 and sum(r.round == 1 for r in res.log)
+    assert res.status == SQPStatus.CONVERGED
+    assert res.mu[1] == pytest.approx(200.0) and res.mu[2] == pytest.approx(20.0)
