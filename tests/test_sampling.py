@@ -630,6 +630,7 @@ def test_a_straight_line_through_the_robots_still_body_is_blocked():
     links folding into each other, or a pair with the base only near, is not."""
     from types import SimpleNamespace
 
+    from casplan.collision.context import CollisionContext
     from casplan.collision.pairs import Contact
     from casplan.sampling.seed import BLOCKED_SHARE, blocked
 
@@ -641,6 +642,7 @@ def test_a_straight_line_through_the_robots_still_body_is_blocked():
     def line(found: dict[int, list[Contact]]) -> bool:
         collision = SimpleNamespace(contacts_at=lambda q, margin: found.get(int(q[0]), []),
                                     moving_links=lambda: ["hand", "forearm"])
+        collision.penetrating = lambda q: CollisionContext.penetrating(collision, q)
         return blocked(SimpleNamespace(collision=collision), np.arange(10.0)[:, None])
 
     assert line({3: [contact(-0.01, "base")]})

@@ -129,9 +129,13 @@ class CollisionContext:
         return self.world.contacts(max_distance, self_collision=self_collision,
                                    links=self.poser.links)
 
+    def penetrating(self, q: np.ndarray) -> list[Contact]:
+        """Every checked pair that penetrates (signed distance < 0) at configuration q."""
+        return [c for c in self.contacts_at(q, 0.0) if c.distance < 0.0]
+
     def first_collision(self, q: np.ndarray) -> Contact | None:
         """The deepest penetrating pair at configuration q, or None."""
-        found = [c for c in self.contacts_at(q, 0.0) if c.distance < 0.0]
+        found = self.penetrating(q)
         return min(found, key=lambda c: c.distance) if found else None
 
     # ------------------------------------------------------------------ the scene may change

@@ -115,7 +115,7 @@ class SelfPairs:
         self.I, self.J = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
         self.radius_sums = np.zeros(0)
         self.memo = PairMemo(0)
-        self.subsets: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self.subsets: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """Entry index pairs (i < j) of different links not allowed by the ACM, among the shapes
@@ -135,25 +135,29 @@ class SelfPairs:
         return self.I, self.J
 
     def subset(self, links: frozenset[str] | None, within: bool
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """(indices into the pair list, their radius sums) of the pairs with one (``within``:
-        both) link in ``links`` (cached per selection)."""
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(indices into the pair list, their radius sums, their shapes I and J) of the pairs
+        with one (``within``: both) link in ``links``, every pair when None (cached per
+        selection: a query reads them, it does not gather them)."""
         I, J = self.pairs()
-        if links is None:
-            return np.arange(I.size), self.radius_sums
         found = self.subsets.get((links, within))
         if found is None:
-            owner = np.array([e.shape.link in links for e in self.world.entries], dtype=bool)
-            keep = np.flatnonzero(owner[I] & owner[J] if within else owner[I] | owner[J])
-            found = self.subsets[(links, within)] = (keep, self.radius_sums[keep])
+            if links is None:
+                keep = np.arange(I.size)
+            else:
+                owner = np.array([e.shape.link in links for e in self.world.entries],
+                                 dtype=bool)
+                keep = np.flatnonzero(owner[I] & owner[J] if within else owner[I] | owner[J])
+            found = self.subsets[(links, within)] = (keep, self.radius_sums[keep], I[keep],
+                                                     J[keep])
         return found
 
     def near(self, margin: float, links: frozenset[str] | None, within: bool) -> np.ndarray:
         """Indices of the pairs that the sphere and oriented-box bounds cannot rule out."""
         w = self.world
-        P, radius_sums = self.subset(links, within)
-        return near_self_pairs(P, self.I[P], self.J[P], radius_sums, w.centres(),
-                               w.entry_poses, w.box_half_extents, margin)
+        P, radius_sums, I, J = self.subset(links, within)
+        return near_self_pairs(P, I, J, radius_sums, w.centres(), w.entry_poses,
+                               w.box_half_extents, margin)
 
     def contacts(self, margin: float, links: frozenset[str] | None = None,
                  within: bool = False) -> list[Contact]:

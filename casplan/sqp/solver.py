@@ -162,7 +162,7 @@ class _Run:
         previous = np.inf
         for round_index in range(pr.max_merit_coeff_increases):
             outcome = self._round(round_index)
-            viol = group_max(row_violations(self.values, self.p.rows), self.p.rows)
+            viol = self._violations()
             violated = viol > pr.cnt_tolerance
             worst = float(viol.max(initial=0.0))
             if pr.stall_iterations > 0 and violated.any() and worst > 0.9 * previous:
