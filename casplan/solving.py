@@ -96,6 +96,7 @@ class _TimedBackend:
 
     def __init__(self, backend: QPBackend) -> None:
         self.backend, self.name, self.seconds = backend, backend.name, 0.0
+        self.fresh_setup = backend.fresh_setup
 
     def solve(self, qp: QP) -> QPSolution:
         t0 = time.perf_counter()

@@ -19,6 +19,12 @@ class QPBackend(Protocol):
     name: str
     """The registry name (``osqp``, ``clarabel``, ``osqp+clarabel`` ...)."""
 
+    fresh_setup: bool
+    """Whether every solve sets the QP up from scratch (Clarabel): then nothing is lost when
+    the sparsity pattern changes from QP to QP, and the SQP leaves idle rows out
+    (:meth:`casplan.sqp.convexify.ConvexModel.build`); False for a backend that keeps its
+    factorization while the pattern stays (OSQP)."""
+
     def solve(self, qp: QP) -> QPSolution:
         """Solve one QP."""
         ...
@@ -45,6 +51,7 @@ class FallbackBackend:
     def __init__(self, primary: QPBackend, fallback: QPBackend) -> None:
         self.primary, self.fallback = primary, fallback
         self.name = f"{primary.name}+{fallback.name}"
+        self.fresh_setup = primary.fresh_setup and fallback.fresh_setup
         self.fallbacks = 0
         self.last_solves = 0
 

@@ -132,6 +132,7 @@ class ClarabelBackend:
     """
 
     name = "clarabel"
+    fresh_setup = True
 
     def __init__(self, **settings: Any) -> None:
         self.settings: dict[str, Any] = {**_DEFAULTS, **settings}

@@ -71,6 +71,7 @@ class InPlaceOSQP:
     """
 
     name = "osqp"
+    fresh_setup = False
 
     def __init__(self, **settings: Any) -> None:
         self.settings: dict[str, Any] = {**_DEFAULTS, **_normalize_settings(settings)}

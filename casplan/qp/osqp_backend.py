@@ -149,6 +149,7 @@ class OSQPBackend:
     """
 
     name = "osqp"
+    fresh_setup = False
 
     def __init__(self, **settings: Any) -> None:
         self.settings: dict[str, Any] = {**_DEFAULTS, **_normalize_settings(settings)}

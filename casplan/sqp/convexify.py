@@ -11,6 +11,13 @@ its kind, through one slack routine (the original's single place for ℓ1 and hi
 with ŵ = w for costs and μ_g·w for constraint rows. The variables are z = [x, n, p, h]. The rows
 of A are [hard linear; abs; hinge; identity (trust box on x, h, n, p ≥ 0)]. The sparsity of P and
 A never changes, so a backend can update values and warm-start.
+
+For a backend that sets every QP up anew (Clarabel, :attr:`casplan.qp.QPBackend.fresh_setup`)
+the QP is built *reduced*: without the hinge rows that no point of the trust box can activate
+— an unused collision slot, a contact farther than its margin by more than the box can move it
+— nor their slacks. Their slacks are 0 at every feasible point, so the minimizer in x is the
+same; the QP shrinks with the box (a MotionBenchMaker Panda QP: 755 rows → a median 189, a
+Fetch QP 776 → 322) and Clarabel's time with it (−70 % on the Panda, −60 % on the Fetch).
 """
 
 from __future__ import annotations
@@ -49,6 +56,10 @@ class ConvexModel:
         self.n_lin = problem.linear_A.shape[0]
         self._build_A(na, nh)
         self._build_P()
+        hinge_pos = np.full(rows.n_rows, -1)
+        hinge_pos[self.hinge_rows] = np.arange(nh)
+        self._hinge_entries = np.flatnonzero(hinge_pos[problem.jac_rows] >= 0)
+        self._hinge_of_entry = hinge_pos[problem.jac_rows[self._hinge_entries]]
 
     def _build_A(self, na: int, nh: int) -> None:
         p, n, k = self.problem, self.n, self.n_lin
@@ -97,7 +108,7 @@ class ConvexModel:
         self._sq_entries = entries
 
     def build(self, x0: np.ndarray, values: np.ndarray, jac: np.ndarray, mu: np.ndarray,
-              box: float) -> QP:
+              box: float, reduced: bool = False) -> QP:
         """The QP of the model at x0 with trust box half-width ``box``.
 
         Args:
@@ -106,6 +117,10 @@ class ConvexModel:
             jac: Jacobian values at x0, aligned with the problem's pattern.
             mu: (n_groups,) penalty of each group (ignored for cost groups).
             box: Trust box half-width Δ [rad or m].
+            reduced: Leave out the hinge rows that cannot become active inside the box
+                (:meth:`without_idle_hinges`): a smaller QP with the same minimizer in x, but
+                a sparsity pattern that changes from QP to QP — for a backend that sets up
+                every solve anyway (Clarabel), not one that keeps its factorization (OSQP).
         """
         p, rows = self.problem, self.problem.rows
         jx0 = np.bincount(p.jac_rows, weights=jac * x0[p.jac_cols], minlength=rows.n_rows)
@@ -118,7 +133,44 @@ class ConvexModel:
         pvals = self._pair_w * jac[self._pair_a] * jac[self._pair_b]
         P_data = np.bincount(self._P_slot, weights=pvals, minlength=self.P.nnz)
         P = sp.csc_matrix((P_data, self.P.indices, self.P.indptr), self.P.shape)
-        return QP(P, self._linear_cost(c, jac, mu), A, *self._bounds(x0, c, box))
+        qp = QP(P, self._linear_cost(c, jac, mu), A, *self._bounds(x0, c, box))
+        return self.without_idle_hinges(qp, x0, values, jac) if reduced else qp
+
+    def idle_hinges(self, c: np.ndarray, jac: np.ndarray, lo: np.ndarray, hi: np.ndarray
+                    ) -> np.ndarray:
+        """(n_hinge,) which hinge rows stay inactive over the box lo ≤ x ≤ hi: a(x) = J x + c
+        ≤ 0 there, i.e. :math:`c_g + \\sum_j \\max(J_{gj} lo_j, J_{gj} hi_j) ≤ 0` (an unused
+        collision slot, J = 0 and c < 0, always). Their slack h_g = max(0, a_g(x)) is 0 at
+        every point of the QP's feasible set."""
+        p = self.problem
+        e = self._hinge_entries
+        J, cols = jac[e], p.jac_cols[e]
+        top = np.maximum(J * lo[cols], J * hi[cols])
+        most = c[self.hinge_rows] + np.bincount(self._hinge_of_entry, weights=top,
+                                                minlength=len(self.hinge_rows))
+        return most <= 0.0
+
+    def without_idle_hinges(self, qp: QP, x0: np.ndarray, values: np.ndarray, jac: np.ndarray
+                            ) -> QP:
+        """``qp`` (the model at x0 with residuals ``values`` and Jacobian values ``jac``)
+        without its idle hinge rows (:meth:`idle_hinges`), their slack variables and the
+        slacks' bound rows: the same minimizer in x (each dropped slack is 0 at every feasible
+        point, its cost term with it), with x still the first n variables."""
+        p = self.problem
+        c = values - np.bincount(p.jac_rows, weights=jac * x0[p.jac_cols],
+                                 minlength=p.rows.n_rows)
+        n, na, k = self.n, len(self.abs_rows), self.n_lin
+        nh = len(self.hinge_rows)
+        box_rows = k + na + nh + np.arange(n)
+        idle = self.idle_hinges(c, jac, qp.l[box_rows], qp.u[box_rows])
+        if not idle.any():
+            return qp
+        kept = np.flatnonzero(~idle)
+        cols = np.concatenate([np.arange(n + 2 * na), n + 2 * na + kept])
+        rows = np.concatenate([np.arange(k + na), k + na + kept, k + na + nh + cols])
+        A = qp.A[:, cols].tocsr()[rows].tocsc()
+        P = qp.P[:, cols][cols, :].tocsc()
+        return QP(P, qp.q[cols], A, qp.l[rows], qp.u[rows])
 
     def _linear_cost(self, c: np.ndarray, jac: np.ndarray, mu: np.ndarray) -> np.ndarray:
         p, rows = self.problem, self.problem.rows

@@ -116,10 +116,11 @@ class InPlaceModel(ConvexModel):
         u[self._box_at] = np.maximum(np.minimum(x0 + box, p.upper), p.lower)
         return P_data, q, A_data, l, u
 
-    def build(self, x0: np.ndarray, values: np.ndarray, jac: sp.csc_matrix, mu: np.ndarray,
-              box: float) -> QP:
+    def build(self, x0: np.ndarray, values: np.ndarray, jac: np.ndarray, mu: np.ndarray,
+              box: float, reduced: bool = False) -> QP:
         """The model QP at x0 (see :meth:`ConvexModel.build`), proximal term included."""
         P_data, q, A_data, l, u = self.data(x0, values, jac, mu, box)
         P = sp.csc_matrix((P_data, self.P.indices, self.P.indptr), self.P.shape)
         A = sp.csc_matrix((A_data, self.A.indices, self.A.indptr), self.A.shape)
-        return QP(P, q, A, l, u)
+        qp = QP(P, q, A, l, u)
+        return self.without_idle_hinges(qp, x0, values, jac) if reduced else qp

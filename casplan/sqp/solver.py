@@ -240,7 +240,8 @@ class _Run:
         pr, model = self.params, self.sqp.model
         while box >= pr.min_trust_box_size:
             self._check_time()
-            qp = model.build(self.x, self.values, self.jac, self.mu, box)
+            qp = model.build(self.x, self.values, self.jac, self.mu, box,
+                             reduced=self.sqp.backend.fresh_setup)
             sol, count = self.sqp.solve_qp(qp)
             self.n_qp += count
             if not sol.found or sol.x is None:
