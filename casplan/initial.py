@@ -93,26 +93,27 @@ def initial_trajectory(
 
 
 def polyline(nodes: np.ndarray, n_steps: int) -> np.ndarray:
-    """A piecewise-linear trajectory of ``n_steps`` rows along ``nodes`` (k, n_dof): the first
-    and last node at the ends, the rows in between equally spaced along the polyline by arc
-    length in the max norm (:math:`s = \\sum_i \\|n_{i+1} - n_i\\|_\\infty`, row t at
-    :math:`s_t = t\\,s_{end} / (n_{steps} - 1)`).
+    """A piecewise-linear trajectory of ``n_steps`` rows through ``nodes`` (k, n_dof), first
+    and last node at the ends.
 
-    Equal steps are what the optimizer's joint-velocity cost :math:`\\sum_t \\|q_{t+1} -
-    q_t\\|^2` and its trust box (a max-norm bound per step) favour. An inner node is a row only
-    where the spacing lands on it: a corner is cut by the chord between the rows on either side
-    (by at most half a step). Rows at every node, the intervals shared in proportion to the
-    segments' lengths with at least one each, gave a sampled path of 20 nodes on 20 rows one
-    interval per segment whatever its length. On the MotionBenchMaker dev sets, same sitting,
-    equal spacing cut the SQP steps summed over each set 4518 → 4282 on the Fetch (343
-    problems, most led by a sampled path; solved by the first start 79.0 → 82.2 %), 3007 →
-    2829 on the UR5 and 2229 → 2176 on the Panda.
+    The n_steps − 1 intervals are shared among the k − 1 segments in proportion to their
+    lengths (max norm, largest remainders), at least one each, so every node is a waypoint;
+    with more segments than intervals the nodes are resampled uniformly by arc length.
     """
     nodes = np.asarray(nodes, float)
-    if len(nodes) < 2 or n_steps < 2:
+    lengths = np.abs(np.diff(nodes, axis=0)).max(axis=1)
+    segments, intervals = len(lengths), n_steps - 1
+    if segments == 0 or intervals < 1:
         return np.tile(nodes[0], (n_steps, 1))
-    s = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(nodes, axis=0)).max(axis=1))])
-    if s[-1] <= 0.0:
-        return np.tile(nodes[0], (n_steps, 1))
-    t = np.linspace(0.0, s[-1], n_steps)
-    return np.column_stack([np.interp(t, s, nodes[:, j]) for j in range(nodes.shape[1])])
+    if segments > intervals or lengths.sum() <= 0.0:
+        s = np.concatenate([[0.0], np.cumsum(lengths)])
+        t = np.linspace(0.0, s[-1], n_steps)
+        return np.column_stack([np.interp(t, s, nodes[:, j]) for j in range(nodes.shape[1])])
+    share = 1 + (intervals - segments) * lengths / lengths.sum()
+    counts = np.floor(share).astype(int)
+    for k in np.argsort(counts - share)[: intervals - counts.sum()]:
+        counts[k] += 1
+    rows = [nodes[:1]]
+    for a, b, m in zip(nodes[:-1], nodes[1:], counts, strict=True):
+        rows.append(a + (b - a) * (np.arange(1, m + 1)[:, None] / m))
+    return np.vstack(rows)

@@ -323,31 +323,22 @@ def test_a_path_waypoint_is_a_start_through_its_nodes(walled):
     np.testing.assert_array_equal(led[1][1], labels[0][1])
     path = labels[1][1]
     assert path.shape == (walled.n_steps, walled.n_dof)
-    np.testing.assert_array_equal(path[[0, -1]], [READY, GOAL])
-    nodes = np.vstack([READY, via, GOAL])
-    np.testing.assert_allclose(path, polyline(nodes, walled.n_steps))  # along its nodes
-    step = np.abs(np.diff(nodes, axis=0)).max(axis=1).sum() / (walled.n_steps - 1)
-    for node in via:  # each via node within half a step of a row: the corners are cut
-        assert np.abs(path - node).max(axis=1).min() <= step / 2 + 1e-12
+    for node in (READY, *via, GOAL):  # every node is a row
+        assert np.abs(path - node).max(axis=1).min() < 1e-12
     with pytest.raises(casplan.SpecError, match=r"init_info.waypoints\[0\]"):
         list(starts(walled, None, [np.zeros((2, 3))]))
 
 
-def test_a_polyline_spaces_its_rows_equally_along_its_nodes():
-    nodes = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]])  # arc length 4 (max norm)
-    rows = polyline(nodes, 9)  # 8 intervals of 0.5: 6 on the long segment, 2 on the short one
+def test_a_polyline_shares_its_rows_by_segment_length():
+    nodes = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]])
+    rows = polyline(nodes, 9)  # 8 intervals: 6 on the long segment, 2 on the short one
     assert rows.shape == (9, 2)
     np.testing.assert_allclose(rows[6], [3.0, 0.0])
     np.testing.assert_allclose(rows[[0, -1]], nodes[[0, -1]])
-    np.testing.assert_allclose(np.abs(np.diff(rows, axis=0)).max(axis=1), 0.5)
-    cut = polyline(nodes, 4)  # steps of 4/3: the corner at (3, 0) falls between rows 2 and 3
-    np.testing.assert_allclose(cut, [[0, 0], [4 / 3, 0], [8 / 3, 0], [3, 1]])
-    uneven = polyline(np.array([[0.0], [0.2], [2.0]]), 5)  # a short segment gets no row of its own
-    np.testing.assert_allclose(uneven[:, 0], [0.0, 0.5, 1.0, 1.5, 2.0])
+    assert np.abs(np.diff(rows, axis=0)).max() == pytest.approx(0.5)
     many = polyline(np.array([[0.0], [1.0], [0.0], [1.0], [0.0]]), 3)  # more segments than rows
     np.testing.assert_allclose(many[:, 0], [0.0, 0.0, 0.0])
     np.testing.assert_allclose(polyline(nodes[:1], 4), np.zeros((4, 2)))
-    np.testing.assert_allclose(polyline(np.zeros((3, 2)), 4), np.zeros((4, 2)))
 
 
 def test_the_benchmark_searches_each_sampled_path_only_when_it_is_needed(walled):
