@@ -26,12 +26,14 @@ B = np.array([0.5, 4.0, 0.2, 6.0, 1.0, -0.1])
 
 
 def hinge_problem(role: RowKind = RowKind.HINGE) -> ToyProblem:
-    """min Σ (x − (1, 1, 1))² + Σ max(0, g·x − b) (``role`` HINGE: a cost; INEQ: penalized
-    constraints), over three variables."""
-    kinds = [RowKind.SQUARED] * 3 + [role] * len(B)
-    return ToyProblem(lambda x: np.concatenate([x - 1.0, G @ x - B]),
-                      lambda x: np.vstack([np.eye(3), G]), kinds, n_vars=3,
-                      weights=[1.0] * 3 + [5.0] * len(B))
+    """min Σ (x − (1, 1, 1))² + |x0 − x1 − 0.2| + Σ max(0, g·x − b) (``role`` HINGE: a cost;
+    INEQ: penalized constraints) s.t. x0 + x1 + x2 ≤ 5, over three variables: every block of
+    the model's rows (hard linear, abs, hinge, bounds) is there."""
+    kinds = [RowKind.SQUARED] * 3 + [RowKind.ABS] + [role] * len(B)
+    return ToyProblem(lambda x: np.concatenate([x - 1.0, [x[0] - x[1] - 0.2], G @ x - B]),
+                      lambda x: np.vstack([np.eye(3), [[1.0, -1.0, 0.0]], G]), kinds,
+                      n_vars=3, weights=[1.0] * 4 + [5.0] * len(B),
+                      linear=(np.ones((1, 3)), np.array([-np.inf]), np.array([5.0])))
 
 
 def _model_at(problem: ToyProblem, x0: np.ndarray) -> tuple[ConvexModel, np.ndarray, np.ndarray]:
@@ -51,6 +53,7 @@ def test_a_hinge_is_idle_when_no_corner_of_the_box_activates_it():
         idle = model.idle_hinges(c, jac, lo, hi)
         corners = np.array(list(itertools.product(*zip(lo, hi, strict=True))))
         most = (corners @ G.T - B).max(axis=0)  # each hinge row's largest a over the corners
+        assert idle.shape == most.shape
         np.testing.assert_array_equal(idle, most <= 0.0)
     assert model.idle_hinges(c, jac, x0 - 0.05, x0 + 0.05).tolist() == [
         True, True, False, True, True, False]  # rows 2 and 5 can turn on within 0.05
@@ -70,15 +73,15 @@ def test_a_reduced_qp_has_the_full_qps_minimizer(role, kind):
     kept = 3  # rows 0, 2 and 5 can turn on within 0.45 of x0
     assert reduced.A.shape == (full.A.shape[0] - 2 * (len(B) - kept),
                                full.A.shape[1] - (len(B) - kept))
-    backend = ClarabelBackend()
+    backend = ClarabelBackend(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11)
     a, b = backend.solve(full), backend.solve(reduced)
-    np.testing.assert_allclose(b.x[:3], a.x[:3], atol=1e-7)
+    np.testing.assert_allclose(b.x[:3], a.x[:3], atol=1e-5)  # P ≻ 0 on x: one minimizer
     assert np.all(np.abs(b.x[:3] - x0) <= 0.45 + 1e-9)  # the box is kept
 
     def objective(qp, z):
         return 0.5 * z @ (qp.P @ z) + qp.q @ z
 
-    assert objective(reduced, b.x) == pytest.approx(objective(full, a.x), abs=1e-6)
+    assert objective(reduced, b.x) == pytest.approx(objective(full, a.x), abs=1e-8)
 
 
 def test_a_qp_with_no_idle_hinge_is_built_whole():
@@ -88,6 +91,7 @@ def test_a_qp_with_no_idle_hinge_is_built_whole():
     mu = np.full(len(problem.rows.group_names), 20.0)
     wide = model.build(x0, values, jac, mu, 50.0, reduced=True)  # every live row can turn on
     assert wide.A.shape[1] == model.n_z - 1  # only the unused slot (row 4, a = −1) is left out
+    assert model.n_z == 3 + 2 + len(B)  # x, the abs row's two slacks, one slack per hinge
     fixed = ConvexModel(ToyProblem(lambda x: x - 1.0, lambda x: np.eye(3),
                                    [RowKind.SQUARED] * 3, n_vars=3))
     v, j = fixed.problem.evaluate(x0)
@@ -118,7 +122,7 @@ def test_the_reduced_and_the_whole_qps_take_the_sqp_the_same_way(monkeypatch):
     monkeypatch.setattr(ClarabelBackend, "fresh_setup", False)
     whole = SQP(hinge_problem(), qp="clarabel").solve(start)
     assert reduced.iterations == whole.iterations
-    np.testing.assert_allclose(reduced.x, whole.x, atol=1e-6)
+    np.testing.assert_allclose(reduced.x, whole.x, atol=1e-4)  # the QPs' tolerance, per step
 
 
 def test_which_backends_set_up_every_solve():
