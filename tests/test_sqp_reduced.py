@@ -32,7 +32,7 @@ def hinge_problem(role: RowKind = RowKind.HINGE) -> ToyProblem:
     kinds = [RowKind.SQUARED] * 3 + [RowKind.ABS] + [role] * len(B)
     return ToyProblem(lambda x: np.concatenate([x - 1.0, [x[0] - x[1] - 0.2], G @ x - B]),
                       lambda x: np.vstack([np.eye(3), [[1.0, -1.0, 0.0]], G]), kinds,
-                      n_vars=3, weights=[1.0] * 4 + [5.0] * len(B),
+                      n_vars=3, weights=[1.0] * 4 + [5.0 + k for k in range(len(B))],
                       linear=(np.ones((1, 3)), np.array([-np.inf]), np.array([5.0])))
 
 
@@ -48,7 +48,7 @@ def test_a_hinge_is_idle_when_no_corner_of_the_box_activates_it():
     model, values, jac = _model_at(problem, x0)
     c = values - np.bincount(problem.jac_rows, weights=jac * x0[problem.jac_cols],
                              minlength=len(values))
-    for box in (0.05, 0.5, 3.0):
+    for box in (0.05, 0.41, 0.5, 3.0):  # at 0.41 row 0 reaches 0.01 above zero: kept
         lo, hi = x0 - box, x0 + box
         idle = model.idle_hinges(c, jac, lo, hi)
         corners = np.array(list(itertools.product(*zip(lo, hi, strict=True))))
@@ -82,6 +82,19 @@ def test_a_reduced_qp_has_the_full_qps_minimizer(role, kind):
         return 0.5 * z @ (qp.P @ z) + qp.q @ z
 
     assert objective(reduced, b.x) == pytest.approx(objective(full, a.x), abs=1e-8)
+
+
+@pytest.mark.parametrize(("x0", "box"), [((0.1, -0.2, 0.3), 0.41), ((0.0, 3.5, 0.0), 0.1),
+                                        ((0.0, 3.95, 0.0), 0.1), ((2.0, 0.0, 0.0), 0.1)])
+def test_a_reduced_qp_drops_exactly_the_rows_no_corner_of_the_box_activates(x0, box):
+    problem = hinge_problem()
+    x0 = np.asarray(x0, float)
+    model, values, jac = _model_at(problem, x0)
+    reduced = model.build(x0, values, jac, np.full(len(problem.rows.group_names), 20.0), box,
+                          reduced=True)
+    corners = np.array(list(itertools.product(*zip(x0 - box, x0 + box, strict=True))))
+    idle = int(((corners @ G.T - B).max(axis=0) <= 0.0).sum())
+    assert reduced.A.shape == (model.n_A_rows - 2 * idle, model.n_z - idle)
 
 
 def test_a_qp_with_no_idle_hinge_is_built_whole():
