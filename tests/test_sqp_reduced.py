@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from casplan.qp import make_backend, make_with_fallback
 from casplan.qp.backend import FallbackBackend
@@ -14,7 +15,7 @@ from casplan.qp.inplace import InPlaceOSQP
 from casplan.qp.osqp_backend import OSQPBackend
 from casplan.solving import _TimedBackend
 from casplan.sqp import SQP, RowKind
-from casplan.sqp.convexify import ConvexModel
+from casplan.sqp.convexify import ConvexModel, _entry_columns, _submatrix
 from casplan.sqp.inplace_model import InPlaceModel
 from tests.test_sqp import ToyProblem
 
@@ -146,3 +147,13 @@ def test_which_backends_set_up_every_solve():
     assert both.fresh_setup
     assert _TimedBackend(make_backend("clarabel")).fresh_setup
     assert not _TimedBackend(make_backend("osqp")).fresh_setup
+
+
+def test_a_submatrix_by_entry_masks_is_scipys_fancy_indexing():
+    rng = np.random.default_rng(3)
+    mat = sp.random(40, 30, density=0.2, random_state=4, format="csc")
+    rows = np.sort(rng.choice(40, 25, replace=False))
+    cols = np.sort(rng.choice(30, 12, replace=False))
+    sub = _submatrix(mat, _entry_columns(mat), rows, cols)
+    assert sub.shape == (25, 12) and sub.has_sorted_indices
+    np.testing.assert_array_equal(sub.toarray(), mat.toarray()[np.ix_(rows, cols)])
