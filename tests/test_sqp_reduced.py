@@ -15,7 +15,7 @@ from casplan.qp.inplace import InPlaceOSQP
 from casplan.qp.osqp_backend import OSQPBackend
 from casplan.solving import _TimedBackend
 from casplan.sqp import SQP, RowKind
-from casplan.sqp.convexify import ConvexModel, _entry_columns, _submatrix
+from casplan.sqp.convexify import ConvexModel, _submatrix
 from casplan.sqp.inplace_model import InPlaceModel
 from tests.test_sqp import ToyProblem
 
@@ -154,6 +154,6 @@ def test_a_submatrix_by_entry_masks_is_scipys_fancy_indexing():
     mat = sp.random(40, 30, density=0.2, random_state=4, format="csc")
     rows = np.sort(rng.choice(40, 25, replace=False))
     cols = np.sort(rng.choice(30, 12, replace=False))
-    sub = _submatrix(mat, _entry_columns(mat), rows, cols)
+    sub = _submatrix(mat, rows, cols)
     assert sub.shape == (25, 12) and sub.has_sorted_indices
     np.testing.assert_array_equal(sub.toarray(), mat.toarray()[np.ix_(rows, cols)])

@@ -39,15 +39,10 @@ def _csc_with_permutation(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, 
     return sp.csc_matrix((np.zeros(len(perm)), mat.indices, mat.indptr), shape=shape), perm
 
 
-def _entry_columns(mat: sp.csc_matrix) -> np.ndarray:
-    """The column of each stored entry of a CSC matrix."""
-    return np.repeat(np.arange(mat.shape[1]), np.diff(mat.indptr))
-
-
-def _submatrix(mat: sp.csc_matrix, entry_col: np.ndarray, rows: np.ndarray, cols: np.ndarray
-               ) -> sp.csc_matrix:
-    """``mat[rows][:, cols]`` for increasing ``rows`` and ``cols``, by masks over the stored
-    entries (``entry_col``: :func:`_entry_columns`) — a fraction of SciPy's fancy indexing."""
+def _submatrix(mat: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray) -> sp.csc_matrix:
+    """``mat[rows][:, cols]`` of a CSC matrix for increasing ``rows`` and ``cols``, by masks
+    over its stored entries — a fraction of SciPy's fancy indexing."""
+    entry_col = np.repeat(np.arange(mat.shape[1]), np.diff(mat.indptr))
     row_kept = np.zeros(mat.shape[0], bool)
     row_kept[rows] = True
     col_kept = np.zeros(mat.shape[1], bool)
@@ -77,8 +72,6 @@ class ConvexModel:
         self.n_lin = problem.linear_A.shape[0]
         self._build_A(na, nh)
         self._build_P()
-        self._A_entry_col = _entry_columns(self.A)
-        self._P_entry_col = _entry_columns(self.P)
         hinge_pos = np.full(rows.n_rows, -1)
         hinge_pos[self.hinge_rows] = np.arange(nh)
         self._hinge_entries = np.flatnonzero(hinge_pos[problem.jac_rows] >= 0)
@@ -191,8 +184,8 @@ class ConvexModel:
         kept = np.flatnonzero(~idle)
         cols = np.concatenate([np.arange(n + 2 * na), n + 2 * na + kept])
         rows = np.concatenate([np.arange(k + na), k + na + kept, k + na + nh + cols])
-        return QP(_submatrix(qp.P, self._P_entry_col, cols, cols), qp.q[cols],
-                  _submatrix(qp.A, self._A_entry_col, rows, cols), qp.l[rows], qp.u[rows])
+        return QP(_submatrix(qp.P, cols, cols), qp.q[cols], _submatrix(qp.A, rows, cols),
+                  qp.l[rows], qp.u[rows])
 
     def _linear_cost(self, c: np.ndarray, jac: np.ndarray, mu: np.ndarray) -> np.ndarray:
         p, rows = self.problem, self.problem.rows
