@@ -370,3 +370,24 @@ def test_the_compiled_interval_floor_equals_the_closed_form() -> None:
     assert got.shape == (n, K)
     np.testing.assert_allclose(got, _numpy_floor(ca, cb, la, lb, A, L), rtol=1e-12, atol=1e-15)
     assert np.isneginf(got).any() and (got > 0).any()
+
+
+def test_bounding_points_hold_the_vertices_and_are_kept_per_set_of_vertices() -> None:
+    from casplan.certify.motion import bounding_points
+
+    rng = np.random.default_rng(2)
+    many = rng.normal(size=(40, 3)) @ np.diag([0.3, 0.1, 0.02])  # a flat cloud
+    points = bounding_points(many)
+    assert points.shape == (8, 3) and not points.flags.writeable
+    # the box's corners hold every vertex: each is a convex combination of them
+    centre = points.mean(axis=0)
+    axes = np.linalg.svd(points - centre)[2]
+    extent = np.abs((points - centre) @ axes.T).max(axis=0)
+    assert np.all(np.abs((many - centre) @ axes.T) <= extent + 1e-12)
+    assert bounding_points(many.copy()) is points  # equal vertices, another array: kept
+    few = rng.normal(size=(5, 3))
+    kept = bounding_points(few)
+    np.testing.assert_array_equal(kept, few)
+    few[0] = 9.0  # the caller's array changes; the kept points do not
+    assert kept[0, 0] != 9.0
+    np.testing.assert_array_equal(bounding_points(few)[0], [9.0, 9.0, 9.0])

@@ -51,6 +51,7 @@ joints, e.g. a gripper's mimic fingers, is refused, never bounded wrongly).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -100,12 +101,27 @@ def _box_corners(lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> np.ndarray
 
 
 def bounding_points(vertices: np.ndarray) -> np.ndarray:
-    """At most 8 points whose convex hull contains ``vertices`` (k, 3).
+    """At most 8 points whose convex hull contains ``vertices`` (k, 3) (read-only).
 
     The vertices themselves when there are at most 8, else the corners of the smaller of the
-    axis-aligned box and the principal-axes box around them.
+    axis-aligned box and the principal-axes box around them. Kept per set of vertices: every
+    problem of a robot certifies its same link shapes (an SVD each; 16 ms of a PR2 problem's
+    certificate setup).
     """
-    V = np.asarray(vertices, float).reshape(-1, 3)
+    V = np.ascontiguousarray(vertices, dtype=float).reshape(-1, 3)
+    return _bounding_points(V.tobytes(), len(V))
+
+
+@functools.lru_cache(maxsize=1024)
+def _bounding_points(raw: bytes, count: int) -> np.ndarray:
+    """:func:`bounding_points` of the ``count`` vertices in ``raw`` (float64, row-major)."""
+    points = _enclosing_points(np.frombuffer(raw, dtype=float).reshape(count, 3))
+    points.setflags(write=False)
+    return points
+
+
+def _enclosing_points(V: np.ndarray) -> np.ndarray:
+    """:func:`bounding_points` computed (``V`` itself when it has at most 8 rows)."""
     if len(V) <= 8:
         return V
     boxes = []
