@@ -203,8 +203,9 @@ def test_sphere_model_and_convex_pieces_work_in_problems(tmp_path, monkeypatch):
 
 def test_a_penetrating_waypoint_tells_a_start_unsafe_without_the_search(pr2):
     """The straight line through a block penetrates at its middle waypoint: the first such
-    waypoint is the report (its deepest pair, waypoints_only); a line clear at its waypoints
-    (a wall between the two) is left to the certificate; the thin wall's line is None here."""
+    waypoint is the report (its deepest pair, waypoints_only); no waypoint deeper than the
+    tolerance gives None, left to the certificate; the certificate's own report is not
+    waypoints_only."""
     from casplan.check import penetrating_waypoint
 
     problem = casplan.compile(_spec([_midway_box()]), pr2)

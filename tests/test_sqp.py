@@ -219,7 +219,7 @@ def pulled_off_problem() -> ToyProblem:
 
 def test_a_round_whose_violation_stands_ends_early_and_the_penalty_rises():
     """The pull drags x0 off its constraint: with patience 3 the first round ends after three
-    accepted steps (the violation above half its start's) and the second meets x0 = 0; without
+    accepted steps (the violation not below its start's) and the second meets x0 = 0; without
     patience the first round runs until it converges at x0 = 1. The last round is never cut."""
     patient = SQP(pulled_off_problem(), SQPParams(penalty_patience=3)).solve(np.zeros(2))
     assert patient.status == SQPStatus.CONVERGED and abs(patient.x[0]) < 1e-4

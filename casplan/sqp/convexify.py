@@ -76,6 +76,7 @@ class ConvexModel:
         hinge_pos[self.hinge_rows] = np.arange(nh)
         self._hinge_entries = np.flatnonzero(hinge_pos[problem.jac_rows] >= 0)
         self._hinge_of_entry = hinge_pos[problem.jac_rows[self._hinge_entries]]
+        self._hinge_cols = problem.jac_cols[self._hinge_entries]
 
     def _build_A(self, na: int, nh: int) -> None:
         p, n, k = self.problem, self.n, self.n_lin
@@ -138,9 +139,7 @@ class ConvexModel:
                 a sparsity pattern that changes from QP to QP — for a backend that sets up
                 every solve anyway (Clarabel), not one that keeps its factorization (OSQP).
         """
-        p, rows = self.problem, self.problem.rows
-        jx0 = np.bincount(p.jac_rows, weights=jac * x0[p.jac_cols], minlength=rows.n_rows)
-        c = values - jx0  # a(x) = J x + c
+        c = self.constants(x0, values, jac)
         self._A_coo[: self._n_lin_nz] = self._A_const[: self._n_lin_nz]
         n_j = len(self.jac_in_A)
         self._A_coo[self._n_lin_nz : self._n_lin_nz + n_j] = jac[self.jac_in_A]
@@ -150,7 +149,13 @@ class ConvexModel:
         P_data = np.bincount(self._P_slot, weights=pvals, minlength=self.P.nnz)
         P = sp.csc_matrix((P_data, self.P.indices, self.P.indptr), self.P.shape)
         qp = QP(P, self._linear_cost(c, jac, mu), A, *self._bounds(x0, c, box))
-        return self.without_idle_hinges(qp, x0, values, jac) if reduced else qp
+        return self.without_idle_hinges(qp, c, jac) if reduced else qp
+
+    def constants(self, x0: np.ndarray, values: np.ndarray, jac: np.ndarray) -> np.ndarray:
+        """(m,) c of each row's linearization at x0, a(x) = J x + c = r₀ + J (x − x₀)."""
+        p = self.problem
+        return values - np.bincount(p.jac_rows, weights=jac * x0[p.jac_cols],
+                                    minlength=p.rows.n_rows)
 
     def idle_hinges(self, c: np.ndarray, jac: np.ndarray, lo: np.ndarray, hi: np.ndarray
                     ) -> np.ndarray:
@@ -158,23 +163,17 @@ class ConvexModel:
         ≤ 0 there, i.e. :math:`c_g + \\sum_j \\max(J_{gj} lo_j, J_{gj} hi_j) ≤ 0` (an unused
         collision slot, J = 0 and c < 0, always). Their slack h_g = max(0, a_g(x)) is 0 at
         every point of the QP's feasible set."""
-        p = self.problem
-        e = self._hinge_entries
-        J, cols = jac[e], p.jac_cols[e]
+        J, cols = jac[self._hinge_entries], self._hinge_cols
         top = np.maximum(J * lo[cols], J * hi[cols])
         most = c[self.hinge_rows] + np.bincount(self._hinge_of_entry, weights=top,
                                                 minlength=len(self.hinge_rows))
         return most <= 0.0
 
-    def without_idle_hinges(self, qp: QP, x0: np.ndarray, values: np.ndarray, jac: np.ndarray
-                            ) -> QP:
-        """``qp`` (the model at x0 with residuals ``values`` and Jacobian values ``jac``)
-        without its idle hinge rows (:meth:`idle_hinges`), their slack variables and the
-        slacks' bound rows: the same minimizer in x (each dropped slack is 0 at every feasible
-        point, its cost term with it), with x still the first n variables."""
-        p = self.problem
-        c = values - np.bincount(p.jac_rows, weights=jac * x0[p.jac_cols],
-                                 minlength=p.rows.n_rows)
+    def without_idle_hinges(self, qp: QP, c: np.ndarray, jac: np.ndarray) -> QP:
+        """``qp`` (the model with linearization constants ``c`` (:meth:`constants`) and
+        Jacobian values ``jac``) without its idle hinge rows (:meth:`idle_hinges`), their slack
+        variables and the slacks' bound rows: the same minimizer in x (each dropped slack is 0
+        at every feasible point, its cost term with it), with x still the first n variables."""
         n, na, k = self.n, len(self.abs_rows), self.n_lin
         nh = len(self.hinge_rows)
         box_rows = k + na + nh + np.arange(n)

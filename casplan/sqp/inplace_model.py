@@ -88,8 +88,7 @@ class InPlaceModel(ConvexModel):
              box: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(P data, q, A data, l, u) of the model at x0 (arguments as in :meth:`build`)."""
         p, n = self.problem, self.n
-        c = values - np.bincount(p.jac_rows, weights=jac * x0[p.jac_cols],
-                                 minlength=values.shape[0])
+        c = self.constants(x0, values, jac)
         A_data = self._A_base.copy()
         A_data[self._A_jac_at] = jac[self.jac_in_A]
         pvals = self._pair_w * jac[self._pair_a] * jac[self._pair_b]
@@ -123,4 +122,6 @@ class InPlaceModel(ConvexModel):
         P = sp.csc_matrix((P_data, self.P.indices, self.P.indptr), self.P.shape)
         A = sp.csc_matrix((A_data, self.A.indices, self.A.indptr), self.A.shape)
         qp = QP(P, q, A, l, u)
-        return self.without_idle_hinges(qp, x0, values, jac) if reduced else qp
+        if not reduced:
+            return qp
+        return self.without_idle_hinges(qp, self.constants(x0, values, jac), jac)
