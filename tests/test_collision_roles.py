@@ -17,7 +17,8 @@ import pytest
 import casplan
 from casplan import data
 from casplan.check import trajectory_is_safe
-from casplan.collision.decompose import _outside
+from casplan.collision.decompose import COVER_EDGE, _outside
+from casplan.collision.shapes import DEFAULT_VHACD, convex_sets
 
 FOREARM, WRIST = "forearm_link", "wrist_2_link"
 
@@ -74,6 +75,27 @@ def test_self_pairs_use_the_pieces(split):
     assert _self_distance(split, FOREARM, WRIST) > 0.0
     assert not trajectory_is_safe(np.array([FOLDED, FOLDED]), hull).safe
     assert trajectory_is_safe(np.array([FOLDED, FOLDED]), split).safe
+
+
+def test_the_forearm_pieces_cover_its_mesh_and_overfill_it_little():
+    """Every point of the forearm's (subdivided) surface lies in a piece, the pieces are at most
+    DEFAULT_VHACD's count, and their union over-fills the mesh by a few per cent (measured 3 %)
+    where the hull over-fills it by half."""
+    import trimesh
+
+    path = data.robot_urdf("ur5").parent / "meshes" / "ur5" / "collision" / "forearm.stl"
+    mesh = trimesh.load(path, force="mesh")
+    hulls = [trimesh.convex.convex_hull(V) for V, _ in convex_sets(path, None, "pieces")]
+    assert 2 <= len(hulls) <= DEFAULT_VHACD["maxConvexHulls"]
+    V, _ = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, COVER_EDGE)
+    outside = np.min([_outside(h, V) for h in hulls], axis=0)
+    assert outside.max() <= 1e-6
+    lo, hi = mesh.bounds
+    points = np.random.default_rng(0).uniform(lo, hi, size=(100_000, 3))
+    in_pieces = np.min([_outside(h, points) for h in hulls], axis=0) <= 0.0
+    union = in_pieces.mean() * np.prod(hi - lo)
+    assert mesh.volume <= union <= 1.06 * mesh.volume
+    assert mesh.convex_hull.volume > 1.5 * mesh.volume
 
 
 def _inside_hull_outside_pieces(problem) -> np.ndarray:

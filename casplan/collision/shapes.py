@@ -39,11 +39,19 @@ SHAPE_KINDS = ("box", "sphere", "cylinder", "capsule", "convex")
 CYLINDER_SIDES = 16
 """Sides of the circumscribed polygon prism used as a cylinder's core points."""
 DEFAULT_VHACD: dict[str, Any] = {
-    "maxConvexHulls": 16,
+    "maxConvexHulls": 8,
     "resolution": 400_000,
     "maxNumVerticesPerCH": 64,
 }
-"""V-HACD settings for ``pieces`` (trimesh/vhacdx keyword names); part of the cache key."""
+"""V-HACD settings for ``pieces`` (trimesh/vhacdx keyword names); part of the cache key.
+
+At most 8 pieces a mesh. Measured (union volume of the covering pieces over the mesh's): 8
+pieces over-fill the UR5's forearm by 3 % and its upper arm by 10 % (16 pieces: 3 % and 8 %; one
+hull: 55 % and 46 %); of the PR2's seven split meshes five are within 2.5 points of 16 pieces,
+and the elbow flex and forearm roll links gain 0.07 and 0.006 dm³ (1.67 and 1.41 times their
+mesh, against 1.26 and 1.29). Every shape pair is a pair to query and to certify: with 8 the UR5
+has 269 self pairs, not 509, and in one sitting its MotionBenchMaker median fell 0.274 → 0.228 s
+and the PR2 scenes' 0.220 → 0.160 s, the same problems valid and solved."""
 CACHE_VERSION = 4
 CACHE_LAYOUT = "stacked"
 """The cache files' layout, part of their names (a file of another layout is never read)."""
