@@ -671,13 +671,13 @@ def test_sampled_starts_keep_the_clearance_where_they_can_then_only_avoid_touchi
     calls = []
     real = seed_module._searched
 
-    def searched(search, start, end, seconds, seed, t0, taut, rounds, trees=None):
+    def searched(search, start, end, seconds, seed, t0, taut, rounds):
         margin = float(search.solids[12][0])
         calls.append((margin, seconds, seed, float(taut.solids[12][0]), rounds))
         if margin > 0.0:
             time.sleep(0.2)
             return seed_module.SampledPath(None, rounds, 0.2)
-        return real(search, start, end, seconds, seed, t0, taut, rounds, trees)
+        return real(search, start, end, seconds, seed, t0, taut, rounds)
 
     monkeypatch.setattr(seed_module, "_searched", searched)
     path, _ = next(seed_module.sampled_starts(walled, goal, 1, 4.0, seed=3))
@@ -749,67 +749,6 @@ def test_a_round_budget_ends_the_search_at_the_same_answer_on_any_machine(monkey
     assert again.rounds == found.rounds
     np.testing.assert_array_equal(again.path, found.path)
     assert rrt_connect(search, start, goal, 2, 60.0, max_rounds=found.rounds - 1).path is None
-
-
-def test_a_search_grows_the_trees_it_is_given():
-    """Trees from a search the rounds cut short are grown on, in place: their nodes stay, the
-    path found joins the two trees, and the same seed on the same trees answers the same."""
-    from casplan.sampling.rrt import Search, Trees, rrt_connect
-
-    chain, solids = _slider_past_a_wall()
-    search = Search(chain, solids, np.full(2, -3.0), np.full(2, 3.0), step=0.8,
-                    resolution=0.05)
-    start, goal = np.array([-1.5, 0.0]), np.array([1.5, 0.0])
-
-    def cut_short() -> tuple[Trees, np.ndarray, np.ndarray]:
-        first = rrt_connect(search, start, goal, 2, 60.0, max_rounds=3)
-        assert first.path is None and first.trees is not None
-        trees = first.trees
-        return trees, trees.sizes.copy(), trees.nodes.copy()
-
-    trees, sizes, nodes = cut_short()
-    assert sizes.sum() > 2  # the cut search grew its trees
-    found = rrt_connect(search, start, goal, 7, 60.0, trees=trees)
-    assert found.path is not None and found.trees is trees
-    assert (trees.sizes >= sizes).all() and trees.sizes.sum() > sizes.sum()
-    for t in (0, 1):
-        np.testing.assert_array_equal(trees.nodes[t, :sizes[t]], nodes[t, :sizes[t]])
-    np.testing.assert_array_equal(found.path[0], start)
-    np.testing.assert_array_equal(found.path[-1], goal)
-    steps = zip(found.path[:-1], found.path[1:], strict=True)
-    assert all(segment_free_of(search, a, b) for a, b in steps)
-    again_trees = cut_short()[0]
-    again = rrt_connect(search, start, goal, 7, 60.0, trees=again_trees)
-    np.testing.assert_array_equal(again.path, found.path)
-
-
-def segment_free_of(search, a, b) -> bool:
-    from casplan.sampling.rrt import segment_free
-
-    return segment_free(search, np.array([a, b]), a, b)
-
-
-def test_the_search_at_margin_0_grows_the_clearance_searchs_trees(walled, monkeypatch):
-    """When the clearance search fails, the search at margin 0 grows its trees (their nodes
-    and edges keep the clearance, so they are free without it) rather than new ones."""
-    from casplan.sampling import rrt
-    from casplan.sampling import seed as seed_module
-
-    monkeypatch.setattr(seed_module, "CLEARANCE_ROUNDS", 2)
-    given, grown = [], []
-    real = rrt.rrt_connect
-
-    def spied(search, start, goal, seed, seconds, rounds=None, trees=None):
-        given.append(trees)
-        planned = real(search, start, goal, seed, seconds, rounds, trees)
-        grown.append(None if planned.trees is None else planned.trees.sizes.copy())
-        return planned
-
-    monkeypatch.setattr(seed_module, "rrt_connect", spied)
-    path, _ = next(seed_module.sampled_starts(walled, np.array(GOAL), 1, 4.0, seed=3))
-    assert len(path) >= 3 and len(given) == 2
-    assert given[0] is None and given[1] is not None  # the second grew the first's trees
-    assert (grown[1] >= grown[0]).all() and grown[1].sum() > grown[0].sum()
 
 
 def test_partial_shortcuts_pull_a_detour_taut_around_an_obstacle():

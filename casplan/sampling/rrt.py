@@ -39,32 +39,11 @@ SegmentCheck = Callable[[np.ndarray, np.ndarray], bool]
 
 
 @dataclass(frozen=True)
-class Trees:
-    """RRT-Connect's two trees as :func:`casplan.sampling.kernel.rrt_rounds` grows them: tree 0
-    rooted at the start, tree 1 at the goal; ``nodes`` (2, :data:`CAPACITY`, n_dof),
-    ``parent`` (2, CAPACITY) (−1 at a root), ``sizes`` (2,)."""
-
-    nodes: np.ndarray
-    parent: np.ndarray
-    sizes: np.ndarray
-
-    @staticmethod
-    def rooted(start: np.ndarray, goal: np.ndarray) -> Trees:
-        """Two trees of one node each: the start and the goal."""
-        nodes = np.zeros((2, CAPACITY, len(start)))
-        nodes[0, 0], nodes[1, 0] = start, goal
-        return Trees(nodes, np.full((2, CAPACITY), -1, dtype=np.int64),
-                     np.ones(2, dtype=np.int64))
-
-
-@dataclass(frozen=True)
 class Planned:
-    """An RRT-Connect outcome: the path (k, n_dof) or None, the rounds it took, and the trees
-    (None when the straight segment was free)."""
+    """An RRT-Connect outcome: the path (k, n_dof) or None, and the rounds it took."""
 
     path: np.ndarray | None
     rounds: int
-    trees: Trees | None = None
 
 
 @dataclass(frozen=True)
@@ -99,8 +78,7 @@ def _branch(nodes: np.ndarray, parent: np.ndarray, i: int) -> list[np.ndarray]:
 
 
 def rrt_connect(search: Search, start: np.ndarray, goal: np.ndarray, seed: int,
-                time_limit: float = 2.0, max_rounds: int | None = None,
-                trees: Trees | None = None) -> Planned:
+                time_limit: float = 2.0, max_rounds: int | None = None) -> Planned:
     """A free path start → goal by RRT-Connect (module docstring), or None when the time
     or the rounds run out.
 
@@ -111,17 +89,16 @@ def rrt_connect(search: Search, start: np.ndarray, goal: np.ndarray, seed: int,
         time_limit: Seconds at most (checked every :data:`CHUNK` rounds).
         max_rounds: Rounds at most (default: no limit). A search that the rounds, not the
             time, end gives the same answer on any machine at any load.
-        trees: Trees rooted at ``start`` and ``goal`` to grow on (grown in place), e.g. those
-            of a search that failed under a check no weaker than ``search``'s — its nodes and
-            edges are free under this one too; default: new ones.
     """
     t0 = time.perf_counter()
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     ends = np.array([start, goal])
     if segment_free(search, ends, start, goal):
         return Planned(ends, 0)
-    trees = Trees.rooted(start, goal) if trees is None else trees
-    nodes, parent, sizes = trees.nodes, trees.parent, trees.sizes
+    nodes = np.zeros((2, CAPACITY, len(start)))
+    nodes[0, 0], nodes[1, 0] = start, goal
+    parent = np.full((2, CAPACITY), -1, dtype=np.int64)
+    sizes = np.ones(2, dtype=np.int64)
     kernel.seed_random(seed)
     rounds, most = 0, 2**62 if max_rounds is None else max_rounds
     while (time.perf_counter() - t0 < time_limit and sizes.max() < CAPACITY
@@ -133,8 +110,8 @@ def rrt_connect(search: Search, start: np.ndarray, goal: np.ndarray, seed: int,
         rounds += done
         if a >= 0:
             path = _branch(nodes[0], parent[0], a)[::-1] + _branch(nodes[1], parent[1], b)
-            return Planned(np.array(path), rounds, trees)
-    return Planned(None, rounds, trees)
+            return Planned(np.array(path), rounds)
+    return Planned(None, rounds)
 
 
 def segment_free(search: Search, ends: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:

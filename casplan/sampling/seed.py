@@ -19,7 +19,7 @@ import numpy as np
 
 from casplan.sampling import kernel
 from casplan.sampling.checker import PostureChecker
-from casplan.sampling.rrt import Search, Trees, rrt_connect, segment_free, shortcut
+from casplan.sampling.rrt import Search, rrt_connect, segment_free, shortcut
 from casplan.sampling.taut import partial_shortcuts
 
 if TYPE_CHECKING:
@@ -50,8 +50,6 @@ class SampledPath:
     path: np.ndarray | None
     rounds: int
     seconds: float
-    trees: Trees | None = None
-    """The search's trees (None when the straight segment was free)."""
 
 
 SOLVE_RESERVE = 1.0
@@ -107,14 +105,13 @@ def search_for(problem: Problem, goal: np.ndarray, margin: float = 0.0,
 
 def _searched(search: Search, start: np.ndarray, goal: np.ndarray, time_limit: float,
               seed: int, t0: float, taut: Search | None = None,
-              max_rounds: int | None = None, trees: Trees | None = None) -> SampledPath:
+              max_rounds: int | None = None) -> SampledPath:
     """One seed's RRT-Connect path start → goal over ``search`` (at most ``max_rounds``
-    rounds, growing ``trees`` when given), shortcut node to node and then partially
-    (:data:`PARTIAL_TRIES`) over ``taut`` (default ``search``): a search at a margin pulls the
-    path taut only where it keeps that margin. ``t0``: when the work began, for
-    :attr:`SampledPath.seconds`."""
+    rounds), shortcut node to node and then partially (:data:`PARTIAL_TRIES`) over ``taut``
+    (default ``search``): a search at a margin pulls the path taut only where it keeps that
+    margin. ``t0``: when the work began, for :attr:`SampledPath.seconds`."""
     ends = np.array([start, goal])
-    planned = rrt_connect(search, start, goal, seed, time_limit, max_rounds, trees)
+    planned = rrt_connect(search, start, goal, seed, time_limit, max_rounds)
     path = planned.path
     if path is not None:
         path = shortcut(path, lambda a, b: segment_free(search, ends, a, b),
@@ -123,7 +120,7 @@ def _searched(search: Search, start: np.ndarray, goal: np.ndarray, time_limit: f
         kernel.seed_random(seed)
         path = partial_shortcuts(path, PARTIAL_TRIES, pull.resolution, TAUT_REFINE, pull.chain,
                                  pull.solids, ends, pull.near)
-    return SampledPath(path, planned.rounds, time.perf_counter() - t0, planned.trees)
+    return SampledPath(path, planned.rounds, time.perf_counter() - t0)
 
 
 def sampled_path(problem: Problem, goal: np.ndarray, time_limit: float = 2.0, seed: int = 0,
@@ -159,11 +156,7 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
     Each search first looks for a path that keeps ``margin`` [m] from everything not closer
     at the start or goal (the checker's ``ends``), for :data:`CLEARANCE_ROUNDS` rounds,
     then for one that only does not touch: the optimizer's margins start nearly met where
-    there is room, and narrow ways (the Fetch's shelves) are still found. The search at
-    margin 0 grows the clearance search's trees: their nodes and edges keep the margin, so
-    they are free without it (unless that search's ``near`` is smaller: nodes it took as free
-    near the ends might not be). On the twelve Fetch searches of six problems a scene whose
-    clearance search failed, the rounds at margin 0 summed 114 091 → 85 386. Either path is
+    there is room, and narrow ways (the Fetch's shelves) are still found. Either path is
     pulled taut (:mod:`casplan.sampling.taut`) only where it keeps ``margin``: pulled against
     the shelves, the Fetch's paths through them left the optimizer no room to keep its own.
     One checker serves both searches: ``built`` (at a margin no smaller than ``margin``), else
@@ -188,14 +181,12 @@ def sampled_starts(problem: Problem, goal: np.ndarray, count: int, time_limit: f
         tries: list[tuple[float, int | None]] = [(0.0, None)]  # None: no round limit
         if margin > 0.0:
             tries.insert(0, (margin, CLEARANCE_ROUNDS))
-        trees: Trees | None = None
         for m, rounds in tries:
             left = seconds - (time.perf_counter() - t0)
             found = _searched(search(m), start, goal, left, seed + k, t0, search(margin),
-                              rounds, trees)
+                              rounds)
             if found.path is not None:
                 break
-            trees = found.trees if search(0.0).near >= search(m).near else None
         if found.path is not None and len(found.path) >= 3:
             yield found.path, found
 
