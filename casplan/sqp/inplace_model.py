@@ -85,10 +85,12 @@ class InPlaceModel(ConvexModel):
         return np.where(self._penalized, self._w * mu[p.rows.groups], self._w)
 
     def data(self, x0: np.ndarray, values: np.ndarray, jac: np.ndarray, mu: np.ndarray,
-             box: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(P data, q, A data, l, u) of the model at x0 (arguments as in :meth:`build`)."""
+             box: float, c: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(P data, q, A data, l, u) of the model at x0 (arguments as in :meth:`build`; ``c``:
+        the linearization constants, :meth:`constants`, when the caller has them)."""
         p, n = self.problem, self.n
-        c = self.constants(x0, values, jac)
+        c = self.constants(x0, values, jac) if c is None else c
         A_data = self._A_base.copy()
         A_data[self._A_jac_at] = jac[self.jac_in_A]
         pvals = self._pair_w * jac[self._pair_a] * jac[self._pair_b]
@@ -118,10 +120,9 @@ class InPlaceModel(ConvexModel):
     def build(self, x0: np.ndarray, values: np.ndarray, jac: np.ndarray, mu: np.ndarray,
               box: float, reduced: bool = False) -> QP:
         """The model QP at x0 (see :meth:`ConvexModel.build`), proximal term included."""
-        P_data, q, A_data, l, u = self.data(x0, values, jac, mu, box)
+        c = self.constants(x0, values, jac)
+        P_data, q, A_data, l, u = self.data(x0, values, jac, mu, box, c)
         P = sp.csc_matrix((P_data, self.P.indices, self.P.indptr), self.P.shape)
         A = sp.csc_matrix((A_data, self.A.indices, self.A.indptr), self.A.shape)
         qp = QP(P, q, A, l, u)
-        if not reduced:
-            return qp
-        return self.without_idle_hinges(qp, self.constants(x0, values, jac), jac)
+        return self.without_idle_hinges(qp, c, jac) if reduced else qp
