@@ -23,7 +23,8 @@ import numpy as np
 
 from casplan.building import ProblemBuilder
 from casplan.errors import RobotModelError, SpecError
-from casplan.ik_search import IKFailed, IKResult, ik
+from casplan.ik_local import IKOptions
+from casplan.ik_search import IKFailed, IKResult, ik, solver_for
 from casplan.solving import solve, solve_unchecked
 from casplan.status import Status
 
@@ -163,9 +164,10 @@ def init_endpoint(init: InitInfo, builder: ProblemBuilder) -> np.ndarray:
                         init.wxyz, pos_coeffs=init.pos_coeffs, rot_coeffs=init.rot_coeffs,
                         seed=builder.start, path="init_info", scene=builder.scene)
     try:
-        return ik(builder.robot, (init.xyz, init.wxyz), init.link, list(builder.dofs),
-                  scene=builder.scene, q_seed=builder.start, pos_coeffs=init.pos_coeffs,
-                  rot_coeffs=init.rot_coeffs, collision_options=builder.collision.options).q
+        solver = solver_for(builder.robot, init.link, list(builder.dofs), builder.scene,
+                            IKOptions(), init.pos_coeffs, init.rot_coeffs,
+                            builder.collision.options, builder.collision)
+        return solver.solve((init.xyz, init.wxyz), q_seed=builder.start).q
     except RobotModelError as err:
         raise SpecError("init_info.link", f"IK endpoint: {err}") from err
     except IKFailed as err:

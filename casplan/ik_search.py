@@ -152,21 +152,33 @@ class IKSolver:
         pos_coeffs, rot_coeffs: Weights of the position and rotation rows (0 drops a row, e.g.
             ``rot_coeffs=[0, 0, 0]`` for a position-only target).
         collision_options: How the collision world is built (default: hulls, the SRDF's ACM).
+        context: A collision context of this robot, group and scene to use instead of one of
+            its own (a problem builder's: one FCL world for the IK and the problem, not two —
+            0.15 s of the drive-and-reach against 1462 boxes); ``collision_options`` are then
+            the context's.
+
+    Raises:
+        CasplanError: A ``context`` of another group or scene.
     """
 
     def __init__(self, robot: Robot, link: str, group: str | Sequence[str],
                  scene: Scene | None = None, options: IKOptions | None = None,
                  pos_coeffs: Sequence[float] | None = None,
                  rot_coeffs: Sequence[float] | None = None,
-                 collision_options: CollisionOptions | None = None) -> None:
+                 collision_options: CollisionOptions | None = None,
+                 context: CollisionContext | None = None) -> None:
         self.robot, self.link = robot, link
         self.dofs = tuple(robot.resolve_group(group) if isinstance(group, str)
                           else robot.check_dofs(group))
         self.options = options or IKOptions()
         kin = robot.kinematics(list(self.dofs))
         kin.link_pose(link)  # an unknown link fails here, by name
-        context = None
-        if scene is not None and len(scene):
+        if context is not None and (context.kinematics is not kin or context.scene is not scene):
+            raise CasplanError("IKSolver: the collision context given is of another group or "
+                               "scene than the IK's")
+        if scene is None or not len(scene):
+            context = None
+        elif context is None:
             context = CollisionContext(robot, scene, kin, 1, collision_options)
         weights = np.concatenate([_weights(rot_coeffs, "rot_coeffs"),
                                   _weights(pos_coeffs, "pos_coeffs")])
@@ -267,22 +279,24 @@ _SOLVERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 def solver_for(robot: Robot, link: str, group: str | Sequence[str], scene: Scene | None,
                options: IKOptions, pos_coeffs: Any = None, rot_coeffs: Any = None,
-               collision_options: CollisionOptions | None = None) -> IKSolver:
+               collision_options: CollisionOptions | None = None,
+               context: CollisionContext | None = None) -> IKSolver:
     """A cached :class:`IKSolver`: the same robot state (joints outside the group), group, link,
-    scene object and settings give the same solver (its CasADi functions and collision world
-    are built once)."""
+    scene object, settings and ``context`` (see :class:`IKSolver`) give the same solver (its
+    CasADi functions and collision world are built once)."""
     dofs = tuple(robot.resolve_group(group) if isinstance(group, str) else group)
     others = [d for d in robot.dof_names if d not in dofs]
     key = (link, dofs, id(scene), robot.joint_values(others).tobytes(), options,
            None if pos_coeffs is None else tuple(np.ravel(pos_coeffs)),
-           None if rot_coeffs is None else tuple(np.ravel(rot_coeffs)), id(collision_options))
+           None if rot_coeffs is None else tuple(np.ravel(rot_coeffs)), id(collision_options),
+           id(context))
     cache = _SOLVERS.setdefault(robot, {})
     found = cache.get(key)
     if found is None or found[0]() is not scene:
         if len(cache) >= 16:
             cache.clear()
         solver = IKSolver(robot, link, group, scene, options, pos_coeffs, rot_coeffs,
-                          collision_options)
+                          collision_options, context)
         cache[key] = found = ((lambda: None) if scene is None else weakref.ref(scene), solver)
     return found[1]
 

@@ -377,3 +377,26 @@ def test_a_stationary_trajectory_queries_the_world_once_per_configuration(panda,
     np.testing.assert_allclose(values, values_apart, atol=1e-9)
     np.testing.assert_allclose(jac, jac_apart, atol=1e-9)
     assert np.any(values != UNUSED)
+
+
+def test_problems_of_one_group_share_their_link_jacobians():
+    """Two problems of a robot's group share its link Jacobians; another size or link list
+    gets its own, and they give the poses a fresh build gives."""
+    from casplan.collision.kinematics import LinkJacobians, link_jacobians
+
+    robot = casplan.Robot.load("panda")
+    spec = {"basic_info": {"n_steps": 6, "manip": "arm"},
+            "costs": [{"type": "collision", "params": {"coeffs": [10], "dist_pen": [0.02]}}],
+            "init_info": {"type": "stationary"}}
+    first, second = casplan.compile(spec, robot), casplan.compile(spec, robot)
+    assert first.collision.jacobians is second.collision.jacobians
+    kin = first.kinematics
+    links = first.collision.moving_links()
+    assert link_jacobians(kin, links, 3).n_steps == 3
+    assert link_jacobians(kin, links[:2], 6).links == links[:2]
+    X = np.random.default_rng(0).uniform(-1, 1, (6, kin.n_dof))
+    p = kin.parameter_values()
+    T, dT = first.collision.jacobians.evaluate(X, p)
+    T0, dT0 = LinkJacobians(kin, links, 6).evaluate(X, p)
+    np.testing.assert_array_equal(T, T0)
+    np.testing.assert_array_equal(dT, dT0)

@@ -174,3 +174,32 @@ def test_solve_unchecked_refuses_a_problem_whose_success_needs_the_check(pr2):
         solve_unchecked(boxed, boxed.x_init)
     with pytest.raises(casplan.SpecError, match="x_init"):
         solve_unchecked(free, np.zeros(3))
+
+
+def test_the_ik_init_uses_the_problems_collision_world(pr2, monkeypatch):
+    """An ``ik`` init with a base plans against the problem's own FCL world: one is built."""
+    import casplan.collision.context as context_module
+
+    built = []
+
+    class Counted(context_module.CollisionWorld):
+        def __init__(self, *args, **kwargs):
+            built.append(1)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(context_module, "CollisionWorld", Counted)
+    scene = Scene.load(data.scene_file("kitchen"))
+    pr2.base_pose = [1.3, 1.2, math.pi]
+    target = {"xyz": [0.4, 1.0, 0.9], "wxyz": [0, 0, 0, 1]}
+    spec = {"basic_info": {"n_steps": 4, "manip": "rightarm+torso+base"},
+            "costs": [{"type": "joint_vel", "params": {"coeffs": [1]}},
+                      {"type": "collision", "params": {"coeffs": [20], "dist_pen": [0.02]}}],
+            "constraints": [{"type": "pose", "params": {**target, "link": LINK}}],
+            "init_info": {"type": "ik", "link": LINK, **target}}
+    problem = casplan.compile(spec, pr2, scene)
+    assert len(built) == 1 and problem.collision.built
+    end = problem.x_init[-1]
+    problem.collision.world.set_link_poses(problem.collision.link_poses(end))
+    assert not [c for c in problem.collision.contacts_at(end, 0.0) if c.distance < 0.0]
+    with pytest.raises(casplan.CasplanError, match="another group or scene"):
+        IKSolver(pr2, LINK, "rightarm", scene, context=problem.collision)

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from casplan.collision.acm import AllowedCollisionMatrix
-from casplan.collision.kinematics import LinkJacobians
+from casplan.collision.kinematics import LinkJacobians, link_jacobians
 from casplan.collision.pairs import Contact
 from casplan.collision.world import CollisionWorld
 from casplan.scene import Obstacle, Scene
@@ -98,7 +98,7 @@ class CollisionContext:
     def jacobians(self) -> LinkJacobians:
         """Poses and pose derivatives of the moving links, mapped over the waypoints."""
         if self._jacobians is None:
-            self._jacobians = LinkJacobians(self.kinematics, self.moving_links(), self.n_steps)
+            self._jacobians = link_jacobians(self.kinematics, self.moving_links(), self.n_steps)
         return self._jacobians
 
     def jacobians_of(self, links: tuple[str, ...]) -> LinkJacobians:
@@ -107,14 +107,14 @@ class CollisionContext:
         found = self._subsets.get(links)
         if found is None:
             chosen = [k for k in self.moving_links() if k in set(links)]
-            found = self._subsets[links] = LinkJacobians(self.kinematics, chosen, self.n_steps)
+            found = self._subsets[links] = link_jacobians(self.kinematics, chosen, self.n_steps)
         return found
 
     @property
     def poser(self) -> LinkJacobians:
         """Poses of the moving links at any number of configurations (the dense check's)."""
         if self._poser is None:
-            self._poser = LinkJacobians(self.kinematics, self.moving_links(), 1)
+            self._poser = link_jacobians(self.kinematics, self.moving_links(), 1)
         return self._poser
 
     def link_poses(self, q: np.ndarray) -> dict[str, np.ndarray]:

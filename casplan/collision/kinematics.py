@@ -11,6 +11,8 @@ trajectory costs one call; point Jacobians are then a small contraction in numpy
 
 from __future__ import annotations
 
+from weakref import WeakKeyDictionary
+
 import casadi as ca
 import numpy as np
 
@@ -121,6 +123,25 @@ class LinkJacobians:
         T[:, :, :3, :] = flat.reshape(n, k, 4, 3).transpose(0, 1, 3, 2)
         T[:, :, 3, 3] = 1.0
         return T
+
+
+_SHARED: WeakKeyDictionary = WeakKeyDictionary()
+"""Kinematics → {(links, n_steps): LinkJacobians}: the functions of every problem of a group."""
+
+
+def link_jacobians(kinematics, links: list[str], n_steps: int) -> LinkJacobians:
+    """The :class:`LinkJacobians` of ``links`` over ``n_steps`` waypoints, built once per
+    kinematics (a robot's :meth:`~casplan.robot.Robot.kinematics` of a group is cached, so
+    every problem of that group, robot and size shares them: building them — a symbolic
+    Jacobian and its mapped Function — cost ~2.5 ms each, a sixth of compiling a
+    MotionBenchMaker problem). They hold no state of a problem: the parameter values come
+    with every call."""
+    table = _SHARED.setdefault(kinematics, {})
+    key = (tuple(links), int(n_steps))
+    found = table.get(key)
+    if found is None:
+        found = table[key] = LinkJacobians(kinematics, list(links), n_steps)
+    return found
 
 
 def point_jacobian(dT_link: np.ndarray, point_local: np.ndarray) -> np.ndarray:

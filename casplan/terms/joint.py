@@ -30,19 +30,17 @@ def _dof_labels(ctx: BuildContext, t: int) -> tuple[str, ...]:
 def _difference_residual(stencil: tuple[float, ...], params: SimpleNamespace, ctx: BuildContext
                          ) -> list[TermOutput]:
     """Rows Σₖ sₖ x[t+k] for every window of the stencil, weighted per DOF."""
-    width = len(stencil)
-    blocks: list[ca.SX] = []
-    labels: list[str] = []
-    for t in range(ctx.n_steps - width + 1):
-        window = ca.SX.zeros(ctx.n_dof, 1)
-        for k, s in enumerate(stencil):
-            window += s * ctx.q(t + k)
-        blocks.append(window)
-        labels.extend(_dof_labels(ctx, t))
-    if not blocks:
+    windows = ctx.n_steps - len(stencil) + 1
+    if windows < 1:
         return []
-    weights = np.tile(params.coeffs, len(blocks))
-    return [Residual(ca.vertcat(*blocks), weights, "eq", tuple(labels))]
+    D = np.zeros((windows, ctx.n_steps))  # row t: the stencil over waypoints t … t + width − 1
+    for k, s in enumerate(stencil):
+        D[np.arange(windows), np.arange(windows) + k] = s
+    X = ca.reshape(ctx.x[: ctx.n_steps * ctx.n_dof], ctx.n_dof, ctx.n_steps)  # column t: q(t)
+    rows = ca.vec(ca.mtimes(X, ca.sparsify(ca.DM(D.T))))  # window 0's DOFs first, then window 1's …
+    labels = [label for t in range(windows) for label in _dof_labels(ctx, t)]
+    weights = np.tile(params.coeffs, windows)
+    return [Residual(rows, weights, "eq", tuple(labels))]
 
 
 def _keep_weighted(expr: ca.SX, weights: np.ndarray, sense: Sense, labels: tuple[str, ...]
