@@ -154,8 +154,8 @@ class IKSolver:
         collision_options: How the collision world is built (default: hulls, the SRDF's ACM).
         context: A collision context of this robot, group and scene to use instead of one of
             its own (a problem builder's: one FCL world for the IK and the problem, not two —
-            0.15 s of the drive-and-reach against 1462 boxes); ``collision_options`` are then
-            the context's.
+            0.14 s of compiling the drive-and-reach against 1462 boxes); ``collision_options``
+            are then the context's.
 
     Raises:
         CasplanError: A ``context`` of another group or scene.

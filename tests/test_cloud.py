@@ -53,6 +53,21 @@ def test_merged_voxels_cover_exactly_the_occupied_cells():
     assert len(boxes) < grid.sum()
 
 
+def test_merged_voxels_grow_along_every_axis():
+    """A solid block is one box. A 2 × 2 × 2 cube with one more cell beside its top layer is
+    two: the cube, then the cell — growing a layer's rectangle only into an equal one above
+    made three (the bottom layer, then the top one in two)."""
+    (lo, hi), = g.merge_voxels(np.ones((3, 4, 5), bool))
+    np.testing.assert_array_equal(np.concatenate([lo, hi]), [0, 0, 0, 3, 4, 5])
+    grid = np.zeros((3, 2, 2), bool)
+    grid[:2] = True
+    grid[2, 0, 1] = True
+    boxes = sorted(np.concatenate(b).tolist() for b in g.merge_voxels(grid))
+    assert boxes == [[0, 0, 0, 2, 2, 2], [2, 0, 1, 3, 1, 2]]
+    with pytest.raises(casplan.CasplanError, match="3-D grid"):
+        g.merge_voxels(np.ones((2, 2), bool))
+
+
 def test_a_plane_of_points_becomes_few_boxes_containing_every_point():
     u, v = np.meshgrid(np.linspace(0, 1, 40), np.linspace(0, 0.5, 20))
     points = np.column_stack([u.ravel(), v.ravel(), np.full(u.size, 0.7)])

@@ -42,6 +42,7 @@ from casplan.bench import bench_parser
 from casplan.bench.report import write_json
 from casplan.check import SafetyReport, trajectory_is_safe
 from casplan.cloud import REPRESENTATIONS, PointCloud, clear_cache
+from casplan.cloud.geometry import warm_up as warm_up_clouds
 from casplan.cloud.simulate import KINECT_QVGA, camera_pose, depth_image
 from casplan.compiler import compile as compile_problem
 from casplan.errors import CasplanError
@@ -181,6 +182,7 @@ def main(argv: list[str]) -> int:
     spec = load_spec(spec_path())
     warm_up()  # the compiled loops (~20 s the first time after an install) are not timed
     warm_up_solve()
+    warm_up_clouds()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         images, true_scene = camera_images(robot, spec, args.seed, tuple(args.pans))

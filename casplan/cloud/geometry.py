@@ -12,9 +12,10 @@ a surface's last pixel and its true edge (one pixel, z / f: 1.1 cm at 3 m for a 
 240) and the decimation's small moves do not put the true surface outside the pieces.
 
 - ``boxes``: the points fall into cubic voxels of edge ``voxel_size`` [m]; occupied voxels
-  (holding at least ``min_points`` points: fewer is sensor noise) are merged greedily into
-  larger boxes (runs along x, then equal runs along y, then along z), so a table top is a few
-  boxes, not thousands; each box then shrinks to the bounding box of the points it holds (a
+  (holding at least ``min_points`` points: fewer is sensor noise) are merged into larger
+  boxes (each grown along x, then y, then z while the cells it takes are occupied,
+  :func:`merge_voxels`), so a table top is a few boxes, not thousands; each box then shrinks
+  to the bounding box of the points it holds (a
   voxel reaches up to ``voxel_size`` past the surface in it: 5 cm voxels made a table 10 cm
   wider, and a passage beside it too narrow). Cheap to build; the normals of a contact are
   those of a box face, poor guidance out of a collision.
@@ -39,6 +40,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from numba import njit
 
 from casplan.errors import CasplanError
 
@@ -85,46 +87,51 @@ def box_piece(lo: np.ndarray, hi: np.ndarray) -> Piece:
 
 # ----------------------------------------------------------------------------- boxes
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
-    """Maximal runs of True along the last axis of a 2-D mask, as (row, start, stop, 0)."""
-    out = []
-    for row in range(mask.shape[0]):
-        line = np.concatenate([[False], mask[row], [False]])
-        edges = np.flatnonzero(np.diff(line.astype(np.int8)))
-        out += [(row, int(a), int(b), 0) for a, b in zip(edges[::2], edges[1::2], strict=True)]
-    return out
-
-
 def merge_voxels(occupied: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Greedy boxes covering exactly the True cells of a 3-D grid: [(lo index, hi index)] with
-    hi exclusive. Runs along axis 0 are grown along axis 1 while the next row has the same run,
-    then along axis 2 while the next slice has the same rectangle."""
-    grid = np.asarray(occupied, bool)
-    _nx, _ny, nz = grid.shape
-    rects: dict[int, list[tuple[int, int, int, int]]] = {}
+    """Greedy boxes covering exactly the True cells of a 3-D grid, without overlap: [(lo
+    index, hi index)] with hi exclusive. The cells are visited z-, then y-, then x-major;
+    from each one not yet covered a box grows along x while the cells are free, then along y
+    while its whole row is, then along z while its whole rectangle is (greedy meshing). On
+    the drive-and-reach's two kitchen images in 5 cm voxels (5448 and 2434 cells) it gives
+    826 and 300 boxes, where growing a run only into an equal run gave 1096 and 366."""
+    grid = np.ascontiguousarray(occupied, dtype=np.bool_)
+    if grid.ndim != 3:
+        raise CasplanError(f"merge_voxels: expected a 3-D grid, got shape {grid.shape}")
+    found = _greedy_boxes(grid.copy())
+    return [(row[:3].copy(), row[3:].copy()) for row in found]
+
+
+@njit(cache=True)
+def _greedy_boxes(free: np.ndarray) -> np.ndarray:
+    """(boxes, 6) rows (lo x, y, z, hi x, y, z) of :func:`merge_voxels`; ``free`` (the cells
+    still to cover) is consumed."""
+    nx, ny, nz = free.shape
+    out = np.empty((int(free.sum()), 6), np.int64)
+    count = 0
     for z in range(nz):
-        found, used = [], set()
-        runs = {(y, a, b) for y, a, b, _ in _runs(grid[:, :, z].T)}
-        for y, a, b in sorted(runs):
-            if (y, a, b) in used:
-                continue
-            top = y + 1
-            while (top, a, b) in runs:
-                used.add((top, a, b))
-                top += 1
-            found.append((a, b, y, top))
-        rects[z] = found
-    boxes: list[tuple[np.ndarray, np.ndarray]] = []
-    open_: dict[tuple[int, int, int, int], int] = {}
-    for z in range(nz + 1):
-        current = set(rects.get(z, []))
-        for rect in list(open_):
-            if rect not in current:
-                a, b, y0, y1 = rect
-                boxes.append((np.array([a, y0, open_.pop(rect)]), np.array([b, y1, z])))
-        for rect in current:
-            open_.setdefault(rect, z)
-    return boxes
+        for y in range(ny):
+            for x in range(nx):
+                if not free[x, y, z]:
+                    continue
+                x1 = x + 1
+                while x1 < nx and free[x1, y, z]:
+                    x1 += 1
+                y1 = y + 1
+                while y1 < ny and free[x:x1, y1, z].all():
+                    y1 += 1
+                z1 = z + 1
+                while z1 < nz and free[x:x1, y:y1, z1].all():
+                    z1 += 1
+                free[x:x1, y:y1, z:z1] = False
+                out[count] = (x, y, z, x1, y1, z1)
+                count += 1
+    return out[:count]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`merge_voxels`'s loop, so that a timed
+    build is not charged for it."""
+    merge_voxels(np.ones((1, 1, 1), dtype=bool))
 
 
 MIN_EXTENT = 1e-3
