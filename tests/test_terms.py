@@ -192,3 +192,25 @@ def test_matrix_to_quat_is_the_inverse_of_quat_to_matrix(angle, axis):
     q = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
     R = ca.SX(ca.DM(quat_to_matrix(q)))
     np.testing.assert_allclose(np.asarray(ca.DM(matrix_to_quat(R))).ravel(), q, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["joint_vel", "joint_acc", "joint_jerk"])
+@pytest.mark.parametrize("n_steps", [2, 3, 6])
+def test_difference_rows_are_the_finite_differences(name, n_steps):
+    """joint_vel / acc / jerk rows are the first / second / third differences of the
+    waypoints, window by window with the DOFs of a window together — none where the stencil
+    is wider than the trajectory."""
+    from casplan.terms.joint import STENCILS, _difference_residual
+
+    n_dof = 3
+    x = ca.SX.sym("x", n_steps * n_dof)
+    ctx = SimpleNamespace(x=x, n_steps=n_steps, n_dof=n_dof, dofs=("a", "b", "c"))
+    out = _difference_residual(STENCILS[name], SimpleNamespace(coeffs=np.ones(n_dof)), ctx)
+    order = len(STENCILS[name]) - 1
+    if order >= n_steps:
+        assert out == []
+        return
+    X = np.random.default_rng(1).normal(size=(n_steps, n_dof))
+    rows = np.asarray(ca.Function("f", [x], [out[0].expr])(X.ravel())).ravel()
+    np.testing.assert_allclose(rows, np.diff(X, n=order, axis=0).ravel(), atol=1e-12)
+    assert out[0].labels[:n_dof] == ("t=0 a", "t=0 b", "t=0 c")

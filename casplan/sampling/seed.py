@@ -92,7 +92,7 @@ def search_for(problem: Problem, goal: np.ndarray, margin: float = 0.0,
     """The RRT-Connect search of a problem toward ``goal``: its compiled check at ``margin``
     (pairs closer at the start or goal held only to touching: the checker's ``ends``), the
     sampling box, and ``near`` when the start or goal touches. The checker is built here —
-    the costly part with many obstacle pieces: ~0.2 s for the 1462 boxes of the
+    the costly part with many obstacle pieces: ~0.2 s for the thousand-odd boxes of the
     drive-and-reach — unless ``built`` (at a margin no smaller) is given."""
     ends = np.array([np.asarray(problem.start, float), np.asarray(goal, float)])
     checker = (PostureChecker(problem, margin, ends=ends) if built is None

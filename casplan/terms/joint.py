@@ -29,7 +29,10 @@ def _dof_labels(ctx: BuildContext, t: int) -> tuple[str, ...]:
 
 def _difference_residual(stencil: tuple[float, ...], params: SimpleNamespace, ctx: BuildContext
                          ) -> list[TermOutput]:
-    """Rows Σₖ sₖ x[t+k] for every window of the stencil, weighted per DOF."""
+    """Rows Σₖ sₖ x[t+k] for every window of the stencil, weighted per DOF: one product
+    X Dᵀ of the (n_dof, n_steps) waypoint matrix and the stencil's band matrix D (windows,
+    n_steps), not a sum per window (a symbolic operation per DOF costs ~50 µs in CasADi's
+    Python layer: 4 ms of a 20-step problem's 15 ms build)."""
     windows = ctx.n_steps - len(stencil) + 1
     if windows < 1:
         return []
