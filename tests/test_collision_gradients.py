@@ -400,3 +400,23 @@ def test_problems_of_one_group_share_their_link_jacobians():
     T0, dT0 = LinkJacobians(kin, links, 6).evaluate(X, p)
     np.testing.assert_array_equal(T, T0)
     np.testing.assert_array_equal(dT, dT0)
+
+
+def test_link_jacobians_keep_their_most_recent_sizes(monkeypatch):
+    """A shared LinkJacobians keeps MAPS_KEPT mapped calls, dropping the least recently used:
+    a size asked for again stays, the oldest other one goes, and answers do not change."""
+    import casplan.collision.kinematics as K
+
+    monkeypatch.setattr(K, "MAPS_KEPT", 3)
+    kin = casplan.Robot.load("panda").kinematics("arm")
+    jac = K.LinkJacobians(kin, ["panda_link7"], 4)
+    p = kin.parameter_values()
+    X = np.random.default_rng(2).uniform(-1, 1, (6, kin.n_dof))
+    first = jac.poses_many(X[:1], p)
+    for n in (2, 3, 1, 4):  # 1 asked for again before 4 comes in
+        jac.poses_many(X[:n], p)
+    assert list(jac._pose_maps) == [3, 1, 4]
+    np.testing.assert_array_equal(jac.poses_many(X[:1], p), first)
+    for n in (2, 5, 6, 2):
+        jac.evaluate_many(X[:n], p)
+    assert list(jac._jac_maps) == [5, 6, 2]

@@ -11,6 +11,8 @@ trajectory costs one call; point Jacobians are then a small contraction in numpy
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Callable
 from weakref import WeakKeyDictionary
 
 import casadi as ca
@@ -46,6 +48,25 @@ class BufferedCall:
         return [out.copy() for out in self.outputs]
 
 
+MAPS_KEPT = 64
+"""Mapped functions (one per number of configurations evaluated at once) a
+:class:`LinkJacobians` keeps, the least recently used dropped first: the problems of a group
+share one (:func:`link_jacobians`), and their swept segments ask for many sizes."""
+
+
+def _kept(maps: OrderedDict[int, BufferedCall], n: int, make: Callable[[], BufferedCall]
+          ) -> BufferedCall:
+    """The call of size n from ``maps`` (made and kept if missing), marked most recent."""
+    found = maps.get(n)
+    if found is None:
+        found = maps[n] = make()
+        if len(maps) > MAPS_KEPT:
+            maps.popitem(last=False)
+    else:
+        maps.move_to_end(n)
+    return found
+
+
 class LinkJacobians:
     """World poses (4×4) and pose derivatives of a fixed list of links at many waypoints.
 
@@ -69,8 +90,8 @@ class LinkJacobians:
         self._single = single
         self._mapped = single.map(n_steps) if n_steps > 1 else single
         self._pose_fn = ca.Function("collision_poses", [q, p], [ca.densify(flat)])
-        self._pose_maps: dict[int, BufferedCall] = {}
-        self._jac_maps: dict[int, BufferedCall] = {}
+        self._pose_maps: OrderedDict[int, BufferedCall] = OrderedDict()
+        self._jac_maps: OrderedDict[int, BufferedCall] = OrderedDict()
 
     def evaluate(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Poses and derivatives at every waypoint.
@@ -91,11 +112,8 @@ class LinkJacobians:
         if n == 0:
             k = len(self.links)
             return np.zeros((0, k, 4, 4)), np.zeros((0, k, 3, 4, self.n_dof))
-        mapped = self._jac_maps.get(n)
-        if mapped is None:
-            mapped = BufferedCall(self._mapped if n == self.n_steps else self._single.map(n))
-            if len(self._jac_maps) < 64:
-                self._jac_maps[n] = mapped
+        mapped = _kept(self._jac_maps, n, lambda: BufferedCall(
+            self._mapped if n == self.n_steps else self._single.map(n)))
         flat, jac = mapped(X, np.tile(np.asarray(p, float).reshape(-1), n))
         return self._unpack(flat, jac, n)
 
@@ -113,11 +131,7 @@ class LinkJacobians:
     def poses_many(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(n, n_links, 4, 4) world poses of any number of waypoints (no derivatives), one call."""
         n, k = X.shape[0], len(self.links)
-        mapped = self._pose_maps.get(n)
-        if mapped is None:
-            mapped = BufferedCall(self._pose_fn.map(n))
-            if len(self._pose_maps) < 64:
-                self._pose_maps[n] = mapped
+        mapped = _kept(self._pose_maps, n, lambda: BufferedCall(self._pose_fn.map(n)))
         (flat,) = mapped(X, np.tile(np.asarray(p, float).reshape(-1), n))
         T = np.zeros((n, k, 4, 4))
         T[:, :, :3, :] = flat.reshape(n, k, 4, 3).transpose(0, 1, 3, 2)
