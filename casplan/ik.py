@@ -23,8 +23,7 @@ import numpy as np
 
 from casplan.building import ProblemBuilder
 from casplan.errors import RobotModelError, SpecError
-from casplan.ik_local import IKOptions
-from casplan.ik_search import IKFailed, IKResult, ik, solver_for
+from casplan.ik_search import IKFailed, IKResult, IKSolver, ik
 from casplan.solving import solve, solve_unchecked
 from casplan.status import Status
 
@@ -164,9 +163,9 @@ def init_endpoint(init: InitInfo, builder: ProblemBuilder) -> np.ndarray:
                         init.wxyz, pos_coeffs=init.pos_coeffs, rot_coeffs=init.rot_coeffs,
                         seed=builder.start, path="init_info", scene=builder.scene)
     try:
-        solver = solver_for(builder.robot, init.link, list(builder.dofs), builder.scene,
-                            IKOptions(), init.pos_coeffs, init.rot_coeffs,
-                            builder.collision.options, builder.collision)
+        solver = IKSolver(builder.robot, init.link, list(builder.dofs), builder.scene,
+                          pos_coeffs=init.pos_coeffs, rot_coeffs=init.rot_coeffs,
+                          context=builder.collision)  # not cached: the context is the builder's
         return solver.solve((init.xyz, init.wxyz), q_seed=builder.start).q
     except RobotModelError as err:
         raise SpecError("init_info.link", f"IK endpoint: {err}") from err

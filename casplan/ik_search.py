@@ -279,24 +279,22 @@ _SOLVERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 def solver_for(robot: Robot, link: str, group: str | Sequence[str], scene: Scene | None,
                options: IKOptions, pos_coeffs: Any = None, rot_coeffs: Any = None,
-               collision_options: CollisionOptions | None = None,
-               context: CollisionContext | None = None) -> IKSolver:
+               collision_options: CollisionOptions | None = None) -> IKSolver:
     """A cached :class:`IKSolver`: the same robot state (joints outside the group), group, link,
-    scene object, settings and ``context`` (see :class:`IKSolver`) give the same solver (its
-    CasADi functions and collision world are built once)."""
+    scene object and settings give the same solver (its CasADi functions and collision world
+    are built once)."""
     dofs = tuple(robot.resolve_group(group) if isinstance(group, str) else group)
     others = [d for d in robot.dof_names if d not in dofs]
     key = (link, dofs, id(scene), robot.joint_values(others).tobytes(), options,
            None if pos_coeffs is None else tuple(np.ravel(pos_coeffs)),
-           None if rot_coeffs is None else tuple(np.ravel(rot_coeffs)), id(collision_options),
-           id(context))
+           None if rot_coeffs is None else tuple(np.ravel(rot_coeffs)), id(collision_options))
     cache = _SOLVERS.setdefault(robot, {})
     found = cache.get(key)
     if found is None or found[0]() is not scene:
         if len(cache) >= 16:
             cache.clear()
         solver = IKSolver(robot, link, group, scene, options, pos_coeffs, rot_coeffs,
-                          collision_options, context)
+                          collision_options)
         cache[key] = found = ((lambda: None) if scene is None else weakref.ref(scene), solver)
     return found[1]
 

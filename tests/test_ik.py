@@ -199,7 +199,6 @@ def test_the_ik_init_uses_the_problems_collision_world(pr2, monkeypatch):
     problem = casplan.compile(spec, pr2, scene)
     assert len(built) == 1 and problem.collision.built
     end = problem.x_init[-1]
-    problem.collision.world.set_link_poses(problem.collision.link_poses(end))
     assert not [c for c in problem.collision.contacts_at(end, 0.0) if c.distance < 0.0]
     with pytest.raises(casplan.CasplanError, match="another group or scene"):
         IKSolver(pr2, LINK, "rightarm", scene, context=problem.collision)

@@ -36,7 +36,7 @@ def _difference_residual(stencil: tuple[float, ...], params: SimpleNamespace, ct
     windows = ctx.n_steps - len(stencil) + 1
     if windows < 1:
         return []
-    D = np.zeros((windows, ctx.n_steps))  # row t: the stencil over waypoints t … t + width − 1
+    D = np.zeros((windows, ctx.n_steps))  # row t: the stencil from waypoint t on
     for k, s in enumerate(stencil):
         D[np.arange(windows), np.arange(windows) + k] = s
     X = ca.reshape(ctx.x[: ctx.n_steps * ctx.n_dof], ctx.n_dof, ctx.n_steps)  # column t: q(t)
