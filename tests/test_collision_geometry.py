@@ -1329,3 +1329,89 @@ def test_compiled_self_pair_filter_equals_the_numpy_bounds() -> None:
         kept = near_self_pairs(P, I, J, sums, centres, poses, halves, margin)
         assert 0 < len(kept) < sphere.sum() or margin < 0
         np.testing.assert_array_equal(kept, expected)
+
+
+def _swept_fields(c) -> tuple:
+    """A swept contact's pair and values (the discrete distances apart)."""
+    return (c.link, c.shape, c.obstacle, c.obstacle_shape, c.distance, *c.point_link,
+            *c.point_obstacle, *c.normal, *c.p0_local, *c.p1_local, c.alpha)
+
+
+def _voxel_wall(x: float, cells: int, size: float) -> Scene:
+    """A wall of touching cubes (``size`` [m]) in the plane x, ``cells`` × ``cells`` of them."""
+    return Scene([Obstacle(f"v{a}_{b}", "box", size=(size, size, size),
+                           T_world=pose(t=(x, size * (a - cells / 2), 0.2 + size * b)))
+                  for a in range(cells) for b in range(cells)])
+
+
+def test_a_limited_swept_pass_measures_less_and_keeps_the_same_closest(
+    panda: Robot, tmp_path: Path
+) -> None:
+    """An arm and a cube by a wall of touching 5 cm voxels (the cube's pairs at exactly equal
+    distances): the ``limit`` closest swept contacts — ties broken as the unlimited pass
+    breaks them — are the unlimited pass's first ``limit`` by distance, fewer pairs are
+    measured, and discrete distances come only where ``need`` asks for them (the rest of
+    every contact unchanged)."""
+    (tmp_path / "cube.urdf").write_text(CUBE_URDF)
+    cube = Robot.load(tmp_path / "cube.urdf")
+    kin = panda.kinematics(ARM)
+    rng = np.random.default_rng(11)
+    motions = []
+    for _ in range(25):
+        q0 = np.array(READY) + rng.normal(size=7) * 0.3
+        q1 = q0 + rng.normal(size=7) * 0.1
+        motions.append((panda, [{k: kin.link_transform_numeric(k, q) for k in
+                                 panda.kinematics(ARM).moving_links()} for q in (q0, q1)]))
+    for y in (0.0, 0.01, 0.025):  # toward the wall, a face centred on a voxel and off it
+        motions.append((cube, [{"cube": pose(t=(x, y, 0.4))} for x in (0.2, 0.35)]))
+    measured, ties = collections.Counter(), 0
+    for robot, (P0, P1) in motions:
+        world = CollisionWorld(robot, _voxel_wall(0.5, 14, 0.05))
+        world.swept.stats["compiled"] = 0
+        every = sorted(world.swept_contacts(P0, P1, 0.1), key=lambda c: c.distance)
+        measured[None] += world.swept.stats["compiled"]
+        distances = [c.distance for c in every]
+        ties += len(distances) - len(set(distances))
+        for limit, need in [(1, (True, False)), (4, (False, True)), (8, (False, False))]:
+            world.swept.stats["compiled"] = 0
+            closest = sorted(world.swept_contacts(P0, P1, 0.1, limit=limit, need=need),
+                             key=lambda c: c.distance)
+            assert [_swept_fields(c) for c in closest] == [_swept_fields(c)
+                                                           for c in every[:limit]]
+            for c, e in zip(closest, every, strict=False):
+                assert c.distance0 == (e.distance0 if need[0] else None)
+                assert c.distance1 == (e.distance1 if need[1] else None)
+            measured[limit] += world.swept.stats["compiled"]
+    assert measured[None] > 500 and ties > 10  # the wall is close and its distances tie
+    assert measured[1] < measured[4] < measured[8] < 0.5 * measured[None]
+
+
+def test_a_limited_self_pass_keeps_the_same_closest(panda: Robot) -> None:
+    """The swept self pairs of a folding arm: the ``limit`` closest are the unlimited pass's
+    first ``limit`` by distance, discrete distances only where asked for."""
+    world = CollisionWorld(panda, Scene())
+    kin = panda.kinematics(ARM)
+    links = [k for k in world.links if k != "panda_link0"]
+    rng = np.random.default_rng(8)
+    counted = 0
+    for _ in range(20):
+        q0 = np.array(READY) + rng.normal(size=7) * 0.8
+        q0[3], q0[5] = -3.0, 3.4  # the elbow and the wrist folded: the hand near the arm
+        q1 = q0 + rng.normal(size=7) * 0.1
+        P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
+        P1 = {k: kin.link_transform_numeric(k, q1) for k in links}
+        every = sorted(world.swept_self_contacts(P0, P1, 0.1, links, (True, True)),
+                       key=lambda c: c.distance)
+        for limit, need in [(1, (False, True)), (3, (True, False))]:
+            closest = sorted(world.swept_self_contacts(P0, P1, 0.1, links, need, limit),
+                             key=lambda c: c.distance)
+            assert len(closest) == min(limit, len(every))
+            for c, e in zip(closest, every, strict=False):
+                assert (c.link, c.shape, c.other, c.other_shape) == (e.link, e.shape, e.other,
+                                                                     e.other_shape)
+                assert c.distance == e.distance and c.alpha == e.alpha
+                np.testing.assert_array_equal(c.normal, e.normal)
+                assert c.distance0 == (e.distance0 if need[0] else None)
+                assert c.distance1 == (e.distance1 if need[1] else None)
+            counted += len(every) > limit
+    assert counted > 10

@@ -301,10 +301,10 @@ class CollisionBlock:
         fs, links, found = segments.fractions[run], self.jacobians.links, []
         for j in range(len(fs) - 1):
             T0, T1 = segments.at(run, j)[0], segments.at(run, j + 1)[0]
+            last = j == len(fs) - 2
             pieces = self.world.swept_contacts(
                 {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
-                self.query, links, s.count)
-            last = j == len(fs) - 2
+                self.query, links, s.count, (s.fixed0 and j == 0, s.fixed1 and last))
             found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
         return _keep(found, s.count)
 

@@ -165,8 +165,8 @@ class SweptContact:
         p0_local: Support point at pose 0, link frame (3,) [m].
         p1_local: Support point at pose 1, link frame (3,) [m].
         alpha: Weight of pose 1 in the gradient (0: all on pose 0).
-        distance0: Discrete signed distance at pose 0 [m].
-        distance1: Discrete signed distance at pose 1 [m].
+        distance0: Discrete signed distance at pose 0 [m] (None when not asked for).
+        distance1: Discrete signed distance at pose 1 [m] (None when not asked for).
     """
 
     link: str
@@ -180,8 +180,8 @@ class SweptContact:
     p0_local: np.ndarray
     p1_local: np.ndarray
     alpha: float
-    distance0: float
-    distance1: float
+    distance0: float | None
+    distance1: float | None
 
 
 def _frame_along(u: np.ndarray) -> np.ndarray:
@@ -449,7 +449,7 @@ def _swept_contact(
     target: ObstacleEntry,
     T: tuple[np.ndarray, np.ndarray],
     result: tuple,
-    discrete: tuple[float, float],
+    discrete: tuple[float | None, float | None],
 ) -> SweptContact:
     """The swept contact of one pair from its (d, p_link, p_obstacle, n, projections)."""
     d, pl, po, n, (s0, s1, top0, top1) = result
@@ -546,8 +546,10 @@ def _pair_contact(
     caches: tuple[_PoseCache, _PoseCache],
     max_distance: float,
     row: int,
+    need: tuple[bool, bool],
 ) -> SweptContact | None:
-    """The swept contact of one link shape (its cloud between poses T) with piece ``row``."""
+    """The swept contact of one link shape (its cloud between poses T) with piece ``row``
+    (its discrete distances where ``need`` asks for them)."""
     shape = entry.shape
     (r0,) = _probes(entry, T[0], [row], world, caches[0])
     (r1,) = _probes(entry, T[1], [row], world, caches[1])
@@ -555,7 +557,8 @@ def _pair_contact(
     if result is None or result[0] >= max_distance:
         return None
     target = world.obstacle_entries[row]
-    return _swept_contact(shape, cloud, target, T, result, (r0[0], r1[0]))
+    ends = (r0[0] if need[0] else None, r1[0] if need[1] else None)
+    return _swept_contact(shape, cloud, target, T, result, ends)
 
 
 class _Measured(Protocol):
@@ -611,6 +614,7 @@ def swept_contacts(
     max_distance: float,
     links: Sequence[str] | None = None,
     limit: int | None = None,
+    need: tuple[bool, bool] = (True, True),
 ) -> list[SweptContact]:
     """Every link shape whose swept hull between two poses is within ``max_distance`` [m].
 
@@ -622,6 +626,8 @@ def swept_contacts(
         links: Links to sweep (default: every world link present in both pose maps).
         limit: Only the ``limit`` closest pairs (found without measuring the pairs whose
             bound shows they cannot be among them; see :func:`nearest`).
+        need: Also measure the discrete distances at pose 0 / pose 1 (``distance0``,
+            ``distance1``; None where not asked for: a GJK each, per pair).
 
     Raises:
         CasplanError: When a requested link lacks a pose in either map.
@@ -646,7 +652,8 @@ def swept_contacts(
     clouds: dict[int, Cloud] = {}
     found: list[SweptContact] = []
     if world.swept.compiled and I.size:
-        found, rest = _measured(world, entries, cores, caches, (T0, T1), (I, J), max_distance)
+        found, rest = _measured(world, entries, cores, caches, (T0, T1), (I, J, low),
+                                max_distance, need, limit)
         I, J, low = I[rest], J[rest], low[rest]
 
     def measure(pair: tuple[int, int]) -> SweptContact | None:
@@ -658,7 +665,7 @@ def swept_contacts(
             cloud = clouds[i] = Cloud(first.points[i, :, :size], second.points[i, :, :size],
                                       shape.inflate, shape.shape.excess)
         return _pair_contact(world, entries[i], cloud, (T0[i], T1[i]), caches, max_distance,
-                             row)
+                             row, need)
 
     pairs = zip(low.tolist(), zip(I.tolist(), J.tolist(), strict=True), strict=True)
     return completed(found, pairs, measure, limit)
@@ -693,20 +700,23 @@ def _measured(
     cores: _Cores,
     caches: tuple[_PoseCache, _PoseCache],
     T: tuple[np.ndarray, np.ndarray],
-    pairs: tuple[np.ndarray, np.ndarray],
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray],
     max_distance: float,
+    need: tuple[bool, bool],
+    limit: int | None,
 ) -> tuple[list[SweptContact], np.ndarray]:
     """The contacts of the candidate pairs that the compiled pass measures
-    (:func:`casplan.collision.swept_compiled.measure_pairs`), and the indices of the others
-    (touching cores, a core that is not exact), which FCL measures."""
+    (:func:`casplan.collision.swept_compiled.measure_pairs`; with a ``limit``, those that can
+    be among the ``limit`` closest), and the indices of the others (touching cores, a core that
+    is not exact), which FCL measures."""
     pieces = obstacle_cores(world)
-    I, J = pairs
+    I, J, low = pairs
     values, status = np.empty((I.size, FIELDS)), np.empty(I.size, np.int64)
     assert caches[0].points is not None and caches[1].points is not None  # placed
     measure_pairs(caches[0].points, caches[1].points, cores.counts_array, cores.inflate,
                   cores.exact, T[0], T[1], I, J, pieces.kind, pieces.points, pieces.first,
-                  pieces.count, pieces.radius, pieces.cylinder, float(max_distance), values,
-                  status)
+                  pieces.count, pieces.radius, pieces.cylinder, float(max_distance), need[0],
+                  need[1], low, limit or 0, values, status)
     near = np.flatnonzero(status == NEAR)
     world.swept.stats["compiled"] += near.size
     found = []
@@ -714,9 +724,9 @@ def _measured(
         i, j = int(I[p]), int(J[p])
         head = (entries[i].shape.link, entries[i].shape.index,
                 world.obstacle_entries[j].obstacle.name, world.obstacle_entries[j].index)
-        v = values[p]
+        v, ends = values[p], (row[17] if need[0] else None, row[18] if need[1] else None)
         found.append(SweptContact(*head, row[0], v[1:4], v[4:7], v[7:10], v[10:13], v[13:16],
-                                  row[16], row[17], row[18]))
+                                  row[16], *ends))
     return found, np.flatnonzero(status == ASK_FCL)
 
 

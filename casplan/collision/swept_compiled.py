@@ -47,6 +47,10 @@ NEAR = 1
 ASK_FCL = 2
 """Status of a pair: not measured here (touching cores, or a core that is not exact)."""
 
+LOW_SLACK = 1e-6
+"""[m]: with a limit of k contacts, a candidate whose lower bound exceeds the k-th closest
+contact measured so far by more than this is not measured (it cannot be among the k)."""
+
 FIELDS = 19
 """Values per pair: d, point on the link (3), on the piece (3), normal (3), link-frame support
 points at pose 0 and 1 (3 + 3), α, d0, d1."""
@@ -158,15 +162,17 @@ def _pose_distance(P: np.ndarray, count: int, kind: int, B: np.ndarray, count_b:
 @njit(cache=True)
 def _swept_pair(cloud: np.ndarray, size: int, inflate: float, kind: int, B: np.ndarray,
                 count_b: int, cyl: np.ndarray, radius_b: float, max_distance: float,
-                n: np.ndarray, pl: np.ndarray, pb: np.ndarray, p0: np.ndarray,
-                p1: np.ndarray, result: np.ndarray) -> int:
+                need0: bool, need1: bool, n: np.ndarray, pl: np.ndarray, pb: np.ndarray,
+                p0: np.ndarray, p1: np.ndarray, result: np.ndarray) -> int:
     """One swept pair: the core points ``cloud[:, :size]`` at pose 0 and ``cloud[:, size:2
     size]`` at pose 1 (radius ``inflate``) against B (see :func:`signed_distance`, radius
     ``radius_b``).
 
     Writes, for a :data:`NEAR` pair: the normal ``n``, the witness points ``pl`` (on the
     swept shape) and ``pb`` (on B), the support points ``p0``, ``p1`` (in the cloud's frame),
-    and ``result`` = (d, α, d0, d1). Returns FAR, NEAR or ASK_FCL.
+    and ``result`` = (d, α, d0, d1), d0 (d1) nan unless ``need0`` (``need1``): each is a
+    GJK/EPA of its own, asked for only where a margin is clipped to an endpoint's clearance.
+    Returns FAR, NEAR or ASK_FCL.
     """
     work = np.empty(7)
     radii = inflate + radius_b
@@ -180,10 +186,15 @@ def _swept_pair(cloud: np.ndarray, size: int, inflate: float, kind: int, B: np.n
         n[r] = (work[4 + r] - work[1 + r]) / work[0]
         pl[r] = work[1 + r] + inflate * n[r]
         pb[r] = work[4 + r] - radius_b * n[r]
-    d0 = _pose_distance(cloud[:, :size], size, kind, B, count_b, cyl, radii, work)
-    d1 = _pose_distance(cloud[:, size:], size, kind, B, count_b, cyl, radii, work)
-    if np.isnan(d0) or np.isnan(d1):
-        return ASK_FCL
+    d0 = d1 = np.nan
+    if need0:
+        d0 = _pose_distance(cloud[:, :size], size, kind, B, count_b, cyl, radii, work)
+        if np.isnan(d0):
+            return ASK_FCL
+    if need1:
+        d1 = _pose_distance(cloud[:, size:], size, kind, B, count_b, cyl, radii, work)
+        if np.isnan(d1):
+            return ASK_FCL
     level0 = _support(cloud[:, :size], size, n, inflate, p0)
     level1 = _support(cloud[:, size:], size, n, inflate, p1)
     alpha = _alpha(p0, p1, pl, level0, level1)
@@ -196,12 +207,47 @@ def _swept_pair(cloud: np.ndarray, size: int, inflate: float, kind: int, B: np.n
 
 
 @njit(cache=True)
+def measuring_order(low: np.ndarray, limit: int) -> np.ndarray:
+    """The order to measure candidates in: by their lower bounds ``low`` when only the
+    ``limit`` closest are wanted (so that :func:`closer_than_kept` can stop early), else as
+    given (``limit`` 0)."""
+    return np.argsort(low) if limit > 0 else np.arange(low.size)
+
+
+@njit(cache=True)
+def keep_closest(kept: np.ndarray, d: float) -> None:
+    """Insert ``d`` into ``kept``, the ascending distances of the closest contacts so far,
+    dropping the largest."""
+    k = kept.size - 1
+    if d >= kept[k]:
+        return
+    while k > 0 and kept[k - 1] > d:
+        kept[k] = kept[k - 1]
+        k -= 1
+    kept[k] = d
+
+
+@njit(cache=True)
+def closer_than_kept(bound: float, kept: np.ndarray) -> bool:
+    """Whether a candidate with lower bound ``bound`` may still be among the closest: no
+    limit (``kept`` empty), fewer found than the limit (its last +inf) or the bound within
+    :data:`LOW_SLACK` of the farthest kept."""
+    return kept.size == 0 or bound <= kept[kept.size - 1] + LOW_SLACK
+
+
+@njit(cache=True)
 def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: np.ndarray,
                   exact: np.ndarray, T0: np.ndarray, T1: np.ndarray, I: np.ndarray,
                   J: np.ndarray, kind: np.ndarray, points: np.ndarray, first: np.ndarray,
                   count: np.ndarray, radius: np.ndarray, cylinder: np.ndarray,
-                  max_distance: float, values: np.ndarray, status: np.ndarray) -> None:
+                  max_distance: float, need0: bool, need1: bool, low: np.ndarray,
+                  limit: int, values: np.ndarray, status: np.ndarray) -> None:
     """Measure the swept pairs (I[p], J[p]) (link shape, piece) of one segment.
+
+    With a ``limit`` k > 0 the pairs are measured in order of their lower bounds ``low`` and
+    the pass stops once k contacts are closer than the next bound: every pair left unmeasured
+    (:data:`FAR`) is farther than k measured contacts, so the k closest of all — ties
+    included — are among those measured.
 
     Args:
         P0, P1: (E, 3, N_max) world core points of the link shapes at the two poses [m].
@@ -211,6 +257,9 @@ def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: n
         I, J: (p,) the pairs' shapes and pieces.
         kind, points, first, count, radius, cylinder: the pieces (:class:`PieceCores`).
         max_distance: The margin [m]: pairs at least this far are :data:`FAR`.
+        need0, need1: Measure the discrete distances d0, d1 at pose 0 / pose 1 (else nan).
+        low: (p,) lower bounds on the pairs' swept distances [m] (−inf allowed).
+        limit: The number of closest contacts wanted (0: every contact).
         values: (p, FIELDS) written for :data:`NEAR` pairs (see :data:`FIELDS`).
         status: (p,) written: FAR, NEAR or ASK_FCL.
     """
@@ -218,7 +267,11 @@ def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: n
                                  np.empty(3), np.empty(4))
     cloud = np.empty((3, 2 * P0.shape[2]))
     filled = -1
-    for p in range(I.size):
+    status[:] = FAR
+    kept = np.full(limit, np.inf)
+    for p in measuring_order(low, limit):
+        if not closer_than_kept(low[p], kept):
+            break
         i, j = I[p], J[p]
         if not exact[i]:
             status[p] = ASK_FCL
@@ -230,10 +283,12 @@ def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: n
             filled = i
         status[p] = _swept_pair(cloud[:, :2 * size], size, inflate[i], kind[j],
                                 points[:, first[j]:first[j] + count[j]], count[j],
-                                cylinder[j], radius[j], max_distance, n, pl, pb, p0, p1,
-                                result)
+                                cylinder[j], radius[j], max_distance, need0, need1, n, pl,
+                                pb, p0, p1, result)
         if status[p] != NEAR:
             continue
+        if limit > 0:
+            keep_closest(kept, result[0])
         values[p, 0] = result[0]
         values[p, 1:4] = pl
         values[p, 4:7] = pb
@@ -261,16 +316,23 @@ def _placed(rel: np.ndarray, V: np.ndarray, count: int, out: np.ndarray) -> None
 def measure_self_pairs(rel0: np.ndarray, rel1: np.ndarray, A: np.ndarray, B: np.ndarray,
                        points: np.ndarray, first: np.ndarray, count: np.ndarray,
                        inflate: np.ndarray, exact: np.ndarray, max_distance: float,
+                       need0: bool, need1: bool, low: np.ndarray, limit: int,
                        values: np.ndarray, status: np.ndarray) -> None:
     """Measure the swept self pairs (A[p], B[p]): shape a's core at the poses ``rel0[p]`` and
     ``rel1[p]`` in b's link frame, against b's core (both cores link-frame columns of
     ``points``, ``first`` … ``count``, radii ``inflate``; ``exact`` False for a core left to
-    FCL). Writes ``values`` (p, SELF_FIELDS) and ``status`` as :func:`measure_pairs`."""
+    FCL). Writes ``values`` (p, SELF_FIELDS) and ``status`` as :func:`measure_pairs` (d0, d1
+    nan unless ``need0``, ``need1``; with a ``limit`` in order of the bounds ``low``, stopping
+    as it does)."""
     n, pl, pb, p0, p1, result = (np.empty(3), np.empty(3), np.empty(3), np.empty(3),
                                  np.empty(3), np.empty(4))
     cyl = np.zeros(8)
     cloud = np.empty((3, 2 * int(count.max()) if count.size else 2))
-    for p in range(A.size):
+    status[:] = FAR
+    kept = np.full(limit, np.inf)
+    for p in measuring_order(low, limit):
+        if not closer_than_kept(low[p], kept):
+            break
         a, b = A[p], B[p]
         if not (exact[a] and exact[b]):
             status[p] = ASK_FCL
@@ -281,9 +343,12 @@ def measure_self_pairs(rel0: np.ndarray, rel1: np.ndarray, A: np.ndarray, B: np.
         _placed(rel1[p], V, size, cloud[:, size:])
         status[p] = _swept_pair(cloud[:, :2 * size], size, inflate[a], POINTS,
                                 points[:, first[b]:first[b] + count[b]], count[b], cyl,
-                                inflate[b], max_distance, n, pl, pb, p0, p1, result)
+                                inflate[b], max_distance, need0, need1, n, pl, pb, p0, p1,
+                                result)
         if status[p] != NEAR:
             continue
+        if limit > 0:
+            keep_closest(kept, result[0])
         values[p, 0] = result[0]
         values[p, 1:4] = n
         _local(rel0[p], p0, values[p, 4:7])
@@ -302,6 +367,6 @@ def warm_up() -> None:
     values, status = np.empty((1, FIELDS)), np.empty(1, np.int64)
     measure_pairs(cores, cores, index + 1, one, exact, poses, poses, index, index,
                   np.zeros(1, np.int64), np.zeros((3, 1)), index, index + 1, one,
-                  np.zeros((1, 8)), 0.1, values, status)
+                  np.zeros((1, 8)), 0.1, True, True, one, 1, values, status)
     measure_self_pairs(poses, poses, index, index, np.ones((3, 1)), index, index + 1, one,
-                       exact, 0.1, np.empty((1, SELF_FIELDS)), status)
+                       exact, 0.1, True, True, one, 1, np.empty((1, SELF_FIELDS)), status)

@@ -229,15 +229,17 @@ def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, n
 
 def _measured(entries: list[LinkEntry], table: _PairTable, cache: SelfSweepCache,
               candidates: tuple[np.ndarray, ...], max_distance: float,
-              need: tuple[bool, bool]) -> tuple[list[SweptSelfContact], np.ndarray]:
+              need: tuple[bool, bool], limit: int | None
+              ) -> tuple[list[SweptSelfContact], np.ndarray]:
     """The contacts of the candidate pairs the compiled pass measures
-    (:func:`casplan.collision.swept_compiled.measure_self_pairs`), and the indices of the
-    others (touching cores, a core that is not exact), which FCL measures."""
-    A, B, _, rel0, rel1 = candidates
+    (:func:`casplan.collision.swept_compiled.measure_self_pairs`; with a ``limit``, those that
+    can be among the ``limit`` closest), and the indices of the others (touching cores, a core
+    that is not exact), which FCL measures."""
+    A, B, low, rel0, rel1 = candidates
     values, status = np.empty((A.size, SELF_FIELDS)), np.empty(A.size, np.int64)
     measure_self_pairs(np.ascontiguousarray(rel0), np.ascontiguousarray(rel1), A, B,
                        table.points, table.first, table.size, table.inflate, table.exact,
-                       float(max_distance), values, status)
+                       float(max_distance), need[0], need[1], low, limit or 0, values, status)
     near = np.flatnonzero(status == NEAR)
     cache.stats["compiled"] += near.size
     found = []
@@ -301,7 +303,7 @@ def swept_self_contacts(world: SelfSweptWorld, cache: SelfSweepCache,
     found: list[SweptSelfContact] = []
     if cache.compiled and candidates[0].size:
         found, rest = _measured(world.entries, cache.table, cache, candidates, max_distance,
-                                need)
+                                need, limit)
         candidates = tuple(x[rest] for x in candidates)
     A, B, low, rel0, rel1 = candidates
     entries = world.entries

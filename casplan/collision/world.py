@@ -420,14 +420,15 @@ class CollisionWorld:
         max_distance: float,
         links: Sequence[str] | None = None,
         limit: int | None = None,
+        need: tuple[bool, bool] = (True, True),
     ) -> list[SweptContact]:
         """Swept-hull contacts of link shapes moving from ``poses0`` to ``poses1`` vs obstacles
-        (the ``limit`` closest, when given).
+        (the ``limit`` closest, when given; their discrete distances where ``need`` asks).
 
         See :func:`casplan.collision.swept.swept_contacts` (the world's own link poses are not
         changed).
         """
-        return swept_contacts(self, poses0, poses1, max_distance, links, limit)
+        return swept_contacts(self, poses0, poses1, max_distance, links, limit, need)
 
     def swept_self_contacts(
         self,

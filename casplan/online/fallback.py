@@ -101,14 +101,15 @@ def swept_pair(rows: FallbackRows, found: Found, run: int, e: int, piece: Obstac
     t0, t1 = int(rows.t0[run]), int(rows.t1[run])
     poses0 = {link: T[t0, i] for i, link in enumerate(rows.links)}
     poses1 = {link: T[t1, i] for i, link in enumerate(rows.links)}
-    for c in rows.world.swept_contacts(poses0, poses1, rows.query, [shape.link]):
+    need = (bool(rows.fixed0[run]), bool(rows.fixed1[run]))
+    for c in rows.world.swept_contacts(poses0, poses1, rows.query, [shape.link], need=need):
         if (c.shape, c.obstacle, c.obstacle_shape) != (shape.index, piece.obstacle.name,
                                                        piece.index):
             continue
         margin = float(rows.filler.margin[run])
-        if rows.fixed0[run]:
+        if c.distance0 is not None:  # a fixed first waypoint
             margin = min(margin, c.distance0)
-        if rows.fixed1[run]:
+        if c.distance1 is not None:
             margin = min(margin, c.distance1)
         g0 = c.normal @ rows.poses.point_jacobian(t0, c.link, c.p0_local)
         g1 = c.normal @ rows.poses.point_jacobian(t1, c.link, c.p1_local)
