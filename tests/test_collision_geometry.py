@@ -1415,3 +1415,24 @@ def test_a_limited_self_pass_keeps_the_same_closest(panda: Robot) -> None:
                 assert c.distance1 == (e.distance1 if need[1] else None)
             counted += len(every) > limit
     assert counted > 10
+
+
+def test_axis_rows_are_those_of_one_pass_in_order() -> None:
+    """The kept axes and each axis's row: as one pass over the axes appending every axis not
+    parallel (up to sign, within 1e-9) to an earlier row would give them."""
+    from casplan.collision.obstacles import _axis_rows
+
+    rng = np.random.default_rng(3)
+    pool = Rotation.random(4, random_state=3).as_matrix().transpose(0, 2, 1).reshape(-1, 3)
+    for _ in range(20):
+        axes = pool[rng.integers(0, len(pool), 30)] * rng.choice([-1.0, 1.0], (30, 1))
+        axes[::5] = np.eye(3)[rng.integers(0, 3, 6)]
+        rows, index = [list(r) for r in np.eye(3)], []
+        for a in axes:
+            match = [u for u, r in enumerate(rows) if abs(abs(float(a @ r)) - 1.0) < 1e-9]
+            if not match:
+                rows.append(list(a))
+            index.append(match[0] if match else len(rows) - 1)
+        got_rows, got_index = _axis_rows(axes)
+        np.testing.assert_array_equal(got_rows, np.array(rows))
+        assert got_index.tolist() == index

@@ -420,3 +420,68 @@ def test_link_jacobians_keep_their_most_recent_sizes(monkeypatch):
     for n in (2, 5, 6, 2):
         jac.evaluate_many(X[:n], p)
     assert list(jac._jac_maps) == [5, 6, 2]
+
+
+ALWAYS_NEAR = [["panda_link5", "panda_link7"], ["panda_link5", "panda_hand"]]
+"""The Panda's link pairs whose bounds meet in every posture (the forearm's end and the
+wrist): allowed, so that some postures have no self pair near."""
+
+
+def test_waypoints_whose_self_pairs_are_all_far_skip_their_self_query(panda, monkeypatch):
+    """Self rows of waypoints no self pair can reach (the bounds at every waypoint at once):
+    their query is skipped, and the rows, their Jacobian, the contacts and the world's link
+    poses afterwards are those of querying every waypoint."""
+    obstacles = [_ball("a", _near(panda, FOLDED, "panda_hand", (0.0, 0.09, 0.02)))]
+    spec = _spec(obstacles, continuous=False, self_collision=True, spheres=False, n_steps=5)
+    del spec["costs"][0]["params"]["query_distance"]  # the self query: 3 cm past the margin
+    spec["robot"]["allow_collisions"] = ALWAYS_NEAR  # else every posture has a pair near
+    block = _block(casplan.compile(spec, panda))
+    X = np.array([READY, READY + 0.1, FOLDED, FOLDED + 0.02, READY - 0.1])
+    calls = []
+    contacts = block.world.contacts
+    monkeypatch.setattr(block.world, "contacts", lambda *a, **k: calls.append(k) or
+                        contacts(*a, **k))
+
+    def run() -> tuple:
+        values, jac = block.evaluate(X.reshape(-1))
+        poses = {k: v.copy() for k, v in block.world.link_poses.items()}
+        return values, jac, [list(map(_pair_key, c)) for c in block.last_contacts], poses
+
+    skipped = run()
+    self_queries = sum(1 for k in calls if k.get("self_collision"))
+    calls.clear()
+    monkeypatch.setattr(block, "_self_near", lambda T: None)
+    every = run()
+    assert self_queries < sum(1 for k in calls if k.get("self_collision")) == 5
+    assert self_queries >= 2  # the folded waypoints were queried
+    np.testing.assert_array_equal(skipped[0], every[0])
+    np.testing.assert_array_equal(skipped[1], every[1])
+    assert skipped[2] == every[2]
+    assert skipped[3].keys() == every[3].keys()
+    for link, T in every[3].items():
+        np.testing.assert_array_equal(skipped[3][link], T)
+    assert any(c for s, c in zip(block.slots, block.last_contacts, strict=True)
+               if s.kind == "self")  # the folded arm's own pairs are rows
+
+
+def test_self_pairs_near_bound_the_self_contacts_at_every_pose(panda):
+    """:meth:`CollisionWorld.self_pairs_near` at many poses at once is True exactly where the
+    pruning of a self query at that pose keeps a pair — so False only where it finds none."""
+    acm = casplan.collision.AllowedCollisionMatrix(panda, extra=ALWAYS_NEAR)
+    world = casplan.collision.CollisionWorld(panda, acm=acm)
+    world.set_link_poses({"panda_link0": np.eye(4)})
+    kin = panda.kinematics(ARM)
+    links = kin.moving_links()
+    rng = np.random.default_rng(6)
+    Q = np.vstack([READY + rng.normal(size=(6, 7)) * 0.2, FOLDED + rng.normal(size=(6, 7)) * 0.2])
+    poses = np.array([[kin.link_transform_numeric(k, q) for k in links] for q in Q])
+    for margin in (0.0, 0.02, 0.05):
+        near = world.self_pairs_near(poses, links, margin)
+        kept = []
+        for stack in poses:
+            world.set_link_poses(dict(zip(links, stack, strict=True)))
+            kept.append(world._self.near(margin, None, False).size > 0)
+            if not near[len(kept) - 1]:
+                assert not world.contacts(margin, obstacles=False)
+        assert near.tolist() == kept
+    assert 0 < near.sum() < len(Q)  # some poses have pairs near, some none

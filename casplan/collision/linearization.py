@@ -61,6 +61,11 @@ SELF_QUERY_EXTRA = 0.03
 """Self pairs farther than their margin plus this [m] are not reported (the obstacles' query
 reaches 4 cm past their margin): self pairs sit close, and most are far from mattering.
 Measured: see :mod:`casplan.bench.settings`."""
+SELF_NEAR_SLACK = 1e-9
+"""[m] added to the self query when the waypoints' self pairs are bounded all at once (their
+box centres computed in another order than the query's, so a pair at the bound by rounding is
+not missed): a waypoint none of whose pairs is within it skips its query, which would find
+none."""
 UNUSED = -1.0
 """Residual of an unused slot [m]: far from active, so its hinge stays at zero."""
 
@@ -173,6 +178,8 @@ class CollisionBlock:
         self._corner_cache: np.ndarray | None = None
         self.max_sweep_step, self.max_sweep_deviation = max_sweep_step, max_sweep_deviation
         self._arcs: tuple[bytes, list[int]] | None = None
+        self._near: np.ndarray | None = None  # per waypoint: may a self pair be near (evaluate)
+        self._left_at: int | None = None  # the waypoint whose self query was skipped last
         self.n_rows = sum(s.count for s in slots)
         self.kinds = np.full(self.n_rows, kind, dtype=np.int64)
         self.groups = np.full(self.n_rows, group, dtype=np.int64)
@@ -260,6 +267,7 @@ class CollisionBlock:
         rows = RowGradients(self.n_dof)
         entry = 0
         seen: dict[tuple[str, int, bytes], list[Contact]] = {}
+        self._near, self._left_at = self._self_near(T), None
         for i, s in enumerate(self.slots):
             width = self.n_dof * (2 if s.swept else 1)
             found: list[Found]
@@ -283,8 +291,22 @@ class CollisionBlock:
                         jac[start : start + width] += bulge.gradient(run, contact.j, link,
                                                                      self.n_dof)
             entry += s.count * width
+        if self._left_at is not None:  # the world's poses as the skipped query would leave them
+            self.world.set_link_poses(self._poses(T, self._left_at))
         rows.apply(jac)
         return values, jac
+
+    def _self_near(self, T: np.ndarray) -> np.ndarray | None:
+        """(n_steps,) False at the waypoints where no self pair can be within the self query
+        (:meth:`CollisionWorld.self_pairs_near`, with :data:`SELF_NEAR_SLACK`); None without
+        self slots."""
+        if not any(s.kind == "self" for s in self.slots):
+            return None
+        within = self.pair_links is not None
+        return self.world.self_pairs_near(T, self.jacobians.links,
+                                          self.self_query + SELF_NEAR_SLACK,
+                                          self.pair_links if within else self.jacobians.links,
+                                          within)
 
     def _bulge(self, contact: Found, bulge: PieceSagittas | None, run: int | None
                ) -> tuple[float, list[int | None]]:
@@ -329,7 +351,10 @@ class CollisionBlock:
         configuration (a stationary trajectory queries the world once, not once per step)."""
         key = (s.kind, s.count, X[s.step].tobytes())
         if key not in seen:
-            seen[key] = self._contacts(s, T)
+            if s.kind == "self" and self._near is not None and not self._near[s.step]:
+                seen[key], self._left_at = [], s.step  # no pair near: nothing to query
+            else:
+                seen[key], self._left_at = self._contacts(s, T), None
         return list(seen[key])
 
     def _contacts(self, s: Slots, T: np.ndarray) -> list[Contact]:

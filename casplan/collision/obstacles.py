@@ -110,22 +110,13 @@ class ObstacleSet:
             lo, hi: (3m,) the piece's box interval along that row [m] (it contains the piece).
         """
         if self._frames is None:
-            rows: list[np.ndarray] = list(np.eye(3))
-            index, lo, hi = [], [], []
-            for R, c, h in zip(self.R, self.c, self.h, strict=True):
-                for k in range(3):
-                    u = _axis_row(rows, R[:, k])
-                    axis = rows[u]  # the box's exact extent along it, parallel or not
-                    centre, half = float(axis @ c), float(np.abs(axis @ R) @ h)
-                    index.append(u)
-                    lo.append(centre - half)
-                    hi.append(centre + half)
-            self._frames = (
-                np.ascontiguousarray(rows),
-                np.array(index, dtype=np.int64),
-                np.array(lo, dtype=float),
-                np.array(hi, dtype=float),
-            )
+            rows, index = _axis_rows(self.R.transpose(0, 2, 1).reshape(-1, 3))
+            along = rows[index].reshape(-1, 3, 3)  # (m, k, 3): the row of each box axis
+            centre = np.einsum("mkd,md->mk", along, self.c)
+            half = np.einsum("mke,me->mk", np.abs(np.einsum("mkd,mde->mke", along, self.R)),
+                             self.h)
+            self._frames = (rows, index, (centre - half).reshape(-1),
+                            (centre + half).reshape(-1))
         return self._frames
 
     def _on_scene_event(self, event: str, obstacle: Obstacle) -> None:
@@ -163,10 +154,19 @@ class ObstacleSet:
         return self.manager
 
 
-def _axis_row(rows: list[np.ndarray], a: np.ndarray) -> int:
-    """The row parallel to unit ``a`` (up to sign, within 1e-9), appending ``a`` if none is."""
-    for u, row in enumerate(rows):
-        if abs(abs(float(a @ row)) - 1.0) < 1e-9:
-            return u
-    rows.append(a)
-    return len(rows) - 1
+def _axis_rows(axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, index): the world axes, then each of ``axes`` (n, 3 unit rows) not parallel (up
+    to sign, within 1e-9) to an earlier row, in order; ``index[i]`` the first row parallel to
+    ``axes[i]`` — as appending in one pass over ``axes`` would give them, in one round per
+    new row."""
+    rows = list(np.eye(3))
+    index = np.full(len(axes), -1, dtype=np.int64)
+    left = np.arange(len(axes))
+    while left.size:
+        parallel = np.abs(np.abs(axes[left] @ np.array(rows).T) - 1.0) < 1e-9
+        found = parallel.any(axis=1)
+        index[left[found]] = parallel[found].argmax(axis=1)
+        left = left[~found]
+        if left.size:
+            rows.append(axes[left[0]])
+    return np.ascontiguousarray(rows), index

@@ -50,6 +50,9 @@ class PairWorld(Protocol):
     @property
     def box_half_extents(self) -> np.ndarray: ...
 
+    @property
+    def box_centres(self) -> np.ndarray: ...
+
     def centres(self) -> np.ndarray: ...
 
     def push(self, entry: LinkEntry) -> None: ...
@@ -158,6 +161,24 @@ class SelfPairs:
         P, radius_sums, I, J = self.subset(links, within)
         return near_self_pairs(P, I, J, radius_sums, w.centres(), w.entry_poses,
                                w.box_half_extents, margin)
+
+    def near_any(self, entry_poses: np.ndarray, margin: float, links: frozenset[str] | None,
+                 within: bool) -> np.ndarray:
+        """(n,) True where :meth:`near` could find a pair with the entries at ``entry_poses[t]``
+        (n, E, 4, 4): the same bounds at n poses at once, the world's poses unchanged.
+
+        The centres are those of :meth:`PairWorld.centres` (the box centres' world positions);
+        a caller that skips :meth:`contacts` where this is False asks with a margin a little
+        above its own, so that rounding cannot hide a pair.
+        """
+        self.pairs()
+        P, radius_sums, I, J = self.subset(links, within)
+        box_c = self.world.box_centres
+        centres = (entry_poses[..., :3, :3] @ box_c[None, :, :, None])[..., 0]
+        centres += entry_poses[..., :3, 3]
+        halves = self.world.box_half_extents
+        return np.array([near_self_pairs(P, I, J, radius_sums, c, T, halves, margin).size > 0
+                         for c, T in zip(centres, entry_poses, strict=True)], dtype=bool)
 
     def contacts(self, margin: float, links: frozenset[str] | None = None,
                  within: bool = False) -> list[Contact]:

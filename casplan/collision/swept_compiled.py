@@ -81,9 +81,9 @@ class PieceCores:
 def piece_cores(entries: list, version: int) -> PieceCores:
     """The :class:`PieceCores` of obstacle entries (``shape``, ``obstacle.T_world``)."""
     m = len(entries)
-    kind, first, count = np.zeros(m, np.int64), np.zeros(m, np.int64), np.zeros(m, np.int64)
+    kind, first, count = np.full(m, POINTS, np.int64), np.zeros(m, np.int64), np.zeros(m, np.int64)
     radius, cylinder = np.zeros(m), np.zeros((m, 8))
-    columns, total = [], 0
+    runs: list[tuple[np.ndarray, list[np.ndarray]]] = []  # consecutive pieces of one pose
     for row, entry in enumerate(entries):
         shape, T = entry.shape, entry.obstacle.T_world
         if shape.kind == "cylinder":
@@ -91,11 +91,13 @@ def piece_cores(entries: list, version: int) -> PieceCores:
             kind[row] = CYLINDER
             cylinder[row] = [*T[:3, 3], *T[:3, 2], length / 2.0, r]
             continue
-        V = T[:3, :3] @ np.asarray(shape.vertices, float).T + T[:3, 3:4]
-        kind[row], first[row], count[row] = POINTS, total, V.shape[1]
-        radius[row] = shape.inflate
-        columns.append(V)
-        total += V.shape[1]
+        V = np.asarray(shape.vertices, float)
+        count[row], radius[row] = len(V), shape.inflate
+        if not runs or runs[-1][0] is not T:
+            runs.append((T, []))
+        runs[-1][1].append(V)
+    first[kind == POINTS] = np.cumsum(count[kind == POINTS]) - count[kind == POINTS]
+    columns = [T[:3, :3] @ np.concatenate(local).T + T[:3, 3:4] for T, local in runs]
     points = np.ascontiguousarray(np.hstack(columns)) if columns else np.zeros((3, 1))
     return PieceCores(version, kind, points, first, count, radius, cylinder)
 

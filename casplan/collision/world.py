@@ -148,6 +148,11 @@ class CollisionWorld:
         """(n_shapes, 3) half extents of each link shape's box in its link frame [m]."""
         return self._box_h
 
+    @property
+    def box_centres(self) -> np.ndarray:
+        """(n_shapes, 3) centre of each link shape's box in its link frame [m]."""
+        return self._box_c
+
     def link_entries(self, link: str, against: str = "all") -> list[LinkEntry]:
         """The entries (FCL object and shape) of a link's collision shapes: ``all``, or those
         checked ``obstacles`` or ``self`` pairs (a split mesh's hull and pieces,
@@ -242,9 +247,10 @@ class CollisionWorld:
         self._bounds = self._centre = None
         self._last_plan, self._last_stamp = plan, stamp
 
-    def _pose_plan(self, poses: Poses) -> tuple:
-        """(world links among the keys, their shapes' rows, each row's link index or None,
-        the rows as a list), cached per key tuple.
+    def _pose_plan(self, poses: Iterable[str]) -> tuple:
+        """(world links among the names of ``poses`` — a pose map's keys or the names —, their
+        shapes' rows, each row's link index or None, the rows as a list), cached per tuple of
+        names.
 
         Raises:
             RobotModelError: For a name that is not a link of the robot.
@@ -292,6 +298,22 @@ class CollisionWorld:
         missing = sorted(set(links) & self._unposed)
         if missing:
             raise CasplanError(f"link poses were never set for {missing}; call set_link_poses")
+
+    def self_pairs_near(self, poses: np.ndarray, links: Sequence[str], margin: float,
+                        selected: Sequence[str] | None = None, within: bool = False
+                        ) -> np.ndarray:
+        """(n,) True where :meth:`contacts` (self pairs only, ``links=selected``) could find a
+        self pair closer than ``margin`` with ``links`` at ``poses[t]`` (n, len(links), 4, 4)
+        and the other links where they are: its bounds at n poses at once, no pose changed."""
+        key = tuple(links)
+        names, rows, source, _ = self._pose_plans.get(key) or self._pose_plan(key)
+        T = np.broadcast_to(self._T, (len(poses), *self._T.shape)).copy()
+        if names:
+            position = {k: i for i, k in enumerate(key)}
+            at = np.array([position[k] for k in names], dtype=np.int64)
+            T[:, rows] = poses[:, at if source is None else at[source]]
+        chosen = None if selected is None else frozenset(self.selected(selected))
+        return self._self.near_any(T, margin, chosen, within)
 
     def centres(self) -> np.ndarray:
         """(n_shapes, 3) world centres of the link shapes' boxes (their bounding spheres')."""
