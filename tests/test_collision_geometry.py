@@ -1436,3 +1436,28 @@ def test_axis_rows_are_those_of_one_pass_in_order() -> None:
         got_rows, got_index = _axis_rows(axes)
         np.testing.assert_array_equal(got_rows, np.array(rows))
         assert got_index.tolist() == index
+
+
+def test_swept_contacts_along_a_pose_stack_are_those_of_each_segment(panda: Robot) -> None:
+    """Many segments of one stack of poses (shared poses, a pose in several segments, limits
+    and discrete distances per segment): every contact, field by field, is the one
+    :meth:`swept_contacts` gives for the segment alone."""
+    world = CollisionWorld(panda, _voxel_wall(0.5, 14, 0.05))
+    kin = panda.kinematics(ARM)
+    links = kin.moving_links()
+    rng = np.random.default_rng(12)
+    Q = np.array(READY) + np.cumsum(rng.normal(size=(7, 7)) * 0.12, axis=0)
+    poses = np.array([[kin.link_transform_numeric(k, q) for k in links] for q in Q])
+    segments = [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 0), (2, 5)]
+    limits = [None, 8, 1, 4, None, 8, 2, 3]
+    needs = [(True, True), (True, False), (False, True), (False, False)] * 2
+    along = world.swept_contacts_along(poses, segments, 0.1, links, limits, needs)
+    total = 0
+    for (a, b), limit, need, got in zip(segments, limits, needs, along, strict=True):
+        alone = world.swept_contacts(dict(zip(links, poses[a], strict=True)),
+                                     dict(zip(links, poses[b], strict=True)), 0.1, links,
+                                     limit, need)
+        assert [(*_swept_fields(c), c.distance0, c.distance1) for c in got] == [
+            (*_swept_fields(c), c.distance0, c.distance1) for c in alone]
+        total += len(got)
+    assert total > 30

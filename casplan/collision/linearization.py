@@ -268,13 +268,15 @@ class CollisionBlock:
         entry = 0
         seen: dict[tuple[str, int, bytes], list[Contact]] = {}
         self._near, self._left_at = self._self_near(T), None
+        swept = self._swept_pieces(segments, run_of) if segments is not None else {}
         for i, s in enumerate(self.slots):
             width = self.n_dof * (2 if s.swept else 1)
             found: list[Found]
-            if s.kind in ("swept", "self_swept"):
+            if s.kind == "swept":
+                found = list(swept[i])
+            elif s.kind == "self_swept":
                 assert segments is not None  # a swept slot makes a segment pair
-                pieces = self._swept_pieces if s.kind == "swept" else self._self_pieces
-                found = list(pieces(s, segments, run_of[i]))
+                found = list(self._self_pieces(s, segments, run_of[i]))
             else:
                 found = self._contacts_once(s, T, X, seen)
             self.last_contacts[i] = found
@@ -318,17 +320,43 @@ class CollisionBlock:
         links = [self.jacobians.index.get(name) for name in names]
         return sum(bulge.value(run, contact.j, k) for k in links), links
 
-    def _swept_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
-        """Swept contacts of every sub-segment of a segment: the closest, ordered by pair."""
-        fs, links, found = segments.fractions[run], self.jacobians.links, []
-        for j in range(len(fs) - 1):
-            T0, T1 = segments.at(run, j)[0], segments.at(run, j + 1)[0]
-            last = j == len(fs) - 2
-            pieces = self.world.swept_contacts(
-                {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
-                self.query, links, s.count, (s.fixed0 and j == 0, s.fixed1 and last))
-            found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
-        return _keep(found, s.count)
+    def _swept_pieces(self, segments: SegmentPoses, run_of: dict[int, int]
+                      ) -> dict[int, list[Piece]]:
+        """Slot → the swept obstacle contacts of every sub-segment of its segment: the closest,
+        ordered by pair (every sub-segment of every segment queried in one pass,
+        :meth:`CollisionWorld.swept_contacts_along`)."""
+        poses: list[np.ndarray] = []
+        index: dict[tuple, int] = {}
+
+        def pose(run: int, j: int) -> int:
+            fs, (t, t1) = segments.fractions[run], segments.segments[run]
+            key = ("step", t) if j == 0 else ("step", t1) if j == len(fs) - 1 else (run, j)
+            if key not in index:
+                index[key] = len(poses)
+                poses.append(segments.at(run, j)[0])
+            return index[key]
+
+        asked, pairs, limits, needs = [], [], [], []
+        for i, s in enumerate(self.slots):
+            if s.kind != "swept":
+                continue
+            fs = segments.fractions[run_of[i]]
+            for j in range(len(fs) - 1):
+                last = j == len(fs) - 2
+                asked.append((i, j, last))
+                pairs.append((pose(run_of[i], j), pose(run_of[i], j + 1)))
+                limits.append(s.count)
+                needs.append((s.fixed0 and j == 0, s.fixed1 and last))
+        if not asked:
+            return {}
+        results = self.world.swept_contacts_along(np.array(poses), pairs, self.query,
+                                                  self.jacobians.links, limits, needs)
+        found: dict[int, list[Piece]] = {}
+        for (i, j, last), pieces in zip(asked, results, strict=True):
+            fs = segments.fractions[run_of[i]]
+            found.setdefault(i, []).extend(Piece(c, j, float(fs[j]), float(fs[j + 1]), last)
+                                           for c in pieces)
+        return {i: _keep(found.get(i, []), self.slots[i].count) for i, _, _ in asked}
 
     def _self_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
         """Swept self contacts of every sub-segment of a segment: the closest, ordered by pair."""

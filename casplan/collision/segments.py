@@ -104,11 +104,12 @@ class SegmentPoses:
         Ti, dTi = jacobians.evaluate_many(Q.reshape(-1, X.shape[1]), p)
         self._inner = {key: k for k, key in enumerate(inner)}
         self._T, self._dT, self._Ti, self._dTi = T, dT, Ti, dTi
-        self._segments = segments
+        self.segments = segments
+        """(t, t1) of every segment run."""
 
     def at(self, i: int, j: int) -> tuple[np.ndarray, np.ndarray]:
         """Poses (n_links, 4, 4) and derivatives at boundary j of segment run i."""
-        fs, (t, t1) = self.fractions[i], self._segments[i]
+        fs, (t, t1) = self.fractions[i], self.segments[i]
         if j == 0:
             return self._T[t], self._dT[t]
         if j == len(fs) - 1:

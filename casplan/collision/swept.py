@@ -647,6 +647,60 @@ def swept_contacts(
     T0 = np.array([poses0[k] for k in names], dtype=float)
     T1 = np.array([poses1[k] for k in names], dtype=float)
     caches = _pose_caches(world, T0, T1, tag)
+    return _segment_contacts(world, entries, cores, caches, (T0, T1), max_distance, limit,
+                             need)
+
+
+def swept_contacts_along(
+    world: SweptWorld,
+    poses: np.ndarray,
+    segments: Sequence[tuple[int, int]],
+    max_distance: float,
+    links: Sequence[str],
+    limits: Sequence[int | None],
+    needs: Sequence[tuple[bool, bool]],
+) -> list[list[SweptContact]]:
+    """:func:`swept_contacts` of many segments of one pose stack: segment k moves ``links``
+    from ``poses[a]`` to ``poses[b]`` for ``(a, b) = segments[k]`` (poses: (n, len(links),
+    4, 4) world link poses, in the order of ``links``), with ``limits[k]`` and ``needs[k]``.
+
+    Every pose's core points and projection ranges are placed once, in one product, and each
+    segment then measured as :func:`swept_contacts` measures it: the contacts are its.
+    """
+    chosen = world.selected(links)
+    if not world.obstacle_entries:
+        return [[] for _ in segments]
+    entries, names, _, cores = _selection(world, chosen)
+    if not entries:
+        return [[] for _ in segments]
+    position = {k: i for i, k in enumerate(links)}
+    T = np.ascontiguousarray(poses[:, [position[k] for k in names]], dtype=float)
+    axes = world.obstacles.frames()[0]
+    used = sorted({i for pair in segments for i in pair})
+    placed = T[used]
+    points = placed[:, :, :3, :3] @ cores.points + placed[:, :, :3, 3:4]  # (k, E, 3, N)
+    Q = axes @ points
+    lo, hi = Q.min(axis=3), Q.max(axis=3)
+    caches = {i: _PoseCache(b"", world.obstacles.version, points[k], lo[k], hi[k])
+              for k, i in enumerate(used)}
+    return [_segment_contacts(world, entries, cores, (caches[a], caches[b]), (T[a], T[b]),
+                              max_distance, limit, need)
+            for (a, b), limit, need in zip(segments, limits, needs, strict=True)]
+
+
+def _segment_contacts(
+    world: SweptWorld,
+    entries: list[LinkEntry],
+    cores: _Cores,
+    caches: tuple[_PoseCache, _PoseCache],
+    T: tuple[np.ndarray, np.ndarray],
+    max_distance: float,
+    limit: int | None,
+    need: tuple[bool, bool],
+) -> list[SweptContact]:
+    """The swept contacts of the link shapes ``entries`` between their link poses T (E, 4,
+    4 each): see :func:`swept_contacts`."""
+    T0, T1 = T
     I, J, low = _candidates(world, (T0, T1), cores, caches, max_distance)
     first, second = caches
     clouds: dict[int, Cloud] = {}

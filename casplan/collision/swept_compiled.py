@@ -238,6 +238,17 @@ def closer_than_kept(bound: float, kept: np.ndarray) -> bool:
 
 
 @njit(cache=True)
+def drop_beyond_kept(values: np.ndarray, status: np.ndarray, kept: np.ndarray) -> None:
+    """Mark :data:`FAR` the measured contacts farther than the farthest of the ``kept``
+    closest (ties kept): with a limit k, k contacts are closer than each of them."""
+    if kept.size == 0 or not np.isfinite(kept[kept.size - 1]):
+        return
+    for p in range(status.size):
+        if status[p] == NEAR and values[p, 0] > kept[kept.size - 1]:
+            status[p] = FAR
+
+
+@njit(cache=True)
 def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: np.ndarray,
                   exact: np.ndarray, T0: np.ndarray, T1: np.ndarray, I: np.ndarray,
                   J: np.ndarray, kind: np.ndarray, points: np.ndarray, first: np.ndarray,
@@ -249,7 +260,8 @@ def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: n
     With a ``limit`` k > 0 the pairs are measured in order of their lower bounds ``low`` and
     the pass stops once k contacts are closer than the next bound: every pair left unmeasured
     (:data:`FAR`) is farther than k measured contacts, so the k closest of all — ties
-    included — are among those measured.
+    included — are among those measured; of those, the ones farther than the k-th are
+    reported :data:`FAR` too.
 
     Args:
         P0, P1: (E, 3, N_max) world core points of the link shapes at the two poses [m].
@@ -298,6 +310,7 @@ def measure_pairs(P0: np.ndarray, P1: np.ndarray, counts: np.ndarray, inflate: n
         _local(T0[i], p0, values[p, 10:13])
         _local(T1[i], p1, values[p, 13:16])
         values[p, 16], values[p, 17], values[p, 18] = result[1], result[2], result[3]
+    drop_beyond_kept(values, status, kept)
 
 
 SELF_FIELDS = 19
@@ -358,6 +371,7 @@ def measure_self_pairs(rel0: np.ndarray, rel1: np.ndarray, A: np.ndarray, B: np.
         _local(rel1[p], p1, values[p, 10:13])
         values[p, 13:16] = p1
         values[p, 16], values[p, 17], values[p, 18] = result[1], result[2], result[3]
+    drop_beyond_kept(values, status, kept)
 
 
 def warm_up() -> None:

@@ -46,7 +46,7 @@ from casplan.collision.pairs import (
 )
 from casplan.collision.robot_geometry import LinkShape, link_shapes
 from casplan.collision.self_pairs import SelfPairs
-from casplan.collision.swept import SweptContact, SweptState, swept_contacts
+from casplan.collision.swept import SweptContact, SweptState, swept_contacts, swept_contacts_along
 from casplan.collision.swept_self import SelfSweepCache, SweptSelfContact, swept_self_contacts
 from casplan.errors import CasplanError, RobotModelError, did_you_mean
 from casplan.scene import Scene
@@ -451,6 +451,19 @@ class CollisionWorld:
         changed).
         """
         return swept_contacts(self, poses0, poses1, max_distance, links, limit, need)
+
+    def swept_contacts_along(
+        self,
+        poses: np.ndarray,
+        segments: Sequence[tuple[int, int]],
+        max_distance: float,
+        links: Sequence[str],
+        limits: Sequence[int | None],
+        needs: Sequence[tuple[bool, bool]],
+    ) -> list[list[SweptContact]]:
+        """:meth:`swept_contacts` of many segments of one stack of poses (n, len(links), 4, 4):
+        see :func:`casplan.collision.swept.swept_contacts_along`."""
+        return swept_contacts_along(self, poses, segments, max_distance, links, limits, needs)
 
     def swept_self_contacts(
         self,
