@@ -101,3 +101,29 @@ def test_core_bounds_subtract_both_radii_and_take_the_nearest_piece() -> None:
     d, j = nearest_piece(segment, 0.2, np.arange(2), gaps, index, pieces, np.arange(2),
                          index + 1, radius, np.zeros((2, 8)))
     assert j == TOUCH_FLAG  # 0.3 - 0.2 - 0.1 = 0: no proven sign
+
+
+def test_the_nearest_piece_by_gaps_is_that_of_every_piece_in_gap_order() -> None:
+    """A box core among 300 sphere pieces with box gaps (lower bounds, many tied): the same
+    (bound, piece) as measuring in the stable order of every gap, touching included."""
+    from casplan.collision.core_distance import TOUCH_FLAG, nearest_piece, nearest_piece_by_gaps
+
+    rng = np.random.default_rng(9)
+    core = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1)
+                     for z in (-0.1, 0.1)], dtype=float).T
+    m = 300
+    index, one = np.zeros(m, np.int64), np.arange(m)
+    seen = set()
+    for trial in range(40):
+        centres = rng.uniform(-1.0, 1.0, (3, m))
+        radius = rng.uniform(0.0, 0.1, m)
+        gaps = np.maximum(np.abs(centres).max(axis=0) - 0.1 - radius, 0.0)
+        gaps = np.round(gaps, 1) - 0.1  # lower bounds still, and many equal
+        inflate = 0.3 if trial % 10 == 0 else 0.0  # some overlap: touching, FCL's to tell
+        want = nearest_piece(core, inflate, np.argsort(gaps, kind="stable"), gaps, index,
+                             centres, one, index + 1, radius, np.zeros((m, 8)))
+        got = nearest_piece_by_gaps(core, inflate, gaps, index, centres, one, index + 1,
+                                    radius, np.zeros((m, 8)))
+        assert got == want
+        seen.add(want[1] == TOUCH_FLAG)
+    assert seen == {True, False}

@@ -32,7 +32,7 @@ import numpy as np
 from casplan.certify.motion import ShapePoints
 from casplan.certify.samples import PairMotion
 from casplan.collision.box_gaps import box_gaps
-from casplan.collision.core_distance import TOUCH_FLAG, core_gap, nearest_piece
+from casplan.collision.core_distance import TOUCH_FLAG, core_gap, nearest_piece_by_gaps
 from casplan.collision.distance import pair_distance
 from casplan.collision.pairs import aabb_gap, link_boxes, obb_gap, world_boxes
 from casplan.collision.swept import obstacle_cores
@@ -251,10 +251,9 @@ class PairTable:
             gaps = box_gaps(lo, hi, w.obstacle_lo, w.obstacle_hi)
             cores = obstacle_cores(w)
             for i, entry, row in zip(obstacle.tolist(), entries.tolist(), gaps, strict=True):
-                d[i], piece[i] = nearest_piece(
-                    self._core(T, static, entry), self.inflate[entry],
-                    np.argsort(row, kind="stable"), row, cores.kind, cores.points, cores.first,
-                    cores.count, cores.radius, cores.cylinder)
+                d[i], piece[i] = nearest_piece_by_gaps(
+                    self._core(T, static, entry), self.inflate[entry], row, cores.kind,
+                    cores.points, cores.first, cores.count, cores.radius, cores.cylinder)
                 if piece[i] == TOUCH_FLAG:  # a bound below 0 proves nothing: FCL tells
                     obj = self._place(T, static, entry, placed)
                     d[i], piece[i] = self._obstacle_distance(obj, entry, row)

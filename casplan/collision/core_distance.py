@@ -56,6 +56,27 @@ def nearest_piece(V: np.ndarray, inflate: float, order: np.ndarray, gaps: np.nda
 
 
 @njit(cache=True)
+def nearest_piece_by_gaps(V: np.ndarray, inflate: float, gaps: np.ndarray, kind: np.ndarray,
+                          points: np.ndarray, first: np.ndarray, count: np.ndarray,
+                          radius: np.ndarray, cylinder: np.ndarray) -> tuple[float, int]:
+    """:func:`nearest_piece` with the pieces in the stable order of their ``gaps``, sorting
+    only the pieces the first one's bound leaves: the piece of the smallest gap is measured
+    first, and no piece with a gap above its distance is visited (the same measurements,
+    in the same order, as over every piece sorted)."""
+    if gaps.size == 0:
+        return np.inf, -1
+    nearest = np.argmin(gaps)  # the first of the smallest: the stable order's first
+    bound, piece = nearest_piece(V, inflate, np.array([nearest]), gaps, kind, points, first,
+                                 count, radius, cylinder)
+    if piece == TOUCH_FLAG:
+        return bound, piece
+    left = np.nonzero(gaps <= bound)[0]
+    order = left[np.argsort(gaps[left], kind="mergesort")]
+    return nearest_piece(V, inflate, order, gaps, kind, points, first, count, radius,
+                         cylinder)
+
+
+@njit(cache=True)
 def core_gap(Va: np.ndarray, ra: float, Vb: np.ndarray, rb: float) -> float:
     """Lower bound of the distance [m] of two world cores (3, n) with radii; nan when it is
     below 0 (see the module docstring)."""
@@ -71,4 +92,6 @@ def warm_up() -> None:
     V, one, index = np.ones((3, 1)), np.zeros(1), np.zeros(1, np.int64)
     nearest_piece(V, 0.0, index, one, index, np.zeros((3, 1)), index, index + 1, one,
                   np.zeros((1, 8)))
+    nearest_piece_by_gaps(V, 0.0, one, index, np.zeros((3, 1)), index, index + 1, one,
+                          np.zeros((1, 8)))
     core_gap(V, 0.0, np.zeros((3, 1)), 0.0)
