@@ -624,6 +624,26 @@ def test_a_blocked_straight_line_follows_the_first_sampled_path(walled, panda):
 
 
 
+def test_penetrating_rows_are_the_penetrating_pairs_of_each_row(walled):
+    """Rows through the wall, grazing it, folded into the arm itself and clear of all: the
+    pairs of each row (its bounds rule some out unqueried) and the world's link poses
+    afterwards are those of asking every row."""
+    context = walled.collision
+    rng = np.random.default_rng(3)
+    ends = [READY, GOAL, np.array([0.3, 0.9, 0.2, -2.9, 2.6, 0.4, -0.6])]
+    Q = np.vstack([np.linspace(a, b, 6) for a, b in itertools.pairwise(ends)]
+                  + [READY + rng.normal(size=(6, 7)) * 0.4])
+    rows = context.penetrating_rows(Q)
+    poses = {k: v.copy() for k, v in context.world.link_poses.items()}
+    every = [context.penetrating(q) for q in Q]
+    assert [[(c.link_a, c.name_b, c.shape_a, c.shape_b, c.distance) for c in row]
+            for row in rows] == [[(c.link_a, c.name_b, c.shape_a, c.shape_b, c.distance)
+                                  for c in row] for row in every]
+    assert 0 < sum(bool(row) for row in rows) < len(Q)
+    for link, T in context.world.link_poses.items():
+        np.testing.assert_array_equal(poses[link], T)
+
+
 def test_a_straight_line_through_the_robots_still_body_is_blocked():
     """Blocked: more than BLOCKED_SHARE of the rows penetrate, or any row has a moving link
     penetrating one the DOFs do not move (the base); one row through an obstacle, two moving
@@ -643,6 +663,7 @@ def test_a_straight_line_through_the_robots_still_body_is_blocked():
         collision = SimpleNamespace(contacts_at=lambda q, margin: found.get(int(q[0]), []),
                                     moving_links=lambda: ["hand", "forearm"])
         collision.penetrating = lambda q: CollisionContext.penetrating(collision, q)
+        collision.penetrating_rows = lambda Q: [collision.penetrating(q) for q in Q]
         return blocked(SimpleNamespace(collision=collision), np.arange(10.0)[:, None])
 
     assert line({3: [contact(-0.01, "base")]})

@@ -90,11 +90,12 @@ def obb_gap_one(Ra: np.ndarray, ca: np.ndarray, ha: np.ndarray, Rb: np.ndarray,
 
 @njit(cache=True)
 def near_self_pairs(P: np.ndarray, I: np.ndarray, J: np.ndarray, radius_sums: np.ndarray,
-                    centres: np.ndarray, poses: np.ndarray, halves: np.ndarray, margin: float
-                    ) -> np.ndarray:
+                    centres: np.ndarray, poses: np.ndarray, halves: np.ndarray, margin: float,
+                    first: int = 0) -> np.ndarray:
     """The pairs ``P`` (their shapes ``I``, ``J``, ``radius_sums`` r_i + r_j) that neither
     the sphere bound ``|c_i − c_j| − r_i − r_j < margin`` nor the oriented boxes' bound
-    (:func:`obb_gap_one` below ``margin`` or 0) rules out, in order.
+    (:func:`obb_gap_one` below ``margin`` or 0) rules out, in order (the ``first`` of them
+    only, when above 0).
 
     Args:
         centres: (E, 3) world centres of the shapes' boxes (and spheres) [m].
@@ -119,7 +120,22 @@ def near_self_pairs(P: np.ndarray, I: np.ndarray, J: np.ndarray, radius_sums: np
         if box < margin or box <= 0.0:
             keep[n] = P[k]
             n += 1
+            if n == first:
+                break
     return keep[:n]
+
+
+@njit(cache=True)
+def any_near_self_pair(P: np.ndarray, I: np.ndarray, J: np.ndarray, radius_sums: np.ndarray,
+                       centres: np.ndarray, poses: np.ndarray, halves: np.ndarray,
+                       margin: float) -> np.ndarray:
+    """(n,) whether :func:`near_self_pairs` keeps a pair at each of n poses: ``centres`` (n,
+    E, 3) and ``poses`` (n, E, 4, 4) of the shapes at each (stopping at the first pair kept)."""
+    out = np.zeros(centres.shape[0], np.bool_)
+    for t in range(centres.shape[0]):
+        out[t] = near_self_pairs(P, I, J, radius_sums, centres[t], poses[t], halves, margin,
+                                 1).size > 0
+    return out
 
 
 def warm_up() -> None:
@@ -129,3 +145,4 @@ def warm_up() -> None:
     near_box_pairs(one, one, one, one, np.ones(1, np.bool_), 0.1)
     pair = np.zeros(1, np.int64)
     near_self_pairs(pair, pair, pair, np.ones(1), one, np.eye(4)[None], one, 0.1)
+    any_near_self_pair(pair, pair, pair, np.ones(1), one[None], np.eye(4)[None, None], one, 0.1)

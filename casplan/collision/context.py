@@ -29,6 +29,11 @@ if TYPE_CHECKING:
     from casplan.kinematics import Kinematics
     from casplan.robot import Robot
 
+TOUCH_SLACK = 1e-9
+"""[m]: a row of :meth:`CollisionContext.penetrating_rows` is queried unless the bounds keep
+every pair this far apart (their sums in another order than the query's: rounding must not
+hide a touching pair)."""
+
 
 @dataclass(frozen=True)
 class CollisionOptions:
@@ -132,6 +137,21 @@ class CollisionContext:
     def penetrating(self, q: np.ndarray) -> list[Contact]:
         """Every checked pair that penetrates (signed distance < 0) at configuration q."""
         return [c for c in self.contacts_at(q, 0.0) if c.distance < 0.0]
+
+    def penetrating_rows(self, Q: np.ndarray) -> list[list[Contact]]:
+        """:meth:`penetrating` at each row of Q (n, n_dof); a row where the bounds rule out
+        every pair (obstacles and self, at :data:`TOUCH_SLACK`) is not queried — the world's
+        link poses are left at the last row all the same."""
+        Q = np.asarray(Q, float).reshape(-1, self.kinematics.n_dof)
+        links = self.poser.links
+        T = self.poser.poses_many(Q, self.params)
+        world = self.world
+        may = (world.obstacles_near(T, links, TOUCH_SLACK)
+               | world.self_pairs_near(T, links, TOUCH_SLACK, links))
+        found = [self.penetrating(q) if near else [] for q, near in zip(Q, may, strict=True)]
+        if len(Q) and not may[-1]:
+            world.set_link_poses(dict(zip(links, T[-1], strict=True)))
+        return found
 
     def first_collision(self, q: np.ndarray) -> Contact | None:
         """The deepest penetrating pair at configuration q, or None."""

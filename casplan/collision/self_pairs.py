@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from casplan.collision.box_gaps import near_self_pairs
+from casplan.collision.box_gaps import any_near_self_pair, near_self_pairs
 from casplan.collision.distance import pair_distance
 from casplan.collision.pairs import (
     Contact,
@@ -176,9 +176,8 @@ class SelfPairs:
         box_c = self.world.box_centres
         centres = (entry_poses[..., :3, :3] @ box_c[None, :, :, None])[..., 0]
         centres += entry_poses[..., :3, 3]
-        halves = self.world.box_half_extents
-        return np.array([near_self_pairs(P, I, J, radius_sums, c, T, halves, margin).size > 0
-                         for c, T in zip(centres, entry_poses, strict=True)], dtype=bool)
+        return any_near_self_pair(P, I, J, radius_sums, centres, entry_poses,
+                                  self.world.box_half_extents, margin)
 
     def contacts(self, margin: float, links: frozenset[str] | None = None,
                  within: bool = False) -> list[Contact]:

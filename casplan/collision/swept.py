@@ -680,12 +680,34 @@ def swept_contacts_along(
     placed = T[used]
     points = placed[:, :, :3, :3] @ cores.points + placed[:, :, :3, 3:4]  # (k, E, 3, N)
     Q = axes @ points
-    lo, hi = Q.min(axis=3), Q.max(axis=3)
+    lo, hi = np.ascontiguousarray(Q.min(axis=3)), np.ascontiguousarray(Q.max(axis=3))
     caches = {i: _PoseCache(b"", world.obstacles.version, points[k], lo[k], hi[k])
               for k, i in enumerate(used)}
     return [_segment_contacts(world, entries, cores, (caches[a], caches[b]), (T[a], T[b]),
                               max_distance, limit, need)
             for (a, b), limit, need in zip(segments, limits, needs, strict=True)]
+
+
+def obstacles_near(world: SweptWorld, poses: np.ndarray, links: Sequence[str],
+                   margin: float) -> np.ndarray:
+    """(n,) False where no link shape of ``links`` at ``poses[t]`` ((n, len(links), 4, 4)
+    world link poses) can be within ``margin`` [m] of an obstacle piece: the swept rows' first
+    filter (:func:`casplan.collision.swept_bounds.swept_candidates`) at each pose alone."""
+    chosen = world.selected(links)
+    if not world.obstacle_entries:
+        return np.zeros(len(poses), dtype=bool)
+    entries, names, _, cores = _selection(world, chosen)
+    if not entries:
+        return np.zeros(len(poses), dtype=bool)
+    position = {k: i for i, k in enumerate(links)}
+    T = poses[:, [position[k] for k in names]]
+    axes, index, o_lo, o_hi = world.obstacles.frames()
+    Q = axes @ (T[:, :, :3, :3] @ cores.points + T[:, :, :3, 3:4])
+    lo, hi = np.ascontiguousarray(Q.min(axis=3)), np.ascontiguousarray(Q.max(axis=3))
+    reach = cores.reach.reshape(-1)
+    return np.array([swept_candidates(lo[t], hi[t], world.obstacle_lo, world.obstacle_hi, index,
+                                      o_lo, o_hi, reach, float(margin))[0].size > 0
+                     for t in range(len(T))], dtype=bool)
 
 
 def _segment_contacts(

@@ -46,7 +46,13 @@ from casplan.collision.pairs import (
 )
 from casplan.collision.robot_geometry import LinkShape, link_shapes
 from casplan.collision.self_pairs import SelfPairs
-from casplan.collision.swept import SweptContact, SweptState, swept_contacts, swept_contacts_along
+from casplan.collision.swept import (
+    SweptContact,
+    SweptState,
+    obstacles_near,
+    swept_contacts,
+    swept_contacts_along,
+)
 from casplan.collision.swept_self import SelfSweepCache, SweptSelfContact, swept_self_contacts
 from casplan.errors import CasplanError, RobotModelError, did_you_mean
 from casplan.scene import Scene
@@ -464,6 +470,13 @@ class CollisionWorld:
         """:meth:`swept_contacts` of many segments of one stack of poses (n, len(links), 4, 4):
         see :func:`casplan.collision.swept.swept_contacts_along`."""
         return swept_contacts_along(self, poses, segments, max_distance, links, limits, needs)
+
+    def obstacles_near(self, poses: np.ndarray, links: Sequence[str], margin: float
+                       ) -> np.ndarray:
+        """(n,) False where no shape of ``links`` at ``poses[t]`` (n, len(links), 4, 4) can
+        be within ``margin`` [m] of an obstacle (bounds only, no pose changed): see
+        :func:`casplan.collision.swept.obstacles_near`."""
+        return obstacles_near(self, poses, links, margin)
 
     def swept_self_contacts(
         self,

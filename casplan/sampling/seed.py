@@ -204,7 +204,7 @@ def blocked(problem: Problem, rows: np.ndarray) -> bool:
     folding into each other (the UR5's forearm and wrist, 32 of its straight lines, 78 % solved
     first) do not block: led by a path their median rose 0.29 → 0.54 s."""
     moving = set(problem.collision.moving_links())
-    penetrating = [problem.collision.penetrating(q) for q in np.asarray(rows, float)]
+    penetrating = problem.collision.penetrating_rows(rows)
     still_body = any(c.is_self and not {c.link_a, c.name_b} <= moving
                      for row in penetrating for c in row)
     return float(np.mean([bool(row) for row in penetrating])) > BLOCKED_SHARE or still_body
