@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from casplan.certify.clearance import PairTable
-from casplan.certify.fk import BatchFK
+from casplan.certify.fk import BatchFK, batch_fk
 from casplan.certify.motion import repeated_drivers
 from casplan.certify.search import Search, Settings
 from casplan.collision.world import CollisionWorld
@@ -203,7 +203,7 @@ def _parts(problem: Problem) -> tuple[PairTable, BatchFK | None, str | None]:
     if found is None or found[0].acm_version != world.acm.version:
         links = context.moving_links(world)
         fk = found[1] if found is not None else (
-            BatchFK(problem.kinematics, links) if links else None)
+            batch_fk(problem.kinematics, links) if links else None)
         table = PairTable(world, links, None if fk is None else fk.chains)
         found = _CACHE[context] = (table, fk, repeated_drivers(problem.robot, problem.dofs,
                                                                  links))

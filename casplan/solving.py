@@ -413,13 +413,16 @@ def solve(problem: Problem, solver: str | None = None, qp: str | None = None,
 def warm_up() -> None:
     """Compile (or load from numba's disk cache) the loops a solve runs — the collision rows'
     (:func:`casplan.collision.swept_bounds.warm_up`) and the certificate's
-    (:func:`casplan.certify.motion.warm_up`) — so that no solve's time limit is charged for
-    them (cold, seconds). The sampled starts' loops: :func:`casplan.sampling.checker.warm_up`."""
+    (:func:`casplan.certify.motion.warm_up`) — and import the installed QP backends, so that
+    no solve's time limit is charged for them (cold, seconds; the imports ~5 ms). The sampled
+    starts' loops: :func:`casplan.sampling.checker.warm_up`."""
     from casplan.certify.motion import warm_up as warm_up_certificate
     from casplan.collision.swept_bounds import warm_up as warm_up_collision
+    from casplan.qp import available_backends
 
     warm_up_collision()
     warm_up_certificate()
+    available_backends()
 
 
 def solve_unchecked(problem: Problem, x_init: np.ndarray, qp: str = "osqp") -> Result:

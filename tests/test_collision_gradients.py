@@ -402,6 +402,28 @@ def test_problems_of_one_group_share_their_link_jacobians():
     np.testing.assert_array_equal(dT, dT0)
 
 
+def test_problems_of_one_group_share_their_certificate_fk():
+    """The certificates of two problems of a robot's group share one FK of their links, and it
+    gives the poses and derivatives a fresh one gives."""
+    from casplan.certify.fk import BatchFK
+    from casplan.check import certificate_parts
+
+    robot = casplan.Robot.load("panda")
+    spec = {"basic_info": {"n_steps": 6, "manip": "arm"},
+            "costs": [{"type": "collision", "params": {"coeffs": [10], "dist_pen": [0.02]}}],
+            "init_info": {"type": "stationary"}}
+    first, second = casplan.compile(spec, robot), casplan.compile(spec, robot)
+    (_, fk), (_, fk2) = certificate_parts(first), certificate_parts(second)
+    assert fk is not None and fk is fk2
+    kin, links = first.kinematics, first.collision.moving_links()
+    Q = np.random.default_rng(1).uniform(-1, 1, (20, kin.n_dof))
+    p = kin.parameter_values()
+    fresh = BatchFK(kin, links)(Q, p)
+    for _ in range(2):  # and again: nothing of a call stays in the next
+        for got, want in zip(fk(Q, p), fresh, strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
 def test_link_jacobians_keep_their_most_recent_sizes(monkeypatch):
     """A shared LinkJacobians keeps MAPS_KEPT mapped calls, dropping the least recently used:
     a size asked for again stays, the oldest other one goes, and answers do not change."""

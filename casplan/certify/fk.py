@@ -9,6 +9,7 @@ by column, so an (n, …) C-ordered numpy array receives sample s at ``[s]``.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
+from weakref import WeakKeyDictionary
 
 import casadi as ca
 import numpy as np
@@ -76,3 +77,21 @@ class BatchFK:
         T[:, :, :3, :] = flat.reshape(n, self.n_links, 4, 3).transpose(0, 1, 3, 2)
         T[:, :, 3, 3] = 1.0
         return T
+
+
+_SHARED: WeakKeyDictionary = WeakKeyDictionary()
+"""Kinematics → {links: BatchFK}: the certificate FK of every problem of a group."""
+
+
+def batch_fk(kinematics: Kinematics, links: list[str]) -> BatchFK:
+    """The :class:`BatchFK` of ``links``, built once per kinematics (a robot's kinematics of a
+    group is cached, so every problem of that group shares it: building one — a symbolic
+    Jacobian, its Function and a mapped call per batch size — cost ~12 ms, the certificate
+    setup of each MotionBenchMaker problem). It keeps no state of a call: its buffers are
+    copied out."""
+    table = _SHARED.setdefault(kinematics, {})
+    key = tuple(links)
+    found = table.get(key)
+    if found is None:
+        found = table[key] = BatchFK(kinematics, list(links))
+    return found
