@@ -11,8 +11,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 from weakref import WeakKeyDictionary
 
-import casadi as ca
 import numpy as np
+
+from casplan.collision.kinematics import link_jacobians
 
 if TYPE_CHECKING:
     from casplan.kinematics import Kinematics
@@ -24,22 +25,23 @@ MAX_BATCH = 1024
 class BatchFK:
     """World poses T (4, 4) and ∂T[:3, :]/∂q of ``links`` at batches of configurations.
 
+    The function is the collision rows' (:func:`casplan.collision.kinematics.link_jacobians`
+    of the links over one waypoint, shared per kinematics): the same poses and derivatives,
+    built once.
+
     Args:
         kinematics: The group's kinematics.
         links: The links (at least one).
     """
 
     def __init__(self, kinematics: Kinematics, links: list[str]) -> None:
-        q, p = kinematics.q, kinematics.p
-        flat = ca.vertcat(*[ca.vec(kinematics.link_pose(link)[:3, :]) for link in links])
-        jac = ca.jacobian(flat, q)
-        self._f = ca.Function("certify_fk", [q, p], [ca.densify(flat), ca.densify(jac)])
-        self.n_links, self.n_dof, self.n_param = len(links), q.numel(), p.numel()
-        rows, cols = jac.sparsity().get_triplet()
-        self.chains = np.zeros((self.n_links, self.n_dof), dtype=bool)
+        shared = link_jacobians(kinematics, links, 1)
+        self._f = shared.function
+        self.n_links, self.n_dof = len(links), kinematics.q.numel()
+        self.n_param = kinematics.p.numel()
+        self.chains = shared.chains
         """(n_links, n_dof) True where a DOF moves a link (its pose depends on it
         structurally: a DOF off the link's chain has no entry in the Jacobian)."""
-        self.chains[np.asarray(rows, dtype=int) // 12, np.asarray(cols, dtype=int)] = True
         self._maps: dict[int, tuple[Any, ...]] = {}
 
     def _mapped(self, size: int) -> tuple[Any, ...]:

@@ -85,9 +85,15 @@ class LinkJacobians:
         q, p = kinematics.q, kinematics.p
         tops = [ca.vec(kinematics.link_pose(link)[:3, :]) for link in self.links]
         flat = ca.vertcat(*tops) if tops else ca.SX(0, 1)
-        jac = ca.densify(ca.jacobian(flat, q)) if tops else ca.SX(0, self.n_dof)
-        single = ca.Function("collision_fk", [q, p], [ca.densify(flat), jac])
-        self._single = single
+        sparse = ca.jacobian(flat, q) if tops else ca.SX(0, self.n_dof)
+        rows, cols = sparse.sparsity().get_triplet()
+        self.chains = np.zeros((len(self.links), self.n_dof), dtype=bool)
+        """(n_links, n_dof) True where a DOF moves a link (its pose depends on it
+        structurally: a DOF off the link's chain has no entry in the Jacobian)."""
+        self.chains[np.asarray(rows, dtype=int) // 12, np.asarray(cols, dtype=int)] = True
+        single = ca.Function("collision_fk", [q, p], [ca.densify(flat), ca.densify(sparse)])
+        self.function = self._single = single
+        """(q, p) → (vec of every link's T[:3, :], its dense Jacobian), column-major."""
         self._mapped = single.map(n_steps) if n_steps > 1 else single
         self._pose_fn = ca.Function("collision_poses", [q, p], [ca.densify(flat)])
         self._pose_maps: OrderedDict[int, BufferedCall] = OrderedDict()
