@@ -1331,6 +1331,33 @@ def test_compiled_self_pair_filter_equals_the_numpy_bounds() -> None:
         np.testing.assert_array_equal(kept, expected)
 
 
+def test_oriented_box_gaps_are_the_aabb_gap_raised_by_the_obb_bound_where_near() -> None:
+    """Rotated boxes against rotated boxes: the AABB gap everywhere, and where it is below
+    ``near`` the larger of it and :func:`casplan.collision.pairs.obb_gap` (to 1e-12)."""
+    from casplan.collision.box_gaps import box_gaps, oriented_box_gaps
+    from casplan.collision.pairs import obb_gap, world_boxes
+
+    rng = np.random.default_rng(13)
+
+    def boxes(n: int) -> tuple:
+        T = np.array([pose(Rotation.random(random_state=rng).as_matrix(),
+                           rng.uniform(-0.6, 0.6, 3)) for _ in range(n)])
+        h = rng.uniform(0.02, 0.2, (n, 3))
+        lo, hi, c = world_boxes(T, np.zeros((n, 3)), h)
+        return lo, hi, np.ascontiguousarray(T[:, :3, :3]), c, h
+
+    a, b = boxes(25), boxes(40)
+    near = 0.15
+    got = oriented_box_gaps(*a, *b, near)
+    aabb = box_gaps(a[0], a[1], b[0], b[1])
+    I, J = np.meshgrid(np.arange(25), np.arange(40), indexing="ij")
+    obb = obb_gap(a[2][I.ravel()], a[3][I.ravel()], a[4][I.ravel()], b[2][J.ravel()],
+                  b[3][J.ravel()], b[4][J.ravel()]).reshape(25, 40)
+    want = np.where(aabb < near, np.maximum(aabb, obb), aabb)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert ((obb > aabb) & (aabb < near)).any() and ((obb > aabb) & (aabb >= near)).any()
+
+
 def _swept_fields(c) -> tuple:
     """A swept contact's pair and values (the discrete distances apart)."""
     return (c.link, c.shape, c.obstacle, c.obstacle_shape, c.distance, *c.point_link,

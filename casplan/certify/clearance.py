@@ -31,7 +31,7 @@ import numpy as np
 
 from casplan.certify.motion import ShapePoints
 from casplan.certify.samples import PairMotion
-from casplan.collision.box_gaps import box_gaps
+from casplan.collision.box_gaps import box_gaps, oriented_box_gaps
 from casplan.collision.core_distance import TOUCH_FLAG, core_gap, nearest_piece_by_gaps
 from casplan.collision.distance import pair_distance
 from casplan.collision.pairs import aabb_gap, link_boxes, obb_gap, world_boxes
@@ -197,16 +197,14 @@ class PairTable:
         obstacles = self.world.obstacles
         m = self.moving[self.obstacle_rows]
         n, k = lo.shape[0], m.size
-        gap = box_gaps(lo[:, m].reshape(n * k, 3), hi[:, m].reshape(n * k, 3), obstacles.lo,
-                       obstacles.hi).reshape(n, k, len(obstacles.lo))
-        near = np.nonzero(gap < NEAR)
-        if near[0].size:
-            s, e, j = near
-            Pe = P[s, m[e]]
-            gap[near] = np.maximum(gap[near], obb_gap(
-                Pe[:, :3, :3], _centre(Pe, self.box_c[m[e]]), self.box_h[m[e]],
-                obstacles.R[j], obstacles.c[j], obstacles.h[j]))
-        return gap
+        Pe = P[:, m].reshape(n * k, 4, 4)
+        box_lo = np.ascontiguousarray(lo[:, m].reshape(n * k, 3))
+        box_hi = np.ascontiguousarray(hi[:, m].reshape(n * k, 3))
+        gap = oriented_box_gaps(
+            box_lo, box_hi, np.ascontiguousarray(Pe[:, :3, :3]),
+            _centre(Pe, np.tile(self.box_c[m], (n, 1))), np.tile(self.box_h[m], (n, 1)),
+            obstacles.lo, obstacles.hi, obstacles.R, obstacles.c, obstacles.h, NEAR)
+        return gap.reshape(n, k, len(obstacles.lo))
 
     def static_poses(self) -> np.ndarray:
         """(n_entries, 4, 4) the world's current link poses of every entry."""

@@ -93,11 +93,13 @@ def repeated_drivers(robot: Robot, dofs: Sequence[str], links: Sequence[str]) ->
     return None
 
 
+_CORNER_SIDES = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)
+"""Which of (lo, hi) each of a box's 8 corners takes along each axis (x slowest)."""
+
+
 def _box_corners(lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> np.ndarray:
     """The 8 corners of the box ``axes @ [lo, hi]`` (axes: columns) in the link frame."""
-    grid = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                     for z in (lo[2], hi[2])])
-    return grid @ axes.T
+    return np.where(_CORNER_SIDES, hi, lo) @ axes.T
 
 
 def bounding_points(vertices: np.ndarray) -> np.ndarray:
@@ -128,8 +130,9 @@ def _enclosing_points(V: np.ndarray) -> np.ndarray:
     for axes in (np.eye(3), np.linalg.svd(V - V.mean(axis=0), full_matrices=False)[2].T):
         local = V @ axes
         lo, hi = local.min(axis=0), local.max(axis=0)
-        boxes.append((float(np.prod(hi - lo)), _box_corners(lo, hi, axes)))
-    return min(boxes, key=lambda b: b[0])[1]
+        boxes.append((float(np.prod(hi - lo)), lo, hi, axes))
+    _, lo, hi, axes = min(boxes, key=lambda b: b[0])
+    return _box_corners(lo, hi, axes)
 
 
 @dataclass(frozen=True)

@@ -138,6 +138,27 @@ def any_near_self_pair(P: np.ndarray, I: np.ndarray, J: np.ndarray, radius_sums:
     return out
 
 
+@njit(cache=True)
+def oriented_box_gaps(lo: np.ndarray, hi: np.ndarray, R: np.ndarray, c: np.ndarray,
+                      h: np.ndarray, other_lo: np.ndarray, other_hi: np.ndarray,
+                      other_R: np.ndarray, other_c: np.ndarray, other_h: np.ndarray,
+                      near: float) -> np.ndarray:
+    """(N, M) gaps [m] of N oriented boxes to M others: the axis-aligned boxes' gap
+    (:func:`box_gap`), and where it is below ``near`` the larger of it and the oriented boxes'
+    bound (:func:`obb_gap_one`). Box i: world AABB [lo, hi] (N, 3), axes R (N, 3, 3)
+    (columns), centre c (N, 3) and half extents h (N, 3); the others likewise."""
+    N, M = lo.shape[0], other_lo.shape[0]
+    out = np.empty((N, M))
+    for i in range(N):
+        for j in range(M):
+            gap = box_gap(lo[i], hi[i], other_lo[j], other_hi[j])
+            if gap < near:
+                gap = max(gap, obb_gap_one(R[i], c[i], h[i], other_R[j], other_c[j],
+                                           other_h[j]))
+            out[i, j] = gap
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from numba's disk cache) the loops for the arrays the callers pass."""
     one = np.zeros((1, 3))
@@ -146,3 +167,5 @@ def warm_up() -> None:
     pair = np.zeros(1, np.int64)
     near_self_pairs(pair, pair, pair, np.ones(1), one, np.eye(4)[None], one, 0.1)
     any_near_self_pair(pair, pair, pair, np.ones(1), one[None], np.eye(4)[None, None], one, 0.1)
+    rot = np.eye(3)[None]
+    oriented_box_gaps(one, one, rot, one, one, one, one, rot, one, one, 0.1)
