@@ -127,13 +127,21 @@ def near_self_pairs(P: np.ndarray, I: np.ndarray, J: np.ndarray, radius_sums: np
 
 @njit(cache=True)
 def any_near_self_pair(P: np.ndarray, I: np.ndarray, J: np.ndarray, radius_sums: np.ndarray,
-                       centres: np.ndarray, poses: np.ndarray, halves: np.ndarray,
+                       box_centres: np.ndarray, poses: np.ndarray, halves: np.ndarray,
                        margin: float) -> np.ndarray:
-    """(n,) whether :func:`near_self_pairs` keeps a pair at each of n poses: ``centres`` (n,
-    E, 3) and ``poses`` (n, E, 4, 4) of the shapes at each (stopping at the first pair kept)."""
-    out = np.zeros(centres.shape[0], np.bool_)
-    for t in range(centres.shape[0]):
-        out[t] = near_self_pairs(P, I, J, radius_sums, centres[t], poses[t], halves, margin,
+    """(n,) whether :func:`near_self_pairs` keeps a pair at each of n poses ``poses`` (n, E,
+    4, 4) of the shapes, their boxes' world centres ``R c + t`` from the link-frame
+    ``box_centres`` (E, 3) (stopping at the first pair kept)."""
+    n, E = poses.shape[0], poses.shape[1]
+    out = np.zeros(n, np.bool_)
+    centres = np.empty((E, 3))
+    for t in range(n):
+        for e in range(E):
+            for r in range(3):
+                centres[e, r] = (poses[t, e, r, 0] * box_centres[e, 0]
+                                 + poses[t, e, r, 1] * box_centres[e, 1]
+                                 + poses[t, e, r, 2] * box_centres[e, 2] + poses[t, e, r, 3])
+        out[t] = near_self_pairs(P, I, J, radius_sums, centres, poses[t], halves, margin,
                                  1).size > 0
     return out
 
@@ -166,6 +174,6 @@ def warm_up() -> None:
     near_box_pairs(one, one, one, one, np.ones(1, np.bool_), 0.1)
     pair = np.zeros(1, np.int64)
     near_self_pairs(pair, pair, pair, np.ones(1), one, np.eye(4)[None], one, 0.1)
-    any_near_self_pair(pair, pair, pair, np.ones(1), one[None], np.eye(4)[None, None], one, 0.1)
+    any_near_self_pair(pair, pair, pair, np.ones(1), one, np.eye(4)[None, None], one, 0.1)
     rot = np.eye(3)[None]
     oriented_box_gaps(one, one, rot, one, one, one, one, rot, one, one, 0.1)

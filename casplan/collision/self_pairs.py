@@ -167,16 +167,13 @@ class SelfPairs:
         """(n,) True where :meth:`near` could find a pair with the entries at ``entry_poses[t]``
         (n, E, 4, 4): the same bounds at n poses at once, the world's poses unchanged.
 
-        The centres are those of :meth:`PairWorld.centres` (the box centres' world positions);
-        a caller that skips :meth:`contacts` where this is False asks with a margin a little
-        above its own, so that rounding cannot hide a pair.
+        The centres are those of :meth:`PairWorld.centres` (the box centres' world positions,
+        summed in another order); a caller that skips :meth:`contacts` where this is False
+        asks with a margin a little above its own, so that rounding cannot hide a pair.
         """
         self.pairs()
         P, radius_sums, I, J = self.subset(links, within)
-        box_c = self.world.box_centres
-        centres = (entry_poses[..., :3, :3] @ box_c[None, :, :, None])[..., 0]
-        centres += entry_poses[..., :3, 3]
-        return any_near_self_pair(P, I, J, radius_sums, centres, entry_poses,
+        return any_near_self_pair(P, I, J, radius_sums, self.world.box_centres, entry_poses,
                                   self.world.box_half_extents, margin)
 
     def contacts(self, margin: float, links: frozenset[str] | None = None,
