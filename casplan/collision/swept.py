@@ -667,22 +667,12 @@ def swept_contacts_along(
     Every pose's core points and projection ranges are placed once, in one product, and each
     segment then measured as :func:`swept_contacts` measures it: the contacts are its.
     """
-    chosen = world.selected(links)
-    if not world.obstacle_entries:
+    placed = _placed_stack(world, poses, links)
+    if placed is None:
         return [[] for _ in segments]
-    entries, names, _, cores = _selection(world, chosen)
-    if not entries:
-        return [[] for _ in segments]
-    position = {k: i for i, k in enumerate(links)}
-    T = np.ascontiguousarray(poses[:, [position[k] for k in names]], dtype=float)
-    axes = world.obstacles.frames()[0]
-    used = sorted({i for pair in segments for i in pair})
-    placed = T[used]
-    points = placed[:, :, :3, :3] @ cores.points + placed[:, :, :3, 3:4]  # (k, E, 3, N)
-    Q = axes @ points
-    lo, hi = np.ascontiguousarray(Q.min(axis=3)), np.ascontiguousarray(Q.max(axis=3))
-    caches = {i: _PoseCache(b"", world.obstacles.version, points[k], lo[k], hi[k])
-              for k, i in enumerate(used)}
+    entries, cores, T, points, lo, hi = placed
+    version = world.obstacles.version
+    caches = [_PoseCache(b"", version, points[k], lo[k], hi[k]) for k in range(len(T))]
     return [_segment_contacts(world, entries, cores, (caches[a], caches[b]), (T[a], T[b]),
                               max_distance, limit, need)
             for (a, b), limit, need in zip(segments, limits, needs, strict=True)]
@@ -693,21 +683,33 @@ def obstacles_near(world: SweptWorld, poses: np.ndarray, links: Sequence[str],
     """(n,) False where no link shape of ``links`` at ``poses[t]`` ((n, len(links), 4, 4)
     world link poses) can be within ``margin`` [m] of an obstacle piece: the swept rows' first
     filter (:func:`casplan.collision.swept_bounds.swept_candidates`) at each pose alone."""
-    chosen = world.selected(links)
-    if not world.obstacle_entries:
+    placed = _placed_stack(world, poses, links)
+    if placed is None:
         return np.zeros(len(poses), dtype=bool)
-    entries, names, _, cores = _selection(world, chosen)
-    if not entries:
-        return np.zeros(len(poses), dtype=bool)
-    position = {k: i for i, k in enumerate(links)}
-    T = poses[:, [position[k] for k in names]]
-    axes, index, o_lo, o_hi = world.obstacles.frames()
-    Q = axes @ (T[:, :, :3, :3] @ cores.points + T[:, :, :3, 3:4])
-    lo, hi = np.ascontiguousarray(Q.min(axis=3)), np.ascontiguousarray(Q.max(axis=3))
+    _, cores, _, _, lo, hi = placed
+    _, index, o_lo, o_hi = world.obstacles.frames()
     reach = cores.reach.reshape(-1)
     return np.array([swept_candidates(lo[t], hi[t], world.obstacle_lo, world.obstacle_hi, index,
                                       o_lo, o_hi, reach, float(margin))[0].size > 0
-                     for t in range(len(T))], dtype=bool)
+                     for t in range(len(lo))], dtype=bool)
+
+
+def _placed_stack(world: SweptWorld, poses: np.ndarray, links: Sequence[str]) -> tuple | None:
+    """(entries, cores, T (n, E, 4, 4), world core points (n, E, 3, N), their smallest and
+    largest projections (n, E, u) on the obstacles' axes) of the link shapes of ``links``
+    facing obstacles, at each pose of ``poses`` (n, len(links), 4, 4); None when there are no
+    such shapes or no obstacles."""
+    if not world.obstacle_entries:
+        return None
+    entries, names, _, cores = _selection(world, world.selected(links))
+    if not entries:
+        return None
+    position = {k: i for i, k in enumerate(links)}
+    T = np.ascontiguousarray(poses[:, [position[k] for k in names]], dtype=float)
+    points = T[:, :, :3, :3] @ cores.points + T[:, :, :3, 3:4]
+    Q = world.obstacles.frames()[0] @ points
+    return (entries, cores, T, points, np.ascontiguousarray(Q.min(axis=3)),
+            np.ascontiguousarray(Q.max(axis=3)))
 
 
 def _segment_contacts(
