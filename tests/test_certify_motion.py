@@ -385,6 +385,11 @@ def test_bounding_points_hold_the_vertices_and_are_kept_per_set_of_vertices() ->
     extent = np.abs((points - centre) @ axes.T).max(axis=0)
     assert np.all(np.abs((many - centre) @ axes.T) <= extent + 1e-12)
     assert bounding_points(many.copy()) is points  # equal vertices, another array: kept
+    turn = np.linalg.qr(rng.normal(size=(3, 3)))[0]  # tilted: its principal box, not its AABB
+    tilted = bounding_points(many @ turn.T)
+    sides = np.linalg.svd(tilted - tilted.mean(axis=0))[2]
+    extent = np.ptp((tilted - tilted.mean(axis=0)) @ sides.T, axis=0)
+    assert np.prod(extent) < 0.5 * np.prod(np.ptp(many @ turn.T, axis=0))
     few = rng.normal(size=(5, 3))
     kept = bounding_points(few)
     np.testing.assert_array_equal(kept, few)

@@ -8,6 +8,7 @@ check's samples* (every 0.01 rad), where every sample itself is clear.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -221,6 +222,40 @@ def test_the_certificate_agrees_with_the_closed_form(tmp_path: Path, q0, q1, pin
         assert report.first_collision["depth"] <= -dense.min() + 1e-6
     elif report.first_collision is None:
         assert dense.min() < 1e-3  # only a near graze may be left unproven
+
+
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(waypoints=st.lists(st.lists(st.floats(-1.5, 1.5), min_size=3, max_size=3), min_size=2,
+                          max_size=6),
+       pin_angle=st.floats(-2.0, 2.0), pin_radius=st.floats(0.62, 1.0))
+def test_settled_pairs_change_no_verdict(tmp_path: Path, monkeypatch, waypoints, pin_angle,
+                                         pin_radius) -> None:
+    """Motions of a few waypoints against a pin (the same 25 each run): leaving out of the
+    later rounds the pairs proven on every segment (the l1 and self pairs far from everything,
+    the pin's where it is far) gives the verdict, the contact and — below the settling floor —
+    the certified clearance of the search that keeps every pair. (Not a theorem: the rounds
+    split by the worst pair left, so a contact could be met at another sample; 300 random
+    motions of this arm showed no difference.)"""
+    import casplan.certify.search as search
+
+    pin = (pin_radius * math.cos(pin_angle), pin_radius * math.sin(pin_angle), 0.03)
+    problem = _problem(_arm(tmp_path), pin)
+    traj = np.array(waypoints, dtype=float)
+    settled = trajectory_is_safe(traj, problem)
+    with monkeypatch.context() as patch:
+        patch.setattr(search, "SETTLED_FLOOR", math.inf)
+        every = trajectory_is_safe(traj, problem)
+    assert (settled.safe, settled.first_collision) == (every.safe, every.first_collision)
+    if every.safe and every.certified_clearance < search.SETTLED_FLOOR - 1e-12:
+        assert settled.certified_clearance == every.certified_clearance
+    elif every.safe:
+        assert settled.certified_clearance >= search.SETTLED_FLOOR
+    if settled.safe:  # what it certifies holds at every point (every pair, exact, dense)
+        f = np.linspace(0.0, 1.0, 400)[:, None]
+        dense = min(c.distance for a, b in itertools.pairwise(traj) for q in a + f * (b - a)
+                    for c in problem.collision.contacts_at(q, 10.0))
+        assert dense >= settled.certified_clearance - 1e-9
 
 
 @pytest.mark.parametrize(

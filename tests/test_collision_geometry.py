@@ -1420,18 +1420,23 @@ def test_a_limited_self_pass_keeps_the_same_closest(panda: Robot) -> None:
     kin = panda.kinematics(ARM)
     links = [k for k in world.links if k != "panda_link0"]
     rng = np.random.default_rng(8)
-    counted = 0
+    counted, measured = 0, collections.Counter()
+    stats = world.self_sweeps.stats
     for _ in range(20):
         q0 = np.array(READY) + rng.normal(size=7) * 0.8
         q0[3], q0[5] = -3.0, 3.4  # the elbow and the wrist folded: the hand near the arm
         q1 = q0 + rng.normal(size=7) * 0.1
         P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
         P1 = {k: kin.link_transform_numeric(k, q1) for k in links}
+        stats["compiled"] = 0
         every = sorted(world.swept_self_contacts(P0, P1, 0.1, links, (True, True)),
                        key=lambda c: c.distance)
+        measured[None] += stats["compiled"]
         for limit, need in [(1, (False, True)), (3, (True, False))]:
+            stats["compiled"] = 0
             closest = sorted(world.swept_self_contacts(P0, P1, 0.1, links, need, limit),
                              key=lambda c: c.distance)
+            measured[limit] += stats["compiled"]
             assert len(closest) == min(limit, len(every))
             for c, e in zip(closest, every, strict=False):
                 assert (c.link, c.shape, c.other, c.other_shape) == (e.link, e.shape, e.other,
@@ -1442,6 +1447,7 @@ def test_a_limited_self_pass_keeps_the_same_closest(panda: Robot) -> None:
                 assert c.distance1 == (e.distance1 if need[1] else None)
             counted += len(every) > limit
     assert counted > 10
+    assert measured[1] < measured[3] < measured[None]  # the limit stops the pass early
 
 
 def test_axis_rows_are_those_of_one_pass_in_order() -> None:

@@ -405,7 +405,7 @@ def test_problems_of_one_group_share_their_link_jacobians():
 def test_problems_of_one_group_share_their_certificate_fk():
     """The certificates of two problems of a robot's group share one FK of their links, and it
     gives the poses and derivatives a fresh one gives."""
-    from casplan.certify.fk import BatchFK
+    from casplan.certify.fk import BatchFK, batch_fk
     from casplan.check import certificate_parts
 
     robot = casplan.Robot.load("panda")
@@ -416,6 +416,7 @@ def test_problems_of_one_group_share_their_certificate_fk():
     (_, fk), (_, fk2) = certificate_parts(first), certificate_parts(second)
     assert fk is not None and fk is fk2
     kin, links = first.kinematics, first.collision.moving_links()
+    assert batch_fk(kin, links[:2]).n_links == 2  # another link list: its own
     Q = np.random.default_rng(1).uniform(-1, 1, (20, kin.n_dof))
     p = kin.parameter_values()
     fresh = BatchFK(kin, links)(Q, p)

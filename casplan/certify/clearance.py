@@ -143,22 +143,30 @@ class PairTable:
                                 np.tile(self.box_h[rows], (n, 1)))
         return lo.reshape(n, m, 3), hi.reshape(n, m, 3)
 
-    def cheap(self, P: np.ndarray, self_rows: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray]:
+    def cheap(self, P: np.ndarray, self_rows: np.ndarray | None = None,
+              obstacle_pairs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """((n, K) cheap bounds, (n, K_obs) nearest piece by box gap) at entry poses P.
 
         Args:
             P: (n, n_entries, 4, 4) entry poses (:meth:`entry_poses`).
             self_rows: The self pairs to bound (indices among the self pairs; default: all);
                 the others get −inf (nothing known).
+            obstacle_pairs: The obstacle pairs to bound (default: all); the others get −inf
+                and no nearest piece (−1).
         """
         n = P.shape[0]
         parts, piece = [], np.full((n, 0), -1, dtype=int)
         lo, hi = self._boxes(P, np.arange(P.shape[1]))
         if self.n_obstacle_pairs:
-            gap = self._obstacle_gaps(P, lo, hi)
-            piece = np.argmin(gap, axis=2)
-            parts.append(_positive(np.min(gap, axis=2)))
+            which = (np.arange(self.n_obstacle_pairs) if obstacle_pairs is None
+                     else obstacle_pairs)
+            bounds = np.full((n, self.n_obstacle_pairs), -np.inf)
+            piece = np.full((n, self.n_obstacle_pairs), -1, dtype=int)
+            if which.size:
+                gap = self._obstacle_gaps(P, lo, hi, self.obstacle_rows[which])
+                piece[:, which] = np.argmin(gap, axis=2)
+                bounds[:, which] = _positive(np.min(gap, axis=2))
+            parts.append(bounds)
         if self_rows is None:
             parts.append(self._self_bounds(P, lo, hi, self.self_a, self.self_b))
         else:
@@ -192,10 +200,12 @@ class PairTable:
         bound[close] = np.maximum(sphere, _positive(gap))
         return bound
 
-    def _obstacle_gaps(self, P: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(n, K_obs, pieces) box gaps: AABB, and the oriented boxes' where the AABBs are near."""
+    def _obstacle_gaps(self, P: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                       rows: np.ndarray) -> np.ndarray:
+        """(n, len(rows), pieces) box gaps of the moving shapes ``rows`` (rows among
+        :attr:`moving`): AABB, and the oriented boxes' where the AABBs are near."""
         obstacles = self.world.obstacles
-        m = self.moving[self.obstacle_rows]
+        m = self.moving[rows]
         n, k = lo.shape[0], m.size
         Pe = P[:, m].reshape(n * k, 4, 4)
         box_lo = np.ascontiguousarray(lo[:, m].reshape(n * k, 3))

@@ -43,6 +43,10 @@ MAX_PARTS = 64
 """Most parts an interval is split into in one round."""
 MAX_ROUNDS = 200
 """A guard: every round at least halves the open intervals."""
+SETTLED_FLOOR = 0.05
+"""[m]: a pair whose floor over every whole segment reaches this after the waypoints are
+sampled is *settled*: proven everywhere, it is left out of every later round (its bounds at new
+samples are not computed; the certified clearance takes its smallest floor)."""
 MIN_EXTRA = 50
 """Samples at least that a search may spend before its first contact, looking for an earlier
 one (at most as many as it had spent when it found it, otherwise)."""
@@ -97,6 +101,7 @@ class Search:
         self.contact_key = math.inf  # segment + fraction of the earliest contact found
         self.budget = settings.max_samples  # lowered once a contact is found
         self.A = np.zeros((0, K))
+        self.settled = np.zeros(K, dtype=bool)  # pairs proven on every segment (SETTLED_FLOOR)
 
     # ------------------------------------------------------------------------- evaluation
 
@@ -110,7 +115,13 @@ class Search:
             self._kept_rigid()
         changing = (self.motion.changing_self if self.rigid_c is not None and
                     self.motion.skip_rigid else None)
-        c, piece = t.cheap(t.entry_poses(T, self.static), changing)
+        obstacles = None
+        if self.settled.any():  # bound only the pairs still open
+            n_obs = t.n_obstacle_pairs
+            obstacles = np.flatnonzero(~self.settled[:n_obs])
+            open_self = np.flatnonzero(~self.settled[n_obs:])
+            changing = open_self if changing is None else np.intersect1d(changing, open_self)
+        c, piece = t.cheap(t.entry_poses(T, self.static), changing, obstacles)
         self.finding.samples += len(Q)
         exact = np.zeros(c.shape, dtype=bool)
         if self.rigid_c is not None:
@@ -228,6 +239,7 @@ class Search:
             lam = self.motion.speeds(rho[segs + end], dq)
             self.rows.add(Rows(segs, np.full(n - 1, float(end)), idx[segs + end], lam))
         ia, ib = segs, segs + (n - 1)
+        self._settle(ia, ib)
         for _ in range(MAX_ROUNDS):
             ia, ib = self._close(ia, ib)
             if not len(ia):
@@ -245,21 +257,35 @@ class Search:
             self.finding.certified = float(self.configs.c[idx[0]].min())
         return self.finding
 
+    def _settle(self, ia: np.ndarray, ib: np.ndarray) -> None:
+        """Mark settled the pairs whose floor on every segment (intervals ia → ib, the whole
+        segments) reaches :data:`SETTLED_FLOOR`; the certified clearance takes their least."""
+        F, _ = self._floors(ia, ib)
+        lowest = F.min(axis=0) if len(F) else np.full(F.shape[1], -np.inf)
+        settled = lowest >= SETTLED_FLOOR
+        if settled.any():
+            self.finding.certified = min(self.finding.certified, float(lowest[settled].min()))
+        self.settled = settled
+
     def _floors(self, ia: np.ndarray, ib: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(floors, targets) (I, K) of the intervals ia → ib (row indices)."""
+        """(floors, targets) (I, K) of the intervals ia → ib (row indices); a settled pair's
+        floor is +inf (proven)."""
         rows, c = self.rows, self.configs.c
         ca, cb = c[rows.cfg[ia]], c[rows.cfg[ib]]
         L = (rows.f[ib] - rows.f[ia])[:, None]
         assert self.motion is not None
-        if self.motion.skip_rigid:
-            k = self.motion.changing
-            F = np.minimum(ca, cb)  # a rigid pair keeps its distance: its bound is its floor
-            F[:, k] = interval_floor(ca[:, k], cb[:, k], rows.lam[ia][:, k],
-                                     rows.lam[ib][:, k], self.A[rows.seg[ia]][:, k], L)
+        if self.motion.skip_rigid:  # a rigid pair keeps its distance: its bound is its floor
+            k, F = self.motion.changing, np.minimum(ca, cb)
         else:
-            F = interval_floor(ca, cb, rows.lam[ia], rows.lam[ib], self.A[rows.seg[ia]], L)
+            k, F = np.arange(ca.shape[1]), np.empty(ca.shape)
+        F[:, self.settled] = np.inf
+        k = k[~self.settled[k]]
+        F[:, k] = interval_floor(ca[:, k], cb[:, k], rows.lam[ia][:, k], rows.lam[ib][:, k],
+                                 self.A[rows.seg[ia]][:, k], L)
         s = self.settings
-        return F, np.clip(s.fraction * np.minimum(ca, cb), 0.0, s.cap)
+        least = np.minimum(ca, cb)
+        least[:, self.settled] = 0.0  # their bounds at later samples are not computed
+        return F, np.clip(s.fraction * least, 0.0, s.cap)
 
     def _close(self, ia: np.ndarray, ib: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Refine where cheap bounds fail, drop the proven intervals; the open ones."""
@@ -289,6 +315,7 @@ class Search:
         _, target = self._floors(ia, ib)
         A = self.A[rows.seg[ia]]
         S = reach(ca - target, rows.lam[ia], A) + reach(cb - target, rows.lam[ib], A)
+        S[:, self.settled] = np.inf
         worst = S.min(axis=1)
         L = rows.f[ib] - rows.f[ia]
         with np.errstate(divide="ignore", invalid="ignore"):
