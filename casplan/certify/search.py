@@ -13,6 +13,12 @@ Round 0 samples every waypoint. A round then takes the intervals not yet proven 
    samples the new points of all segments in one batch (one FK call, the cheap bounds
    vectorized).
 
+A pair whose floor on every whole segment, from the waypoints' bounds, already reaches
+:data:`SETTLED_FLOOR` is *settled*: it is proven everywhere, whatever the later samples, so the
+rounds after the first neither bound it at their new samples nor take its floors (most of a
+mobile robot's thousands of self pairs, far apart all along: a fifth of the drive-and-reach's
+certificate); the certified clearance takes its least floor.
+
 A *rigid* pair (two links moved by the same DOFs) keeps its distance: it is bounded once, at
 the first waypoint (exactly only where its cheap bound is below the cap), and the bounds are kept
 by the pair table for later searches with the same kinematic parameters and settings.
