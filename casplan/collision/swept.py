@@ -797,14 +797,14 @@ def _measured(
                   need[1], low, limit or 0, values, status)
     near = np.flatnonzero(status == NEAR)
     world.swept.stats["compiled"] += near.size
-    found = []
-    for p, row in zip(near.tolist(), values[near].tolist(), strict=True):
-        i, j = int(I[p]), int(J[p])
-        head = (entries[i].shape.link, entries[i].shape.index,
-                world.obstacle_entries[j].obstacle.name, world.obstacle_entries[j].index)
-        v, ends = values[p], (row[17] if need[0] else None, row[18] if need[1] else None)
-        found.append(SweptContact(*head, row[0], v[1:4], v[4:7], v[7:10], v[10:13], v[13:16],
-                                  row[16], *ends))
+    found, obstacles = [], world.obstacle_entries
+    for i, j, v, row in zip(I[near].tolist(), J[near].tolist(), values[near],
+                            values[near].tolist(), strict=True):
+        shape, piece = entries[i].shape, obstacles[j]
+        ends = (row[17] if need[0] else None, row[18] if need[1] else None)
+        found.append(SweptContact(shape.link, shape.index, piece.obstacle.name, piece.index,
+                                  row[0], v[1:4], v[4:7], v[7:10], v[10:13], v[13:16], row[16],
+                                  *ends))
     return found, np.flatnonzero(status == ASK_FCL)
 
 
