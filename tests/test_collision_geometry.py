@@ -518,6 +518,16 @@ def test_the_compiled_swept_pass_is_exact_and_never_above_fcl(tmp_path: Path, mo
     assert overlapping > 0  # (test_swept_distances_are_certified_exact has ~100 more)
 
 
+def _folding_motions(kin, links: list[str], rng: np.random.Generator, n: int):
+    """``n`` small motions (link poses at both ends) of the arm with its elbow and wrist
+    folded: the hand near the arm."""
+    for _ in range(n):
+        q0 = np.array(READY) + rng.normal(size=7) * 0.8
+        q0[3], q0[5] = -3.0, 3.4
+        q1 = q0 + rng.normal(size=7) * 0.1
+        yield tuple({k: kin.link_transform_numeric(k, q) for k in links} for q in (q0, q1))
+
+
 @pytest.mark.parametrize("model", ["panda.urdf", "panda_spherized.urdf"])
 def test_the_compiled_self_pass_is_exact_and_never_above_fcl(model: str) -> None:
     """Swept self pairs of a folding arm (hulls, and spheres), apart or overlapping: the
@@ -530,14 +540,8 @@ def test_the_compiled_self_pass_is_exact_and_never_above_fcl(model: str) -> None
     kin = robot.kinematics(ARM)
     links = [k for k in compiled.links if k != "panda_link0"]
     shapes = {(e.shape.link, e.shape.index): e.shape for e in compiled.entries}
-    rng = np.random.default_rng(8)
     margin, matched, overlapping = 0.05, 0, 0
-    for _ in range(30):
-        q0 = np.array(READY) + rng.normal(size=7) * 0.8
-        q0[3], q0[5] = -3.0, 3.4  # the elbow and the wrist folded: the hand near the arm
-        q1 = q0 + rng.normal(size=7) * 0.1
-        P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
-        P1 = {k: kin.link_transform_numeric(k, q1) for k in links}
+    for P0, P1 in _folding_motions(kin, links, np.random.default_rng(8), 30):
         got, want = ({(c.link, c.shape, c.other, c.other_shape): c for c in
                       w.swept_self_contacts(P0, P1, margin, links, (True, True))}
                      for w in (compiled, reference))
@@ -1419,15 +1423,9 @@ def test_a_limited_self_pass_keeps_the_same_closest(panda: Robot) -> None:
     world = CollisionWorld(panda, Scene())
     kin = panda.kinematics(ARM)
     links = [k for k in world.links if k != "panda_link0"]
-    rng = np.random.default_rng(8)
     counted, measured = 0, collections.Counter()
     stats = world.self_sweeps.stats
-    for _ in range(20):
-        q0 = np.array(READY) + rng.normal(size=7) * 0.8
-        q0[3], q0[5] = -3.0, 3.4  # the elbow and the wrist folded: the hand near the arm
-        q1 = q0 + rng.normal(size=7) * 0.1
-        P0 = {k: kin.link_transform_numeric(k, q0) for k in links}
-        P1 = {k: kin.link_transform_numeric(k, q1) for k in links}
+    for P0, P1 in _folding_motions(kin, links, np.random.default_rng(8), 20):
         stats["compiled"] = 0
         every = sorted(world.swept_self_contacts(P0, P1, 0.1, links, (True, True)),
                        key=lambda c: c.distance)
