@@ -9,11 +9,10 @@ by column, so an (n, …) C-ordered numpy array receives sample s at ``[s]``.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
-from weakref import WeakKeyDictionary
 
 import numpy as np
 
-from casplan.collision.kinematics import link_jacobians
+from casplan.collision.kinematics import link_jacobians, shared
 
 if TYPE_CHECKING:
     from casplan.kinematics import Kinematics
@@ -81,19 +80,10 @@ class BatchFK:
         return T
 
 
-_SHARED: WeakKeyDictionary = WeakKeyDictionary()
-"""Kinematics → {links: BatchFK}: the certificate FK of every problem of a group."""
-
-
 def batch_fk(kinematics: Kinematics, links: list[str]) -> BatchFK:
     """The :class:`BatchFK` of ``links``, built once per kinematics (a robot's kinematics of a
     group is cached, so every problem of that group shares it: building one — a symbolic
     Jacobian, its Function and a mapped call per batch size — cost ~12 ms, the certificate
     setup of each MotionBenchMaker problem). It keeps no state of a call: its buffers are
     copied out."""
-    table = _SHARED.setdefault(kinematics, {})
-    key = tuple(links)
-    found = table.get(key)
-    if found is None:
-        found = table[key] = BatchFK(kinematics, list(links))
-    return found
+    return shared(kinematics, ("batch_fk", tuple(links)), lambda: BatchFK(kinematics, list(links)))

@@ -266,8 +266,7 @@ class Search:
     def _settle(self, ia: np.ndarray, ib: np.ndarray) -> None:
         """Mark settled the pairs whose floor on every segment (intervals ia → ib, the whole
         segments) reaches :data:`SETTLED_FLOOR`; the certified clearance takes their least."""
-        F, _ = self._floors(ia, ib)
-        lowest = F.min(axis=0) if len(F) else np.full(F.shape[1], -np.inf)
+        lowest = self._floors(ia, ib)[0].min(axis=0)  # ia: one interval per segment, ≥ 1
         settled = lowest >= SETTLED_FLOOR
         if settled.any():
             self.finding.certified = min(self.finding.certified, float(lowest[settled].min()))

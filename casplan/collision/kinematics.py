@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
+from typing import TypeVar
 from weakref import WeakKeyDictionary
 
 import casadi as ca
@@ -92,7 +93,7 @@ class LinkJacobians:
         structurally: a DOF off the link's chain has no entry in the Jacobian)."""
         self.chains[np.asarray(rows, dtype=int) // 12, np.asarray(cols, dtype=int)] = True
         single = ca.Function("collision_fk", [q, p], [ca.densify(flat), ca.densify(sparse)])
-        self.function = self._single = single
+        self.function = single
         """(q, p) → (vec of every link's T[:3, :], its dense Jacobian), column-major."""
         self._mapped = single.map(n_steps) if n_steps > 1 else single
         self._pose_fn = ca.Function("collision_poses", [q, p], [ca.densify(flat)])
@@ -119,7 +120,7 @@ class LinkJacobians:
             k = len(self.links)
             return np.zeros((0, k, 4, 4)), np.zeros((0, k, 3, 4, self.n_dof))
         mapped = _kept(self._jac_maps, n, lambda: BufferedCall(
-            self._mapped if n == self.n_steps else self._single.map(n)))
+            self._mapped if n == self.n_steps else self.function.map(n)))
         flat, jac = mapped(X, np.tile(np.asarray(p, float).reshape(-1), n))
         return self._unpack(flat, jac, n)
 
@@ -146,7 +147,19 @@ class LinkJacobians:
 
 
 _SHARED: WeakKeyDictionary = WeakKeyDictionary()
-"""Kinematics → {(links, n_steps): LinkJacobians}: the functions of every problem of a group."""
+"""Kinematics → {key: object}: what every problem of a group shares (:func:`shared`)."""
+
+Shared = TypeVar("Shared")
+
+
+def shared(kinematics, key: tuple, make: Callable[[], Shared]) -> Shared:
+    """The object under ``key`` of ``kinematics`` (``make()`` the first time): kept as long as
+    the kinematics lives. A robot's kinematics of a group is cached, so every problem of that
+    group and robot gets the same object."""
+    table = _SHARED.setdefault(kinematics, {})
+    if key not in table:
+        table[key] = make()
+    return table[key]
 
 
 def link_jacobians(kinematics, links: list[str], n_steps: int) -> LinkJacobians:
@@ -156,12 +169,8 @@ def link_jacobians(kinematics, links: list[str], n_steps: int) -> LinkJacobians:
     Jacobian and its mapped Function — cost ~2.5 ms each, a sixth of compiling a
     MotionBenchMaker problem). They hold no state of a problem: the parameter values come
     with every call."""
-    table = _SHARED.setdefault(kinematics, {})
-    key = (tuple(links), int(n_steps))
-    found = table.get(key)
-    if found is None:
-        found = table[key] = LinkJacobians(kinematics, list(links), n_steps)
-    return found
+    return shared(kinematics, ("link_jacobians", tuple(links), int(n_steps)),
+                  lambda: LinkJacobians(kinematics, list(links), n_steps))
 
 
 def point_jacobian(dT_link: np.ndarray, point_local: np.ndarray) -> np.ndarray:

@@ -111,6 +111,23 @@ Found = Piece | Contact
 """What fills a slot: a swept piece's contact or a discrete contact."""
 
 
+@dataclass
+class _Discrete:
+    """The discrete slots' state through one evaluation.
+
+    Attributes:
+        seen: Contacts per (kind, count, configuration bytes): a configuration queried once.
+        near: Per waypoint, whether a self pair may be within the self query (None: no self
+            slots, every self slot queries).
+        left_at: The waypoint of the last query skipped since the last one run: the world's
+            link poses are set to it at the end, as that query would have left them.
+    """
+
+    seen: dict[tuple[str, int, bytes], list[Contact]]
+    near: np.ndarray | None
+    left_at: int | None = None
+
+
 def _margin(s: Slots, found: Found, extra: float = 0.0) -> float:
     """The slot's margin (+ ``extra``, the piece's sagitta), clipped next to a fixed endpoint
     to that endpoint's clearance."""
@@ -178,8 +195,6 @@ class CollisionBlock:
         self._corner_cache: np.ndarray | None = None
         self.max_sweep_step, self.max_sweep_deviation = max_sweep_step, max_sweep_deviation
         self._arcs: tuple[bytes, list[int]] | None = None
-        self._near: np.ndarray | None = None  # per waypoint: may a self pair be near (evaluate)
-        self._left_at: int | None = None  # the waypoint whose self query was skipped last
         self.n_rows = sum(s.count for s in slots)
         self.kinds = np.full(self.n_rows, kind, dtype=np.int64)
         self.groups = np.full(self.n_rows, group, dtype=np.int64)
@@ -266,8 +281,7 @@ class CollisionBlock:
         jac = np.zeros(self.jac_rows.size)
         rows = RowGradients(self.n_dof)
         entry = 0
-        seen: dict[tuple[str, int, bytes], list[Contact]] = {}
-        self._near, self._left_at = self._self_near(T), None
+        discrete = _Discrete({}, self._self_near(T))
         swept = self._swept_pieces(segments, run_of) if segments is not None else {}
         for i, s in enumerate(self.slots):
             width = self.n_dof * (2 if s.swept else 1)
@@ -278,7 +292,7 @@ class CollisionBlock:
                 assert segments is not None  # a swept slot makes a segment pair
                 found = list(self._self_pieces(s, segments, run_of[i]))
             else:
-                found = self._contacts_once(s, T, X, seen)
+                found = self._contacts_once(s, T, X, discrete)
             self.last_contacts[i] = found
             for k, contact in enumerate(found):
                 extra, links = self._bulge(contact, bulge, run_of.get(i))
@@ -293,8 +307,8 @@ class CollisionBlock:
                         jac[start : start + width] += bulge.gradient(run, contact.j, link,
                                                                      self.n_dof)
             entry += s.count * width
-        if self._left_at is not None:  # the world's poses as the skipped query would leave them
-            self.world.set_link_poses(self._poses(T, self._left_at))
+        if discrete.left_at is not None:  # the world's poses as the skipped query leaves them
+            self.world.set_link_poses(self._poses(T, discrete.left_at))
         rows.apply(jac)
         return values, jac
 
@@ -356,7 +370,8 @@ class CollisionBlock:
             fs = segments.fractions[run_of[i]]
             found.setdefault(i, []).extend(Piece(c, j, float(fs[j]), float(fs[j + 1]), last)
                                            for c in pieces)
-        return {i: _keep(found.get(i, []), self.slots[i].count) for i, _, _ in asked}
+        return {i: _keep(found.get(i, []), self.slots[i].count)
+                for i in dict.fromkeys(i for i, _, _ in asked)}
 
     def _self_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
         """Swept self contacts of every sub-segment of a segment: the closest, ordered by pair."""
@@ -374,15 +389,18 @@ class CollisionBlock:
         return {link: T[step, i] for i, link in enumerate(self.jacobians.links)}
 
     def _contacts_once(self, s: Slots, T: np.ndarray, X: np.ndarray,
-                       seen: dict[tuple[str, int, bytes], list[Contact]]) -> list[Found]:
+                       discrete: _Discrete) -> list[Found]:
         """:meth:`_contacts` of a waypoint, reused for a later waypoint at the same
-        configuration (a stationary trajectory queries the world once, not once per step)."""
+        configuration (a stationary trajectory queries the world once, not once per step);
+        none, unqueried, for a self slot at a waypoint whose self pairs are all far."""
         key = (s.kind, s.count, X[s.step].tobytes())
+        seen = discrete.seen
         if key not in seen:
-            if s.kind == "self" and self._near is not None and not self._near[s.step]:
-                seen[key], self._left_at = [], s.step  # no pair near: nothing to query
+            near = discrete.near
+            if s.kind == "self" and near is not None and not near[s.step]:
+                seen[key], discrete.left_at = [], s.step
             else:
-                seen[key], self._left_at = self._contacts(s, T), None
+                seen[key], discrete.left_at = self._contacts(s, T), None
         return list(seen[key])
 
     def _contacts(self, s: Slots, T: np.ndarray) -> list[Contact]:

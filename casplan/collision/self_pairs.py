@@ -171,7 +171,6 @@ class SelfPairs:
         summed in another order); a caller that skips :meth:`contacts` where this is False
         asks with a margin a little above its own, so that rounding cannot hide a pair.
         """
-        self.pairs()
         P, radius_sums, I, J = self.subset(links, within)
         return any_near_self_pair(P, I, J, radius_sums, self.world.box_centres, entry_poses,
                                   self.world.box_half_extents, margin)
