@@ -1208,6 +1208,37 @@ def test_compiled_swept_bounds_equal_the_numpy_formula() -> None:
     np.testing.assert_array_equal(pieces, overlapping[1])
 
 
+def test_placed_cores_equal_the_numpy_formula() -> None:
+    """The compiled placement of padded cores: world points R V + p at each pose of a stack,
+    the padding columns copies of the first point, and each shape's extent along every
+    projection axis over its own points only (a padded column placed far away changes
+    nothing)."""
+    from scipy.spatial.transform import Rotation
+
+    from casplan.collision.swept import _Cores, placed_cores
+
+    rng = np.random.default_rng(11)
+    n, E, N = 3, 4, 6
+    counts = np.array([6, 2, 4, 1])
+    V = rng.normal(size=(E, 3, N))
+    V[1, :, 2:] = 50.0  # padding far from the real points: must not enter the bounds
+    T = np.tile(np.eye(4), (n, E, 1, 1))
+    T[:, :, :3, :3] = Rotation.random(n * E, random_state=3).as_matrix().reshape(n, E, 3, 3)
+    T[:, :, :3, 3] = rng.normal(size=(n, E, 3))
+    axes = np.vstack([np.eye(3), Rotation.random(2, random_state=4).as_matrix()[:, 0]])
+    cores = _Cores(V, counts.tolist(), np.zeros((E, 1)), counts, np.zeros(E), np.ones(E, bool))
+    points, lo, hi = placed_cores(T, cores, axes)
+    for t in range(n):
+        for e in range(E):
+            c = counts[e]
+            world = T[t, e, :3, :3] @ V[e, :, :c] + T[t, e, :3, 3:4]
+            np.testing.assert_allclose(points[t, e, :, :c], world, atol=1e-12)
+            np.testing.assert_array_equal(points[t, e, :, c:],
+                                          np.repeat(points[t, e, :, :1], N - c, axis=1))
+            np.testing.assert_allclose(lo[t, e], (axes @ world).min(axis=1), atol=1e-12)
+            np.testing.assert_allclose(hi[t, e], (axes @ world).max(axis=1), atol=1e-12)
+
+
 def test_compiled_self_bounds_equal_the_numpy_formula() -> None:
     """The compiled self-pair filter keeps, in pair order, the pairs whose sphere bound
     ``dist(c_b, [c′₀, c′₁]) − r_a − r_b`` is below the margin and whose box gap is below it (or

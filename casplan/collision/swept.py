@@ -71,7 +71,7 @@ import numpy as np
 from casplan.collision.distance import NORMAL_EPS, contact_normal, pair_distance
 from casplan.collision.pairs import fallback_normal
 from casplan.collision.shapes import convex_geometry
-from casplan.collision.swept_bounds import swept_candidates
+from casplan.collision.swept_bounds import place_cores, swept_candidates
 from casplan.collision.swept_compiled import (
     ALPHA_GAP,
     ASK_FCL,
@@ -291,9 +291,8 @@ class _PoseCache:
         """Fill ``points``, ``lo`` and ``hi`` for link poses ``T`` (E, 4, 4), once; returns
         them."""
         if self.points is None or self.lo is None or self.hi is None:
-            P = T[:, :3, :3] @ cores.points + T[:, :3, 3:4]
-            Q = axes @ P
-            self.points, self.lo, self.hi = P, Q.min(axis=2), Q.max(axis=2)
+            points, lo, hi = placed_cores(T[None], cores, axes)
+            self.points, self.lo, self.hi = points[0], lo[0], hi[0]
         return self.points, self.lo, self.hi
 
 
@@ -706,10 +705,19 @@ def _placed_stack(world: SweptWorld, poses: np.ndarray, links: Sequence[str]) ->
         return None
     position = {k: i for i, k in enumerate(links)}
     T = np.ascontiguousarray(poses[:, [position[k] for k in names]], dtype=float)
-    points = T[:, :, :3, :3] @ cores.points + T[:, :, :3, 3:4]
-    Q = world.obstacles.frames()[0] @ points
-    return (entries, cores, T, points, np.ascontiguousarray(Q.min(axis=3)),
-            np.ascontiguousarray(Q.max(axis=3)))
+    return (entries, cores, T, *placed_cores(T, cores, world.obstacles.frames()[0]))
+
+
+def placed_cores(T: np.ndarray, cores: _Cores, axes: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(world core points (n, E, 3, N), their smallest and largest projections (n, E, u) on
+    ``axes`` (u, 3)) of the link shapes of ``cores`` at the link poses ``T`` (n, E, 4, 4):
+    :func:`casplan.collision.swept_bounds.place_cores`."""
+    n, (E, _, N), u = len(T), cores.points.shape, len(axes)
+    points, lo, hi = np.empty((n, E, 3, N)), np.empty((n, E, u)), np.empty((n, E, u))
+    place_cores(np.ascontiguousarray(T, dtype=float), cores.points, cores.counts_array,
+                np.ascontiguousarray(axes, dtype=float), points, lo, hi)
+    return points, lo, hi
 
 
 def _segment_contacts(

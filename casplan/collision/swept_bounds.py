@@ -6,7 +6,9 @@ points' world AABB to the piece's, and the largest gap of their projections on t
 axes — and keeps the pairs it does not rule out. In NumPy that is a dozen (shapes × pieces × 3)
 temporaries per segment: ~4 ms a segment against the thousand boxes of a depth image (0.1 s of
 every evaluation of a 24-waypoint drive-and-reach). This loop computes the same bounds, in the
-same order, without them. :func:`self_candidates` does the same for the swept self pairs'
+same order, without them; :func:`place_cores` places the core points and their extents
+along the axes at every pose of a stack in one loop (a third of NumPy's time: its stacked
+3 × 3 products are slow). :func:`self_candidates` does the same for the swept self pairs'
 filter (:func:`casplan.collision.swept_self._candidates`: ~0.4 ms a segment in NumPy for the
 Panda's few dozen pairs, a tenth of its solve time).
 """
@@ -56,6 +58,51 @@ def swept_candidates(lo: np.ndarray, hi: np.ndarray, piece_lo: np.ndarray, piece
                 bounds[n] = bound - reach[s] if bound > 0.0 else -np.inf
                 n += 1
     return shapes[:n], pieces[:n], bounds[:n]
+
+
+@njit(cache=True)
+def place_cores(T: np.ndarray, cores: np.ndarray, counts: np.ndarray, axes: np.ndarray,
+                points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """World core points of link shapes and their extent along projection axes, at a stack
+    of poses: for pose t and shape e with rotation R and translation p (``T[t, e]``),
+
+    .. math::
+
+        P_{te} = R\\,V_e + p, \\qquad lo_{teu} = \\min_k a_u \\cdot P_{te,k}, \\qquad
+        hi_{teu} = \\max_k a_u \\cdot P_{te,k}
+
+    over the first ``counts[e]`` columns of the link-frame cores ``V_e`` (the rest of
+    ``points[t, e]`` is padded with the first point, as the cores are).
+
+    Args:
+        T: (n, E, 4, 4) world poses of the shapes' links.
+        cores: (E, 3, N) link-frame core points [m], padded.
+        counts: (E,) each core's number of points.
+        axes: (u, 3) unit projection axes (the world axes first).
+        points: (n, E, 3, N) out: world core points [m].
+        lo, hi: (n, E, u) out: smallest and largest projection on each axis [m].
+    """
+    n, E, N, u = T.shape[0], T.shape[1], cores.shape[2], axes.shape[0]
+    low, high = np.empty(u), np.empty(u)
+    for t in range(n):
+        for e in range(E):
+            R, P, V = T[t, e], points[t, e], cores[e]
+            low[:] = np.inf
+            high[:] = -np.inf
+            for k in range(counts[e]):
+                v0, v1, v2 = V[0, k], V[1, k], V[2, k]
+                x = (R[0, 0] * v0 + R[0, 1] * v1 + R[0, 2] * v2) + R[0, 3]
+                y = (R[1, 0] * v0 + R[1, 1] * v1 + R[1, 2] * v2) + R[1, 3]
+                z = (R[2, 0] * v0 + R[2, 1] * v1 + R[2, 2] * v2) + R[2, 3]
+                P[0, k], P[1, k], P[2, k] = x, y, z
+                for a in range(u):
+                    q = axes[a, 0] * x + axes[a, 1] * y + axes[a, 2] * z
+                    low[a] = min(low[a], q)
+                    high[a] = max(high[a], q)
+            lo[t, e, :] = low
+            hi[t, e, :] = high
+            for k in range(counts[e], N):
+                P[0, k], P[1, k], P[2, k] = P[0, 0], P[1, 0], P[2, 0]
 
 
 @njit(cache=True)
@@ -170,7 +217,7 @@ def self_candidates(T0: np.ndarray, T1: np.ndarray, owner: np.ndarray, A: np.nda
 
 def warm_up() -> None:
     """Compile (or load from numba's disk cache) :func:`swept_candidates`,
-    :func:`self_candidates`, the compiled swept passes
+    :func:`place_cores`, :func:`self_candidates`, the compiled swept passes
     (:func:`casplan.collision.swept_compiled.warm_up`) and the certificate's distances
     (:func:`casplan.collision.core_distance.warm_up`) for the arrays the collision rows pass,
     so that no solve is charged for them."""
@@ -183,6 +230,8 @@ def warm_up() -> None:
     warm_up_boxes()
     one, three = np.zeros((1, 3)), np.zeros(3)
     swept_candidates(one, one, one, one, np.zeros(3, np.int64), three, three, np.zeros(1), 0.1)
+    place_cores(np.tile(np.eye(4), (1, 1, 1, 1)), np.zeros((1, 3, 1)), np.ones(1, np.int64),
+                np.eye(3), np.empty((1, 1, 3, 1)), np.empty((1, 1, 3)), np.empty((1, 1, 3)))
     poses, pair = np.tile(np.eye(4), (2, 1, 1)), np.zeros(1, np.int64)
     self_candidates(poses, poses, np.arange(2), pair, pair + 1, np.zeros((2, 3)), np.ones(2),
                     np.zeros((2, 8, 3)), np.zeros((2, 3)), np.zeros((2, 3)), 0.1)

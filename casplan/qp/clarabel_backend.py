@@ -32,8 +32,18 @@ _DEFAULTS: dict[str, Any] = {
     "tol_gap_abs": 1e-8,
     "tol_gap_rel": 1e-8,
     "tol_feas": 1e-8,
+    "iterative_refinement_enable": False,
     "verbose": False,
 }
+"""Clarabel's settings unless the spec's ``solver.qp_settings.clarabel`` overrides them.
+
+Iterative refinement is off: on the SQP's models (a few hundred variables, one KKT factor per
+interior-point iteration) a refinement step costs as much as the two triangular solves it
+refines — 28 % of Clarabel's time on the drive-and-reach's 28 QPs (106 → 76 ms), with the same
+iteration counts within one and every QP solved. The termination test is on the true residuals
+(gap and feasibility at ``tol_*``), not on the KKT solves, so a solution it accepts meets the
+same tolerances either way; it differs from the refined one by at most 1.3e-4 in x on those QPs,
+within the interior point's own accuracy on their degenerate faces."""
 
 _C = clarabel.SolverStatus
 _STATUS = {
@@ -125,7 +135,8 @@ class ClarabelBackend:
 
     Args:
         **settings: ``clarabel.DefaultSettings`` fields overriding the defaults
-            (tol_gap_abs = tol_gap_rel = tol_feas = 1e-8, verbose=False).
+            (tol_gap_abs = tol_gap_rel = tol_feas = 1e-8, no iterative refinement,
+            verbose=False: :data:`_DEFAULTS`).
 
     Raises:
         ValueError: If a setting is not one of Clarabel's or has a wrong type.
