@@ -1208,6 +1208,28 @@ def test_compiled_swept_bounds_equal_the_numpy_formula() -> None:
     np.testing.assert_array_equal(pieces, overlapping[1])
 
 
+def test_pairs_beyond_the_query_are_far_not_left_to_fcl() -> None:
+    """A swept pair whose GJK lower bound passes the query is FAR (GJK wrote no distance,
+    so nothing of it may decide), a near one NEAR with its distance: none is left to FCL.
+    Reading the unwritten distance sent 2440 far self pairs of 14 Fetch problems to FCL."""
+    from casplan.collision.swept_compiled import ASK_FCL, FAR, NEAR, SELF_FIELDS, measure_self_pairs
+
+    cube = np.array([[x, y, z] for x in (0, 0.1) for y in (0, 0.1) for z in (0, 0.1)]).T
+    points = np.ascontiguousarray(np.hstack([cube, cube]))
+    gaps = np.concatenate([np.linspace(0.5, 3.0, 150), [0.02, 0.03]])  # a's x-gap to b [m]
+    rel = np.tile(np.eye(4), (gaps.size, 1, 1))
+    rel[:, 0, 3] = 0.1 + gaps
+    pairs, one = np.zeros(gaps.size, np.int64), np.ones(2, np.int64)
+    values, status = np.empty((gaps.size, SELF_FIELDS)), np.empty(gaps.size, np.int64)
+    for limit in (0, 2):
+        measure_self_pairs(rel, rel, pairs, pairs + 1, points, np.array([0, 8]), 8 * one,
+                           np.zeros(2), np.ones(2, bool), 0.05, False, False,
+                           gaps - 0.01, limit, values, status)
+        assert not (status == ASK_FCL).any()
+        assert (status[:-2] == FAR).all() and (status[-2:] == NEAR).all()
+        np.testing.assert_allclose(values[-2:, 0], gaps[-2:], atol=1e-9)
+
+
 def test_placed_cores_equal_the_numpy_formula() -> None:
     """The compiled placement of padded cores: world points R V + p at each pose of a stack,
     the padding columns copies of the first point, and each shape's extent along every
@@ -1523,3 +1545,36 @@ def test_swept_contacts_along_a_pose_stack_are_those_of_each_segment(panda: Robo
             (*_swept_fields(c), c.distance0, c.distance1) for c in alone]
         total += len(got)
     assert total > 30
+
+
+def test_swept_self_contacts_along_a_pose_stack_are_those_of_each_segment(panda: Robot
+                                                                          ) -> None:
+    """Self pairs over many segments of one stack of poses of a folding arm (shared poses,
+    limits and discrete distances per segment, the base link at the world's pose): every
+    contact, field by field, is the one :meth:`swept_self_contacts` gives for the segment
+    alone."""
+    world = CollisionWorld(panda, Scene())
+    kin = panda.kinematics(ARM)
+    links = [k for k in world.links if k != "panda_link0"]
+    rng = np.random.default_rng(13)
+    Q = np.array(READY) + np.cumsum(rng.normal(size=(6, 7)) * 0.15, axis=0)
+    Q[:, 3], Q[:, 5] = -3.0, 3.4  # elbow and wrist folded: the hand near the arm
+    poses = np.array([[kin.link_transform_numeric(k, q) for k in links] for q in Q])
+    segments = [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 0), (1, 4)]
+    limits = [None, 8, 1, 4, None, 2, 3]
+    needs = ([(True, True), (True, False), (False, True), (False, False)] * 2)[:7]
+    along = world.swept_self_contacts_along(poses, segments, 0.15, links, limits, needs)
+    total = 0
+    for (a, b), limit, need, got in zip(segments, limits, needs, along, strict=True):
+        alone = world.swept_self_contacts(dict(zip(links, poses[a], strict=True)),
+                                          dict(zip(links, poses[b], strict=True)), 0.15,
+                                          links, need, limit)
+        assert [_self_fields(c) for c in got] == [_self_fields(c) for c in alone]
+        total += len(got)
+    assert total > 10
+
+
+def _self_fields(c) -> tuple:
+    """A swept self contact's pair and values."""
+    return (c.link, c.shape, c.other, c.other_shape, c.distance, *c.normal, *c.p0_a, *c.p0_b,
+            *c.p1_a, *c.p1_b, c.alpha, c.distance0, c.distance1)

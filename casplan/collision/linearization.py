@@ -282,17 +282,13 @@ class CollisionBlock:
         rows = RowGradients(self.n_dof)
         entry = 0
         discrete = _Discrete({}, self._self_near(T))
-        swept = self._swept_pieces(segments, run_of) if segments is not None else {}
+        swept = {} if segments is None else {
+            **self._swept_pieces(segments, run_of, "swept"),
+            **self._swept_pieces(segments, run_of, "self_swept")}
         for i, s in enumerate(self.slots):
             width = self.n_dof * (2 if s.swept else 1)
-            found: list[Found]
-            if s.kind == "swept":
-                found = list(swept[i])
-            elif s.kind == "self_swept":
-                assert segments is not None  # a swept slot makes a segment pair
-                found = list(self._self_pieces(s, segments, run_of[i]))
-            else:
-                found = self._contacts_once(s, T, X, discrete)
+            found: list[Found] = (list(swept[i]) if s.swept
+                                  else self._contacts_once(s, T, X, discrete))
             self.last_contacts[i] = found
             for k, contact in enumerate(found):
                 extra, links = self._bulge(contact, bulge, run_of.get(i))
@@ -334,11 +330,12 @@ class CollisionBlock:
         links = [self.jacobians.index.get(name) for name in names]
         return sum(bulge.value(run, contact.j, k) for k in links), links
 
-    def _swept_pieces(self, segments: SegmentPoses, run_of: dict[int, int]
+    def _swept_pieces(self, segments: SegmentPoses, run_of: dict[int, int], kind: str
                       ) -> dict[int, list[Piece]]:
-        """Slot → the swept obstacle contacts of every sub-segment of its segment: the closest,
-        ordered by pair (every sub-segment of every segment queried in one pass,
-        :meth:`CollisionWorld.swept_contacts_along`)."""
+        """Slot → the swept contacts of every sub-segment of its segment, for the slots of
+        ``kind`` ("swept": obstacles, :meth:`CollisionWorld.swept_contacts_along`;
+        "self_swept": self pairs, :meth:`CollisionWorld.swept_self_contacts_along`): the
+        closest, ordered by pair, every sub-segment of every segment queried in one pass."""
         poses: list[np.ndarray] = []
         index: dict[tuple, int] = {}
 
@@ -352,7 +349,7 @@ class CollisionBlock:
 
         asked, pairs, limits, needs = [], [], [], []
         for i, s in enumerate(self.slots):
-            if s.kind != "swept":
+            if s.kind != kind:
                 continue
             fs = segments.fractions[run_of[i]]
             for j in range(len(fs) - 1):
@@ -363,8 +360,11 @@ class CollisionBlock:
                 needs.append((s.fixed0 and j == 0, s.fixed1 and last))
         if not asked:
             return {}
-        results = self.world.swept_contacts_along(np.array(poses), pairs, self.query,
-                                                  self.jacobians.links, limits, needs)
+        along = (self.world.swept_contacts_along if kind == "swept"
+                 else self.world.swept_self_contacts_along)
+        query = self.query if kind == "swept" else self.self_query
+        results: list[list] = along(np.array(poses), pairs, query, self.jacobians.links,
+                                    limits, needs)
         found: dict[int, list[Piece]] = {}
         for (i, j, last), pieces in zip(asked, results, strict=True):
             fs = segments.fractions[run_of[i]]
@@ -372,18 +372,6 @@ class CollisionBlock:
                                            for c in pieces)
         return {i: _keep(found.get(i, []), self.slots[i].count)
                 for i in dict.fromkeys(i for i, _, _ in asked)}
-
-    def _self_pieces(self, s: Slots, segments: SegmentPoses, run: int) -> list[Piece]:
-        """Swept self contacts of every sub-segment of a segment: the closest, ordered by pair."""
-        fs, links, found = segments.fractions[run], self.jacobians.links, []
-        for j in range(len(fs) - 1):
-            T0, T1 = segments.at(run, j)[0], segments.at(run, j + 1)[0]
-            last = j == len(fs) - 2
-            pieces = self.world.swept_self_contacts(
-                {k: T0[n] for n, k in enumerate(links)}, {k: T1[n] for n, k in enumerate(links)},
-                self.self_query, links, (s.fixed0 and j == 0, s.fixed1 and last), s.count)
-            found += [Piece(c, j, float(fs[j]), float(fs[j + 1]), last) for c in pieces]
-        return _keep(found, s.count)
 
     def _poses(self, T: np.ndarray, step: int) -> dict[str, np.ndarray]:
         return {link: T[step, i] for i, link in enumerate(self.jacobians.links)}

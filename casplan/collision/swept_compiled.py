@@ -179,10 +179,12 @@ def _swept_pair(cloud: np.ndarray, size: int, inflate: float, kind: int, B: np.n
     work = np.empty(7)
     radii = inflate + radius_b
     found = signed_distance(cloud, 2 * size, kind, B, count_b, cyl, work, max_distance + radii)
+    if found == BEYOND:  # a lower bound past the query: ``work`` holds no distance
+        return FAR
     if found == TOUCHING or abs(work[0]) < TOUCH:
         return ASK_FCL
     d = work[0] - radii
-    if found == BEYOND or d >= max_distance:
+    if d >= max_distance:
         return FAR
     for r in range(3):
         n[r] = (work[4 + r] - work[1 + r]) / work[0]

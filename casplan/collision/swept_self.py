@@ -209,22 +209,38 @@ class _PairTable:
         return self._sides[key]
 
 
-def _candidates(world: SelfSweptWorld, table: _PairTable, poses0: Mapping[str, np.ndarray],
-                poses1: Mapping[str, np.ndarray], moving: set[str], max_distance: float
-                ) -> tuple[np.ndarray, ...]:
-    """(a, b, lower bound on the swept distance, rel₀, rel₁) of the self pairs with a moving
-    link that the sphere and box bounds (:func:`casplan.collision.swept_bounds.
-    self_candidates`) do not rule out."""
-    A, B = table.sides(*world.self_pairs(), frozenset(moving))
+def _candidates(table: _PairTable, sides: tuple[np.ndarray, np.ndarray], T0: np.ndarray,
+                T1: np.ndarray, max_distance: float) -> tuple[np.ndarray, ...]:
+    """(a, b, lower bound on the swept distance, rel₀, rel₁) of the self pairs ``sides``
+    (:meth:`_PairTable.sides`) that the sphere and box bounds (:func:`casplan.collision.
+    swept_bounds.self_candidates`) do not rule out, the links of ``table.names`` at world
+    poses T0 and T1 (len(names), 4, 4)."""
+    A, B = sides
     if A.size == 0:
         return A, B, np.zeros(0), np.zeros((0, 4, 4)), np.zeros((0, 4, 4))
-    placed = world.link_poses
-    T0 = np.array([poses0[k] if k in poses0 else placed[k] for k in table.names])
-    T1 = np.array([poses1[k] if k in poses1 else placed[k] for k in table.names])
     keep, low, rel0, rel1 = self_candidates(T0, T1, table.owner, A, B, table.centre,
                                             table.radius, table.corners, table.lo, table.hi,
                                             max_distance)
     return A[keep], B[keep], low, rel0, rel1
+
+
+def _name_poses(world: SelfSweptWorld, table: _PairTable, poses: Sequence[Mapping[str, np.ndarray]]
+                ) -> np.ndarray:
+    """(len(poses), len(names), 4, 4): the links of ``table.names`` at each of ``poses``
+    (world poses of the moving links; the others at the world's)."""
+    placed = world.link_poses
+    return np.array([[P[k] if k in P else placed[k] for k in table.names] for P in poses])
+
+
+def _stack_poses(world: SelfSweptWorld, table: _PairTable, poses: np.ndarray,
+                 links: Sequence[str]) -> np.ndarray:
+    """(n, len(names), 4, 4): the links of ``table.names`` at each pose of the stack
+    ``poses`` (n, len(links), 4, 4) (links not in ``links`` at the world's poses)."""
+    position = {k: i for i, k in enumerate(links)}
+    out = np.empty((len(poses), len(table.names), 4, 4))
+    for i, k in enumerate(table.names):
+        out[:, i] = poses[:, position[k]] if k in position else world.link_poses[k]
+    return out
 
 
 def _measured(entries: list[LinkEntry], table: _PairTable, cache: SelfSweepCache,
@@ -297,13 +313,47 @@ def swept_self_contacts(world: SelfSweptWorld, cache: SelfSweepCache,
             at a fixed endpoint).
         limit: Only the ``limit`` closest pairs (:func:`casplan.collision.swept.nearest`).
     """
+    table = _table(world, cache)
+    T = _name_poses(world, table, [poses0, poses1])
+    return _segment_contacts(world, cache, table.sides(*world.self_pairs(), frozenset(links)),
+                             (T[0], T[1]), max_distance, need, limit)
+
+
+def swept_self_contacts_along(world: SelfSweptWorld, cache: SelfSweepCache, poses: np.ndarray,
+                              segments: Sequence[tuple[int, int]], max_distance: float,
+                              links: Sequence[str], limits: Sequence[int | None],
+                              needs: Sequence[tuple[bool, bool]]
+                              ) -> list[list[SweptSelfContact]]:
+    """:func:`swept_self_contacts` of many segments of one pose stack: segment k moves
+    ``links`` from ``poses[a]`` to ``poses[b]`` for ``(a, b) = segments[k]`` (poses: (n,
+    len(links), 4, 4) world link poses, in the order of ``links``), with ``limits[k]`` and
+    ``needs[k]``; the pairs and every pose's link stack are laid out once."""
+    table = _table(world, cache)
+    sides = table.sides(*world.self_pairs(), frozenset(links))
+    T = _stack_poses(world, table, poses, links)
+    return [_segment_contacts(world, cache, sides, (T[a], T[b]), max_distance, need, limit)
+            for (a, b), limit, need in zip(segments, limits, needs, strict=True)]
+
+
+def _table(world: SelfSweptWorld, cache: SelfSweepCache) -> _PairTable:
+    """The world's pair table (built at the first query)."""
     if cache.table is None:
         cache.table = _PairTable(world.entries)
-    candidates = _candidates(world, cache.table, poses0, poses1, set(links), max_distance)
+    return cache.table
+
+
+def _segment_contacts(world: SelfSweptWorld, cache: SelfSweepCache,
+                      sides: tuple[np.ndarray, np.ndarray], T: tuple[np.ndarray, np.ndarray],
+                      max_distance: float, need: tuple[bool, bool], limit: int | None
+                      ) -> list[SweptSelfContact]:
+    """The swept contacts of the pairs ``sides`` with the table's links at world poses T
+    (two (len(names), 4, 4)): see :func:`swept_self_contacts`."""
+    table = _table(world, cache)
+    candidates = _candidates(table, sides, T[0], T[1], max_distance)
     found: list[SweptSelfContact] = []
     if cache.compiled and candidates[0].size:
-        found, rest = _measured(world.entries, cache.table, cache, candidates, max_distance,
-                                need, limit)
+        found, rest = _measured(world.entries, table, cache, candidates, max_distance, need,
+                                limit)
         candidates = tuple(x[rest] for x in candidates)
     A, B, low, rel0, rel1 = candidates
     entries = world.entries

@@ -53,7 +53,12 @@ from casplan.collision.swept import (
     swept_contacts,
     swept_contacts_along,
 )
-from casplan.collision.swept_self import SelfSweepCache, SweptSelfContact, swept_self_contacts
+from casplan.collision.swept_self import (
+    SelfSweepCache,
+    SweptSelfContact,
+    swept_self_contacts,
+    swept_self_contacts_along,
+)
 from casplan.errors import CasplanError, RobotModelError, did_you_mean
 from casplan.scene import Scene
 
@@ -494,6 +499,20 @@ class CollisionWorld:
         """
         return swept_self_contacts(self, self.self_sweeps, poses0, poses1, max_distance,
                                    list(links), need, limit)
+
+    def swept_self_contacts_along(
+        self,
+        poses: np.ndarray,
+        segments: Sequence[tuple[int, int]],
+        max_distance: float,
+        links: Sequence[str],
+        limits: Sequence[int | None],
+        needs: Sequence[tuple[bool, bool]],
+    ) -> list[list[SweptSelfContact]]:
+        """:meth:`swept_self_contacts` of many segments of one stack of poses (n, len(links),
+        4, 4): see :func:`casplan.collision.swept_self.swept_self_contacts_along`."""
+        return swept_self_contacts_along(self, self.self_sweeps, poses, segments, max_distance,
+                                         list(links), limits, needs)
 
     def first_collision(
         self,
