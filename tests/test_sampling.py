@@ -288,6 +288,24 @@ def test_the_tree_with_fewer_nodes_extends():
         assert kernel.extending_tree(np.array(sizes), round_number) == tree
 
 
+@pytest.mark.parametrize("n_dof", [1, 3, 4, 5, 8, 11])
+def test_the_nearest_node_is_the_first_of_the_least_max_norm_gap(n_dof):
+    """The tree's node nearest a target in the max norm, the first on ties — ties made by
+    nodes repeated later in the tree and by a lattice where many nodes share the gap — as a
+    brute-force argmin finds it; nodes past ``size`` are never looked at."""
+    rng = np.random.default_rng(n_dof)
+    for lattice in (False, True):
+        nodes = rng.uniform(-3.0, 3.0, (600, n_dof))
+        if lattice:
+            nodes = np.round(nodes)  # whole numbers: many nodes at the same gap
+        nodes[300:] = nodes[:300]  # each node again, later
+        for _ in range(40):
+            q = rng.uniform(-3.0, 3.0, n_dof)
+            size = int(rng.integers(1, 600))
+            gaps = np.abs(nodes[:size] - q).max(axis=1)
+            assert kernel._nearest(nodes, size, q) == int(np.argmin(gaps))
+
+
 def test_a_trapped_tree_gets_the_rounds(panda):
     """The hand boxed in at the goal: the goal's tree cannot grow, so it is the one that keeps
     trying, and the start's tree does not fill the free space meanwhile (with the trees in
