@@ -1524,9 +1524,14 @@ def test_axis_rows_are_those_of_one_pass_in_order() -> None:
 
 def test_swept_contacts_along_a_pose_stack_are_those_of_each_segment(panda: Robot) -> None:
     """Many segments of one stack of poses (shared poses, a pose in several segments, limits
-    and discrete distances per segment): every contact, field by field, is the one
-    :meth:`swept_contacts` gives for the segment alone."""
-    world = CollisionWorld(panda, _voxel_wall(0.5, 14, 0.05))
+    and discrete distances per segment; voxels and two turned boxes, whose own axes bound
+    the pairs too): every contact, field by field, is the one :meth:`swept_contacts` gives
+    for the segment alone."""
+    scene = _voxel_wall(0.5, 14, 0.05)
+    for k, t in enumerate([(0.35, 0.2, 0.5), (0.3, -0.25, 0.35)]):
+        scene.add(Obstacle(f"turned{k}", "box", size=(0.3, 0.04, 0.2),
+                           T_world=pose(rot(k + 7), t)))
+    world = CollisionWorld(panda, scene)
     kin = panda.kinematics(ARM)
     links = kin.moving_links()
     rng = np.random.default_rng(12)
