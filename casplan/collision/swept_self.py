@@ -29,7 +29,9 @@ measure_self_pairs`) where both cores are exact; the others (touching cores, a c
 prism core) are answered as an obstacle pair is through FCL
 (:func:`casplan.collision.swept.pair_result`): by the nearer pose's discrete result when the
 plane bound along its normal certifies it, else by a (reduced) point-cloud query; each pair's
-discrete result at a pose is reused by the next piece that starts there.
+discrete result at a pose is reused by the next piece that starts there. The collision rows
+ask for every sub-segment of a trajectory at once (:func:`swept_self_contacts_along`): the
+pairs and each pose's link stack are laid out once, not per segment.
 """
 
 from __future__ import annotations
