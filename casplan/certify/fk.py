@@ -34,11 +34,11 @@ class BatchFK:
     """
 
     def __init__(self, kinematics: Kinematics, links: list[str]) -> None:
-        shared = link_jacobians(kinematics, links, 1)
-        self._f = shared.function
+        jacobians = link_jacobians(kinematics, links, 1)
+        self._f = jacobians.function
         self.n_links, self.n_dof = len(links), kinematics.q.numel()
         self.n_param = kinematics.p.numel()
-        self.chains = shared.chains
+        self.chains = jacobians.chains
         """(n_links, n_dof) True where a DOF moves a link (its pose depends on it
         structurally: a DOF off the link's chain has no entry in the Jacobian)."""
         self._maps: dict[int, tuple[Any, ...]] = {}

@@ -238,9 +238,7 @@ class CollisionWorld:
         Raises:
             RobotModelError: For a name that is not a link of the robot.
         """
-        plan = self._pose_plans.get(tuple(poses))
-        if plan is None:
-            plan = self._pose_plan(poses)
+        plan = self._pose_plan(poses)
         names, rows, source, row_list = plan
         if not names:
             return
@@ -266,8 +264,12 @@ class CollisionWorld:
         Raises:
             RobotModelError: For a name that is not a link of the robot.
         """
-        names = [k for k in poses if k in self._slots]
-        self._check_links([k for k in poses if k not in self._slots])
+        key = tuple(poses)
+        plan = self._pose_plans.get(key)
+        if plan is not None:
+            return plan
+        names = [k for k in key if k in self._slots]
+        self._check_links([k for k in key if k not in self._slots])
         rows: list[int] = []
         source: list[int] = []
         for i, link in enumerate(names):
@@ -281,7 +283,7 @@ class CollisionWorld:
             None if len(rows) == len(names) else index,
             rows,
         )
-        self._pose_plans[tuple(poses)] = plan
+        self._pose_plans[key] = plan
         return plan
 
     def poses_at(
@@ -317,7 +319,7 @@ class CollisionWorld:
         self pair closer than ``margin`` with ``links`` at ``poses[t]`` (n, len(links), 4, 4)
         and the other links where they are: its bounds at n poses at once, no pose changed."""
         key = tuple(links)
-        names, rows, source, _ = self._pose_plans.get(key) or self._pose_plan(key)
+        names, rows, source, _ = self._pose_plan(key)
         T = np.broadcast_to(self._T, (len(poses), *self._T.shape)).copy()
         if names:
             position = {k: i for i, k in enumerate(key)}
