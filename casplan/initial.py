@@ -93,27 +93,24 @@ def initial_trajectory(
 
 
 def polyline(nodes: np.ndarray, n_steps: int) -> np.ndarray:
-    """A piecewise-linear trajectory of ``n_steps`` rows through ``nodes`` (k, n_dof), first
-    and last node at the ends.
+    """``n_steps`` rows evenly spaced by Euclidean arc length along the piecewise-linear path
+    through ``nodes`` (k, n_dof) [rad or m], the first and last row at its ends.
 
-    The n_steps − 1 intervals are shared among the k − 1 segments in proportion to their
-    lengths (max norm, largest remainders), at least one each, so every node is a waypoint;
-    with more segments than intervals the nodes are resampled uniformly by arc length.
+    Evenly, because the joint-velocity cost Σₜ ‖qₜ₊₁ − qₜ‖² of rows on a path of length L is
+    least, L² / (n_steps − 1), when the n_steps − 1 gaps are equal: the optimizer's answer
+    spaces its waypoints so, and a start spaced otherwise spends its first steps moving them
+    along the path. The rows need not be the nodes: where the path turns between two rows,
+    their chord cuts the corner, which the swept collision rows see. (Rows at the nodes, the
+    intervals shared in proportion to the segments' lengths, kept every corner and cost the
+    Fetch's sampled paths, 14–26 nodes for 19 intervals, 13–15 % more SQP steps.)
     """
     nodes = np.asarray(nodes, float)
-    lengths = np.abs(np.diff(nodes, axis=0)).max(axis=1)
-    segments, intervals = len(lengths), n_steps - 1
-    if segments == 0 or intervals < 1:
+    if n_steps == 1 or len(nodes) < 2:
         return np.tile(nodes[0], (n_steps, 1))
-    if segments > intervals or lengths.sum() <= 0.0:
-        s = np.concatenate([[0.0], np.cumsum(lengths)])
-        t = np.linspace(0.0, s[-1], n_steps)
-        return np.column_stack([np.interp(t, s, nodes[:, j]) for j in range(nodes.shape[1])])
-    share = 1 + (intervals - segments) * lengths / lengths.sum()
-    counts = np.floor(share).astype(int)
-    for k in np.argsort(counts - share)[: intervals - counts.sum()]:
-        counts[k] += 1
-    rows = [nodes[:1]]
-    for a, b, m in zip(nodes[:-1], nodes[1:], counts, strict=True):
-        rows.append(a + (b - a) * (np.arange(1, m + 1)[:, None] / m))
-    return np.vstack(rows)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
+    keep = np.concatenate([[True], np.diff(s) > 0.0])  # np.interp needs increasing lengths
+    nodes, s = nodes[keep], s[keep]
+    if len(nodes) < 2:
+        return np.tile(nodes[0], (n_steps, 1))
+    t = np.linspace(0.0, s[-1], n_steps)
+    return np.column_stack([np.interp(t, s, nodes[:, j]) for j in range(nodes.shape[1])])

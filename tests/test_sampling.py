@@ -340,23 +340,29 @@ def test_a_path_waypoint_is_a_start_through_its_nodes(walled):
     np.testing.assert_array_equal(led[0][1], labels[1][1])
     np.testing.assert_array_equal(led[1][1], labels[0][1])
     path = labels[1][1]
-    assert path.shape == (walled.n_steps, walled.n_dof)
-    for node in (READY, *via, GOAL):  # every node is a row
-        assert np.abs(path - node).max(axis=1).min() < 1e-12
+    np.testing.assert_allclose(path, polyline(np.vstack([READY, via, GOAL]), walled.n_steps))
     with pytest.raises(casplan.SpecError, match=r"init_info.waypoints\[0\]"):
         list(starts(walled, None, [np.zeros((2, 3))]))
 
 
-def test_a_polyline_shares_its_rows_by_segment_length():
-    nodes = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]])
-    rows = polyline(nodes, 9)  # 8 intervals: 6 on the long segment, 2 on the short one
+def test_a_polyline_spaces_its_rows_evenly_along_the_path():
+    nodes = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0], [3.0, 1.0]])  # a repeated node too
+    rows = polyline(nodes, 9)  # length 4: a row every 0.5, the corner at (3, 0) cut
     assert rows.shape == (9, 2)
+    np.testing.assert_array_equal(rows[[0, -1]], nodes[[0, -1]])
+    np.testing.assert_allclose(rows[5], [2.5, 0.0])
     np.testing.assert_allclose(rows[6], [3.0, 0.0])
-    np.testing.assert_allclose(rows[[0, -1]], nodes[[0, -1]])
-    assert np.abs(np.diff(rows, axis=0)).max() == pytest.approx(0.5)
+    np.testing.assert_allclose(rows[7], [3.0, 0.5])
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
+    on_path = [np.interp(np.linspace(0, 4, 9), along, nodes[:, j]) for j in range(2)]
+    np.testing.assert_allclose(rows, np.column_stack(on_path))
+    turned = polyline(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 4)  # gaps of 2/3
+    np.testing.assert_allclose(turned[1:3], [[2 / 3, 0.0], [1.0, 1 / 3]])
     many = polyline(np.array([[0.0], [1.0], [0.0], [1.0], [0.0]]), 3)  # more segments than rows
     np.testing.assert_allclose(many[:, 0], [0.0, 0.0, 0.0])
     np.testing.assert_allclose(polyline(nodes[:1], 4), np.zeros((4, 2)))
+    np.testing.assert_allclose(polyline(np.zeros((3, 2)), 4), np.zeros((4, 2)))
+    np.testing.assert_array_equal(polyline(nodes, 1), nodes[:1])
 
 
 def test_the_benchmark_searches_each_sampled_path_only_when_it_is_needed(walled):
