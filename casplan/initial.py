@@ -105,12 +105,10 @@ def polyline(nodes: np.ndarray, n_steps: int) -> np.ndarray:
     Fetch's sampled paths, 14–26 nodes for 19 intervals, 13–15 % more SQP steps.)
     """
     nodes = np.asarray(nodes, float)
-    if n_steps == 1 or len(nodes) < 2:
-        return np.tile(nodes[0], (n_steps, 1))
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
-    keep = np.concatenate([[True], np.diff(s) > 0.0])  # np.interp needs increasing lengths
-    nodes, s = nodes[keep], s[keep]
     if len(nodes) < 2:
         return np.tile(nodes[0], (n_steps, 1))
+    # arc length at each node; a repeated node repeats its length, and np.interp then takes
+    # either of two equal postures
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
     t = np.linspace(0.0, s[-1], n_steps)
     return np.column_stack([np.interp(t, s, nodes[:, j]) for j in range(nodes.shape[1])])

@@ -358,6 +358,8 @@ def test_a_polyline_spaces_its_rows_evenly_along_the_path():
     np.testing.assert_allclose(rows, np.column_stack(on_path))
     turned = polyline(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 4)  # gaps of 2/3
     np.testing.assert_allclose(turned[1:3], [[2 / 3, 0.0], [1.0, 1 / 3]])
+    diagonal = polyline(np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 2.0]]), 3)  # Euclidean lengths
+    np.testing.assert_allclose(diagonal[1], [0.5 + 0.25 * np.sqrt(2)] * 2)
     many = polyline(np.array([[0.0], [1.0], [0.0], [1.0], [0.0]]), 3)  # more segments than rows
     np.testing.assert_allclose(many[:, 0], [0.0, 0.0, 0.0])
     np.testing.assert_allclose(polyline(nodes[:1], 4), np.zeros((4, 2)))
