@@ -101,8 +101,9 @@ def polyline(nodes: np.ndarray, n_steps: int) -> np.ndarray:
     spaces its waypoints so, and a start spaced otherwise spends its first steps moving them
     along the path. The rows need not be the nodes: where the path turns between two rows,
     their chord cuts the corner, which the swept collision rows see. (Rows at the nodes, the
-    intervals shared in proportion to the segments' lengths, kept every corner and cost the
-    Fetch's sampled paths, 14–26 nodes for 19 intervals, 13–15 % more SQP steps.)
+    intervals shared in proportion to the segments' lengths, kept every corner. On the Fetch
+    dev set, whose sampled paths have 14–26 nodes for 19 intervals, that took 4 % more SQP
+    steps, and 11 of its 343 problems needed a second start that now solve at the first.)
     """
     nodes = np.asarray(nodes, float)
     if len(nodes) < 2:

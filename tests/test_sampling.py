@@ -330,6 +330,29 @@ def test_a_trapped_tree_gets_the_rounds(panda):
     assert sizes[1] == 1 and sizes[0] <= 3
 
 
+def _segment_closest(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(distance from q to the segment a → b, fraction along it of the closest point)."""
+    d = b - a
+    f = float(np.clip(np.dot(q - a, d) / max(float(np.dot(d, d)), 1e-300), 0.0, 1.0))
+    return float(np.linalg.norm(q - (a + f * d))), f
+
+
+def _off_path(q: np.ndarray, nodes: np.ndarray) -> float:
+    """Distance from q to the piecewise-linear path through ``nodes``."""
+    return min(_segment_closest(q, a, b)[0] for a, b in itertools.pairwise(nodes))
+
+
+def _along_path(q: np.ndarray, nodes: np.ndarray) -> float:
+    """Arc length along the path through ``nodes`` to q, a posture on it (first segment that
+    holds it)."""
+    lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    for k, (a, b) in enumerate(itertools.pairwise(nodes)):
+        distance, f = _segment_closest(q, a, b)
+        if distance < 1e-12:
+            return float(lengths[:k].sum() + f * lengths[k])
+    raise AssertionError("not on the path")
+
+
 def test_a_path_waypoint_is_a_start_through_its_nodes(walled):
     via = np.array([[0.5, -0.5, 0.0, -2.0, 0.0, 1.6, 0.785],
                     [1.0, 0.0, 0.0, -1.8, 0.0, 1.8, 0.785]])
@@ -339,23 +362,25 @@ def test_a_path_waypoint_is_a_start_through_its_nodes(walled):
     assert [label for label, _ in led] == ["path 0", "straight_line", "waypoint 1"]
     np.testing.assert_array_equal(led[0][1], labels[1][1])
     np.testing.assert_array_equal(led[1][1], labels[0][1])
-    path = labels[1][1]
-    np.testing.assert_allclose(path, polyline(np.vstack([READY, via, GOAL]), walled.n_steps))
+    path = labels[1][1]  # on the path through the nodes, rows equally far apart along it
+    nodes = np.vstack([READY, via, GOAL])
+    assert path.shape == (walled.n_steps, walled.n_dof)
+    np.testing.assert_array_equal(path[[0, -1]], nodes[[0, -1]])
+    assert max(_off_path(q, nodes) for q in path) < 1e-12
+    along = [_along_path(q, nodes) for q in path]
+    np.testing.assert_allclose(np.diff(along), along[-1] / (walled.n_steps - 1))
     with pytest.raises(casplan.SpecError, match=r"init_info.waypoints\[0\]"):
         list(starts(walled, None, [np.zeros((2, 3))]))
 
 
 def test_a_polyline_spaces_its_rows_evenly_along_the_path():
     nodes = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0], [3.0, 1.0]])  # a repeated node too
-    rows = polyline(nodes, 9)  # length 4: a row every 0.5, the corner at (3, 0) cut
+    rows = polyline(nodes, 9)  # length 4: a row every 0.5 along it
     assert rows.shape == (9, 2)
     np.testing.assert_array_equal(rows[[0, -1]], nodes[[0, -1]])
-    np.testing.assert_allclose(rows[5], [2.5, 0.0])
-    np.testing.assert_allclose(rows[6], [3.0, 0.0])
-    np.testing.assert_allclose(rows[7], [3.0, 0.5])
-    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
-    on_path = [np.interp(np.linspace(0, 4, 9), along, nodes[:, j]) for j in range(2)]
-    np.testing.assert_allclose(rows, np.column_stack(on_path))
+    np.testing.assert_allclose(rows[:7, 0], np.arange(7) * 0.5)
+    np.testing.assert_allclose(rows[6:, 1], [0.0, 0.5, 1.0])
+    np.testing.assert_allclose(rows[:6, 1], 0.0)
     turned = polyline(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 4)  # gaps of 2/3
     np.testing.assert_allclose(turned[1:3], [[2 / 3, 0.0], [1.0, 1 / 3]])
     diagonal = polyline(np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 2.0]]), 3)  # Euclidean lengths
