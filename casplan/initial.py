@@ -7,6 +7,8 @@ An initial trajectory is a (n_steps, n_dof) array. Every shape problem is a Spec
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from casplan.errors import SpecError
@@ -93,23 +95,60 @@ def initial_trajectory(
 
 
 def polyline(nodes: np.ndarray, n_steps: int) -> np.ndarray:
-    """``n_steps`` rows evenly spaced by Euclidean arc length along the piecewise-linear path
-    through ``nodes`` (k, n_dof) [rad or m], the first and last row at its ends.
+    """``n_steps`` rows along the piecewise-linear path through ``nodes`` (k, n_dof) [rad or
+    m], the first and last row at its ends, evenly spaced by Euclidean arc length — except
+    that the path's first and last segments (its ways out of the start and into the goal) are
+    kept whole: the nodes at their inner ends are rows too.
 
     Evenly, because the joint-velocity cost Σₜ ‖qₜ₊₁ − qₜ‖² of rows on a path of length L is
     least, L² / (n_steps − 1), when the n_steps − 1 gaps are equal: the optimizer's answer
     spaces its waypoints so, and a start spaced otherwise spends its first steps moving them
-    along the path. The rows need not be the nodes: where the path turns between two rows,
-    their chord cuts the corner, which the swept collision rows see. (Rows at the nodes, the
+    along the path. Elsewhere the rows need not be the nodes: where the path turns between two
+    rows their chord cuts the corner, which the swept collision rows see and the optimizer
+    mends where the search left room (a sampled path keeps its clearance there). At the ends
+    there may be none: a goal inside a shelf is nearer its things than any margin, and a chord
+    that cut the corner of the way in left the Fetch's finger 0.01 mm inside a can, where no
+    penalty moved it out (``examples/11_sampled_start.py``). (Rows at every node, the
     intervals shared in proportion to the segments' lengths, kept every corner. On the Fetch
-    dev set, whose sampled paths have 14–26 nodes for 19 intervals, that took 4 % more SQP
-    steps, and 11 of its 343 problems needed a second start that now solve at the first.)
+    dev set, whose sampled paths have 14–26 nodes for 19 intervals, that took 7 % more SQP
+    steps, and 20 fewer of its 343 problems solved at the first start.)
+
+    The intervals are shared among the three parts (way out, middle, way in) in proportion to
+    their lengths, at least one each (largest remainders); with fewer intervals than parts,
+    the whole path is spaced evenly. Repeated nodes count once.
     """
     nodes = np.asarray(nodes, float)
+    if len(nodes) > 1:  # repeated nodes count once
+        nodes = nodes[np.concatenate([[True], np.any(np.diff(nodes, axis=0) != 0.0, axis=1)])]
     if len(nodes) < 2:
         return np.tile(nodes[0], (n_steps, 1))
-    # arc length at each node; a repeated node repeats its length, and np.interp then takes
-    # either of two equal postures
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
+    cuts = sorted({0, 1, len(nodes) - 2, len(nodes) - 1})
+    parts = [nodes[a:b + 1] for a, b in itertools.pairwise(cuts)]
+    if n_steps - 1 < len(parts):
+        return _evenly(nodes, n_steps)
+    lengths = np.array([_arc_lengths(part)[-1] for part in parts])
+    counts = _shares(lengths, n_steps - 1)
+    rows = [nodes[:1]] + [_evenly(part, m + 1)[1:] for part, m in zip(parts, counts, strict=True)]
+    return np.vstack(rows)
+
+
+def _arc_lengths(nodes: np.ndarray) -> np.ndarray:
+    """(k,) Euclidean arc length from the first node to each [rad or m]."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
+
+
+def _evenly(nodes: np.ndarray, n_steps: int) -> np.ndarray:
+    """``n_steps`` rows at equal arc length along the path through ``nodes`` (distinct)."""
+    s = _arc_lengths(nodes)
     t = np.linspace(0.0, s[-1], n_steps)
     return np.column_stack([np.interp(t, s, nodes[:, j]) for j in range(nodes.shape[1])])
+
+
+def _shares(lengths: np.ndarray, intervals: int) -> np.ndarray:
+    """Intervals per part: one each, the rest in proportion to ``lengths`` (largest
+    remainders); ``intervals`` ≥ the number of parts."""
+    share = 1 + (intervals - len(lengths)) * lengths / lengths.sum()
+    counts = np.floor(share).astype(int)
+    for k in np.argsort(counts - share, kind="stable")[: intervals - counts.sum()]:
+        counts[k] += 1
+    return counts

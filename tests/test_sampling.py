@@ -362,31 +362,40 @@ def test_a_path_waypoint_is_a_start_through_its_nodes(walled):
     assert [label for label, _ in led] == ["path 0", "straight_line", "waypoint 1"]
     np.testing.assert_array_equal(led[0][1], labels[1][1])
     np.testing.assert_array_equal(led[1][1], labels[0][1])
-    path = labels[1][1]  # on the path through the nodes, rows equally far apart along it
+    path = labels[1][1]  # on the path through the nodes, its ways out and in whole
     nodes = np.vstack([READY, via, GOAL])
     assert path.shape == (walled.n_steps, walled.n_dof)
     np.testing.assert_array_equal(path[[0, -1]], nodes[[0, -1]])
     assert max(_off_path(q, nodes) for q in path) < 1e-12
-    along = [_along_path(q, nodes) for q in path]
-    np.testing.assert_allclose(np.diff(along), along[-1] / (walled.n_steps - 1))
+    along = np.array([_along_path(q, nodes) for q in path])
+    kept = [int(np.abs(path - q).max(axis=1).argmin()) for q in via]
+    for q, row in zip(via, kept, strict=True):
+        np.testing.assert_allclose(path[row], q, atol=1e-12)
+    for a, b in itertools.pairwise([0, *kept, walled.n_steps - 1]):  # evenly within a part
+        gaps = np.diff(along[a:b + 1])
+        np.testing.assert_allclose(gaps, gaps.mean())
     with pytest.raises(casplan.SpecError, match=r"init_info.waypoints\[0\]"):
         list(starts(walled, None, [np.zeros((2, 3))]))
 
 
-def test_a_polyline_spaces_its_rows_evenly_along_the_path():
-    nodes = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0], [3.0, 1.0]])  # a repeated node too
-    rows = polyline(nodes, 9)  # length 4: a row every 0.5 along it
-    assert rows.shape == (9, 2)
+def test_a_polyline_spaces_its_rows_evenly_and_keeps_the_ways_out_and_in():
+    nodes = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [4.0, 2.0], [4.0, 3.0]])
+    rows = polyline(nodes, 7)  # parts 2, 4, 1 long: 2, 3 and 1 of the 6 intervals
+    np.testing.assert_allclose(rows, [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 4 / 3],
+                                      [8 / 3, 2.0], [4.0, 2.0], [4.0, 3.0]])  # (2, 2) cut
     np.testing.assert_array_equal(rows[[0, -1]], nodes[[0, -1]])
+    diagonal = polyline(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0], [3.0, 1.0], [3.0, 2.0]]), 6)
+    middle = 1 + 0.5 * (1 + np.sqrt(2)) / np.sqrt(2)  # half the middle's Euclidean length
+    np.testing.assert_allclose(diagonal[3], [middle, middle - 1])
+    repeated = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 0.0], [3.0, 1.0], [3.0, 1.0]])
+    rows = polyline(repeated, 9)  # two segments, both kept: 6 and 2 of the 8 intervals
     np.testing.assert_allclose(rows[:7, 0], np.arange(7) * 0.5)
-    np.testing.assert_allclose(rows[6:, 1], [0.0, 0.5, 1.0])
-    np.testing.assert_allclose(rows[:6, 1], 0.0)
-    turned = polyline(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 4)  # gaps of 2/3
-    np.testing.assert_allclose(turned[1:3], [[2 / 3, 0.0], [1.0, 1 / 3]])
-    diagonal = polyline(np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 2.0]]), 3)  # Euclidean lengths
-    np.testing.assert_allclose(diagonal[1], [0.5 + 0.25 * np.sqrt(2)] * 2)
-    many = polyline(np.array([[0.0], [1.0], [0.0], [1.0], [0.0]]), 3)  # more segments than rows
-    np.testing.assert_allclose(many[:, 0], [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(rows[:7, 1], 0.0)
+    np.testing.assert_allclose(rows[6:], [[3.0, 0.0], [3.0, 0.5], [3.0, 1.0]])
+    np.testing.assert_array_equal(polyline(nodes, 4), nodes[[0, 1, 3, 4]])  # one interval a part
+    few = polyline(nodes, 3)  # fewer intervals than parts: the whole path evenly
+    np.testing.assert_allclose(few[1], [2.0, 1.5])
+    np.testing.assert_allclose(polyline(nodes[:2], 3), [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
     np.testing.assert_allclose(polyline(nodes[:1], 4), np.zeros((4, 2)))
     np.testing.assert_allclose(polyline(np.zeros((3, 2)), 4), np.zeros((4, 2)))
     np.testing.assert_array_equal(polyline(nodes, 1), nodes[:1])
