@@ -105,10 +105,10 @@ def polyline(nodes: np.ndarray, n_steps: int) -> np.ndarray:
     spaces its waypoints so, and a start spaced otherwise spends its first steps moving them
     along the path. Elsewhere the rows need not be the nodes: where the path turns between two
     rows their chord cuts the corner, which the swept collision rows see and the optimizer
-    mends where the search left room (a sampled path keeps its clearance there). At the ends
-    there may be none: a goal inside a shelf is nearer its things than any margin, and a chord
-    that cut the corner of the way in left the Fetch's finger 0.01 mm inside a can, where no
-    penalty moved it out (``examples/11_sampled_start.py``). (Rows at every node, the
+    mends where the search left room (a sampled path keeps its clearance where it can). At
+    the ends there may be none: a goal inside a shelf is nearer its things than any margin,
+    and a chord that cut the corner of the way in left the Fetch's finger 0.01 mm inside a
+    can, where no penalty moved it out (``examples/11_sampled_start.py``). (Rows at every node, the
     intervals shared in proportion to the segments' lengths, kept every corner. On the Fetch
     dev set, whose sampled paths have 14–26 nodes for 19 intervals, that took 7 % more SQP
     steps, and 20 fewer of its 343 problems solved at the first start.)
