@@ -108,18 +108,17 @@ def polyline(nodes: np.ndarray, n_steps: int) -> np.ndarray:
     mends where the search left room (a sampled path keeps its clearance where it can). At
     the ends there may be none: a goal inside a shelf is nearer its things than any margin,
     and a chord that cut the corner of the way in left the Fetch's finger 0.01 mm inside a
-    can, where no penalty moved it out (``examples/11_sampled_start.py``). (Rows at every node, the
-    intervals shared in proportion to the segments' lengths, kept every corner. On the Fetch
-    dev set, whose sampled paths have 14–26 nodes for 19 intervals, that took 7 % more SQP
-    steps, and 20 fewer of its 343 problems solved at the first start.)
+    can, where no penalty moved it out (``examples/11_sampled_start.py``). (Rows at every
+    node, the intervals shared in proportion to the segments' lengths, kept every corner. On
+    the Fetch dev set, whose sampled paths have 14–26 nodes for 19 intervals, that took 7 %
+    more SQP steps, and 20 fewer of its 343 problems solved at the first start.)
 
     The intervals are shared among the three parts (way out, middle, way in) in proportion to
     their lengths, at least one each (largest remainders); with fewer intervals than parts,
     the whole path is spaced evenly. Repeated nodes count once.
     """
     nodes = np.asarray(nodes, float)
-    if len(nodes) > 1:  # repeated nodes count once
-        nodes = nodes[np.concatenate([[True], np.any(np.diff(nodes, axis=0) != 0.0, axis=1)])]
+    nodes = nodes[np.concatenate([[True], np.any(np.diff(nodes, axis=0) != 0.0, axis=1)])]
     if len(nodes) < 2:
         return np.tile(nodes[0], (n_steps, 1))
     cuts = sorted({0, 1, len(nodes) - 2, len(nodes) - 1})
