@@ -13,7 +13,7 @@ import casplan
 from casplan import SpecError, data
 from casplan.bench.mbm import fit_to_robot, load_mbm, mbm_problems, resolve_robot
 from casplan.bench.pr2 import postures, pr2_problems, target_grid
-from casplan.bench.report import format_table, summarize, write_outputs
+from casplan.bench.report import format_split, format_table, summarize, write_outputs
 from casplan.bench.runner import read_partial, run_all
 from casplan.bench.settings import BenchSettings, load_settings
 
@@ -162,3 +162,38 @@ def test_a_missing_mesh_stops_the_run_before_any_worker(tmp_path):
         main(["--robot", str(copy_), "--scenes", "box", "--limit", "1",
               "--out", str(tmp_path / "out"), "--no-progress"])
     assert not (tmp_path / "out" / "partial.jsonl").exists()
+
+
+def test_a_stopwatch_times_each_item_and_the_search_for_one_more(monkeypatch):
+    from casplan.bench import runner
+
+    clock = [0.0]
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock[0])
+
+    def slow(n):
+        for k in range(n):
+            clock[0] += 1.0  # finding item k
+            yield k
+        clock[0] += 4.0  # finding there is no more
+
+    watch = runner.Stopwatch()
+    items = runner.timed(slow(2), watch)
+    assert next(items) == 0 and watch.seconds == 1.0
+    clock[0] += 10.0  # the caller's own time between items is not counted
+    assert list(items) == [1] and watch.seconds == 6.0
+    with pytest.raises(ValueError), watch.running():
+        clock[0] += 2.0
+        raise ValueError
+    assert watch.seconds == 8.0
+
+
+def test_the_summary_takes_the_sampling_out_of_the_median():
+    rows = [{"scene": "s", "valid": True, "success": True, "first_init_success": True,
+             "time": t, "path_length": 1.0, "split": {"sampling": s}}
+            for t, s in [(1.0, 0.9), (0.5, 0.0), (0.4, 0.0)]]
+    overall = summarize(rows)["overall"]
+    assert overall["median_time"] == 0.5 and overall["median_time_without_sampling"] == 0.4
+    assert overall["split"]["sampling"] == pytest.approx(0.3)
+    table = format_split(summarize(rows)).splitlines()
+    assert "median w/o sampling" in table[0]
+    assert "0.400" in next(line for line in table if line.startswith("overall "))

@@ -294,3 +294,36 @@ def test_a_leading_paths_search_counts_in_the_problems_time_and_budget(tmp_path,
     row = run_problem(problem.to_dict(), QUICK.model_dump())
     assert row["success"] and limits[0] <= QUICK.time_limit - 0.4
     assert row["time"] >= solved[0] + 0.4 and row["split"]["other"] >= 0.4
+
+
+def test_the_sampled_paths_stage_is_its_own_part_of_the_time_split(tmp_path, monkeypatch):
+    """The seconds of the sampled paths — the lead's search before the solve, and each later
+    path's as the solve asks for it — are ``split["sampling"]``, out of ``other``."""
+    import casplan.sampling.seed
+    import casplan.solving
+    from casplan.sampling.seed import PlannedStarts
+
+    def later_paths():
+        time.sleep(0.3)  # a later search that finds nothing
+        yield from ()
+
+    def planned_starts(*args, **kwargs):
+        time.sleep(0.2)  # the test of the straight line and the lead's search
+        return PlannedStarts([], later_paths())
+
+    real_solve = casplan.solving.solve
+
+    def solve(problem, waypoints=None, **kwargs):
+        t0 = time.perf_counter()
+        asked = list(waypoints())  # all of them, inside the solve, as failed starts would
+        result = real_solve(problem, waypoints=asked, **kwargs)
+        result.timings["total"] = time.perf_counter() - t0
+        return result
+
+    monkeypatch.setattr(casplan.sampling.seed, "planned_starts", planned_starts)
+    monkeypatch.setattr(casplan.solving, "solve", solve)
+    (problem,) = problems_of(tmp_path, {"a": 1})
+    row = run_problem(problem.to_dict(), QUICK.model_dump())
+    split = row["split"]
+    assert row["success"] and split["sampling"] >= 0.5
+    assert sum(split.values()) == pytest.approx(row["time"])  # other: what the rest leaves

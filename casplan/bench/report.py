@@ -7,10 +7,12 @@ the first start, from any start), ``first_rate`` and ``success_rate`` (over vali
 ``median_path_length`` [rad] (solved ones), ``timed_out``, ``crashed`` and ``errors`` (valid
 problems that did not return: cut at the deadline, their worker died, a Python error), and
 ``split``: the mean seconds per valid problem in the collision rows, the QPs, the CasADi rows, the
-dense check and the rest (``collision``, ``qp``, ``casadi``, ``check``, ``other``; rows without a
-split — lost problems — count as zero), and ``median_cpu_time`` [s] (the worker's CPU time per
-problem: on a shared machine, a figure the other processes do not inflate). A statistic without
-problems is ``null`` in JSON.
+dense check, the sampled paths' stage and the rest (``collision``, ``qp``, ``casadi``, ``check``,
+``sampling``, ``other``; rows without a split — lost problems — count as zero),
+``median_time_without_sampling`` [s] (the median of each valid problem's time less its
+``sampling``: what the solves cost, where one robot needs sampled paths and another does not),
+and ``median_cpu_time`` [s] (the worker's CPU time per problem: on a shared machine, a figure
+the other processes do not inflate). A statistic without problems is ``null`` in JSON.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-SPLIT = ("collision", "qp", "casadi", "check", "other")
+SPLIT = ("collision", "qp", "casadi", "check", "sampling", "other")
 """Parts of the time split (:func:`casplan.bench.runner.time_split`)."""
 
 
@@ -49,6 +51,9 @@ def _stats(rows: list[dict]) -> dict:
         if solved else float("nan"),
         "split": {k: float(np.mean([r.get("split", {}).get(k, 0.0) for r in valid]))
                   if valid else float("nan") for k in SPLIT},
+        "median_time_without_sampling": float(np.median(
+            [r["time"] - r.get("split", {}).get("sampling", 0.0) for r in valid]))
+        if valid else float("nan"),
         "median_cpu_time": float(np.median([r["cpu_time"] for r in valid if "cpu_time" in r]))
         if any("cpu_time" in r for r in valid) else float("nan"),
     }
@@ -80,13 +85,16 @@ def format_table(summary: dict) -> str:
 
 
 def format_split(summary: dict) -> str:
-    """The time split per scene: mean seconds per valid problem in each part, and shares."""
-    head = f"{'time split, mean s':<18} " + " ".join(f"{k:>9}" for k in SPLIT) + "  median cpu s"
+    """The time split per scene: mean seconds per valid problem in each part, and shares; the
+    median time without the sampling and the median CPU time."""
+    head = (f"{'time split, mean s':<18} " + " ".join(f"{k:>9}" for k in SPLIT)
+            + "  median w/o sampling  median cpu s")
     lines = [head, "-" * len(head)]
     items = [*summary["scenes"].items(), ("overall", summary["overall"])]
     for name, s in items:
         split = s.get("split") or {}
         lines.append(f"{name:<18} " + " ".join(f"{split.get(k, math.nan):>9.3f}" for k in SPLIT)
+                     + f"  {s.get('median_time_without_sampling', math.nan):>19.3f}"
                      + f"  {s.get('median_cpu_time', math.nan):>12.3f}")
     total = sum(summary["overall"].get("split", {}).get(k, 0.0) for k in SPLIT)
     if total > 0:

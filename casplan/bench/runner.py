@@ -14,6 +14,7 @@ kills the workers and raises :class:`BenchInterrupted` with the rows finished so
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -21,8 +22,9 @@ import time
 import warnings
 import zlib
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -111,13 +113,45 @@ def random_waypoints(problem, key: str, count: int, tries: int = 50) -> list[lis
     return found
 
 
+T = TypeVar("T")
+
+
+@dataclass
+class Stopwatch:
+    """Seconds summed over the stretches it ran (:meth:`running`)."""
+
+    seconds: float = 0.0
+
+    @contextlib.contextmanager
+    def running(self) -> Iterator[None]:
+        """Add the seconds the ``with`` block takes."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+def timed(items: Iterator[T], watch: Stopwatch) -> Iterator[T]:
+    """``items``, the seconds each takes to come (and the last, to find there is none)
+    added to ``watch``."""
+    while True:
+        with watch.running():
+            try:
+                item = next(items)
+            except StopIteration:
+                return
+        yield item
+
+
 def _waypoints(compiled, problem: BenchProblem, settings: BenchSettings, sources: list[str],
-               deadline: float) -> tuple[list[np.ndarray], Waypoints]:
+               deadline: float, sampling: Stopwatch) -> tuple[list[np.ndarray], Waypoints]:
     """(lead, waypoints) of the multi-start: the set's own waypoints (or the settings'), else
     a function finding them — sampled paths, then postures derived from the robot and the
     scene (:mod:`casplan.waypoints`) — with a sampled path to lead when the straight line is
-    blocked (:func:`_sampled`); the sources are recorded. ``deadline``: the end of the
-    problem's budget (a ``time.perf_counter()`` value)."""
+    blocked (:func:`_sampled`); the sources are recorded, the sampled paths' seconds on
+    ``sampling``. ``deadline``: the end of the problem's budget (a ``time.perf_counter()``
+    value)."""
     from casplan.waypoints import derived_waypoints, problem_seed
 
     own = list(compiled.spec.raw.init_info.waypoints)
@@ -126,7 +160,7 @@ def _waypoints(compiled, problem: BenchProblem, settings: BenchSettings, sources
     extra = functools.partial(random_waypoints, compiled, problem.key, settings.random_waypoints)
     if own or not settings.derived_waypoints:
         return [], own + extra()
-    lead, paths = _sampled(compiled, problem, settings, sources, deadline)
+    lead, paths = _sampled(compiled, problem, settings, sources, deadline, sampling)
 
     def find() -> Iterator[np.ndarray | list[float]]:
         yield from paths
@@ -140,18 +174,21 @@ def _waypoints(compiled, problem: BenchProblem, settings: BenchSettings, sources
 
 
 def _sampled(compiled, problem: BenchProblem, settings: BenchSettings, sources: list[str],
-             deadline: float) -> tuple[list[np.ndarray], Iterator[np.ndarray]]:
+             deadline: float, sampling: Stopwatch
+             ) -> tuple[list[np.ndarray], Iterator[np.ndarray]]:
     """(lead, rest): the inner nodes of up to ``settings.sampled_paths`` sampled paths start →
     goal (:func:`casplan.sampling.seed.planned_starts`, seeds from the problem's key on, each
     searched only when the start before failed, for at most ``sampled_path_time`` and never
     into the budget's last :data:`~casplan.sampling.seed.SOLVE_RESERVE` seconds) — the first
-    searched at once, to lead, when the straight line is blocked."""
+    searched at once, to lead, when the straight line is blocked. All of it — the test of the
+    straight line, the checker, the searches and their shortcuts — runs on ``sampling``."""
     from casplan.sampling.seed import planned_starts
     from casplan.waypoints import problem_seed
 
-    planned = planned_starts(compiled, compiled.x_init.reshape(compiled.n_steps, -1),
-                             settings.sampled_paths, settings.sampled_path_time,
-                             problem_seed(problem.key), deadline)
+    with sampling.running():
+        planned = planned_starts(compiled, compiled.x_init.reshape(compiled.n_steps, -1),
+                                 settings.sampled_paths, settings.sampled_path_time,
+                                 problem_seed(problem.key), deadline)
 
     def recorded(k: int, path: np.ndarray, search, before: str = "") -> np.ndarray:
         sources.append(f"sampled path {k} ({len(path)} nodes, {search.rounds} rounds, "
@@ -161,7 +198,7 @@ def _sampled(compiled, problem: BenchProblem, settings: BenchSettings, sources: 
     lead = [recorded(0, path, search, ", before the straight line")
             for path, search in planned.lead]
     rest = (recorded(len(lead) + k, path, search) for k, (path, search)
-            in enumerate(planned.rest))
+            in enumerate(timed(planned.rest, sampling)))
     return lead, rest
 
 
@@ -172,13 +209,16 @@ def _path_metrics(traj: np.ndarray) -> dict:
 
 
 SPLIT = ("collision", "qp", "casadi", "check")
-"""Parts of a problem's solve time (see :mod:`casplan.solving`); the rest is ``other``."""
+"""Parts of a problem's solve time (see :mod:`casplan.solving`); with ``sampling`` (the sampled
+paths' stage), the rest is ``other``."""
 
 
-def time_split(result, total: float) -> dict[str, float]:
-    """Seconds per part of the solve, summed over its attempts, and ``other`` (the rest of
-    ``total``: building the views and QPs, bookkeeping)."""
+def time_split(result, total: float, sampling: float = 0.0) -> dict[str, float]:
+    """Seconds per part of the solve, summed over its attempts, ``sampling`` (the sampled
+    paths' stage, :func:`_sampled`) and ``other`` (the rest of ``total``: building the views
+    and QPs, the derived waypoints, bookkeeping)."""
     split = {k: sum(a.get("split", {}).get(k, 0.0) for a in result.attempts) for k in SPLIT}
+    split["sampling"] = sampling
     split["other"] = max(total - sum(split.values()), 0.0)
     return split
 
@@ -199,9 +239,10 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
     if reason is not None:
         return {**out, "valid": False, "status": "invalid", "invalid_reason": reason}
     sources: list[str] = []
+    sampling = Stopwatch()
     begun = time.perf_counter()  # the problem's budget starts now
     lead, waypoints = _waypoints(compiled, problem, settings, sources,
-                                 begun + settings.time_limit)
+                                 begun + settings.time_limit, sampling)
     searched = time.perf_counter() - begun  # a leading path's search, before the solve
     result = solve(compiled, time_limit=max(settings.time_limit - searched, 0.0),
                    waypoints=waypoints, lead=lead)
@@ -219,7 +260,7 @@ def run_problem(problem_data: dict, settings_data: dict) -> dict:
             "min_clearance": (result.safety or {}).get("min_clearance"),
             "certified_clearance": (result.safety or {}).get("certified_clearance"),
             "dofs": list(result.dofs), "trajectory": result.trajectory.tolist(),
-            "split": time_split(result, total),
+            "split": time_split(result, total, sampling.seconds),
             "waypoint_sources": sources,
             **_path_metrics(result.trajectory)}
 
