@@ -407,29 +407,36 @@ def test_the_benchmark_searches_each_sampled_path_only_when_it_is_needed(walled)
     import time
     from types import SimpleNamespace
 
-    from casplan.bench.runner import _sampled
+    from casplan.bench.runner import Stopwatch, _sampled
     from casplan.bench.settings import BenchSettings
     from casplan.sampling.seed import SOLVE_RESERVE
 
     problem = SimpleNamespace(goal=GOAL, key="test/walled/0")
     settings = BenchSettings(sampled_paths=3, sampled_path_time=3.0)
     sources: list[str] = []
-    lead, paths = _sampled(walled, problem, settings, sources, time.perf_counter() + 30.0)
+    watch = Stopwatch()
+    lead, paths = _sampled(walled, problem, settings, sources, time.perf_counter() + 30.0,
+                           watch)
     assert len(lead) == 1 and len(sources) == 1  # the line is blocked: path 0 leads, at once
     assert sources[0].startswith("sampled path 0") and "before the straight line" in sources[0]
+    searched = watch.seconds
+    assert searched > 0.0  # the lead's search is on the stopwatch …
     first = next(paths)
     assert len(sources) == 2 and sources[1].startswith("sampled path 1")
+    assert watch.seconds > searched  # … and so is each later one, as it is asked for
     second = next(paths)
     assert sources[2].startswith("sampled path 2") and not np.array_equal(first, second)
     assert not np.array_equal(first, lead[0])
     assert next(paths, None) is None
-    late = _sampled(walled, problem, settings, sources, time.perf_counter() + SOLVE_RESERVE)
+    late = _sampled(walled, problem, settings, sources, time.perf_counter() + SOLVE_RESERVE,
+                    Stopwatch())
     assert late[0] == [] and next(late[1], None) is None and len(sources) == 3
     off = _sampled(walled, problem, BenchSettings(sampled_paths=0), sources,
-                   time.perf_counter() + 30.0)
+                   time.perf_counter() + 30.0, Stopwatch())
     assert off[0] == [] and next(off[1], None) is None
     open_problem = _problem(walled.robot, PANDA_ARM, READY, GOAL, [TABLE, POST])
-    lead, paths = _sampled(open_problem, problem, settings, sources, time.perf_counter() + 30.0)
+    lead, paths = _sampled(open_problem, problem, settings, sources, time.perf_counter() + 30.0,
+                           Stopwatch())
     assert lead == [] and len(sources) == 3  # not blocked: nothing searched before asked
 
 
