@@ -282,9 +282,7 @@ class CollisionBlock:
         rows = RowGradients(self.n_dof)
         entry = 0
         discrete = _Discrete({}, self._self_near(T))
-        swept = {} if segments is None else {
-            **self._swept_pieces(segments, run_of, "swept"),
-            **self._swept_pieces(segments, run_of, "self_swept")}
+        swept = {} if segments is None else self._swept_pieces(segments, run_of)
         for i, s in enumerate(self.slots):
             width = self.n_dof * (2 if s.swept else 1)
             found: list[Found] = (list(swept[i]) if s.swept
@@ -330,12 +328,12 @@ class CollisionBlock:
         links = [self.jacobians.index.get(name) for name in names]
         return sum(bulge.value(run, contact.j, k) for k in links), links
 
-    def _swept_pieces(self, segments: SegmentPoses, run_of: dict[int, int], kind: str
+    def _swept_pieces(self, segments: SegmentPoses, run_of: dict[int, int]
                       ) -> dict[int, list[Piece]]:
-        """Slot → the swept contacts of every sub-segment of its segment, for the slots of
-        ``kind`` ("swept": obstacles, :meth:`CollisionWorld.swept_contacts_along`;
-        "self_swept": self pairs, :meth:`CollisionWorld.swept_self_contacts_along`): the
-        closest, ordered by pair, every sub-segment of every segment queried in one pass."""
+        """Swept slot → the swept contacts of every sub-segment of its segment: the closest,
+        ordered by pair. The sub-segments' poses are stacked once; the obstacle slots
+        ("swept") ask :meth:`CollisionWorld.swept_contacts_along` and the self slots
+        ("self_swept") :meth:`CollisionWorld.swept_self_contacts_along`, each in one pass."""
         poses: list[np.ndarray] = []
         index: dict[tuple, int] = {}
 
@@ -347,10 +345,12 @@ class CollisionBlock:
                 poses.append(segments.at(run, j)[0])
             return index[key]
 
-        asked, pairs, limits, needs = [], [], [], []
+        asks: dict[str, tuple[list, list, list, list]] = {k: ([], [], [], [])
+                                                           for k in SWEPT_KINDS}
         for i, s in enumerate(self.slots):
-            if s.kind != kind:
+            if not s.swept:
                 continue
+            asked, pairs, limits, needs = asks[s.kind]
             fs = segments.fractions[run_of[i]]
             for j in range(len(fs) - 1):
                 last = j == len(fs) - 2
@@ -358,20 +358,22 @@ class CollisionBlock:
                 pairs.append((pose(run_of[i], j), pose(run_of[i], j + 1)))
                 limits.append(s.count)
                 needs.append((s.fixed0 and j == 0, s.fixed1 and last))
-        if not asked:
-            return {}
-        along = (self.world.swept_contacts_along if kind == "swept"
-                 else self.world.swept_self_contacts_along)
-        query = self.query if kind == "swept" else self.self_query
-        results: list[list] = along(np.array(poses), pairs, query, self.jacobians.links,
-                                    limits, needs)
+        stack = np.array(poses)
         found: dict[int, list[Piece]] = {}
-        for (i, j, last), pieces in zip(asked, results, strict=True):
-            fs = segments.fractions[run_of[i]]
-            found.setdefault(i, []).extend(Piece(c, j, float(fs[j]), float(fs[j + 1]), last)
-                                           for c in pieces)
+        for kind, (asked, pairs, limits, needs) in asks.items():
+            if not asked:
+                continue
+            along = (self.world.swept_contacts_along if kind == "swept"
+                     else self.world.swept_self_contacts_along)
+            query = self.query if kind == "swept" else self.self_query
+            results: list[list] = along(stack, pairs, query, self.jacobians.links, limits,
+                                        needs)
+            for (i, j, last), pieces in zip(asked, results, strict=True):
+                fs = segments.fractions[run_of[i]]
+                found.setdefault(i, []).extend(Piece(c, j, float(fs[j]), float(fs[j + 1]),
+                                                     last) for c in pieces)
         return {i: _keep(found.get(i, []), self.slots[i].count)
-                for i in dict.fromkeys(i for i, _, _ in asked)}
+                for i, s in enumerate(self.slots) if s.swept}
 
     def _poses(self, T: np.ndarray, step: int) -> dict[str, np.ndarray]:
         return {link: T[step, i] for i, link in enumerate(self.jacobians.links)}
