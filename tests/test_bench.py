@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -197,3 +198,47 @@ def test_the_summary_takes_the_sampling_out_of_the_median():
     table = format_split(summarize(rows)).splitlines()
     assert "median w/o sampling" in table[0]
     assert "0.400" in next(line for line in table if line.startswith("overall "))
+
+
+def _fetch_problem(scene: str, index: int):
+    """A problem of the Fetch dev set, fitted to its robot."""
+    path = data.mbm_file("fetch")
+    mbm = load_mbm(path)
+    source = resolve_robot(path, mbm, None)
+    robot = casplan.Robot.load(source.get("urdf") or source["model"], srdf=source.get("srdf"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the set's joint values clipped to the URDF's limits
+        fitted = fit_to_robot(mbm, robot, path.name)
+    return next(p for p in mbm_problems(fitted, source, [scene]) if p.index == index), robot
+
+
+def _within_margin(problem, margin: float) -> list[set]:
+    """Per slot run of the collision term at the initial trajectory: the pairs (and pieces)
+    closer than ``margin`` that its rows hold."""
+    from casplan.collision.linearization import _pair_key
+
+    problem.evaluate(np.ravel(problem.x_init))
+    block = next(b for b in problem.blocks if b.source == "collision")
+    return [{_pair_key(c) for c in found if c.distance < margin}
+            for found in block.last_contacts]
+
+
+def test_the_benchmark_rows_hold_every_contact_within_the_margin_among_shelves():
+    """Fetch, bookshelf_small #8, at its straight line: 13 links among the shelves, more
+    contacts within the 3 cm margin per segment than 8 slots hold. The benchmark's default
+    holds as many as slots without a limit do; 8 slots leave some out (the model then cannot
+    see them)."""
+    from casplan.bench.problems import problem_spec
+    from casplan.compiler import compile as compile_problem
+
+    bench, robot = _fetch_problem("bookshelf_small", 8)
+    margin = BenchSettings().dist_pen
+
+    def held(**settings) -> list[set]:
+        spec = problem_spec(bench, BenchSettings(**settings))
+        return _within_margin(compile_problem(spec, robot), margin)
+
+    every = held(max_contacts=1000)
+    assert held() == every
+    eight = held(max_contacts=8)
+    assert all(a <= b for a, b in zip(eight, every, strict=True)) and eight != every

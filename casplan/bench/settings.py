@@ -44,8 +44,16 @@ class BenchSettings(BaseModel):
     """Self-collision rows at the waypoints."""
     self_dist_pen: float | None = None
     """Self-collision margin [m] (default min(0.01, dist_pen))."""
-    max_contacts: int = Field(default=8, ge=1)
-    """Collision rows per waypoint or segment."""
+    max_contacts: int = Field(default=16, ge=1)
+    """Collision rows per waypoint or segment, the closest contacts filling them (the term's
+    own default is 8). A contact left out is one the model cannot see: a step moves it closer,
+    it displaces a farther one from the slots, and the exact merit rises where the model
+    promised a fall (a rejected step, then a box a tenth the size). With 8, 8.6 % of the
+    Fetch's slot runs left contacts out (13 links with geometry, the cage's bars), 0.4 % of the
+    Panda's. With 16 the dev sets took 11 % (Fetch), 6 % (UR5) and 3 % (PR2) fewer SQP steps
+    and 2 % more on the Panda; the Fetch solved 342 of 343 problems against 340 and 88 % from
+    its first start against 85 %, its p95 fell 11 %; each step costs more, and the Panda's
+    and the PR2's medians rose 5–10 %."""
     collision_params: dict[str, Any] = Field(default_factory=dict)
     """Further parameters of the collision term (``casplan schema``: e.g. ``self_continuous``,
     ``max_sweep_deviation``), over the ones above."""
