@@ -12,11 +12,14 @@ import pytest
 
 import casplan
 from casplan import SpecError, data
-from casplan.bench.mbm import fit_to_robot, load_mbm, mbm_problems, resolve_robot
+from casplan.bench.mbm import MBMDataWarning, fit_to_robot, load_mbm, mbm_problems, resolve_robot
 from casplan.bench.pr2 import postures, pr2_problems, target_grid
+from casplan.bench.problems import problem_spec
 from casplan.bench.report import format_split, format_table, summarize, write_outputs
 from casplan.bench.runner import read_partial, run_all
 from casplan.bench.settings import BenchSettings, load_settings
+from casplan.collision.linearization import _pair_key
+from casplan.compiler import compile as compile_problem
 
 MBM_FILE = data.mbm_file("panda")
 
@@ -207,7 +210,7 @@ def _fetch_problem(scene: str, index: int):
     source = resolve_robot(path, mbm, None)
     robot = casplan.Robot.load(source.get("urdf") or source["model"], srdf=source.get("srdf"))
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the set's joint values clipped to the URDF's limits
+        warnings.simplefilter("ignore", MBMDataWarning)  # the set's known quirks (its README)
         fitted = fit_to_robot(mbm, robot, path.name)
     return next(p for p in mbm_problems(fitted, source, [scene]) if p.index == index), robot
 
@@ -215,8 +218,6 @@ def _fetch_problem(scene: str, index: int):
 def _within_margin(problem, margin: float) -> list[set]:
     """Per slot run of the collision term at the initial trajectory: the pairs (and pieces)
     closer than ``margin`` that its rows hold."""
-    from casplan.collision.linearization import _pair_key
-
     problem.evaluate(np.ravel(problem.x_init))
     block = next(b for b in problem.blocks if b.source == "collision")
     return [{_pair_key(c) for c in found if c.distance < margin}
@@ -228,9 +229,6 @@ def test_the_benchmark_rows_hold_every_contact_within_the_margin_among_shelves()
     contacts within the 3 cm margin per segment than 8 slots hold. The benchmark's default
     holds as many as slots without a limit do; 8 slots leave some out (the model then cannot
     see them)."""
-    from casplan.bench.problems import problem_spec
-    from casplan.compiler import compile as compile_problem
-
     bench, robot = _fetch_problem("bookshelf_small", 8)
     margin = BenchSettings().dist_pen
 
